@@ -1,0 +1,83 @@
+cmake_minimum_required(VERSION 3.16)
+project(geoyolo_slam LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+add_compile_options(-Wall -Wextra)
+
+find_package(catkin REQUIRED COMPONENTS
+  roscpp rosbag std_msgs sensor_msgs geometry_msgs nav_msgs tf2_msgs message_generation)
+find_package(Eigen3 REQUIRED NO_MODULE)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d)
+find_package(yaml-cpp REQUIRED)
+
+add_message_files(FILES ObjectInstance.msg ObjectMasks.msg RunState.msg)
+generate_messages(DEPENDENCIES std_msgs sensor_msgs geometry_msgs)
+
+catkin_package(
+  INCLUDE_DIRS include
+  LIBRARIES geoyolo_core
+  CATKIN_DEPENDS message_runtime roscpp std_msgs sensor_msgs geometry_msgs nav_msgs
+)
+
+# ---------------------------------------------------------------------------
+# ROS-free core library: never includes a ROS header.
+add_library(geoyolo_core
+  src/io/atomic_file.cpp
+  src/io/camera_config.cpp
+  src/io/depth.cpp
+  src/io/trajectory_io.cpp
+  src/io/tum_dataset.cpp
+  src/eval/trajectory_eval.cpp
+  src/synth/scene.cpp
+  src/synth/renderer.cpp
+  src/synth/sequence.cpp
+)
+target_include_directories(geoyolo_core PUBLIC include ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(geoyolo_core PUBLIC Eigen3::Eigen ${OpenCV_LIBS} yaml-cpp)
+
+# Command-line tools over the core.
+add_executable(geoyolo_evaluate src/tools/evaluate_main.cpp)
+target_link_libraries(geoyolo_evaluate geoyolo_core)
+add_executable(geoyolo_synth src/tools/synth_main.cpp)
+target_link_libraries(geoyolo_synth geoyolo_core)
+
+# ---------------------------------------------------------------------------
+# ROS layer: thin tools and nodes.
+add_library(geoyolo_ros src/ros/tum_bag_writer.cpp)
+target_include_directories(geoyolo_ros PUBLIC include ${catkin_INCLUDE_DIRS})
+target_link_libraries(geoyolo_ros geoyolo_core ${catkin_LIBRARIES})
+add_dependencies(geoyolo_ros ${PROJECT_NAME}_generate_messages_cpp ${catkin_EXPORTED_TARGETS})
+
+add_executable(geoyolo_to_bag src/ros/to_bag_main.cpp)
+target_link_libraries(geoyolo_to_bag geoyolo_ros)
+
+install(TARGETS geoyolo_core geoyolo_ros geoyolo_evaluate geoyolo_synth geoyolo_to_bag
+  ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
+  LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
+  RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+install(DIRECTORY include/ DESTINATION ${CATKIN_GLOBAL_INCLUDE_DESTINATION})
+install(DIRECTORY config launch DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+
+# ---------------------------------------------------------------------------
+if(CATKIN_ENABLE_TESTING)
+  # Real data shared with the project (../shared next to the repository).
+  if(DEFINED ENV{GEOYOLO_SHARED_DIR})
+    set(GEOYOLO_SHARED_DIR "$ENV{GEOYOLO_SHARED_DIR}")
+  else()
+    get_filename_component(GEOYOLO_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" ABSOLUTE)
+  endif()
+  set(test_defs GEOYOLO_SHARED_DIR="${GEOYOLO_SHARED_DIR}"
+                GEOYOLO_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
+  foreach(t test_io test_eval test_synth)
+    catkin_add_gtest(${t} test/${t}.cpp test/test_support.cpp)
+    target_link_libraries(${t} geoyolo_core ${OpenCV_LIBS} gtest_main)
+    target_compile_definitions(${t} PRIVATE ${test_defs})
+  endforeach()
+  catkin_add_gtest(test_to_bag test/test_to_bag.cpp test/test_support.cpp)
+  target_link_libraries(test_to_bag geoyolo_ros gtest_main)
+  target_compile_definitions(test_to_bag PRIVATE ${test_defs})
+endif()

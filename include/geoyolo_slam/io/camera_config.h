@@ -1,0 +1,49 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#pragma once
+
+#include <array>
+#include <string>
+
+namespace geoyolo::io {
+
+/// How a depth image stores distance.
+enum class DepthEncoding {
+  kUInt16Scaled,  ///< 16UC1, metres = value / factor (TUM/Bonn PNG: 5000; millimetre drivers: 1000)
+  kFloat32Metres  ///< 32FC1 in metres (official TUM rosbags, most ROS drivers)
+};
+
+/// Declared depth format; a depth image whose type disagrees is rejected.
+struct DepthSpec {
+  DepthEncoding encoding = DepthEncoding::kUInt16Scaled;
+  double factor = 5000.0;   ///< raw units per metre, used for kUInt16Scaled only
+  double max_depth_m = 0.0; ///< readings beyond are invalid (0); 0 disables the cut
+};
+
+/// Pinhole camera with Brown-Conrady distortion (k1, k2, p1, p2, k3), as in
+/// OpenCV and the TUM/Bonn calibration files.
+struct CameraConfig {
+  std::string name;
+  int width = 640;
+  int height = 480;
+  double fx = 0, fy = 0, cx = 0, cy = 0;
+  std::array<double, 5> distortion{};  ///< k1, k2, p1, p2, k3
+  double fps = 30.0;
+  DepthSpec depth;
+  double max_association_dt_s = 0.02;  ///< rgb/depth pairing tolerance of the dataset reader
+  /// Groundtruth convention of the dataset: "camera" (TUM, synthetic) or
+  /// "bonn_marker" (Bonn mocap marker poses, see eval::bonnMarkerToCamera).
+  std::string groundtruth_frame = "camera";
+
+  bool hasDistortion() const;
+};
+
+/// Loads the `camera:`, `depth:` and `dataset:` sections of a YAML config
+/// (config/*.yaml). Throws geoyolo::Error naming the file and the key when a
+/// key is missing or a value is out of range.
+CameraConfig loadCameraConfig(const std::string& yaml_path);
+
+/// Parses "16UC1" / "32FC1" (the sensor_msgs encodings); throws on anything else.
+DepthEncoding parseDepthEncoding(const std::string& text);
+std::string toString(DepthEncoding encoding);
+
+}  // namespace geoyolo::io

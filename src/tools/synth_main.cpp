@@ -1,0 +1,62 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// geoyolo_synth: writes a deterministic synthetic dynamic RGB-D sequence.
+#include <cstdio>
+#include <string>
+
+#include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/synth/sequence.h"
+
+namespace {
+void usage(FILE* out) {
+  std::string names;
+  for (const auto& n : geoyolo::synth::scenarioNames()) names += " " + n;
+  std::fprintf(out,
+               "usage: geoyolo_synth --out DIR [--scenario NAME] [--frames N] [--seed S]\n"
+               "\n"
+               "Renders a textured room seen by a moving RGB-D camera (640x480, 30 Hz, TUM layout,\n"
+               "depth PNG / 5000) with ground-truth poses and instance masks.\n"
+               "  --scenario  <content>_<motion> (default walking_xyz):%s\n"
+               "  --frames    number of frames (default 300)\n"
+               "  --seed      noise / texture seed (default 1)\n",
+               names.c_str());
+}
+}  // namespace
+
+int main(int argc, char** argv) {
+  geoyolo::synth::SequenceOptions o;
+  try {
+    for (int i = 1; i < argc; ++i) {
+      const std::string a = argv[i];
+      auto value = [&]() -> std::string {
+        if (i + 1 >= argc) throw geoyolo::Error(a + " needs a value");
+        return argv[++i];
+      };
+      if (a == "-h" || a == "--help") {
+        usage(stdout);
+        return 0;
+      } else if (a == "--out") {
+        o.out_dir = value();
+      } else if (a == "--scenario") {
+        o.scenario = value();
+      } else if (a == "--frames") {
+        o.frames = std::stoi(value());
+      } else if (a == "--seed") {
+        o.seed = static_cast<uint32_t>(std::stoul(value()));
+      } else {
+        throw geoyolo::Error("unknown argument " + a);
+      }
+    }
+    if (o.out_dir.empty()) {
+      usage(stderr);
+      return 2;
+    }
+    const auto s = geoyolo::synth::generateSequence(o);
+    std::printf("wrote %d frames of %s (seed %u) to %s in %.1f s (%.1f ms/frame), valid depth %.1f%%\n",
+                s.frames, o.scenario.c_str(), o.seed, o.out_dir.c_str(), s.seconds,
+                1000.0 * s.seconds / s.frames, 100.0 * s.mean_valid_depth_fraction);
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "geoyolo_synth: error: %s\n", e.what());
+    return 1;
+  }
+}

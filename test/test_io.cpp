@@ -1,0 +1,233 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// Dataset I/O: configs, depth decoding, association, the TUM/Bonn reader,
+// trajectory files.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <opencv2/imgcodecs.hpp>
+
+#include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/io/camera_config.h"
+#include "geoyolo_slam/io/depth.h"
+#include "geoyolo_slam/io/trajectory_io.h"
+#include "geoyolo_slam/io/tum_dataset.h"
+#include "test_support.h"
+
+namespace fs = std::filesystem;
+using namespace geoyolo;
+using geoyolo::test::configPath;
+using geoyolo::test::makeTempDir;
+using geoyolo::test::sharedDir;
+using geoyolo::test::writeText;
+
+// Expects `stmt` to throw geoyolo::Error whose message contains `needle`.
+#define EXPECT_ERROR_WITH(stmt, needle)                                             \
+  do {                                                                              \
+    try {                                                                           \
+      stmt;                                                                         \
+      ADD_FAILURE() << "no exception from " #stmt;                                 \
+    } catch (const geoyolo::Error& e) {                                             \
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what(); \
+    }                                                                               \
+  } while (0)
+
+TEST(CameraConfig, LoadsEveryShippedConfig) {
+  for (const char* name : {"tum_fr1.yaml", "tum_fr2.yaml", "tum_fr3.yaml", "bonn.yaml", "synthetic.yaml"}) {
+    const io::CameraConfig c = io::loadCameraConfig(configPath(name));
+    EXPECT_EQ(c.width, 640) << name;
+    EXPECT_EQ(c.height, 480) << name;
+    EXPECT_GT(c.fx, 500) << name;
+    EXPECT_EQ(c.depth.encoding, io::DepthEncoding::kUInt16Scaled) << name;
+    EXPECT_DOUBLE_EQ(c.depth.factor, 5000.0) << name;
+  }
+  const io::CameraConfig fr3 = io::loadCameraConfig(configPath("tum_fr3.yaml"));
+  EXPECT_DOUBLE_EQ(fr3.fx, 535.4);
+  EXPECT_DOUBLE_EQ(fr3.cy, 247.6);
+  EXPECT_FALSE(fr3.hasDistortion());
+  const io::CameraConfig bonn = io::loadCameraConfig(configPath("bonn.yaml"));
+  EXPECT_TRUE(bonn.hasDistortion());
+  EXPECT_DOUBLE_EQ(bonn.distortion[0], 0.039903);
+  EXPECT_EQ(bonn.groundtruth_frame, "bonn_marker");
+}
+
+TEST(CameraConfig, ErrorsNameFileAndKey) {
+  const std::string dir = makeTempDir("cfg");
+  EXPECT_ERROR_WITH(io::loadCameraConfig(dir + "/absent.yaml"), "absent.yaml");
+  writeText(dir + "/nofx.yaml", "camera:\n  width: 640\n  height: 480\n  fy: 1\n  cx: 1\n  cy: 1\n");
+  EXPECT_ERROR_WITH(io::loadCameraConfig(dir + "/nofx.yaml"), "'fx'");
+  writeText(dir + "/badenc.yaml",
+            "camera: {width: 640, height: 480, fx: 1, fy: 1, cx: 1, cy: 1}\ndepth: {encoding: 8UC1}\n");
+  EXPECT_ERROR_WITH(io::loadCameraConfig(dir + "/badenc.yaml"), "8UC1");
+}
+
+TEST(Depth, Decodes16BitWithFactor) {
+  cv::Mat raw(2, 3, CV_16UC1);
+  raw.at<uint16_t>(0, 0) = 5000;
+  raw.at<uint16_t>(0, 1) = 0;
+  raw.at<uint16_t>(0, 2) = 12345;
+  raw.at<uint16_t>(1, 0) = 1000;
+  raw.at<uint16_t>(1, 1) = 65535;
+  raw.at<uint16_t>(1, 2) = 1;
+  io::DepthSpec tum;  // 16UC1 / 5000
+  const cv::Mat m = io::decodeDepth(raw, tum, "t");
+  ASSERT_EQ(m.type(), CV_32FC1);
+  EXPECT_FLOAT_EQ(m.at<float>(0, 0), 1.0f);
+  EXPECT_FLOAT_EQ(m.at<float>(0, 1), 0.0f);
+  EXPECT_NEAR(m.at<float>(0, 2), 2.469f, 1e-6);
+  EXPECT_NEAR(m.at<float>(1, 1), 13.107f, 1e-4);
+  io::DepthSpec mm{io::DepthEncoding::kUInt16Scaled, 1000.0, 5.0};
+  const cv::Mat m2 = io::decodeDepth(raw, mm, "t");
+  EXPECT_FLOAT_EQ(m2.at<float>(1, 0), 1.0f);
+  EXPECT_FLOAT_EQ(m2.at<float>(1, 1), 0.0f) << "beyond max_depth_m must be invalid";
+  // Round trip through the encoder.
+  const cv::Mat back = io::encodeDepth16(m, 5000.0);
+  EXPECT_EQ(cv::countNonZero(back != raw), 0);
+}
+
+TEST(Depth, Decodes32FMetresAndInvalidatesNaN) {
+  cv::Mat raw(1, 4, CV_32FC1);
+  raw.at<float>(0, 0) = 1.25f;
+  raw.at<float>(0, 1) = std::nanf("");
+  raw.at<float>(0, 2) = -1.0f;
+  raw.at<float>(0, 3) = INFINITY;
+  const cv::Mat m = io::decodeDepth(raw, {io::DepthEncoding::kFloat32Metres, 1.0, 0.0}, "t");
+  EXPECT_FLOAT_EQ(m.at<float>(0, 0), 1.25f);
+  EXPECT_FLOAT_EQ(m.at<float>(0, 1), 0.0f);
+  EXPECT_FLOAT_EQ(m.at<float>(0, 2), 0.0f);
+  EXPECT_FLOAT_EQ(m.at<float>(0, 3), 0.0f);
+}
+
+TEST(Depth, RejectsTypeThatContradictsTheDeclaredEncoding) {
+  const cv::Mat metres(4, 4, CV_32FC1, cv::Scalar(1.0));
+  EXPECT_ERROR_WITH(io::decodeDepth(metres, io::DepthSpec{}, "frame.png"),
+                    "frame.png is CV_32FC1 but the config declares 16UC1");
+  const cv::Mat raw16(4, 4, CV_16UC1, cv::Scalar(5000));
+  EXPECT_ERROR_WITH(io::decodeDepth(raw16, {io::DepthEncoding::kFloat32Metres, 1, 0}, "bag"),
+                    "declares 32FC1");
+  const cv::Mat colour(4, 4, CV_8UC3);
+  EXPECT_ERROR_WITH(io::decodeDepth(colour, io::DepthSpec{}, "x.png"), "CV_8UC3");
+  EXPECT_ERROR_WITH(io::decodeDepth(cv::Mat(), io::DepthSpec{}, "x.png"), "empty");
+}
+
+TEST(Association, NearestUniqueWithinTolerance) {
+  const std::vector<double> rgb = {0.000, 0.033, 0.066, 0.100, 0.500};
+  const std::vector<double> depth = {0.004, 0.030, 0.031, 0.071, 0.130};
+  const auto m = io::associateStamps(rgb, depth, 0.02);
+  // 0.500 has no partner; 0.100 is 0.029 from 0.071 and 0.030 from 0.130: none.
+  ASSERT_EQ(m.size(), 3u);
+  using Pair = std::pair<size_t, size_t>;
+  EXPECT_EQ(m[0], Pair(0, 0));
+  EXPECT_EQ(m[1], Pair(1, 2)) << "0.031 is closer to 0.033 than 0.030";
+  EXPECT_EQ(m[2], Pair(2, 3));
+  // Each depth stamp is used once even when two rgb stamps want it.
+  const auto u = io::associateStamps({1.0, 1.01}, {1.005}, 0.02);
+  ASSERT_EQ(u.size(), 1u);
+  EXPECT_TRUE(io::associateStamps({1.0}, {1.5}, 0.02).empty());
+}
+
+TEST(TumDataset, ReadsBonnCrowdAndStreamsFrames) {
+  GEOYOLO_REQUIRE_SHARED("data/rgbd_bonn_crowd_300/rgb.txt");
+  const io::CameraConfig bonn = io::loadCameraConfig(configPath("bonn.yaml"));
+  io::TumDatasetReader reader(sharedDir() + "/data/rgbd_bonn_crowd_300",
+                              {bonn.max_association_dt_s, bonn.depth});
+  EXPECT_EQ(reader.size(), 300u);
+  EXPECT_EQ(reader.unmatchedRgb(), 0u);
+  ASSERT_TRUE(reader.hasGroundtruth());
+  EXPECT_GT(reader.groundtruth().size(), 250u);
+  for (const auto& rec : reader.records()) {
+    ASSERT_LT(std::abs(rec.rgb_stamp - rec.depth_stamp), 0.02);
+  }
+  io::RgbdFrame f;
+  int n = 0;
+  double prev = -1;
+  while (n < 3 && reader.next(f)) {
+    ++n;
+    EXPECT_GT(f.stamp, prev);
+    prev = f.stamp;
+    ASSERT_EQ(f.bgr.type(), CV_8UC3);
+    ASSERT_EQ(f.depth_m.type(), CV_32FC1);
+    EXPECT_EQ(f.bgr.size(), cv::Size(640, 480));
+    const double valid = cv::countNonZero(f.depth_m) / static_cast<double>(f.depth_m.total());
+    EXPECT_GT(valid, 0.5);
+    cv::Mat valid_mask = f.depth_m > 0;
+    const double mean_z = cv::mean(f.depth_m, valid_mask)[0];
+    EXPECT_GT(mean_z, 0.5);  // a room seen by an Xtion: metres, not 1/5000 units
+    EXPECT_LT(mean_z, 8.0);
+  }
+  EXPECT_EQ(n, 3);
+}
+
+TEST(TumDataset, SingleTumFrameDepthIs16BitPng) {
+  GEOYOLO_REQUIRE_SHARED("data/tum_single_frame/TUM_depth.png");
+  const cv::Mat raw = cv::imread(sharedDir() + "/data/tum_single_frame/TUM_depth.png", cv::IMREAD_UNCHANGED);
+  ASSERT_EQ(raw.type(), CV_16UC1);
+  const cv::Mat z = io::decodeDepth(raw, io::DepthSpec{}, "TUM_depth.png");
+  double lo, hi;
+  cv::minMaxLoc(z, &lo, &hi, nullptr, nullptr, z > 0);
+  EXPECT_GT(lo, 0.2);
+  EXPECT_LT(hi, 10.0);
+}
+
+TEST(TumDataset, BadInputGivesErrorsNamingTheFile) {
+  const io::TumDatasetReader::Options opt;
+  EXPECT_ERROR_WITH(io::TumDatasetReader("/nonexistent/geoyolo", opt), "dataset folder not found: /nonexistent/geoyolo");
+  const std::string dir = makeTempDir("ds");
+  EXPECT_ERROR_WITH(io::TumDatasetReader(dir, opt), "rgb.txt");
+  writeText(dir + "/rgb.txt", "# only comments\n");
+  writeText(dir + "/depth.txt", "1.0 depth/1.png\n");
+  EXPECT_ERROR_WITH(io::TumDatasetReader(dir, opt), "no frames listed in " + dir + "/rgb.txt");
+  writeText(dir + "/rgb.txt", "5.0 rgb/5.png\n");
+  EXPECT_ERROR_WITH(io::TumDatasetReader(dir, opt), "no rgb/depth pair");
+  writeText(dir + "/rgb.txt", "1.0\n");
+  EXPECT_ERROR_WITH(io::TumDatasetReader(dir, opt), "rgb.txt:1");
+  // Listed but unreadable PNG.
+  fs::create_directories(dir + "/rgb");
+  fs::create_directories(dir + "/depth");
+  writeText(dir + "/rgb.txt", "1.0 rgb/1.png\n");
+  writeText(dir + "/rgb/1.png", "this is not a png");
+  cv::imwrite(dir + "/depth/1.png", cv::Mat(4, 4, CV_16UC1, cv::Scalar(5000)));
+  io::TumDatasetReader reader(dir, opt);
+  EXPECT_ERROR_WITH(reader.load(0), "cannot read image " + dir + "/rgb/1.png");
+  // Wrong depth encoding: an 8-bit depth PNG.
+  cv::imwrite(dir + "/rgb/1.png", cv::Mat(4, 4, CV_8UC3, cv::Scalar(1, 2, 3)));
+  cv::imwrite(dir + "/depth/1.png", cv::Mat(4, 4, CV_8UC1, cv::Scalar(7)));
+  EXPECT_ERROR_WITH(reader.load(0), "CV_8UC1 but the config declares 16UC1");
+}
+
+TEST(Trajectory, RoundTripAndAtomicWrite) {
+  const std::string dir = makeTempDir("traj");
+  io::Trajectory t;
+  for (int i = 0; i < 5; ++i) {
+    io::StampedPose p;
+    p.stamp = 1548339819.88851 + i * 0.033;
+    p.pose.linear() = Eigen::AngleAxisd(0.3 * i, Eigen::Vector3d(1, 2, 3).normalized()).matrix();
+    p.pose.translation() = Eigen::Vector3d(0.1 * i, -0.2, 1.5 + i);
+    t.push_back(p);
+  }
+  const std::string path = dir + "/trajectory.txt";
+  io::writeTumTrajectory(path, t);
+  for (const auto& e : fs::directory_iterator(dir)) {
+    EXPECT_EQ(e.path().filename(), "trajectory.txt") << "temporary file left behind";
+  }
+  const io::Trajectory r = io::readTumTrajectory(path);
+  ASSERT_EQ(r.size(), t.size());
+  for (size_t i = 0; i < t.size(); ++i) {
+    EXPECT_NEAR(r[i].stamp, t[i].stamp, 1e-6);
+    EXPECT_TRUE(r[i].pose.isApprox(t[i].pose, 1e-7));
+  }
+}
+
+TEST(Trajectory, RejectsNaNAndMalformedLines) {
+  const std::string dir = makeTempDir("trajbad");
+  io::Trajectory t(1);
+  t[0].pose.translation().x() = std::nan("");
+  EXPECT_ERROR_WITH(io::writeTumTrajectory(dir + "/nan.txt", t), "non-finite");
+  EXPECT_FALSE(fs::exists(dir + "/nan.txt"));
+  writeText(dir + "/bad.txt", "# header\n1.0 0 0 0 0 0 0 1\n2.0 0 0\n");
+  EXPECT_ERROR_WITH(io::readTumTrajectory(dir + "/bad.txt"), "bad.txt:3");
+  writeText(dir + "/nanread.txt", "1.0 nan 0 0 0 0 0 1\n");
+  EXPECT_ERROR_WITH(io::readTumTrajectory(dir + "/nanread.txt"), "non-finite");
+  EXPECT_ERROR_WITH(io::writeTumTrajectory("/proc/geoyolo/not/writable.txt", io::Trajectory{}),
+                    "/proc/geoyolo/not/writable.txt");
+}

@@ -1,0 +1,108 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// Folder -> bag conversion in the official TUM layout, read back with rosbag.
+#include <gtest/gtest.h>
+#include <rosbag/bag.h>
+#include <rosbag/view.h>
+#include <sensor_msgs/CameraInfo.h>
+#include <sensor_msgs/Image.h>
+#include <tf2_msgs/TFMessage.h>
+
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <map>
+
+#include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/ros/tum_bag_writer.h"
+#include "geoyolo_slam/synth/sequence.h"
+#include "test_support.h"
+
+using namespace geoyolo;
+
+TEST(ToBag, SyntheticSequenceInTumLayout) {
+  const std::string dir = test::makeTempDir("bag");
+  synth::SequenceOptions o;
+  o.frames = 5;
+  o.out_dir = dir + "/seq";
+  synth::generateSequence(o);
+  const io::CameraConfig cam = io::loadCameraConfig(test::configPath("synthetic.yaml"));
+  const io::TumDatasetReader reader(o.out_dir, {cam.max_association_dt_s, cam.depth});
+  const std::string bag_path = dir + "/seq.bag";
+  const auto s = ros_io::writeTumBag(reader, cam, bag_path);
+  EXPECT_EQ(s.frames, 5u);
+  EXPECT_EQ(s.groundtruth_poses, 5u);
+  EXPECT_FALSE(std::filesystem::exists(bag_path + ".partial"));
+
+  rosbag::Bag bag(bag_path, rosbag::bagmode::Read);
+  std::map<std::string, int> count;
+  int depth_checked = 0;
+  for (const rosbag::MessageInstance& m : rosbag::View(bag)) {
+    ++count[m.getTopic()];
+    if (m.getTopic() == "/camera/depth/image") {
+      const auto img = m.instantiate<sensor_msgs::Image>();
+      ASSERT_TRUE(img);
+      EXPECT_EQ(img->encoding, "32FC1");
+      ASSERT_EQ(img->width, 640u);
+      const size_t i = static_cast<size_t>(depth_checked);
+      EXPECT_NEAR(img->header.stamp.toSec(), reader.records()[i].depth_stamp, 1e-6);
+      EXPECT_NEAR(m.getTime().toSec(), reader.records()[i].depth_stamp, 1e-6);
+      // Metres, equal to the PNG / 5000 decode; holes as NaN.
+      const io::RgbdFrame f = reader.load(i);
+      int finite = 0;
+      for (int r = 0; r < 480; r += 7) {
+        for (int c = 0; c < 640; c += 7) {
+          float z;
+          std::memcpy(&z, &img->data[static_cast<size_t>(r) * img->step + static_cast<size_t>(c) * 4], 4);
+          const float expected = f.depth_m.at<float>(r, c);
+          if (expected == 0) {
+            EXPECT_TRUE(std::isnan(z));
+          } else {
+            EXPECT_FLOAT_EQ(z, expected);
+            ++finite;
+          }
+        }
+      }
+      EXPECT_GT(finite, 3000);
+      ++depth_checked;
+    } else if (m.getTopic() == "/camera/rgb/image_color") {
+      const auto img = m.instantiate<sensor_msgs::Image>();
+      ASSERT_TRUE(img);
+      EXPECT_EQ(img->encoding, "rgb8");
+    } else if (m.getTopic() == "/camera/rgb/camera_info") {
+      const auto info = m.instantiate<sensor_msgs::CameraInfo>();
+      ASSERT_TRUE(info);
+      EXPECT_DOUBLE_EQ(info->K[0], cam.fx);
+      EXPECT_DOUBLE_EQ(info->K[5], cam.cy);
+    } else if (m.getTopic() == "/tf") {
+      const auto tf = m.instantiate<tf2_msgs::TFMessage>();
+      ASSERT_TRUE(tf);
+      ASSERT_EQ(tf->transforms.size(), 1u);
+      EXPECT_EQ(tf->transforms[0].header.frame_id, "world");
+    }
+  }
+  EXPECT_EQ(count["/camera/rgb/image_color"], 5);
+  EXPECT_EQ(count["/camera/depth/image"], 5);
+  EXPECT_EQ(count["/camera/rgb/camera_info"], 5);
+  EXPECT_EQ(count["/camera/depth/camera_info"], 5);
+  EXPECT_EQ(count["/tf"], 5);
+}
+
+TEST(ToBag, UnwritablePathAndWrongImageSize) {
+  const std::string dir = test::makeTempDir("bagbad");
+  synth::SequenceOptions o;
+  o.frames = 2;
+  o.out_dir = dir + "/seq";
+  synth::generateSequence(o);
+  io::CameraConfig cam = io::loadCameraConfig(test::configPath("synthetic.yaml"));
+  const io::TumDatasetReader reader(o.out_dir, {cam.max_association_dt_s, cam.depth});
+  EXPECT_THROW(ros_io::writeTumBag(reader, cam, "/proc/geoyolo/x.bag"), Error);
+  cam.width = 320;
+  try {
+    ros_io::writeTumBag(reader, cam, dir + "/wrong.bag");
+    ADD_FAILURE() << "size mismatch accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("config says 320x480"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(std::filesystem::exists(dir + "/wrong.bag"));
+  EXPECT_FALSE(std::filesystem::exists(dir + "/wrong.bag.partial"));
+}

@@ -11,8 +11,9 @@ add_compile_options(-Wall -Wextra)
 find_package(catkin REQUIRED COMPONENTS
   roscpp rosbag std_msgs sensor_msgs geometry_msgs nav_msgs tf2_msgs message_generation)
 find_package(Eigen3 REQUIRED NO_MODULE)
-find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d)
 find_package(yaml-cpp REQUIRED)
+find_package(Ceres REQUIRED)
 
 add_message_files(FILES ObjectInstance.msg ObjectMasks.msg RunState.msg)
 generate_messages(DEPENDENCIES std_msgs sensor_msgs geometry_msgs)
@@ -35,15 +36,31 @@ add_library(geoyolo_core
   src/synth/scene.cpp
   src/synth/renderer.cpp
   src/synth/sequence.cpp
+  src/common/timing.cpp
+  src/camera/pinhole_camera.cpp
+  src/features/orb_extractor.cpp
+  src/map/features.cpp
+  src/map/map_point.cpp
+  src/map/keyframe.cpp
+  src/map/map.cpp
+  src/matching/orb_matcher.cpp
+  src/optimization/pose_optimizer.cpp
+  src/optimization/local_bundle_adjustment.cpp
+  src/mapping/local_mapper.cpp
+  src/tracking/tracker.cpp
+  src/system/slam_config.cpp
+  src/system/slam_system.cpp
 )
 target_include_directories(geoyolo_core PUBLIC include ${OpenCV_INCLUDE_DIRS})
-target_link_libraries(geoyolo_core PUBLIC Eigen3::Eigen ${OpenCV_LIBS} yaml-cpp)
+target_link_libraries(geoyolo_core PUBLIC Eigen3::Eigen ${OpenCV_LIBS} yaml-cpp Ceres::ceres)
 
 # Command-line tools over the core.
 add_executable(geoyolo_evaluate src/tools/evaluate_main.cpp)
 target_link_libraries(geoyolo_evaluate geoyolo_core)
 add_executable(geoyolo_synth src/tools/synth_main.cpp)
 target_link_libraries(geoyolo_synth geoyolo_core)
+add_executable(geoyolo_run src/tools/run_main.cpp)
+target_link_libraries(geoyolo_run geoyolo_core)
 
 # ---------------------------------------------------------------------------
 # ROS layer: thin tools and nodes.
@@ -55,7 +72,7 @@ add_dependencies(geoyolo_ros ${PROJECT_NAME}_generate_messages_cpp ${catkin_EXPO
 add_executable(geoyolo_to_bag src/ros/to_bag_main.cpp)
 target_link_libraries(geoyolo_to_bag geoyolo_ros)
 
-install(TARGETS geoyolo_core geoyolo_ros geoyolo_evaluate geoyolo_synth geoyolo_to_bag
+install(TARGETS geoyolo_core geoyolo_ros geoyolo_evaluate geoyolo_synth geoyolo_run geoyolo_to_bag
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})

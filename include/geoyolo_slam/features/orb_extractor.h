@@ -1,0 +1,66 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#pragma once
+
+#include <array>
+#include <opencv2/core.hpp>
+#include <vector>
+
+namespace geoyolo::features {
+
+struct OrbParams {
+  int n_features = 1000;
+  double scale_factor = 1.2;
+  int n_levels = 8;
+  int fast_threshold_high = 20;  ///< first FAST threshold per grid cell
+  int fast_threshold_low = 7;    ///< fallback where a cell has no corner at the high one
+  int cell_size_px = 35;         ///< FAST grid cell size
+};
+
+/// Oriented FAST + rotated BRIEF (Rublee et al. 2011) as ORB-SLAM uses it:
+/// an image pyramid; FAST per grid cell with a high and a fallback low
+/// threshold; a quadtree that keeps the strongest corner per node so features
+/// cover the image evenly; orientation by intensity centroid; a 256-bit binary
+/// test on the Gaussian-smoothed level image, rotated by the orientation.
+///
+/// The binary-test pattern is drawn once from an isotropic Gaussian
+/// (sigma = patch/5, BRIEF's "G II" sampling) with a fixed seed, so
+/// descriptors are stable across runs and machines.
+///
+/// Not thread-safe: one extractor per thread (it keeps its pyramid buffers
+/// to avoid per-frame allocations).
+class OrbExtractor {
+ public:
+  explicit OrbExtractor(const OrbParams& params = {});
+
+  /// Keypoints in level-0 pixel coordinates (octave = pyramid level, size =
+  /// patch size at that level, angle in degrees) and an N x 32 CV_8U matrix.
+  void extract(const cv::Mat& grey, std::vector<cv::KeyPoint>& keypoints, cv::Mat& descriptors);
+
+  const OrbParams& params() const { return params_; }
+  const std::vector<float>& scaleFactors() const { return scale_; }
+  const std::vector<float>& levelSigma2() const { return sigma2_; }
+  const std::vector<float>& invLevelSigma2() const { return inv_sigma2_; }
+
+  static constexpr int kPatchSize = 31;
+  static constexpr int kHalfPatch = 15;
+  static constexpr int kEdgeThreshold = 19;
+
+ private:
+  void buildPyramid(const cv::Mat& grey);
+  void detectLevel(int level, std::vector<cv::KeyPoint>& out) const;
+  float orientation(const cv::Mat& img, const cv::Point2f& pt) const;
+  void describe(const cv::Mat& smoothed, const cv::KeyPoint& kp, uint8_t* desc) const;
+
+  OrbParams params_;
+  std::vector<float> scale_, inv_scale_, sigma2_, inv_sigma2_;
+  std::vector<int> features_per_level_;
+  std::vector<int> umax_;  // circle half-widths for the centroid patch
+  std::array<cv::Point2f, 512> pattern_;
+  std::vector<cv::Mat> pyramid_;
+  std::vector<cv::Mat> smoothed_;
+};
+
+/// Hamming distance of two 32-byte descriptors.
+int descriptorDistance(const uint8_t* a, const uint8_t* b);
+
+}  // namespace geoyolo::features

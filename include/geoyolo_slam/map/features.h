@@ -1,0 +1,49 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#pragma once
+
+#include <memory>
+#include <opencv2/core.hpp>
+#include <vector>
+
+#include "geoyolo_slam/camera/pinhole_camera.h"
+
+namespace geoyolo::map {
+
+/// Pyramid scale constants shared by every frame of a run.
+struct ScaleInfo {
+  int levels = 8;
+  float scale_factor = 1.2f;
+  float log_scale_factor = 0.0f;
+  std::vector<float> scale, sigma2, inv_sigma2;
+};
+
+/// The features of one image: raw and undistorted keypoints, descriptors,
+/// depth and virtual right coordinate per keypoint, and a grid over the
+/// undistorted image for radius searches.
+struct FeatureSet {
+  std::vector<cv::KeyPoint> keypoints;  ///< raw (distorted) positions, octave, angle
+  std::vector<cv::Point2f> points;      ///< undistorted positions
+  cv::Mat descriptors;                  ///< N x 32 CV_8U
+  std::vector<float> depth;             ///< metres, 0 = no depth
+  std::vector<float> u_right;           ///< u - bf / depth, -1 = no depth
+
+  size_t size() const { return keypoints.size(); }
+  const uint8_t* descriptor(size_t i) const { return descriptors.ptr<uint8_t>(static_cast<int>(i)); }
+  bool hasDepth(size_t i) const { return depth[i] > 0; }
+
+  /// Fills depth / u_right from a CV_32F depth image (metres) at the raw
+  /// keypoint positions (registered depth) and builds the search grid.
+  void assignDepthAndGrid(const cv::Mat& depth_m, const camera::PinholeCamera& camera);
+
+  /// Indices of features within radius r of (u, v) with min_level <= octave
+  /// <= max_level (-1 = unbounded). Writes into `out` (cleared first).
+  void featuresInArea(float u, float v, float r, int min_level, int max_level,
+                      std::vector<size_t>& out) const;
+
+ private:
+  static constexpr int kCols = 64, kRows = 48;
+  std::vector<std::vector<uint32_t>> grid_;
+  float min_x_ = 0, min_y_ = 0, inv_cell_w_ = 1, inv_cell_h_ = 1;
+};
+
+}  // namespace geoyolo::map

@@ -1,0 +1,85 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#pragma once
+
+#include <Eigen/Geometry>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <set>
+#include <vector>
+
+#include "geoyolo_slam/map/features.h"
+#include "geoyolo_slam/map/map_point.h"
+
+namespace geoyolo::map {
+
+/// A keyframe: features, the map points they observe, the pose, and its
+/// place in the covisibility graph and spanning tree. Accessed under
+/// Map::mutex() like MapPoint.
+class KeyFrame {
+ public:
+  KeyFrame(uint64_t id, uint64_t frame_id, double stamp, FeatureSet features,
+           std::vector<MapPointPtr> map_points, const Eigen::Isometry3d& T_cw);
+
+  uint64_t id() const { return id_; }
+  uint64_t frameId() const { return frame_id_; }
+  double stamp() const { return stamp_; }
+  const FeatureSet& features() const { return features_; }
+
+  const Eigen::Isometry3d& pose() const { return T_cw_; }  ///< world -> camera
+  void setPose(const Eigen::Isometry3d& T_cw) { T_cw_ = T_cw; }
+  Eigen::Vector3d cameraCenter() const { return T_cw_.inverse().translation(); }
+
+  const std::vector<MapPointPtr>& mapPoints() const { return map_points_; }
+  const MapPointPtr& mapPoint(size_t i) const { return map_points_[i]; }
+  void setMapPoint(size_t i, MapPointPtr mp) { map_points_[i] = std::move(mp); }
+  void eraseMapPoint(size_t i) { map_points_[i].reset(); }
+  /// Points with at least min_observations observations.
+  int trackedMapPoints(size_t min_observations) const;
+
+  /// Recomputes covisibility weights (shared map points, >= 15 or the best one)
+  /// and, the first time, the spanning-tree parent.
+  void updateConnections();
+  std::vector<KeyFrame*> bestCovisible(size_t n) const;
+  const std::vector<KeyFrame*>& covisibleOrdered() const { return ordered_; }
+  int weight(KeyFrame* other) const;
+  void eraseConnection(KeyFrame* other);
+
+  KeyFrame* parent() const { return parent_; }
+  const std::set<KeyFrame*>& children() const { return children_; }
+
+  /// Removes the keyframe from the graph (keyframe culling): observations
+  /// dropped, children re-parented, pose kept relative to the parent so that
+  /// frames referencing it still get a trajectory pose.
+  void setBad();
+  bool isBad() const { return bad_; }
+  /// Pose of a (possibly culled) keyframe through its parent chain.
+  Eigen::Isometry3d poseThroughTree() const;
+
+  bool not_erase = false;           ///< protected from culling while in use
+  uint64_t ba_local_kf = 0;         ///< markers of local BA / local map passes
+  uint64_t ba_fixed_kf = 0;
+  uint64_t track_reference_frame = 0;
+  uint64_t fuse_target_kf = 0;
+
+ private:
+  void addChild(KeyFrame* kf) { children_.insert(kf); }
+  void eraseChild(KeyFrame* kf) { children_.erase(kf); }
+
+  uint64_t id_, frame_id_;
+  double stamp_;
+  FeatureSet features_;
+  std::vector<MapPointPtr> map_points_;
+  Eigen::Isometry3d T_cw_;
+  std::map<KeyFrame*, int> weights_;
+  std::vector<KeyFrame*> ordered_;
+  KeyFrame* parent_ = nullptr;
+  std::set<KeyFrame*> children_;
+  bool first_connection_ = true;
+  bool bad_ = false;
+  Eigen::Isometry3d T_cp_ = Eigen::Isometry3d::Identity();  // to parent, set when culled
+};
+
+using KeyFramePtr = std::shared_ptr<KeyFrame>;
+
+}  // namespace geoyolo::map

@@ -1,0 +1,74 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#pragma once
+
+#include <atomic>
+#include <condition_variable>
+#include <deque>
+#include <list>
+#include <mutex>
+#include <thread>
+
+#include "geoyolo_slam/camera/pinhole_camera.h"
+#include "geoyolo_slam/common/timing.h"
+#include "geoyolo_slam/map/map.h"
+#include "geoyolo_slam/optimization/local_bundle_adjustment.h"
+
+namespace geoyolo::mapping {
+
+struct LocalMappingParams {
+  int triangulation_neighbours = 10;
+  float fusion_radius_px = 3.0f;
+  double close_depth_m = 3.0;        ///< keyframe culling considers only closer points
+  double redundancy_ratio = 0.9;     ///< keyframe culled when this share of its points is seen elsewhere
+  bool bundle_adjustment = true;
+  optimization::LocalBaParams ba;
+};
+
+/// Local mapping (ORB-SLAM's LocalMapping): inserts a keyframe into the
+/// covisibility graph, culls recent map points, creates points by
+/// triangulation with neighbour keyframes, fuses duplicates, runs local
+/// bundle adjustment and culls redundant keyframes.
+///
+/// Two ways to drive it: processKeyFrame() inline (deterministic, lockstep)
+/// or start() a worker thread that takes keyframes from enqueue(). The worker
+/// thread is the only thread boundary of the class; the queue has its own
+/// small lock, the map is changed under Map::mutex().
+class LocalMapper {
+ public:
+  LocalMapper(map::Map& map, const camera::PinholeCamera& cam, const map::ScaleInfo& scales,
+              const LocalMappingParams& params, TimingLog* timing = nullptr);
+  ~LocalMapper();
+
+  void processKeyFrame(const map::KeyFramePtr& kf);
+
+  void start();
+  void stop();  ///< finishes the queued keyframes, joins the thread
+  void enqueue(const map::KeyFramePtr& kf);
+  bool idle() const { return idle_.load(); }
+  size_t queued() const;
+
+ private:
+  void run();
+  void insertKeyFrame(const map::KeyFramePtr& kf);
+  void cullRecentPoints(const map::KeyFramePtr& kf);
+  void createNewMapPoints(const map::KeyFramePtr& kf);
+  void fuseWithNeighbours(const map::KeyFramePtr& kf);
+  void cullKeyFrames(const map::KeyFramePtr& kf);
+  void eraseBadPoints();
+
+  map::Map& map_;
+  const camera::PinholeCamera& cam_;
+  const map::ScaleInfo& scales_;
+  LocalMappingParams params_;
+  TimingLog* timing_;
+  std::list<map::MapPointPtr> recent_points_;
+
+  mutable std::mutex queue_mutex_;
+  std::condition_variable queue_cv_;
+  std::deque<map::KeyFramePtr> queue_;
+  std::thread worker_;
+  bool stopping_ = false;
+  std::atomic<bool> idle_{true};
+};
+
+}  // namespace geoyolo::mapping

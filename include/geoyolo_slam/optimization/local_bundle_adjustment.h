@@ -1,0 +1,33 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#pragma once
+
+#include "geoyolo_slam/camera/pinhole_camera.h"
+#include "geoyolo_slam/map/map.h"
+
+namespace geoyolo::optimization {
+
+struct LocalBaParams {
+  int first_iterations = 5;   ///< with Huber kernels, before outlier removal
+  int second_iterations = 10; ///< after outlier removal
+  int threads = 2;
+};
+
+struct LocalBaStats {
+  int keyframes = 0, fixed_keyframes = 0, points = 0, observations = 0, outliers_removed = 0;
+  double initial_cost = 0, final_cost = 0;
+};
+
+/// Local bundle adjustment around `kf` (ORB-SLAM's LocalBundleAdjustment):
+/// optimizes the poses of kf and its covisible keyframes and every map point
+/// they see; keyframes that see those points but are not covisible enter as
+/// fixed poses; the first keyframe is always fixed (gauge). Ceres with
+/// sparse Schur (SuiteSparse), Huber kernels, information from the pyramid
+/// level; observations whose chi-square exceeds 7.815 / 5.991 after the first
+/// pass are dropped from the map.
+///
+/// Locking: the problem is gathered and the result written back under
+/// map.mutex(); the solve itself runs without the lock, so tracking goes on.
+LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, const camera::PinholeCamera& cam,
+                                   const map::ScaleInfo& scales, const LocalBaParams& params = {});
+
+}  // namespace geoyolo::optimization

@@ -1,0 +1,123 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#pragma once
+
+#include <functional>
+#include <memory>
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+#include "geoyolo_slam/camera/pinhole_camera.h"
+#include "geoyolo_slam/common/timing.h"
+#include "geoyolo_slam/features/orb_extractor.h"
+#include "geoyolo_slam/io/trajectory_io.h"
+#include "geoyolo_slam/map/frame.h"
+#include "geoyolo_slam/map/map.h"
+
+namespace geoyolo::tracking {
+
+enum class TrackingState { kNotInitialized, kOk, kLost, kRelocalized };
+std::string toString(TrackingState s);
+
+struct TrackingParams {
+  int min_init_features = 500;          ///< features with depth needed to start the map
+  float motion_search_radius_px = 15;   ///< projection search against the last frame
+  float local_map_radius_px = 3;        ///< projection search of the local map
+  int min_inliers = 30;                 ///< local-map inliers for a tracked frame
+  int min_inliers_after_reloc = 50;
+  double close_depth_m = 3.0;           ///< "close" points: depth trusted like stereo
+  int max_frames_between_keyframes = 30;
+  int min_frames_between_keyframes = 0;
+  float keyframe_ref_ratio = 0.75f;     ///< new keyframe when tracked < ratio * reference's points
+  int min_new_points = 100;             ///< closest points created per keyframe at least
+  int relocalization_candidates = 20;   ///< most recent keyframes tried after a loss
+  size_t max_local_keyframes = 80;
+};
+
+/// Per-frame outcome.
+struct TrackingResult {
+  TrackingState state = TrackingState::kNotInitialized;
+  bool tracked = false;          ///< a pose was estimated for this frame
+  bool keyframe = false;         ///< the frame became a keyframe
+  Eigen::Isometry3d T_wc = Eigen::Isometry3d::Identity();
+  int features = 0, inliers = 0;
+};
+
+/// ORB-SLAM-style RGB-D tracking: map initialisation from the first frame
+/// with depth, constant-velocity prediction + projection search against the
+/// last frame (with temporary depth points), fallback to appearance matching
+/// against the reference keyframe, local-map tracking, robust pose-only
+/// optimization, keyframe decision, relocalization by PnP + RANSAC.
+///
+/// Runs in the caller's thread; it hands keyframes to a sink (the local
+/// mapper inline or its queue, or a ROS publisher) and never waits for them.
+class Tracker {
+ public:
+  using KeyFrameSink = std::function<void(const map::KeyFramePtr&)>;
+  using IdleQuery = std::function<bool()>;
+
+  Tracker(map::Map& map, const camera::PinholeCamera& cam, const features::OrbParams& orb,
+          const TrackingParams& params, TimingLog* timing = nullptr);
+
+  void setKeyFrameSink(KeyFrameSink sink, IdleQuery mapping_idle);
+
+  /// Tracks one frame: BGR8 (or grey) colour and CV_32F depth in metres.
+  TrackingResult track(const cv::Mat& image, const cv::Mat& depth_m, double stamp);
+
+  TrackingState state() const { return state_; }
+  const map::ScaleInfo& scales() const { return scales_; }
+  const map::Frame& lastFrame() const { return last_; }
+
+  /// Camera-to-world pose of every tracked frame, through its reference
+  /// keyframe's current (optimized) pose. Call under the map lock or when
+  /// local mapping is stopped.
+  io::Trajectory frameTrajectory() const;
+  io::Trajectory keyframeTrajectory() const;
+
+  size_t framesLost() const { return frames_lost_; }
+  size_t relocalizations() const { return relocalizations_; }
+
+ private:
+  bool initialize(map::Frame& f);
+  bool trackWithMotionModel(map::Frame& f);
+  bool trackReferenceKeyFrame(map::Frame& f);
+  bool trackLocalMap(map::Frame& f, int& inliers);
+  bool relocalize(map::Frame& f);
+  void updateLastFrame();
+  void collectLocalMap(const map::Frame& f);
+  bool needNewKeyFrame(const map::Frame& f, int inliers) const;
+  map::KeyFramePtr createKeyFrame(map::Frame& f);
+  void discardOutliers(map::Frame& f) const;
+
+  map::Map& map_;
+  const camera::PinholeCamera& cam_;
+  TrackingParams params_;
+  TimingLog* timing_;
+  features::OrbExtractor extractor_;
+  map::ScaleInfo scales_;
+  KeyFrameSink sink_;
+  IdleQuery mapping_idle_;
+
+  TrackingState state_ = TrackingState::kNotInitialized;
+  uint64_t next_frame_id_ = 1;
+  map::Frame last_;
+  map::KeyFramePtr last_keyframe_;
+  map::KeyFramePtr reference_;
+  std::vector<map::KeyFramePtr> recent_keyframes_;
+  Eigen::Isometry3d velocity_ = Eigen::Isometry3d::Identity();
+  bool velocity_valid_ = false;
+  uint64_t last_reloc_frame_ = 0;
+  std::vector<map::KeyFrame*> local_keyframes_;
+  std::vector<map::MapPointPtr> local_points_;
+  std::vector<map::MapPointPtr> temporary_points_;
+
+  struct FrameRecord {
+    double stamp;
+    map::KeyFramePtr reference;
+    Eigen::Isometry3d T_cr;  // camera pose relative to the reference keyframe
+  };
+  std::vector<FrameRecord> history_;
+  size_t frames_lost_ = 0, relocalizations_ = 0;
+};
+
+}  // namespace geoyolo::tracking

@@ -1,0 +1,71 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "geoyolo_slam/system/slam_config.h"
+
+#include <yaml-cpp/yaml.h>
+
+#include "geoyolo_slam/common/error.h"
+
+namespace geoyolo::system {
+
+namespace {
+
+template <typename T>
+void read(const YAML::Node& section, const char* key, T& value, const std::string& where) {
+  if (!section || !section[key]) return;
+  try {
+    value = section[key].as<T>();
+  } catch (const YAML::Exception&) {
+    throw Error(where + ": key '" + key + "' has the wrong type");
+  }
+}
+
+void requirePositive(double v, const char* key, const std::string& where) {
+  if (!(v > 0)) throw Error(where + ": '" + std::string(key) + "' must be positive");
+}
+
+}  // namespace
+
+SlamConfig loadSlamConfig(const std::string& path) {
+  SlamConfig c;
+  c.camera = io::loadCameraConfig(path);  // validates the file and the camera sections
+  const YAML::Node root = YAML::LoadFile(path);
+
+  const std::string wo = path + " orb";
+  const YAML::Node orb = root["orb"];
+  read(orb, "n_features", c.orb.n_features, wo);
+  read(orb, "scale_factor", c.orb.scale_factor, wo);
+  read(orb, "n_levels", c.orb.n_levels, wo);
+  read(orb, "fast_threshold_high", c.orb.fast_threshold_high, wo);
+  read(orb, "fast_threshold_low", c.orb.fast_threshold_low, wo);
+  requirePositive(c.orb.n_features, "n_features", wo);
+  if (!(c.orb.scale_factor > 1.0)) throw Error(wo + ": 'scale_factor' must be > 1");
+  if (c.orb.n_levels < 1 || c.orb.n_levels > 16) throw Error(wo + ": 'n_levels' must be in 1..16");
+
+  const std::string wt = path + " tracking";
+  const YAML::Node tr = root["tracking"];
+  read(tr, "min_init_features", c.tracking.min_init_features, wt);
+  read(tr, "motion_search_radius_px", c.tracking.motion_search_radius_px, wt);
+  read(tr, "local_map_radius_px", c.tracking.local_map_radius_px, wt);
+  read(tr, "min_inliers", c.tracking.min_inliers, wt);
+  read(tr, "min_inliers_after_reloc", c.tracking.min_inliers_after_reloc, wt);
+  read(tr, "close_depth_m", c.tracking.close_depth_m, wt);
+  read(tr, "max_frames_between_keyframes", c.tracking.max_frames_between_keyframes, wt);
+  read(tr, "min_frames_between_keyframes", c.tracking.min_frames_between_keyframes, wt);
+  read(tr, "keyframe_ref_ratio", c.tracking.keyframe_ref_ratio, wt);
+  read(tr, "min_new_points", c.tracking.min_new_points, wt);
+  read(tr, "relocalization_candidates", c.tracking.relocalization_candidates, wt);
+  requirePositive(c.tracking.close_depth_m, "close_depth_m", wt);
+  requirePositive(c.tracking.motion_search_radius_px, "motion_search_radius_px", wt);
+
+  const std::string wm = path + " mapping";
+  const YAML::Node mp = root["mapping"];
+  read(mp, "triangulation_neighbours", c.mapping.triangulation_neighbours, wm);
+  read(mp, "fusion_radius_px", c.mapping.fusion_radius_px, wm);
+  read(mp, "redundancy_ratio", c.mapping.redundancy_ratio, wm);
+  read(mp, "bundle_adjustment", c.mapping.bundle_adjustment, wm);
+  read(mp, "ba_threads", c.mapping.ba.threads, wm);
+  c.mapping.close_depth_m = c.tracking.close_depth_m;
+  return c;
+}
+
+}  // namespace geoyolo::system

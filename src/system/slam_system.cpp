@@ -1,0 +1,40 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "geoyolo_slam/system/slam_system.h"
+
+namespace geoyolo::system {
+
+SlamSystem::SlamSystem(const SlamConfig& config, MappingMode mode)
+    : config_(config), mode_(mode), camera_(config.camera) {
+  tracker_ = std::make_unique<tracking::Tracker>(map_, camera_, config_.orb, config_.tracking, &timing_);
+  mapper_ = std::make_unique<mapping::LocalMapper>(map_, camera_, tracker_->scales(), config_.mapping, &timing_);
+  if (mode_ == MappingMode::kThreaded) {
+    mapper_->start();
+    tracker_->setKeyFrameSink([this](const map::KeyFramePtr& kf) { mapper_->enqueue(kf); },
+                              [this] { return mapper_->idle(); });
+  } else {
+    tracker_->setKeyFrameSink([this](const map::KeyFramePtr& kf) { mapper_->processKeyFrame(kf); },
+                              [] { return true; });
+  }
+}
+
+SlamSystem::~SlamSystem() { finish(); }
+
+tracking::TrackingResult SlamSystem::processFrame(const cv::Mat& bgr, const cv::Mat& depth_m, double stamp) {
+  return tracker_->track(bgr, depth_m, stamp);
+}
+
+void SlamSystem::finish() {
+  if (mapper_) mapper_->stop();
+}
+
+io::Trajectory SlamSystem::frameTrajectory() {
+  std::lock_guard<std::mutex> lock(map_.mutex());
+  return tracker_->frameTrajectory();
+}
+
+io::Trajectory SlamSystem::keyframeTrajectory() {
+  std::lock_guard<std::mutex> lock(map_.mutex());
+  return tracker_->keyframeTrajectory();
+}
+
+}  // namespace geoyolo::system

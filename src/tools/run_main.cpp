@@ -1,0 +1,169 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// geoyolo_run: the single-process SLAM runner over a TUM/Bonn folder.
+#include <atomic>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+#include <string>
+
+#include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/eval/trajectory_eval.h"
+#include "geoyolo_slam/io/atomic_file.h"
+#include "geoyolo_slam/io/tum_dataset.h"
+#include "geoyolo_slam/system/slam_system.h"
+
+namespace {
+
+std::atomic<bool> g_interrupted{false};
+void onSignal(int) { g_interrupted = true; }
+
+void usage(FILE* out) {
+  std::fprintf(out,
+               "usage: geoyolo_run <dataset-folder> --config FILE [--out DIR] [--max-frames N]\n"
+               "                   [--mapping lockstep|threaded] [--quiet]\n"
+               "\n"
+               "Runs RGB-D SLAM over a TUM/Bonn folder and writes, in DIR (default ./out/run):\n"
+               "  trajectory.txt           every tracked frame, TUM format, camera-to-world\n"
+               "  keyframe_trajectory.txt  keyframes after local BA\n"
+               "  timing.csv               ms per stage (median, p90, ...)\n"
+               "  run.json                 frames, tracked, lost, keyframes, ATE when groundtruth exists\n"
+               "  --mapping lockstep  local mapping after each keyframe, deterministic (default)\n"
+               "  --mapping threaded  local mapping in its own thread (real-time behaviour)\n"
+               "Ctrl-C stops the run and still writes every output.\n");
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string folder, config_path, out_dir = "out/run", mapping = "lockstep";
+  long max_frames = -1;
+  bool quiet = false;
+  try {
+    for (int i = 1; i < argc; ++i) {
+      const std::string a = argv[i];
+      auto value = [&]() -> std::string {
+        if (i + 1 >= argc) throw geoyolo::Error(a + " needs a value");
+        return argv[++i];
+      };
+      if (a == "-h" || a == "--help") {
+        usage(stdout);
+        return 0;
+      } else if (a == "--config") {
+        config_path = value();
+      } else if (a == "--out") {
+        out_dir = value();
+      } else if (a == "--max-frames") {
+        max_frames = std::stol(value());
+      } else if (a == "--mapping") {
+        mapping = value();
+      } else if (a == "--quiet") {
+        quiet = true;
+      } else if (!a.empty() && a[0] == '-') {
+        throw geoyolo::Error("unknown option " + a);
+      } else if (folder.empty()) {
+        folder = a;
+      } else {
+        throw geoyolo::Error("unexpected argument " + a);
+      }
+    }
+    if (folder.empty() || config_path.empty()) {
+      usage(stderr);
+      return 2;
+    }
+    if (mapping != "lockstep" && mapping != "threaded") throw geoyolo::Error("--mapping must be lockstep or threaded");
+    const geoyolo::system::SlamConfig config = geoyolo::system::loadSlamConfig(config_path);
+    geoyolo::io::TumDatasetReader reader(folder, {config.camera.max_association_dt_s, config.camera.depth});
+    geoyolo::io::ensureDirectory(out_dir);
+    if (reader.unmatchedRgb() > 0) {
+      std::fprintf(stderr, "geoyolo_run: warning: %zu rgb frames have no depth within %.3f s and are skipped\n",
+                   reader.unmatchedRgb(), config.camera.max_association_dt_s);
+    }
+    std::signal(SIGINT, onSignal);
+    std::signal(SIGTERM, onSignal);
+
+    geoyolo::system::SlamSystem slam(config, mapping == "lockstep" ? geoyolo::system::MappingMode::kLockstep
+                                                                    : geoyolo::system::MappingMode::kThreaded);
+    const size_t n = max_frames >= 0 ? std::min(reader.size(), static_cast<size_t>(max_frames)) : reader.size();
+    size_t processed = 0, tracked = 0, keyframes = 0, empty_depth = 0, out_of_order = 0;
+    double last_stamp = -1e300;
+    const auto t0 = std::chrono::steady_clock::now();
+    for (size_t i = 0; i < n && !g_interrupted; ++i) {
+      geoyolo::io::RgbdFrame frame;
+      {
+        geoyolo::ScopedTimer t(&slam.timing(), "io.read_frame");
+        frame = reader.load(i);
+      }
+      if (frame.bgr.cols != config.camera.width || frame.bgr.rows != config.camera.height) {
+        throw geoyolo::Error("image " + frame.rgb_path + " is " + std::to_string(frame.bgr.cols) + "x" +
+                             std::to_string(frame.bgr.rows) + " but " + config_path + " says " +
+                             std::to_string(config.camera.width) + "x" + std::to_string(config.camera.height));
+      }
+      if (frame.stamp <= last_stamp) {
+        ++out_of_order;
+        std::fprintf(stderr, "geoyolo_run: warning: %s is not newer than the previous frame: skipped\n",
+                     frame.rgb_path.c_str());
+        continue;
+      }
+      last_stamp = frame.stamp;
+      if (cv::countNonZero(frame.depth_m) == 0) {
+        ++empty_depth;
+        if (empty_depth <= 5) std::fprintf(stderr, "geoyolo_run: warning: %s has no valid depth\n", frame.depth_path.c_str());
+      }
+      const auto r = slam.processFrame(frame.bgr, frame.depth_m, frame.stamp);
+      ++processed;
+      tracked += r.tracked;
+      keyframes += r.keyframe;
+      if (!quiet && (processed % 100 == 0)) {
+        std::printf("frame %zu/%zu  state %s  inliers %d  keyframes %zu\n", processed, n,
+                    geoyolo::tracking::toString(r.state).c_str(), r.inliers, keyframes);
+        std::fflush(stdout);
+      }
+    }
+    if (g_interrupted) std::fprintf(stderr, "geoyolo_run: interrupted: writing outputs of %zu frames\n", processed);
+    slam.finish();
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+    namespace fs = std::filesystem;
+    const auto traj = slam.frameTrajectory();
+    geoyolo::io::writeTumTrajectory((fs::path(out_dir) / "trajectory.txt").string(), traj);
+    geoyolo::io::writeTumTrajectory((fs::path(out_dir) / "keyframe_trajectory.txt").string(), slam.keyframeTrajectory());
+    geoyolo::io::writeFileAtomically((fs::path(out_dir) / "timing.csv").string(), slam.timing().csv());
+
+    std::string ate_json = "null";
+    double ate_rmse = -1;
+    if (reader.hasGroundtruth() && traj.size() >= 3) {
+      const bool bonn = config.camera.groundtruth_frame == "bonn_marker";
+      const auto gt = bonn ? geoyolo::eval::bonnMarkerToCamera(reader.groundtruth()) : reader.groundtruth();
+      try {
+        const auto e = geoyolo::eval::evaluateTrajectory(gt, traj, {});
+        ate_rmse = e.ate.rmse;
+        ate_json = geoyolo::eval::toJson(e, bonn ? "bonn-camera" : "as-is");
+        ate_json.pop_back();  // trailing newline
+      } catch (const geoyolo::Error& e) {
+        std::fprintf(stderr, "geoyolo_run: warning: no ATE: %s\n", e.what());
+      }
+    }
+    char summary[1024];
+    std::snprintf(summary, sizeof(summary),
+                  "{\"dataset\": \"%s\", \"config\": \"%s\", \"mapping\": \"%s\", \"frames\": %zu, \"tracked\": %zu, "
+                  "\"lost\": %zu, \"relocalizations\": %zu, \"keyframes\": %zu, \"map_points\": %zu, "
+                  "\"empty_depth_frames\": %zu, \"out_of_order_frames\": %zu, \"seconds\": %.2f, "
+                  "\"interrupted\": %s, \"evaluation\": ",
+                  folder.c_str(), config_path.c_str(), mapping.c_str(), processed, tracked,
+                  slam.tracker().framesLost(), slam.tracker().relocalizations(), slam.map().numActiveKeyFrames(),
+                  slam.map().mapPoints().size(), empty_depth, out_of_order, seconds, g_interrupted ? "true" : "false");
+    geoyolo::io::writeFileAtomically((fs::path(out_dir) / "run.json").string(), summary + ate_json + "}\n");
+
+    std::printf("\n%zu frames in %.1f s (%.1f fps): %zu tracked, %zu lost, %zu relocalizations, %zu keyframes\n",
+                processed, seconds, processed / std::max(seconds, 1e-9), tracked, slam.tracker().framesLost(),
+                slam.tracker().relocalizations(), slam.map().numActiveKeyFrames());
+    if (ate_rmse >= 0) std::printf("ATE RMSE %.4f m over %zu poses\n", ate_rmse, traj.size());
+    std::printf("\n%s", slam.timing().table().c_str());
+    std::printf("outputs in %s\n", out_dir.c_str());
+    return g_interrupted ? 130 : 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "geoyolo_run: error: %s\n", e.what());
+    return 1;
+  }
+}

@@ -1,0 +1,441 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "geoyolo_slam/tracking/tracker.h"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
+#include <unordered_map>
+
+#include "geoyolo_slam/matching/orb_matcher.h"
+#include "geoyolo_slam/optimization/pose_optimizer.h"
+
+namespace geoyolo::tracking {
+
+std::string toString(TrackingState s) {
+  switch (s) {
+    case TrackingState::kNotInitialized: return "not_initialized";
+    case TrackingState::kOk: return "ok";
+    case TrackingState::kLost: return "lost";
+    case TrackingState::kRelocalized: return "relocalized";
+  }
+  return "unknown";
+}
+
+Tracker::Tracker(map::Map& map, const camera::PinholeCamera& cam, const features::OrbParams& orb,
+                 const TrackingParams& params, TimingLog* timing)
+    : map_(map), cam_(cam), params_(params), timing_(timing), extractor_(orb) {
+  scales_.levels = orb.n_levels;
+  scales_.scale_factor = static_cast<float>(orb.scale_factor);
+  scales_.log_scale_factor = static_cast<float>(std::log(orb.scale_factor));
+  scales_.scale = extractor_.scaleFactors();
+  scales_.sigma2 = extractor_.levelSigma2();
+  scales_.inv_sigma2 = extractor_.invLevelSigma2();
+}
+
+void Tracker::setKeyFrameSink(KeyFrameSink sink, IdleQuery mapping_idle) {
+  sink_ = std::move(sink);
+  mapping_idle_ = std::move(mapping_idle);
+}
+
+TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, double stamp) {
+  ScopedTimer total(timing_, "tracking.total");
+  map::Frame f;
+  f.id = next_frame_id_++;
+  f.stamp = stamp;
+  {
+    ScopedTimer t(timing_, "tracking.orb_extraction");
+    cv::Mat grey;
+    if (image.channels() == 3) cv::cvtColor(image, grey, cv::COLOR_BGR2GRAY);
+    else grey = image;
+    extractor_.extract(grey, f.features.keypoints, f.features.descriptors);
+    cam_.undistort(f.features.keypoints, f.features.points);
+    f.features.assignDepthAndGrid(depth_m, cam_);
+  }
+  f.map_points.assign(f.size(), nullptr);
+  f.outlier.assign(f.size(), 0);
+
+  TrackingResult result;
+  result.features = static_cast<int>(f.size());
+  std::unique_lock<std::mutex> lock(map_.mutex());
+  if (state_ == TrackingState::kNotInitialized) {
+    if (initialize(f)) {
+      state_ = TrackingState::kOk;
+      result.tracked = result.keyframe = true;
+      result.inliers = f.countTracked();
+    }
+    result.state = state_;
+    result.T_wc = f.T_cw.inverse();
+    if (result.tracked) {
+      history_.push_back({stamp, reference_, Eigen::Isometry3d::Identity()});
+      last_ = f;
+    }
+    lock.unlock();
+    total.stop();  // the sink may run local mapping inline: not tracking time
+    if (result.keyframe && sink_) sink_(last_keyframe_);
+    return result;
+  }
+
+  bool ok = false;
+  int inliers = 0;
+  {
+    ScopedTimer t(timing_, "tracking.pose");
+    if (state_ == TrackingState::kOk || state_ == TrackingState::kRelocalized) {
+      updateLastFrame();
+      if (velocity_valid_ && f.id > last_reloc_frame_ + 1) ok = trackWithMotionModel(f);
+      if (!ok) ok = trackReferenceKeyFrame(f);
+    } else {
+      ok = relocalize(f);
+      if (ok) {
+        ++relocalizations_;
+        last_reloc_frame_ = f.id;
+      }
+    }
+    temporary_points_.clear();
+  }
+  if (ok) {
+    ScopedTimer t(timing_, "tracking.local_map");
+    ok = trackLocalMap(f, inliers);
+  }
+  map::KeyFramePtr new_kf;
+  if (ok) {
+    state_ = (f.id == last_reloc_frame_) ? TrackingState::kRelocalized : TrackingState::kOk;
+    velocity_ = f.T_cw * last_.T_cw.inverse();
+    velocity_valid_ = state_ == TrackingState::kOk || last_.id + 1 == f.id;
+    if (f.reference == nullptr) f.reference = reference_;
+    if (needNewKeyFrame(f, inliers)) {
+      ScopedTimer t(timing_, "tracking.keyframe_creation");
+      new_kf = createKeyFrame(f);
+    }
+    history_.push_back({stamp, reference_, f.T_cw * reference_->pose().inverse()});
+    discardOutliers(f);
+    last_ = std::move(f);
+  } else {
+    if (state_ != TrackingState::kLost) velocity_valid_ = false;
+    state_ = TrackingState::kLost;
+    ++frames_lost_;
+  }
+  result.state = state_;
+  result.tracked = ok;
+  result.keyframe = new_kf != nullptr;
+  result.inliers = inliers;
+  result.T_wc = ok ? last_.T_cw.inverse() : Eigen::Isometry3d::Identity();
+  lock.unlock();
+  total.stop();
+  if (new_kf && sink_) sink_(new_kf);
+  return result;
+}
+
+bool Tracker::initialize(map::Frame& f) {
+  int with_depth = 0;
+  for (size_t i = 0; i < f.size(); ++i) with_depth += f.features.hasDepth(i);
+  if (with_depth < params_.min_init_features) return false;
+  f.T_cw = Eigen::Isometry3d::Identity();
+  auto kf = std::make_shared<map::KeyFrame>(map_.newKeyFrameId(), f.id, f.stamp, f.features, f.map_points, f.T_cw);
+  for (size_t i = 0; i < f.size(); ++i) {
+    if (!f.features.hasDepth(i)) continue;
+    const Eigen::Vector3d p = cam_.backProject(f.features.points[i].x, f.features.points[i].y, f.features.depth[i]);
+    auto mp = std::make_shared<map::MapPoint>(map_.newMapPointId(), p, kf.get());
+    mp->addObservation(kf.get(), i);
+    kf->setMapPoint(i, mp);
+    mp->computeDistinctiveDescriptor();
+    mp->updateNormalAndDepth(scales_);
+    map_.addMapPoint(mp);
+    f.map_points[i] = mp;
+  }
+  map_.addKeyFrame(kf);
+  last_keyframe_ = reference_ = kf;
+  f.reference = kf;
+  recent_keyframes_.push_back(kf);
+  return true;
+}
+
+void Tracker::updateLastFrame() {
+  // The last frame's pose may have moved with its reference keyframe (BA).
+  if (last_.reference && !history_.empty()) {
+    last_.T_cw = history_.back().T_cr * history_.back().reference->poseThroughTree();
+  }
+  // Temporary "visual odometry" points from the last frame's depth, so the
+  // motion model has enough matches where the map is thin (ORB-SLAM RGB-D).
+  std::vector<std::pair<float, size_t>> by_depth;
+  for (size_t i = 0; i < last_.size(); ++i) {
+    if (last_.features.hasDepth(i)) by_depth.emplace_back(last_.features.depth[i], i);
+  }
+  std::sort(by_depth.begin(), by_depth.end());
+  const Eigen::Isometry3d T_wc = last_.T_cw.inverse();
+  int created = 0;
+  for (const auto& [z, i] : by_depth) {
+    const map::MapPointPtr& mp = last_.map_points[i];
+    if (!mp || mp->numObservations() < 1) {
+      const Eigen::Vector3d p = T_wc * cam_.backProject(last_.features.points[i].x, last_.features.points[i].y, z);
+      auto tmp = std::make_shared<map::MapPoint>(0, p, nullptr);
+      tmp->setDescriptor(last_.features.descriptor(i));
+      tmp->setDistanceRange(z, last_.features.keypoints[i].octave, scales_);
+      last_.map_points[i] = tmp;
+      last_.outlier[i] = 0;
+      temporary_points_.push_back(tmp);
+      ++created;
+    }
+    if (z > params_.close_depth_m && created > params_.min_new_points) break;
+  }
+}
+
+bool Tracker::trackWithMotionModel(map::Frame& f) {
+  f.T_cw = velocity_ * last_.T_cw;
+  int matches = matching::searchByProjection(f, last_, params_.motion_search_radius_px, cam_, scales_);
+  if (matches < 20) {
+    std::fill(f.map_points.begin(), f.map_points.end(), nullptr);
+    matches = matching::searchByProjection(f, last_, 2 * params_.motion_search_radius_px, cam_, scales_);
+  }
+  if (matches < 20) return false;
+  optimization::optimizePose(f, cam_, scales_);
+  int in_map = 0;
+  for (size_t i = 0; i < f.size(); ++i) {
+    if (!f.map_points[i]) continue;
+    if (f.outlier[i]) {
+      f.map_points[i].reset();
+      f.outlier[i] = 0;
+    } else if (f.map_points[i]->numObservations() > 0) {
+      ++in_map;
+    }
+  }
+  return in_map >= 10;
+}
+
+bool Tracker::trackReferenceKeyFrame(map::Frame& f) {
+  std::fill(f.map_points.begin(), f.map_points.end(), nullptr);
+  const int matches = matching::searchByDescriptors(*reference_, f, 0.7f);
+  if (matches < 15) return false;
+  f.T_cw = last_.T_cw;
+  optimization::optimizePose(f, cam_, scales_);
+  int in_map = 0;
+  for (size_t i = 0; i < f.size(); ++i) {
+    if (!f.map_points[i]) continue;
+    if (f.outlier[i]) {
+      f.map_points[i].reset();
+      f.outlier[i] = 0;
+    } else {
+      ++in_map;
+    }
+  }
+  return in_map >= 10;
+}
+
+void Tracker::collectLocalMap(const map::Frame& f) {
+  // Keyframes that see the frame's points vote; their best covisible
+  // neighbours, children and parent join (ORB-SLAM's UpdateLocalKeyFrames).
+  std::unordered_map<map::KeyFrame*, int> votes;
+  for (size_t i = 0; i < f.size(); ++i) {
+    const map::MapPointPtr& mp = f.map_points[i];
+    if (!mp || f.outlier[i] || mp->isBad()) continue;
+    for (const auto& [kf, idx] : mp->observations()) ++votes[kf];
+  }
+  local_keyframes_.clear();
+  map::KeyFrame* best = nullptr;
+  int best_votes = 0;
+  for (const auto& [kf, n] : votes) {
+    if (kf->isBad()) continue;
+    if (n > best_votes) best_votes = n, best = kf;
+    kf->track_reference_frame = f.id;
+    local_keyframes_.push_back(kf);
+  }
+  const size_t direct = local_keyframes_.size();
+  for (size_t k = 0; k < direct && local_keyframes_.size() < params_.max_local_keyframes; ++k) {
+    map::KeyFrame* kf = local_keyframes_[k];
+    auto consider = [&](map::KeyFrame* n) {
+      if (!n || n->isBad() || n->track_reference_frame == f.id) return;
+      n->track_reference_frame = f.id;
+      local_keyframes_.push_back(n);
+    };
+    for (map::KeyFrame* n : kf->bestCovisible(10)) consider(n);
+    for (map::KeyFrame* n : kf->children()) consider(n);
+    consider(kf->parent());
+  }
+  if (best) {
+    if (auto ptr = map_.keyframeById(best->id())) reference_ = ptr;
+  }
+  local_points_.clear();
+  for (map::KeyFrame* kf : local_keyframes_) {
+    for (const map::MapPointPtr& mp : kf->mapPoints()) {
+      if (!mp || mp->isBad() || mp->track_reference_frame == f.id) continue;
+      mp->track_reference_frame = f.id;
+      local_points_.push_back(mp);
+    }
+  }
+}
+
+bool Tracker::trackLocalMap(map::Frame& f, int& inliers) {
+  collectLocalMap(f);
+  for (size_t i = 0; i < f.size(); ++i) {
+    const map::MapPointPtr& mp = f.map_points[i];
+    if (!mp) continue;
+    if (mp->numObservations() == 0) {
+      f.map_points[i].reset();  // temporary point: not part of the map
+      continue;
+    }
+    mp->increaseVisible();
+    mp->last_frame_seen = f.id;
+  }
+  std::vector<matching::ProjectedPoint> candidates;
+  candidates.reserve(local_points_.size());
+  for (const map::MapPointPtr& mp : local_points_) {
+    if (mp->last_frame_seen == f.id) continue;
+    matching::ProjectedPoint p;
+    if (!matching::predictProjection(*mp, f.T_cw, cam_, scales_, 0.5f, p)) continue;
+    mp->increaseVisible();
+    p.point = mp;
+    candidates.push_back(std::move(p));
+  }
+  const float radius = (f.id < last_reloc_frame_ + 2) ? 5.0f : params_.local_map_radius_px;
+  matching::searchLocalPoints(f, candidates, radius, scales_);
+  optimization::optimizePose(f, cam_, scales_);
+  inliers = 0;
+  for (size_t i = 0; i < f.size(); ++i) {
+    const map::MapPointPtr& mp = f.map_points[i];
+    if (!mp || f.outlier[i]) continue;
+    mp->increaseFound();
+    if (mp->numObservations() > 0) ++inliers;
+  }
+  const int needed = (f.id < last_reloc_frame_ + 30) ? params_.min_inliers_after_reloc : params_.min_inliers;
+  return inliers >= needed;
+}
+
+bool Tracker::relocalize(map::Frame& f) {
+  std::vector<map::KeyFramePtr> candidates;
+  for (auto it = recent_keyframes_.rbegin(); it != recent_keyframes_.rend() &&
+                                             static_cast<int>(candidates.size()) < params_.relocalization_candidates;
+       ++it) {
+    if (!(*it)->isBad()) candidates.push_back(*it);
+  }
+  const cv::Mat K = (cv::Mat_<double>(3, 3) << cam_.fx(), 0, cam_.cx(), 0, cam_.fy(), cam_.cy(), 0, 0, 1);
+  for (const map::KeyFramePtr& kf : candidates) {
+    std::fill(f.map_points.begin(), f.map_points.end(), nullptr);
+    if (matching::searchByDescriptors(*kf, f, 0.75f) < 15) continue;
+    std::vector<cv::Point3f> object;
+    std::vector<cv::Point2f> image;
+    std::vector<size_t> index;
+    for (size_t i = 0; i < f.size(); ++i) {
+      if (!f.map_points[i]) continue;
+      const Eigen::Vector3d& p = f.map_points[i]->position();
+      object.emplace_back(static_cast<float>(p.x()), static_cast<float>(p.y()), static_cast<float>(p.z()));
+      image.push_back(f.features.points[i]);
+      index.push_back(i);
+    }
+    cv::Mat rvec, tvec;
+    std::vector<int> pnp_inliers;
+    if (!cv::solvePnPRansac(object, image, K, cv::noArray(), rvec, tvec, false, 200, 4.0f, 0.99, pnp_inliers,
+                            cv::SOLVEPNP_EPNP) ||
+        pnp_inliers.size() < 10) {
+      continue;
+    }
+    cv::Mat R;
+    cv::Rodrigues(rvec, R);
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) T.linear()(r, c) = R.at<double>(r, c);
+      T.translation()(r) = tvec.at<double>(r);
+    }
+    f.T_cw = T;
+    std::vector<char> keep(f.size(), 0);
+    for (int k : pnp_inliers) keep[index[static_cast<size_t>(k)]] = 1;
+    for (size_t i = 0; i < f.size(); ++i) {
+      if (!keep[i]) f.map_points[i].reset();
+    }
+    if (optimization::optimizePose(f, cam_, scales_) >= 30) {
+      reference_ = kf;
+      f.reference = kf;
+      return true;
+    }
+  }
+  std::fill(f.map_points.begin(), f.map_points.end(), nullptr);
+  return false;
+}
+
+bool Tracker::needNewKeyFrame(const map::Frame& f, int inliers) const {
+  const size_t n_kfs = map_.numActiveKeyFrames();
+  if (f.id < last_reloc_frame_ + static_cast<uint64_t>(params_.max_frames_between_keyframes) &&
+      n_kfs > static_cast<size_t>(params_.max_frames_between_keyframes)) {
+    return false;
+  }
+  const int ref_matches = reference_->trackedMapPoints(n_kfs <= 2 ? 2 : 3);
+  const bool idle = mapping_idle_ ? mapping_idle_() : true;
+  int tracked_close = 0, untracked_close = 0;
+  for (size_t i = 0; i < f.size(); ++i) {
+    if (!f.features.hasDepth(i) || f.features.depth[i] > params_.close_depth_m) continue;
+    if (f.map_points[i] && !f.outlier[i]) ++tracked_close;
+    else ++untracked_close;
+  }
+  const bool need_close = tracked_close < 100 && untracked_close > 70;
+  const float ratio = n_kfs < 2 ? 0.4f : params_.keyframe_ref_ratio;
+  const uint64_t since = f.id - last_keyframe_->frameId();
+  const bool c1a = since >= static_cast<uint64_t>(params_.max_frames_between_keyframes);
+  const bool c1b = since >= static_cast<uint64_t>(params_.min_frames_between_keyframes) && idle;
+  const bool c1c = inliers < ref_matches * 0.25f || need_close;
+  const bool c2 = (inliers < ref_matches * ratio || need_close) && inliers > 15;
+  return (c1a || c1b || c1c) && c2;
+}
+
+map::KeyFramePtr Tracker::createKeyFrame(map::Frame& f) {
+  // Outliers and temporary points never enter a keyframe.
+  for (size_t i = 0; i < f.size(); ++i) {
+    if (f.map_points[i] && (f.outlier[i] || f.map_points[i]->numObservations() == 0)) f.map_points[i].reset();
+  }
+  auto kf = std::make_shared<map::KeyFrame>(map_.newKeyFrameId(), f.id, f.stamp, f.features, f.map_points, f.T_cw);
+  std::vector<std::pair<float, size_t>> by_depth;
+  for (size_t i = 0; i < f.size(); ++i) {
+    if (f.features.hasDepth(i)) by_depth.emplace_back(f.features.depth[i], i);
+  }
+  std::sort(by_depth.begin(), by_depth.end());
+  const Eigen::Isometry3d T_wc = f.T_cw.inverse();
+  int created = 0;
+  for (const auto& [z, i] : by_depth) {
+    if (!f.map_points[i]) {
+      const Eigen::Vector3d p = T_wc * cam_.backProject(f.features.points[i].x, f.features.points[i].y, z);
+      auto mp = std::make_shared<map::MapPoint>(map_.newMapPointId(), p, kf.get());
+      mp->addObservation(kf.get(), i);
+      kf->setMapPoint(i, mp);
+      mp->computeDistinctiveDescriptor();
+      mp->updateNormalAndDepth(scales_);
+      map_.addMapPoint(mp);
+      f.map_points[i] = mp;
+    }
+    ++created;
+    if (z > params_.close_depth_m && created > params_.min_new_points) break;
+  }
+  map_.addKeyFrame(kf);
+  last_keyframe_ = kf;
+  reference_ = kf;
+  f.reference = kf;
+  recent_keyframes_.push_back(kf);
+  return kf;
+}
+
+void Tracker::discardOutliers(map::Frame& f) const {
+  for (size_t i = 0; i < f.size(); ++i) {
+    if (f.outlier[i]) {
+      f.map_points[i].reset();
+      f.outlier[i] = 0;
+    }
+  }
+}
+
+io::Trajectory Tracker::frameTrajectory() const {
+  io::Trajectory out;
+  out.reserve(history_.size());
+  for (const FrameRecord& r : history_) {
+    const Eigen::Isometry3d T_cw = r.T_cr * r.reference->poseThroughTree();
+    out.push_back({r.stamp, T_cw.inverse()});
+  }
+  return out;
+}
+
+io::Trajectory Tracker::keyframeTrajectory() const {
+  io::Trajectory out;
+  for (const map::KeyFramePtr& kf : map_.allKeyFrames()) {
+    if (!kf->isBad()) out.push_back({kf->stamp(), kf->pose().inverse()});
+  }
+  return out;
+}
+
+}  // namespace geoyolo::tracking

@@ -39,6 +39,7 @@ add_library(geoyolo_core
   src/common/timing.cpp
   src/camera/pinhole_camera.cpp
   src/features/orb_extractor.cpp
+  src/features/pattern_learning.cpp
   src/map/features.cpp
   src/map/map_point.cpp
   src/map/keyframe.cpp
@@ -59,6 +60,8 @@ add_executable(geoyolo_evaluate src/tools/evaluate_main.cpp)
 target_link_libraries(geoyolo_evaluate geoyolo_core)
 add_executable(geoyolo_synth src/tools/synth_main.cpp)
 target_link_libraries(geoyolo_synth geoyolo_core)
+add_executable(geoyolo_learn_orb_pattern src/tools/learn_orb_pattern_main.cpp)
+target_link_libraries(geoyolo_learn_orb_pattern geoyolo_core)
 add_executable(geoyolo_run src/tools/run_main.cpp)
 target_link_libraries(geoyolo_run geoyolo_core)
 
@@ -89,7 +92,7 @@ if(CATKIN_ENABLE_TESTING)
   endif()
   set(test_defs GEOYOLO_SHARED_DIR="${GEOYOLO_SHARED_DIR}"
                 GEOYOLO_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
-  foreach(t test_io test_eval test_synth)
+  foreach(t test_io test_eval test_synth test_optimization test_features test_slam)
     catkin_add_gtest(${t} test/${t}.cpp test/test_support.cpp)
     target_link_libraries(${t} geoyolo_core ${OpenCV_LIBS} gtest_main)
     target_compile_definitions(${t} PRIVATE ${test_defs})

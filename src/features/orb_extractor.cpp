@@ -10,6 +10,33 @@
 
 namespace geoyolo::features {
 
+TestPattern gaussianTestPattern(uint32_t seed) {
+  TestPattern pattern;
+  std::mt19937 rng(seed);
+  std::normal_distribution<float> g(0.0f, OrbExtractor::kPatchSize / 5.0f);
+  for (auto& pt : pattern) {
+    // Clipped to a radius that stays inside the patch after any rotation.
+    do {
+      pt = cv::Point2f(std::round(g(rng)), std::round(g(rng)));
+    } while (pt.x * pt.x + pt.y * pt.y > 13.0f * 13.0f);
+  }
+  return pattern;
+}
+
+namespace {
+#include "orb_pattern_table.inc"
+}  // namespace
+
+const TestPattern& learnedTestPattern() {
+  static const TestPattern pattern = [] {
+    TestPattern p;
+    static_assert(sizeof(kLearnedPattern) / sizeof(kLearnedPattern[0]) == 1024, "256 tests x 2 points x (x, y)");
+    for (size_t i = 0; i < p.size(); ++i) p[i] = cv::Point2f(kLearnedPattern[2 * i], kLearnedPattern[2 * i + 1]);
+    return p;
+  }();
+  return pattern;
+}
+
 int descriptorDistance(const uint8_t* a, const uint8_t* b) {
   const uint64_t* pa = reinterpret_cast<const uint64_t*>(a);
   const uint64_t* pb = reinterpret_cast<const uint64_t*>(b);
@@ -18,7 +45,7 @@ int descriptorDistance(const uint8_t* a, const uint8_t* b) {
   return d;
 }
 
-OrbExtractor::OrbExtractor(const OrbParams& p) : params_(p) {
+OrbExtractor::OrbExtractor(const OrbParams& p, const TestPattern& pattern) : params_(p), pattern_(pattern) {
   const int L = p.n_levels;
   scale_.resize(L);
   inv_scale_.resize(L);
@@ -54,15 +81,6 @@ OrbExtractor::OrbExtractor(const OrbParams& p) : params_(p) {
     ++v0;
   }
 
-  // BRIEF test pairs: Gaussian, sigma = S/5, clipped to a radius that stays
-  // inside the patch after any rotation.
-  std::mt19937 rng(0x6e0);
-  std::normal_distribution<float> g(0.0f, kPatchSize / 5.0f);
-  for (auto& pt : pattern_) {
-    do {
-      pt = cv::Point2f(std::round(g(rng)), std::round(g(rng)));
-    } while (pt.x * pt.x + pt.y * pt.y > 13.0f * 13.0f);
-  }
 }
 
 void OrbExtractor::buildPyramid(const cv::Mat& grey) {
@@ -233,6 +251,32 @@ void OrbExtractor::describe(const cv::Mat& smoothed, const cv::KeyPoint& kp, uin
       byte |= static_cast<uint8_t>((value(pattern_[k]) < value(pattern_[k + 1])) << bit);
     }
     desc[i] = byte;
+  }
+}
+
+void OrbExtractor::steeredPatches(const cv::Mat& grey, std::vector<SteeredPatch>& out) {
+  CV_Assert(grey.type() == CV_8UC1);
+  buildPyramid(grey);
+  constexpr int h = kSteeredSide / 2;
+  for (int level = 0; level < params_.n_levels; ++level) {
+    std::vector<cv::KeyPoint> kps;
+    detectLevel(level, kps);
+    cv::GaussianBlur(pyramid_[level], smoothed_[level], cv::Size(7, 7), 2, 2, cv::BORDER_REFLECT_101);
+    const cv::Mat& img = smoothed_[level];
+    for (const cv::KeyPoint& k : kps) {
+      const float angle = k.angle * static_cast<float>(CV_PI / 180.0);
+      const float a = std::cos(angle), b = std::sin(angle);
+      SteeredPatch patch;
+      for (int y = -h; y <= h; ++y) {
+        for (int x = -h; x <= h; ++x) {
+          // Same rotation as describe(): pattern point (x, y) -> image offset.
+          const int dr = cvRound(x * b + y * a), dc = cvRound(x * a - y * b);
+          patch[static_cast<size_t>((y + h) * kSteeredSide + (x + h))] =
+              img.at<uint8_t>(cvRound(k.pt.y) + dr, cvRound(k.pt.x) + dc);
+        }
+      }
+      out.push_back(patch);
+    }
   }
 }
 

@@ -46,6 +46,11 @@ bool consistent(const map::KeyFrame& kf, size_t idx, const Eigen::Vector3d& p_w,
 
 }  // namespace
 
+bool shouldCullRecentPoint(const map::MapPoint& mp, uint64_t current_keyframe_id) {
+  const uint64_t age = current_keyframe_id - mp.firstKeyFrameId();
+  return mp.foundRatio() < 0.25f || (age >= 2 && mp.numObservations() <= 1);
+}
+
 LocalMapper::LocalMapper(map::Map& map, const camera::PinholeCamera& cam, const map::ScaleInfo& scales,
                          const LocalMappingParams& params, TimingLog* timing)
     : map_(map), cam_(cam), scales_(scales), params_(params), timing_(timing) {}
@@ -145,9 +150,7 @@ void LocalMapper::cullRecentPoints(const map::KeyFramePtr& kf) {
     const uint64_t age = kf->id() - mp->firstKeyFrameId();
     if (mp->isBad()) {
       it = recent_points_.erase(it);
-    } else if (mp->foundRatio() < 0.25f || (age >= 2 && mp->numObservations() <= 1)) {
-      // Seen in under a quarter of the frames that should see it, or by no
-      // second keyframe two keyframes after creation: most likely a wrong match.
+    } else if (shouldCullRecentPoint(*mp, kf->id())) {
       mp->setBad();
       it = recent_points_.erase(it);
     } else if (age >= 3) {

@@ -26,6 +26,7 @@ void usage(FILE* out) {
                "Runs RGB-D SLAM over a TUM/Bonn folder and writes, in DIR (default ./out/run):\n"
                "  trajectory.txt           every tracked frame, TUM format, camera-to-world\n"
                "  keyframe_trajectory.txt  keyframes after local BA\n"
+               "  online_trajectory.txt    each frame's pose as estimated when it was tracked\n"
                "  timing.csv               ms per stage (median, p90, ...)\n"
                "  run.json                 frames, tracked, lost, keyframes, ATE when groundtruth exists\n"
                "  --mapping lockstep  local mapping after each keyframe, deterministic (default)\n"
@@ -87,6 +88,7 @@ int main(int argc, char** argv) {
     const size_t n = max_frames >= 0 ? std::min(reader.size(), static_cast<size_t>(max_frames)) : reader.size();
     size_t processed = 0, tracked = 0, keyframes = 0, empty_depth = 0, out_of_order = 0;
     double last_stamp = -1e300;
+    geoyolo::io::Trajectory online;  // poses as published at tracking time (before later BA)
     const auto t0 = std::chrono::steady_clock::now();
     for (size_t i = 0; i < n && !g_interrupted; ++i) {
       geoyolo::io::RgbdFrame frame;
@@ -111,12 +113,13 @@ int main(int argc, char** argv) {
         if (empty_depth <= 5) std::fprintf(stderr, "geoyolo_run: warning: %s has no valid depth\n", frame.depth_path.c_str());
       }
       const auto r = slam.processFrame(frame.bgr, frame.depth_m, frame.stamp);
+      if (r.tracked) online.push_back({frame.stamp, r.T_wc});
       ++processed;
       tracked += r.tracked;
       keyframes += r.keyframe;
-      if (!quiet && (processed % 100 == 0)) {
-        std::printf("frame %zu/%zu  state %s  inliers %d  keyframes %zu\n", processed, n,
-                    geoyolo::tracking::toString(r.state).c_str(), r.inliers, keyframes);
+      if (!quiet && (processed % 25 == 0)) {
+        std::printf("frame %zu/%zu  state %s  features %d  inliers %d  keyframes %zu\n", processed, n,
+                    geoyolo::tracking::toString(r.state).c_str(), r.features, r.inliers, keyframes);
         std::fflush(stdout);
       }
     }
@@ -128,6 +131,7 @@ int main(int argc, char** argv) {
     const auto traj = slam.frameTrajectory();
     geoyolo::io::writeTumTrajectory((fs::path(out_dir) / "trajectory.txt").string(), traj);
     geoyolo::io::writeTumTrajectory((fs::path(out_dir) / "keyframe_trajectory.txt").string(), slam.keyframeTrajectory());
+    geoyolo::io::writeTumTrajectory((fs::path(out_dir) / "online_trajectory.txt").string(), online);
     geoyolo::io::writeFileAtomically((fs::path(out_dir) / "timing.csv").string(), slam.timing().csv());
 
     std::string ate_json = "null";

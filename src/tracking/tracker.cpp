@@ -358,7 +358,9 @@ bool Tracker::needNewKeyFrame(const map::Frame& f, int inliers) const {
       n_kfs > static_cast<size_t>(params_.max_frames_between_keyframes)) {
     return false;
   }
-  const int ref_matches = reference_->trackedMapPoints(n_kfs <= 2 ? 2 : 3);
+  // ORB-SLAM counts an RGB-D observation twice and asks for 2 / 3 observations:
+  // in keyframes that is 1 / 2.
+  const int ref_matches = reference_->trackedMapPoints(n_kfs <= 2 ? 1 : 2);
   const bool idle = mapping_idle_ ? mapping_idle_() : true;
   int tracked_close = 0, untracked_close = 0;
   for (size_t i = 0; i < f.size(); ++i) {

@@ -16,21 +16,40 @@ struct OrbParams {
   int cell_size_px = 35;         ///< FAST grid cell size
 };
 
+/// The 256 binary tests of the descriptor: point pairs (2k, 2k+1) in patch
+/// coordinates (pixels, |p| <= 13).
+using TestPattern = std::array<cv::Point2f, 512>;
+
+/// The pattern used by default: learned by `geoyolo_learn_orb_pattern` (ORB's
+/// greedy search for uncorrelated high-variance tests on steered patches)
+/// and stored in src/features/orb_pattern_table.inc.
+const TestPattern& learnedTestPattern();
+/// Untrained steered-BRIEF pattern: Gaussian pairs, sigma = 31/5 (BRIEF G II).
+TestPattern gaussianTestPattern(uint32_t seed);
+
 /// Oriented FAST + rotated BRIEF (Rublee et al. 2011) as ORB-SLAM uses it:
 /// an image pyramid; FAST per grid cell with a high and a fallback low
 /// threshold; a quadtree that keeps the strongest corner per node so features
 /// cover the image evenly; orientation by intensity centroid; a 256-bit binary
 /// test on the Gaussian-smoothed level image, rotated by the orientation.
 ///
-/// The binary-test pattern is drawn once from an isotropic Gaussian
-/// (sigma = patch/5, BRIEF's "G II" sampling) with a fixed seed, so
-/// descriptors are stable across runs and machines.
+/// Untrained steered BRIEF loses much of its discriminative power when
+/// rotated (Rublee et al., section 4.2), so the default test pattern is a
+/// learned one (learnedTestPattern); descriptors are identical across runs
+/// and machines.
 ///
 /// Not thread-safe: one extractor per thread (it keeps its pyramid buffers
 /// to avoid per-frame allocations).
 class OrbExtractor {
  public:
-  explicit OrbExtractor(const OrbParams& params = {});
+  explicit OrbExtractor(const OrbParams& params = {}, const TestPattern& pattern = learnedTestPattern());
+
+  /// Side of the steered sample grid of steeredPatches().
+  static constexpr int kSteeredSide = 27;
+  using SteeredPatch = std::array<uint8_t, kSteeredSide * kSteeredSide>;
+  /// For pattern learning: detects keypoints like extract() and samples the
+  /// smoothed level image on a 27 x 27 grid rotated by each keypoint's angle.
+  void steeredPatches(const cv::Mat& grey, std::vector<SteeredPatch>& out);
 
   /// Keypoints in level-0 pixel coordinates (octave = pyramid level, size =
   /// patch size at that level, angle in degrees) and an N x 32 CV_8U matrix.
@@ -55,7 +74,7 @@ class OrbExtractor {
   std::vector<float> scale_, inv_scale_, sigma2_, inv_sigma2_;
   std::vector<int> features_per_level_;
   std::vector<int> umax_;  // circle half-widths for the centroid patch
-  std::array<cv::Point2f, 512> pattern_;
+  TestPattern pattern_;
   std::vector<cv::Mat> pyramid_;
   std::vector<cv::Mat> smoothed_;
 };

@@ -24,6 +24,11 @@ struct LocalMappingParams {
   optimization::LocalBaParams ba;
 };
 
+/// Recent-point culling rule (ORB-SLAM): a point created `age` keyframes ago
+/// goes when it was matched in under a quarter of the frames that should have
+/// seen it, or when two keyframes later no second keyframe observes it.
+bool shouldCullRecentPoint(const map::MapPoint& point, uint64_t current_keyframe_id);
+
 /// Local mapping (ORB-SLAM's LocalMapping): inserts a keyframe into the
 /// covisibility graph, culls recent map points, creates points by
 /// triangulation with neighbour keyframes, fuses duplicates, runs local

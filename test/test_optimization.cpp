@@ -1,0 +1,155 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// Pose-only optimization and local bundle adjustment on constructed problems.
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "geoyolo_slam/io/camera_config.h"
+#include "geoyolo_slam/map/frame.h"
+#include "geoyolo_slam/map/map.h"
+#include "geoyolo_slam/optimization/local_bundle_adjustment.h"
+#include "geoyolo_slam/optimization/pose_optimizer.h"
+
+using namespace geoyolo;
+
+namespace {
+
+io::CameraConfig testCamera() {
+  io::CameraConfig c;
+  c.width = 640, c.height = 480, c.fx = 525, c.fy = 525, c.cx = 319.5, c.cy = 239.5;
+  return c;
+}
+
+map::ScaleInfo testScales() {
+  map::ScaleInfo s;
+  s.levels = 8;
+  s.scale_factor = 1.2f;
+  s.log_scale_factor = std::log(1.2f);
+  for (int i = 0; i < 8; ++i) {
+    s.scale.push_back(std::pow(1.2f, i));
+    s.sigma2.push_back(s.scale.back() * s.scale.back());
+    s.inv_sigma2.push_back(1.0f / s.sigma2.back());
+  }
+  return s;
+}
+
+Eigen::Isometry3d pose(double rx, double ry, double rz, double tx, double ty, double tz) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = (Eigen::AngleAxisd(rz, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(ry, Eigen::Vector3d::UnitY()) *
+                Eigen::AngleAxisd(rx, Eigen::Vector3d::UnitX()))
+                   .matrix();
+  T.translation() = Eigen::Vector3d(tx, ty, tz);
+  return T;
+}
+
+// A frame observing random world points from T_cw with pixel noise; a share
+// of the matches are wrong (random positions).
+map::Frame makeFrame(const camera::PinholeCamera& cam, const Eigen::Isometry3d& T_cw, int n, double noise_px,
+                     double outlier_share, std::mt19937& rng, std::vector<char>& is_outlier) {
+  std::uniform_real_distribution<double> ux(0, 640), uy(0, 480), uz(1.0, 4.0), u01(0, 1);
+  std::normal_distribution<double> g(0, noise_px);
+  map::Frame f;
+  f.T_cw = T_cw;
+  const Eigen::Isometry3d T_wc = T_cw.inverse();
+  for (int i = 0; i < n; ++i) {
+    const double z = uz(rng);
+    const Eigen::Vector3d pc = cam.backProject(ux(rng), uy(rng), z);
+    const Eigen::Vector3d pw = T_wc * pc;
+    const bool wrong = u01(rng) < outlier_share;
+    is_outlier.push_back(wrong);
+    Eigen::Vector2d uv = cam.project(pc);
+    double zo = z;
+    if (wrong) {
+      uv = Eigen::Vector2d(ux(rng), uy(rng));
+      zo = uz(rng);
+    }
+    cv::KeyPoint kp(static_cast<float>(uv.x() + g(rng)), static_cast<float>(uv.y() + g(rng)), 31, 0, 1, 0);
+    f.features.keypoints.push_back(kp);
+    f.features.points.push_back(kp.pt);
+    f.features.depth.push_back(static_cast<float>(zo));
+    f.features.u_right.push_back(static_cast<float>(kp.pt.x - cam.bf() / zo + g(rng)));
+    f.map_points.push_back(std::make_shared<map::MapPoint>(i + 1, pw, nullptr));
+    f.outlier.push_back(0);
+  }
+  return f;
+}
+
+}  // namespace
+
+TEST(PoseOptimization, RecoversKnownPoseWithThirtyPercentOutliers) {
+  const camera::PinholeCamera cam(testCamera());
+  const map::ScaleInfo scales = testScales();
+  std::mt19937 rng(5);
+  const Eigen::Isometry3d truth = pose(0.1, -0.2, 0.05, 0.3, -0.1, 0.2);
+  std::vector<char> is_outlier;
+  map::Frame f = makeFrame(cam, truth, 400, 0.5, 0.3, rng, is_outlier);
+  f.T_cw = truth * pose(0.03, -0.02, 0.04, 0.05, 0.04, -0.06);  // a rough initial guess
+  const int inliers = optimization::optimizePose(f, cam, scales);
+  const Eigen::Isometry3d err = truth.inverse() * f.T_cw;
+  EXPECT_LT(err.translation().norm(), 0.003);
+  EXPECT_LT(Eigen::AngleAxisd(err.rotation()).angle(), 0.001);
+  int correct_flags = 0;
+  for (size_t i = 0; i < f.size(); ++i) correct_flags += (f.outlier[i] != 0) == (is_outlier[i] != 0);
+  EXPECT_GT(correct_flags, 0.97 * f.size());
+  EXPECT_GT(inliers, 250);
+}
+
+TEST(LocalBundleAdjustment, ReducesErrorOfAPerturbedProblem) {
+  const camera::PinholeCamera cam(testCamera());
+  const map::ScaleInfo scales = testScales();
+  std::mt19937 rng(11);
+  std::normal_distribution<double> g(0, 0.3), perturb(0, 0.02);
+  std::uniform_real_distribution<double> ux(20, 620), uy(20, 460), uz(1.5, 4.0);
+  map::Map m;
+  const std::vector<Eigen::Isometry3d> truth = {pose(0, 0, 0, 0, 0, 0), pose(0.02, -0.05, 0.01, 0.15, 0.02, 0.05),
+                                                pose(-0.03, -0.1, 0.02, 0.3, -0.03, 0.08),
+                                                pose(0.01, -0.15, 0.0, 0.45, 0.0, 0.12)};
+  // World points seen from the first camera.
+  std::vector<Eigen::Vector3d> points;
+  for (int i = 0; i < 300; ++i) points.push_back(cam.backProject(ux(rng), uy(rng), uz(rng)));
+  std::vector<map::KeyFramePtr> kfs;
+  std::vector<map::MapPointPtr> mps;
+  for (size_t i = 0; i < points.size(); ++i) mps.push_back(std::make_shared<map::MapPoint>(i + 1, points[i], nullptr));
+  for (size_t k = 0; k < truth.size(); ++k) {
+    map::FeatureSet f;
+    std::vector<map::MapPointPtr> seen;
+    for (size_t i = 0; i < points.size(); ++i) {
+      const Eigen::Vector3d pc = truth[k] * points[i];
+      const Eigen::Vector2d uv = cam.project(pc);
+      if (pc.z() <= 0 || !cam.inImage(uv.x(), uv.y())) continue;
+      cv::KeyPoint kp(static_cast<float>(uv.x() + g(rng)), static_cast<float>(uv.y() + g(rng)), 31, 0, 1, 0);
+      f.keypoints.push_back(kp);
+      f.points.push_back(kp.pt);
+      f.depth.push_back(static_cast<float>(pc.z()));
+      f.u_right.push_back(static_cast<float>(kp.pt.x - cam.bf() / pc.z() + g(rng)));
+      seen.push_back(mps[i]);
+    }
+    f.descriptors = cv::Mat::zeros(static_cast<int>(f.keypoints.size()), 32, CV_8U);
+    // Start from perturbed poses (the first stays: it fixes the gauge).
+    Eigen::Isometry3d start = truth[k];
+    if (k > 0) start = pose(perturb(rng) * 0.5, perturb(rng) * 0.5, perturb(rng) * 0.5, perturb(rng), perturb(rng), perturb(rng)) * truth[k];
+    auto kf = std::make_shared<map::KeyFrame>(m.newKeyFrameId(), k, static_cast<double>(k), f, seen, start);
+    for (size_t j = 0; j < seen.size(); ++j) seen[j]->addObservation(kf.get(), j);
+    m.addKeyFrame(kf);
+    kfs.push_back(kf);
+  }
+  for (auto& mp : mps) {
+    mp->setPosition(mp->position() + Eigen::Vector3d(perturb(rng), perturb(rng), perturb(rng)));
+    m.addMapPoint(mp);
+  }
+  for (auto& kf : kfs) kf->updateConnections();
+  for (auto& mp : mps) mp->updateNormalAndDepth(scales);
+  auto poseError = [&] {
+    double e = 0;
+    for (size_t k = 1; k < kfs.size(); ++k) e += (kfs[k]->cameraCenter() - truth[k].inverse().translation()).norm();
+    return e / (kfs.size() - 1);
+  };
+  const double before = poseError();
+  const auto stats = optimization::localBundleAdjustment(kfs.back(), m, cam, scales);
+  EXPECT_EQ(stats.keyframes, 4);
+  EXPECT_GT(stats.points, 250);
+  EXPECT_LT(stats.final_cost, 0.2 * stats.initial_cost);
+  EXPECT_GT(before, 0.01);
+  EXPECT_LT(poseError(), 0.003) << "before " << before;
+  EXPECT_TRUE(kfs[0]->pose().isApprox(truth[0], 1e-12)) << "the first keyframe is the fixed gauge";
+}

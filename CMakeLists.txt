@@ -9,7 +9,8 @@ endif()
 add_compile_options(-Wall -Wextra)
 
 find_package(catkin REQUIRED COMPONENTS
-  roscpp rosbag std_msgs sensor_msgs geometry_msgs nav_msgs tf2_msgs message_generation)
+  roscpp rosbag std_msgs sensor_msgs geometry_msgs nav_msgs tf2_msgs tf2_ros message_filters nodelet pluginlib
+  message_generation)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d)
 find_package(yaml-cpp REQUIRED)
@@ -21,7 +22,7 @@ generate_messages(DEPENDENCIES std_msgs sensor_msgs geometry_msgs)
 catkin_package(
   INCLUDE_DIRS include
   LIBRARIES geoyolo_core
-  CATKIN_DEPENDS message_runtime roscpp std_msgs sensor_msgs geometry_msgs nav_msgs
+  CATKIN_DEPENDS message_runtime roscpp std_msgs sensor_msgs geometry_msgs nav_msgs nodelet
 )
 
 # ---------------------------------------------------------------------------
@@ -62,25 +63,39 @@ add_executable(geoyolo_synth src/tools/synth_main.cpp)
 target_link_libraries(geoyolo_synth geoyolo_core)
 add_executable(geoyolo_learn_orb_pattern src/tools/learn_orb_pattern_main.cpp)
 target_link_libraries(geoyolo_learn_orb_pattern geoyolo_core)
-add_executable(geoyolo_run src/tools/run_main.cpp)
-target_link_libraries(geoyolo_run geoyolo_core)
+
 
 # ---------------------------------------------------------------------------
 # ROS layer: thin tools and nodes.
-add_library(geoyolo_ros src/ros/tum_bag_writer.cpp)
+add_library(geoyolo_ros src/ros/tum_bag_writer.cpp src/ros/bag_frame_source.cpp)
 target_include_directories(geoyolo_ros PUBLIC include ${catkin_INCLUDE_DIRS})
 target_link_libraries(geoyolo_ros geoyolo_core ${catkin_LIBRARIES})
 add_dependencies(geoyolo_ros ${PROJECT_NAME}_generate_messages_cpp ${catkin_EXPORTED_TARGETS})
 
 add_executable(geoyolo_to_bag src/ros/to_bag_main.cpp)
 target_link_libraries(geoyolo_to_bag geoyolo_ros)
+add_library(geoyolo_slam_ros src/ros/slam_ros.cpp)
+target_link_libraries(geoyolo_slam_ros geoyolo_ros)
+add_library(geoyolo_nodelets src/ros/slam_nodelet.cpp)
+target_link_libraries(geoyolo_nodelets geoyolo_slam_ros)
+add_executable(slam_node src/ros/slam_node_main.cpp)
+target_link_libraries(slam_node geoyolo_slam_ros)
+add_executable(player_node src/ros/player_node.cpp)
+target_link_libraries(player_node geoyolo_ros)
+add_dependencies(player_node ${PROJECT_NAME}_generate_messages_cpp)
 
-install(TARGETS geoyolo_core geoyolo_ros geoyolo_evaluate geoyolo_synth geoyolo_run geoyolo_to_bag
+# The single-process runner reads folders (core) and bags (ROS layer).
+add_executable(geoyolo_run src/tools/run_main.cpp)
+target_link_libraries(geoyolo_run geoyolo_ros)
+
+install(TARGETS geoyolo_core geoyolo_ros geoyolo_slam_ros geoyolo_nodelets slam_node player_node
+  geoyolo_evaluate geoyolo_synth geoyolo_run geoyolo_to_bag geoyolo_learn_orb_pattern
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(DIRECTORY include/ DESTINATION ${CATKIN_GLOBAL_INCLUDE_DESTINATION})
-install(DIRECTORY config launch DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+install(DIRECTORY config launch rviz DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+install(FILES nodelet_plugins.xml DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
 
 # ---------------------------------------------------------------------------
 if(CATKIN_ENABLE_TESTING)
@@ -97,6 +112,10 @@ if(CATKIN_ENABLE_TESTING)
     target_link_libraries(${t} geoyolo_core ${OpenCV_LIBS} gtest_main)
     target_compile_definitions(${t} PRIVATE ${test_defs})
   endforeach()
+  find_package(rostest REQUIRED)
+  add_rostest_gtest(test_ros_graph test/rostest/lockstep_synthetic.test test/test_ros_graph.cpp)
+  target_link_libraries(test_ros_graph geoyolo_core ${catkin_LIBRARIES} gtest)
+  add_dependencies(tests test_ros_graph)
   catkin_add_gtest(test_to_bag test/test_to_bag.cpp test/test_support.cpp)
   target_link_libraries(test_to_bag geoyolo_ros gtest_main)
   target_compile_definitions(test_to_bag PRIVATE ${test_defs})

@@ -22,10 +22,18 @@
   <depend>geometry_msgs</depend>
   <depend>nav_msgs</depend>
   <depend>tf2_msgs</depend>
-  <depend>cv_bridge</depend>
+  <depend>tf2_ros</depend>
+  <depend>message_filters</depend>
+  <depend>nodelet</depend>
+  <depend>pluginlib</depend>
   <depend>eigen</depend>
   <depend>yaml-cpp</depend>
 
+  <exec_depend>rviz</exec_depend>
   <test_depend>rostest</test_depend>
   <test_depend>gtest</test_depend>
+
+  <export>
+    <nodelet plugin="${prefix}/nodelet_plugins.xml"/>
+  </export>
 </package>

@@ -10,7 +10,8 @@
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/eval/trajectory_eval.h"
 #include "geoyolo_slam/io/atomic_file.h"
-#include "geoyolo_slam/io/tum_dataset.h"
+#include "geoyolo_slam/io/frame_source.h"
+#include "geoyolo_slam/ros/bag_frame_source.h"
 #include "geoyolo_slam/system/slam_system.h"
 
 namespace {
@@ -20,10 +21,10 @@ void onSignal(int) { g_interrupted = true; }
 
 void usage(FILE* out) {
   std::fprintf(out,
-               "usage: geoyolo_run <dataset-folder> --config FILE [--out DIR] [--max-frames N]\n"
+               "usage: geoyolo_run <dataset-folder|bag> --config FILE [--out DIR] [--max-frames N]\n"
                "                   [--mapping lockstep|threaded] [--quiet]\n"
                "\n"
-               "Runs RGB-D SLAM over a TUM/Bonn folder and writes, in DIR (default ./out/run):\n"
+               "Runs RGB-D SLAM over a TUM/Bonn folder or a TUM-layout rosbag and writes, in DIR (default ./out/run):\n"
                "  trajectory.txt           every tracked frame, TUM format, camera-to-world\n"
                "  keyframe_trajectory.txt  keyframes after local BA\n"
                "  online_trajectory.txt    each frame's pose as estimated when it was tracked\n"
@@ -74,7 +75,14 @@ int main(int argc, char** argv) {
     }
     if (mapping != "lockstep" && mapping != "threaded") throw geoyolo::Error("--mapping must be lockstep or threaded");
     const geoyolo::system::SlamConfig config = geoyolo::system::loadSlamConfig(config_path);
-    geoyolo::io::TumDatasetReader reader(folder, {config.camera.max_association_dt_s, config.camera.depth});
+    std::unique_ptr<geoyolo::io::FrameSource> source;
+    if (std::filesystem::is_directory(folder)) {
+      source = std::make_unique<geoyolo::io::TumFolderSource>(
+          folder, geoyolo::io::TumDatasetReader::Options{config.camera.max_association_dt_s, config.camera.depth});
+    } else {
+      source = std::make_unique<geoyolo::ros_io::BagFrameSource>(folder, config.camera.max_association_dt_s);
+    }
+    const geoyolo::io::FrameSource& reader = *source;
     geoyolo::io::ensureDirectory(out_dir);
     if (reader.unmatchedRgb() > 0) {
       std::fprintf(stderr, "geoyolo_run: warning: %zu rgb frames have no depth within %.3f s and are skipped\n",
@@ -136,7 +144,7 @@ int main(int argc, char** argv) {
 
     std::string ate_json = "null";
     double ate_rmse = -1;
-    if (reader.hasGroundtruth() && traj.size() >= 3) {
+    if (!reader.groundtruth().empty() && traj.size() >= 3) {
       const bool bonn = config.camera.groundtruth_frame == "bonn_marker";
       const auto gt = bonn ? geoyolo::eval::bonnMarkerToCamera(reader.groundtruth()) : reader.groundtruth();
       try {

@@ -1,0 +1,51 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#pragma once
+
+#include <memory>
+#include <rosbag/bag.h>
+#include <rosbag/view.h>
+#include <string>
+#include <vector>
+
+#include "geoyolo_slam/io/camera_config.h"
+#include "geoyolo_slam/io/frame_source.h"
+#include "geoyolo_slam/ros/tum_bag_writer.h"
+
+namespace geoyolo::ros_io {
+
+/// Frames of a rosbag in the TUM layout (topics of TumBagLayout): colour
+/// rgb8 / bgr8 / mono8, depth 32FC1 metres or 16UC1 millimetres (REP 118),
+/// associated by stamp within max_dt; groundtruth from /tf (world -> kinect)
+/// when present. Messages are indexed once and decoded on demand.
+class BagFrameSource : public io::FrameSource {
+ public:
+  /// Throws geoyolo::Error for a missing / unreadable bag or one without the
+  /// colour or depth topic.
+  BagFrameSource(const std::string& path, double max_dt, const TumBagLayout& layout = {});
+
+  size_t size() const override { return pairs_.size(); }
+  io::RgbdFrame load(size_t i) const override;
+  double depthStamp(size_t i) const override;
+  const io::Trajectory& groundtruth() const override { return groundtruth_; }
+  size_t unmatchedRgb() const override { return rgb_.size() - pairs_.size(); }
+  std::string name() const override { return path_; }
+
+ private:
+  std::string path_;
+  TumBagLayout layout_;
+  std::unique_ptr<rosbag::Bag> bag_;
+  std::unique_ptr<rosbag::View> view_;
+  std::vector<rosbag::MessageInstance> rgb_, depth_;
+  std::vector<std::pair<size_t, size_t>> pairs_;
+  io::Trajectory groundtruth_;
+};
+
+/// Converts sensor_msgs image bytes to OpenCV: colour to BGR8, depth to
+/// CV_32F metres (16UC1 read as millimetres). Throws naming `what` for an
+/// unsupported encoding or inconsistent size.
+cv::Mat colourToBgr(const std::string& encoding, int width, int height, size_t step, const uint8_t* data,
+                    const std::string& what);
+cv::Mat depthToMetres(const std::string& encoding, int width, int height, size_t step, const uint8_t* data,
+                      const std::string& what);
+
+}  // namespace geoyolo::ros_io

@@ -1,0 +1,64 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#pragma once
+
+#include <geometry_msgs/PoseStamped.h>
+#include <message_filters/subscriber.h>
+#include <message_filters/sync_policies/approximate_time.h>
+#include <message_filters/synchronizer.h>
+#include <nav_msgs/Path.h>
+#include <ros/ros.h>
+#include <sensor_msgs/Image.h>
+#include <tf2_ros/transform_broadcaster.h>
+
+#include <memory>
+#include <string>
+
+#include "geoyolo_slam/system/slam_system.h"
+
+namespace geoyolo::ros_io {
+
+/// The ROS face of the SLAM core (tracking + local mapping in one process):
+/// subscribes rgb + depth through an approximate-time synchronizer and
+/// publishes the pose (stamped with the image stamp), tf map -> camera, the
+/// path, the tracking state and image, the sparse map and a per-frame
+/// acknowledgement for lockstep players. Writes trajectories and timings to
+/// ~output_dir on shutdown (Ctrl-C included).
+///
+/// Threading: callbacks run in the node's (or nodelet manager's) callback
+/// thread; local mapping runs in its own thread unless ~mapping_mode is
+/// lockstep.
+class SlamRos {
+ public:
+  /// Throws geoyolo::Error (with the parameter named) on a bad configuration.
+  SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh);
+  ~SlamRos();
+
+  /// Writes outputs now (idempotent; also done by the destructor).
+  void writeOutputs();
+
+ private:
+  using SyncPolicy = message_filters::sync_policies::ApproximateTime<sensor_msgs::Image, sensor_msgs::Image>;
+  void onFrame(const sensor_msgs::ImageConstPtr& rgb, const sensor_msgs::ImageConstPtr& depth);
+  void publishMapPoints(const ros::Time& stamp);
+  void publishTrackingImage(const sensor_msgs::ImageConstPtr& rgb, const cv::Mat& bgr, const std::string& state);
+
+  ros::NodeHandle nh_, pnh_;
+  std::unique_ptr<system::SlamSystem> slam_;
+  system::SlamConfig config_;
+  std::string map_frame_, camera_frame_, output_dir_;
+  double depth_factor_16u_ = 1000.0;
+  double map_points_period_s_ = 1.0;
+  bool publish_image_ = true;
+  bool outputs_written_ = false;
+
+  message_filters::Subscriber<sensor_msgs::Image> rgb_sub_, depth_sub_;
+  std::unique_ptr<message_filters::Synchronizer<SyncPolicy>> sync_;
+  ros::Publisher pose_pub_, path_pub_, state_pub_, image_pub_, points_pub_, ack_pub_;
+  tf2_ros::TransformBroadcaster tf_;
+  nav_msgs::Path path_;
+  ros::Time last_points_pub_;
+  double last_stamp_ = -1;
+  size_t frames_ = 0, out_of_order_ = 0;
+};
+
+}  // namespace geoyolo::ros_io

@@ -1,0 +1,20 @@
+<!-- Bonn RGB-D Dynamic: roslaunch geoyolo_slam bonn.launch bag:=/path/x.bag  (or dataset:=/path/folder) -->
+<launch>
+  <arg name="bag" default=""/>
+  <arg name="dataset" default=""/>
+  <arg name="config" default="$(find geoyolo_slam)/config/bonn.yaml"/>
+  <arg name="rviz" default="true"/>
+  <arg name="lockstep" default="false"/>
+  <arg name="output_dir" default="$(env HOME)/.ros/geoyolo"/>
+  <arg name="rate" default="1.0"/>
+  <arg name="nodelet" default="false"/>
+  <include file="$(find geoyolo_slam)/launch/slam.launch">
+    <arg name="source" value="$(eval arg('bag') if arg('bag') else arg('dataset'))"/>
+    <arg name="config" value="$(arg config)"/>
+    <arg name="rviz" value="$(arg rviz)"/>
+    <arg name="lockstep" value="$(arg lockstep)"/>
+    <arg name="output_dir" value="$(arg output_dir)"/>
+    <arg name="rate" value="$(arg rate)"/>
+    <arg name="nodelet" value="$(arg nodelet)"/>
+  </include>
+</launch>

@@ -1,0 +1,20 @@
+<!-- A live RGB-D camera: start its driver with registered depth, then
+     roslaunch geoyolo_slam camera.launch config:=/path/camera.yaml rgb:=... depth:=...
+     (defaults: openni2 / astra topics; RealSense: rgb:=/camera/color/image_raw depth:=/camera/aligned_depth_to_color/image_raw) -->
+<launch>
+  <arg name="config" doc="camera YAML with this camera's intrinsics (config/*.yaml as a template)"/>
+  <arg name="rgb" default="/camera/rgb/image_rect_color"/>
+  <arg name="depth" default="/camera/depth_registered/image_raw"/>
+  <arg name="depth_factor_16uc1" default="1000.0" doc="raw units per metre of a 16UC1 depth topic (REP 118: mm)"/>
+  <arg name="rviz" default="true"/>
+  <arg name="output_dir" default="$(env HOME)/.ros/geoyolo"/>
+  <node pkg="geoyolo_slam" type="slam_node" name="geoyolo_slam" output="screen">
+    <remap from="camera/rgb/image_color" to="$(arg rgb)"/>
+    <remap from="camera/depth/image" to="$(arg depth)"/>
+    <param name="config" value="$(arg config)"/>
+    <param name="mapping_mode" value="threaded"/>
+    <param name="depth_factor_16uc1" value="$(arg depth_factor_16uc1)"/>
+    <param name="output_dir" value="$(arg output_dir)"/>
+  </node>
+  <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find geoyolo_slam)/rviz/geoyolo.rviz"/>
+</launch>

@@ -1,0 +1,5 @@
+<library path="lib/libgeoyolo_nodelets">
+  <class name="geoyolo_slam/SlamNodelet" type="geoyolo::ros_io::SlamNodelet" base_class_type="nodelet::Nodelet">
+    <description>GeoYOLO-SLAM tracking and local mapping (rgb + depth in, pose, path, tf and map out).</description>
+  </class>
+</library>

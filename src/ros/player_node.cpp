@@ -1,0 +1,146 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// player_node: plays a TUM/Bonn folder or a TUM-layout bag as camera topics,
+// in real time or in lockstep with the SLAM (next frame only once the last
+// one is acknowledged on /geoyolo/tracked), and reports /geoyolo/run_state.
+#include <geoyolo_slam/RunState.h>
+#include <ros/ros.h>
+#include <sensor_msgs/CameraInfo.h>
+#include <sensor_msgs/Image.h>
+#include <std_msgs/Header.h>
+
+#include <atomic>
+#include <filesystem>
+#include <memory>
+
+#include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/io/frame_source.h"
+#include "geoyolo_slam/ros/bag_frame_source.h"
+#include "geoyolo_slam/system/slam_config.h"
+
+namespace {
+
+sensor_msgs::Image toImage(const cv::Mat& m, const std::string& encoding, const ros::Time& stamp, const std::string& frame) {
+  sensor_msgs::Image img;
+  img.header.stamp = stamp;
+  img.header.frame_id = frame;
+  img.height = static_cast<uint32_t>(m.rows);
+  img.width = static_cast<uint32_t>(m.cols);
+  img.encoding = encoding;
+  img.step = static_cast<uint32_t>(m.cols * m.elemSize());
+  img.data.resize(static_cast<size_t>(img.step) * img.height);
+  for (int r = 0; r < m.rows; ++r) std::memcpy(&img.data[static_cast<size_t>(r) * img.step], m.ptr(r), img.step);
+  return img;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  ros::init(argc, argv, "geoyolo_player");
+  ros::NodeHandle nh, pnh("~");
+  std::string dataset, config_path, frame_id;
+  bool lockstep = true, shutdown_on_complete = true;
+  double rate = 1.0, ack_timeout_s = 10.0, wait_subscribers_s = 10.0;
+  int max_frames = -1;
+  pnh.param<std::string>("dataset", dataset, "");
+  pnh.param<std::string>("config", config_path, "");
+  pnh.param<std::string>("frame_id", frame_id, "camera");
+  pnh.param("lockstep", lockstep, true);
+  pnh.param("rate", rate, 1.0);
+  pnh.param("ack_timeout_s", ack_timeout_s, 10.0);
+  pnh.param("wait_for_subscribers_s", wait_subscribers_s, 10.0);
+  pnh.param("max_frames", max_frames, -1);
+  pnh.param("shutdown_on_complete", shutdown_on_complete, true);
+
+  auto rgb_pub = nh.advertise<sensor_msgs::Image>("camera/rgb/image_color", 2);
+  auto depth_pub = nh.advertise<sensor_msgs::Image>("camera/depth/image", 2);
+  auto info_pub = nh.advertise<sensor_msgs::CameraInfo>("camera/rgb/camera_info", 2);
+  auto state_pub = nh.advertise<geoyolo_slam::RunState>("geoyolo/run_state", 10, true);
+  std::atomic<double> acked{-1.0};
+  auto ack_sub = nh.subscribe<std_msgs::Header>("geoyolo/tracked", 10,
+                                                [&](const std_msgs::HeaderConstPtr& h) { acked = h->stamp.toSec(); });
+  geoyolo_slam::RunState state;
+  state.dataset = dataset;
+  auto report = [&](uint8_t s, uint32_t done, uint32_t total, const std::string& msg) {
+    state.header.stamp = ros::Time::now();
+    state.state = s;
+    state.frames_done = done;
+    state.frames_total = total;
+    state.message = msg;
+    state_pub.publish(state);
+  };
+  try {
+    if (dataset.empty()) throw geoyolo::Error("parameter ~dataset (TUM/Bonn folder or .bag) is not set");
+    if (config_path.empty()) throw geoyolo::Error("parameter ~config (camera YAML) is not set");
+    if (!(rate > 0)) throw geoyolo::Error("parameter ~rate must be positive");
+    const auto config = geoyolo::system::loadSlamConfig(config_path);
+    std::unique_ptr<geoyolo::io::FrameSource> source;
+    if (std::filesystem::is_directory(dataset)) {
+      source = std::make_unique<geoyolo::io::TumFolderSource>(
+          dataset, geoyolo::io::TumDatasetReader::Options{config.camera.max_association_dt_s, config.camera.depth});
+    } else {
+      source = std::make_unique<geoyolo::ros_io::BagFrameSource>(dataset, config.camera.max_association_dt_s);
+    }
+    const size_t total = max_frames >= 0 ? std::min(source->size(), static_cast<size_t>(max_frames)) : source->size();
+    // Give the SLAM time to subscribe so that the first frames are not lost.
+    const ros::WallTime wait_until = ros::WallTime::now() + ros::WallDuration(wait_subscribers_s);
+    while (ros::ok() && (rgb_pub.getNumSubscribers() == 0 || depth_pub.getNumSubscribers() == 0 ||
+                         (lockstep && ack_sub.getNumPublishers() == 0)) &&
+           ros::WallTime::now() < wait_until) {
+      ros::WallDuration(0.05).sleep();
+    }
+    ROS_INFO("geoyolo player: %zu frames from %s (%s)", total, dataset.c_str(), lockstep ? "lockstep" : "real time");
+    report(geoyolo_slam::RunState::STARTED, 0, static_cast<uint32_t>(total), "");
+    sensor_msgs::CameraInfo info;
+    info.width = static_cast<uint32_t>(config.camera.width);
+    info.height = static_cast<uint32_t>(config.camera.height);
+    info.distortion_model = "plumb_bob";
+    info.D.assign(config.camera.distortion.begin(), config.camera.distortion.end());
+    info.K = {config.camera.fx, 0, config.camera.cx, 0, config.camera.fy, config.camera.cy, 0, 0, 1};
+    info.R = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+    info.P = {config.camera.fx, 0, config.camera.cx, 0, 0, config.camera.fy, config.camera.cy, 0, 0, 0, 1, 0};
+    const ros::WallTime start = ros::WallTime::now();
+    const double first_stamp = total ? source->load(0).stamp : 0.0;
+    size_t timeouts = 0;
+    for (size_t i = 0; i < total && ros::ok(); ++i) {
+      const geoyolo::io::RgbdFrame f = source->load(i);
+      if (!lockstep) {  // real time: keep the dataset's frame timing
+        const ros::WallTime due = start + ros::WallDuration((f.stamp - first_stamp) / rate);
+        const ros::WallDuration left = due - ros::WallTime::now();
+        if (left.toSec() > 0) left.sleep();
+      }
+      const ros::Time stamp(f.stamp);
+      cv::Mat depth = f.depth_m.clone();
+      depth.setTo(std::numeric_limits<float>::quiet_NaN(), f.depth_m == 0);
+      info.header.stamp = stamp;
+      info.header.frame_id = frame_id;
+      rgb_pub.publish(toImage(f.bgr, "bgr8", stamp, frame_id));
+      depth_pub.publish(toImage(depth, "32FC1", stamp, frame_id));
+      info_pub.publish(info);
+      if (lockstep) {
+        const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(ack_timeout_s);
+        while (ros::ok() && acked.load() < f.stamp - 1e-6 && ros::WallTime::now() < deadline) {
+          ros::spinOnce();
+          ros::WallDuration(0.001).sleep();
+        }
+        if (acked.load() < f.stamp - 1e-6 && ++timeouts <= 5) {
+          ROS_WARN("geoyolo player: no acknowledgement for frame %zu within %.1f s", i, ack_timeout_s);
+        }
+      } else {
+        ros::spinOnce();
+      }
+      if ((i + 1) % 30 == 0 || i + 1 == total) {
+        report(geoyolo_slam::RunState::PROGRESS, static_cast<uint32_t>(i + 1), static_cast<uint32_t>(total), "");
+      }
+    }
+    report(geoyolo_slam::RunState::COMPLETED, static_cast<uint32_t>(total), static_cast<uint32_t>(total), "");
+    ROS_INFO("geoyolo player: completed %zu frames", total);
+    ros::WallDuration(0.5).sleep();  // let the last messages go out
+  } catch (const std::exception& e) {
+    ROS_FATAL("geoyolo player: %s", e.what());
+    report(geoyolo_slam::RunState::FAILED, 0, 0, e.what());
+    ros::WallDuration(0.3).sleep();
+    return 1;
+  }
+  if (shutdown_on_complete) ros::shutdown();
+  return 0;
+}

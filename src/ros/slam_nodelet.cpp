@@ -1,0 +1,26 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// SlamNodelet: the SLAM in a nodelet manager (zero-copy images from a driver
+// or the player in the same process).
+#include <nodelet/nodelet.h>
+#include <pluginlib/class_list_macros.hpp>
+
+#include "geoyolo_slam/ros/slam_ros.h"
+
+namespace geoyolo::ros_io {
+
+class SlamNodelet : public nodelet::Nodelet {
+ private:
+  void onInit() override {
+    try {
+      slam_ = std::make_unique<SlamRos>(getNodeHandle(), getPrivateNodeHandle());
+    } catch (const std::exception& e) {
+      NODELET_FATAL("geoyolo: %s", e.what());
+      throw;
+    }
+  }
+  std::unique_ptr<SlamRos> slam_;  // writes outputs when the nodelet is unloaded
+};
+
+}  // namespace geoyolo::ros_io
+
+PLUGINLIB_EXPORT_CLASS(geoyolo::ros_io::SlamNodelet, nodelet::Nodelet)

@@ -1,0 +1,203 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "geoyolo_slam/ros/slam_ros.h"
+
+#include <geometry_msgs/TransformStamped.h>
+#include <sensor_msgs/PointCloud2.h>
+#include <sensor_msgs/point_cloud2_iterator.h>
+#include <std_msgs/Header.h>
+#include <std_msgs/String.h>
+
+#include <filesystem>
+#include <opencv2/imgproc.hpp>
+
+#include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/io/atomic_file.h"
+#include "geoyolo_slam/io/depth.h"
+#include "geoyolo_slam/ros/bag_frame_source.h"
+
+namespace geoyolo::ros_io {
+
+namespace {
+geometry_msgs::Pose toPoseMsg(const Eigen::Isometry3d& T) {
+  geometry_msgs::Pose p;
+  const Eigen::Quaterniond q(T.rotation());
+  p.position.x = T.translation().x();
+  p.position.y = T.translation().y();
+  p.position.z = T.translation().z();
+  p.orientation.x = q.x();
+  p.orientation.y = q.y();
+  p.orientation.z = q.z();
+  p.orientation.w = q.w();
+  return p;
+}
+}  // namespace
+
+SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
+  std::string config_path, mode;
+  if (!pnh_.getParam("config", config_path)) throw Error("parameter ~config (camera/SLAM YAML) is not set");
+  config_ = system::loadSlamConfig(config_path);
+  pnh_.param<std::string>("mapping_mode", mode, "threaded");
+  if (mode != "threaded" && mode != "lockstep") throw Error("~mapping_mode must be threaded or lockstep, not " + mode);
+  pnh_.param<std::string>("map_frame", map_frame_, "map");
+  pnh_.param<std::string>("camera_frame", camera_frame_, "camera");
+  pnh_.param<std::string>("output_dir", output_dir_, "");
+  pnh_.param("depth_factor_16uc1", depth_factor_16u_, 1000.0);
+  pnh_.param("map_points_period_s", map_points_period_s_, 1.0);
+  pnh_.param("publish_tracking_image", publish_image_, true);
+  int queue = 2;
+  pnh_.param("queue_size", queue, 2);
+
+  slam_ = std::make_unique<system::SlamSystem>(
+      config_, mode == "lockstep" ? system::MappingMode::kLockstep : system::MappingMode::kThreaded);
+  pose_pub_ = nh_.advertise<geometry_msgs::PoseStamped>("geoyolo/pose", 10);
+  path_pub_ = nh_.advertise<nav_msgs::Path>("geoyolo/path", 1);
+  state_pub_ = nh_.advertise<std_msgs::String>("geoyolo/tracking_state", 10, true);
+  image_pub_ = nh_.advertise<sensor_msgs::Image>("geoyolo/tracking_image", 1);
+  points_pub_ = nh_.advertise<sensor_msgs::PointCloud2>("geoyolo/map_points", 1, true);
+  ack_pub_ = nh_.advertise<std_msgs::Header>("geoyolo/tracked", 10);
+  path_.header.frame_id = map_frame_;
+
+  // Small queues: frames that arrive while tracking is busy are dropped, as a
+  // live camera forces (the lockstep player waits for the acknowledgement).
+  rgb_sub_.subscribe(nh_, "camera/rgb/image_color", static_cast<uint32_t>(queue));
+  depth_sub_.subscribe(nh_, "camera/depth/image", static_cast<uint32_t>(queue));
+  sync_ = std::make_unique<message_filters::Synchronizer<SyncPolicy>>(SyncPolicy(10), rgb_sub_, depth_sub_);
+  sync_->getPolicy()->setMaxIntervalDuration(ros::Duration(config_.camera.max_association_dt_s));
+  sync_->registerCallback(boost::bind(&SlamRos::onFrame, this, boost::placeholders::_1, boost::placeholders::_2));
+  ROS_INFO("geoyolo: SLAM ready (%s, %s mapping), listening on %s and %s", config_path.c_str(), mode.c_str(),
+           rgb_sub_.getTopic().c_str(), depth_sub_.getTopic().c_str());
+}
+
+SlamRos::~SlamRos() {
+  try {
+    writeOutputs();
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "geoyolo: could not write outputs: %s\n", e.what());
+  }
+}
+
+void SlamRos::onFrame(const sensor_msgs::ImageConstPtr& rgb, const sensor_msgs::ImageConstPtr& depth) {
+  const double stamp = rgb->header.stamp.toSec();
+  if (stamp <= last_stamp_) {
+    if (++out_of_order_ <= 5) ROS_WARN("geoyolo: frame %.6f is older than the last one: dropped", stamp);
+    return;
+  }
+  cv::Mat bgr, depth_m;
+  try {
+    bgr = colourToBgr(rgb->encoding, static_cast<int>(rgb->width), static_cast<int>(rgb->height), rgb->step,
+                      rgb->data.data(), rgb_sub_.getTopic());
+    if (depth->encoding == "16UC1" || depth->encoding == "mono16") {
+      const cv::Mat raw(static_cast<int>(depth->height), static_cast<int>(depth->width), CV_16UC1,
+                        const_cast<uint8_t*>(depth->data.data()), depth->step);
+      depth_m = io::decodeDepth(raw, {io::DepthEncoding::kUInt16Scaled, depth_factor_16u_, 0.0}, depth_sub_.getTopic());
+    } else {
+      depth_m = depthToMetres(depth->encoding, static_cast<int>(depth->width), static_cast<int>(depth->height),
+                              depth->step, depth->data.data(), depth_sub_.getTopic());
+    }
+    if (bgr.cols != config_.camera.width || bgr.rows != config_.camera.height || depth_m.size() != bgr.size()) {
+      throw Error("image is " + std::to_string(bgr.cols) + "x" + std::to_string(bgr.rows) + ", depth " +
+                  std::to_string(depth_m.cols) + "x" + std::to_string(depth_m.rows) + ", config says " +
+                  std::to_string(config_.camera.width) + "x" + std::to_string(config_.camera.height));
+    }
+  } catch (const std::exception& e) {
+    ROS_ERROR_THROTTLE(5.0, "geoyolo: frame %.6f dropped: %s", stamp, e.what());
+    return;
+  }
+  last_stamp_ = stamp;
+  ++frames_;
+  const tracking::TrackingResult r = slam_->processFrame(bgr, depth_m, stamp);
+
+  std_msgs::String state;
+  state.data = tracking::toString(r.state);
+  state_pub_.publish(state);
+  if (r.tracked) {
+    geometry_msgs::PoseStamped pose;
+    pose.header.stamp = rgb->header.stamp;  // the image's stamp, not the processing time
+    pose.header.frame_id = map_frame_;
+    pose.pose = toPoseMsg(r.T_wc);
+    pose_pub_.publish(pose);
+    geometry_msgs::TransformStamped tf;
+    tf.header = pose.header;
+    tf.child_frame_id = camera_frame_;
+    tf.transform.translation.x = pose.pose.position.x;
+    tf.transform.translation.y = pose.pose.position.y;
+    tf.transform.translation.z = pose.pose.position.z;
+    tf.transform.rotation = pose.pose.orientation;
+    tf_.sendTransform(tf);
+    path_.header.stamp = rgb->header.stamp;
+    path_.poses.push_back(pose);
+    path_pub_.publish(path_);
+  }
+  if (publish_image_ && image_pub_.getNumSubscribers() > 0) publishTrackingImage(rgb, bgr, state.data);
+  if ((rgb->header.stamp - last_points_pub_).toSec() >= map_points_period_s_) {
+    publishMapPoints(rgb->header.stamp);
+    last_points_pub_ = rgb->header.stamp;
+  }
+  std_msgs::Header ack;
+  ack.stamp = rgb->header.stamp;
+  ack.seq = static_cast<uint32_t>(frames_);
+  ack.frame_id = state.data;
+  ack_pub_.publish(ack);
+}
+
+void SlamRos::publishMapPoints(const ros::Time& stamp) {
+  if (points_pub_.getNumSubscribers() == 0) return;
+  sensor_msgs::PointCloud2 cloud;
+  cloud.header.stamp = stamp;
+  cloud.header.frame_id = map_frame_;
+  sensor_msgs::PointCloud2Modifier mod(cloud);
+  mod.setPointCloud2Fields(4, "x", 1, sensor_msgs::PointField::FLOAT32, "y", 1, sensor_msgs::PointField::FLOAT32, "z",
+                           1, sensor_msgs::PointField::FLOAT32, "observations", 1, sensor_msgs::PointField::FLOAT32);
+  {
+    std::lock_guard<std::mutex> lock(slam_->map().mutex());
+    const auto& points = slam_->map().mapPoints();
+    mod.resize(points.size());
+    sensor_msgs::PointCloud2Iterator<float> x(cloud, "x"), y(cloud, "y"), z(cloud, "z"), obs(cloud, "observations");
+    for (const auto& mp : points) {
+      *x = static_cast<float>(mp->position().x());
+      *y = static_cast<float>(mp->position().y());
+      *z = static_cast<float>(mp->position().z());
+      *obs = static_cast<float>(mp->numObservations());
+      ++x, ++y, ++z, ++obs;
+    }
+  }
+  points_pub_.publish(cloud);
+}
+
+void SlamRos::publishTrackingImage(const sensor_msgs::ImageConstPtr& rgb, const cv::Mat& bgr, const std::string& state) {
+  cv::Mat canvas = bgr.clone();
+  {
+    std::lock_guard<std::mutex> lock(slam_->map().mutex());
+    const map::Frame& f = slam_->tracker().lastFrame();
+    if (f.stamp == rgb->header.stamp.toSec()) {
+      for (size_t i = 0; i < f.size(); ++i) {
+        const bool matched = f.map_points[i] != nullptr;
+        cv::circle(canvas, f.features.keypoints[i].pt, 3, matched ? cv::Scalar(0, 220, 0) : cv::Scalar(0, 140, 255), 1);
+      }
+    }
+  }
+  cv::putText(canvas, state, {10, 24}, cv::FONT_HERSHEY_SIMPLEX, 0.7, cv::Scalar(255, 255, 255), 2);
+  sensor_msgs::Image img;
+  img.header = rgb->header;
+  img.height = static_cast<uint32_t>(canvas.rows);
+  img.width = static_cast<uint32_t>(canvas.cols);
+  img.encoding = "bgr8";
+  img.step = static_cast<uint32_t>(canvas.cols * 3);
+  img.data.assign(canvas.data, canvas.data + canvas.total() * 3);
+  image_pub_.publish(img);
+}
+
+void SlamRos::writeOutputs() {
+  if (outputs_written_ || !slam_) return;
+  outputs_written_ = true;
+  slam_->finish();
+  if (output_dir_.empty()) return;
+  namespace fs = std::filesystem;
+  io::ensureDirectory(output_dir_);
+  io::writeTumTrajectory((fs::path(output_dir_) / "trajectory.txt").string(), slam_->frameTrajectory());
+  io::writeTumTrajectory((fs::path(output_dir_) / "keyframe_trajectory.txt").string(), slam_->keyframeTrajectory());
+  io::writeFileAtomically((fs::path(output_dir_) / "timing.csv").string(), slam_->timing().csv());
+  std::fprintf(stderr, "geoyolo: %zu frames; trajectories and timing.csv written to %s\n", frames_, output_dir_.c_str());
+}
+
+}  // namespace geoyolo::ros_io

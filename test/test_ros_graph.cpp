@@ -1,0 +1,118 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// rostest: plays a synthetic sequence to the SLAM node in lockstep and checks
+// the published trajectory (ATE bound) and the stamps of pose and path.
+#include <geometry_msgs/PoseStamped.h>
+#include <gtest/gtest.h>
+#include <nav_msgs/Path.h>
+#include <ros/ros.h>
+#include <sensor_msgs/Image.h>
+#include <std_msgs/Header.h>
+
+#include <cstring>
+#include <limits>
+#include <set>
+
+#include "geoyolo_slam/eval/trajectory_eval.h"
+#include "geoyolo_slam/synth/renderer.h"
+#include "geoyolo_slam/synth/scene.h"
+
+using namespace geoyolo;
+
+namespace {
+sensor_msgs::Image toImage(const cv::Mat& m, const std::string& encoding, const ros::Time& stamp) {
+  sensor_msgs::Image img;
+  img.header.stamp = stamp;
+  img.header.frame_id = "camera";
+  img.height = static_cast<uint32_t>(m.rows);
+  img.width = static_cast<uint32_t>(m.cols);
+  img.encoding = encoding;
+  img.step = static_cast<uint32_t>(m.cols * m.elemSize());
+  img.data.resize(static_cast<size_t>(img.step) * img.height);
+  for (int r = 0; r < m.rows; ++r) std::memcpy(&img.data[static_cast<size_t>(r) * img.step], m.ptr(r), img.step);
+  return img;
+}
+}  // namespace
+
+TEST(RosGraph, LockstepSyntheticTrajectory) {
+  ros::NodeHandle nh, pnh("~");
+  std::string scenario;
+  int frames = 150;
+  double max_ate = 0.02;
+  pnh.param<std::string>("scenario", scenario, "sitting_xyz");
+  pnh.param("frames", frames, 150);
+  pnh.param("max_ate_m", max_ate, 0.02);
+
+  auto rgb_pub = nh.advertise<sensor_msgs::Image>("camera/rgb/image_color", 2);
+  auto depth_pub = nh.advertise<sensor_msgs::Image>("camera/depth/image", 2);
+  io::Trajectory poses;
+  nav_msgs::Path last_path;
+  double acked = -1;
+  std::string last_state;
+  auto pose_sub = nh.subscribe<geometry_msgs::PoseStamped>("geoyolo/pose", 1000, [&](const geometry_msgs::PoseStampedConstPtr& p) {
+    EXPECT_EQ(p->header.frame_id, "map");
+    io::StampedPose s;
+    s.stamp = p->header.stamp.toSec();
+    s.pose.translation() = Eigen::Vector3d(p->pose.position.x, p->pose.position.y, p->pose.position.z);
+    s.pose.linear() = Eigen::Quaterniond(p->pose.orientation.w, p->pose.orientation.x, p->pose.orientation.y,
+                                         p->pose.orientation.z).normalized().toRotationMatrix();
+    poses.push_back(s);
+  });
+  auto path_sub = nh.subscribe<nav_msgs::Path>("geoyolo/path", 10, [&](const nav_msgs::PathConstPtr& p) { last_path = *p; });
+  auto ack_sub = nh.subscribe<std_msgs::Header>("geoyolo/tracked", 10, [&](const std_msgs::HeaderConstPtr& h) {
+    acked = h->stamp.toSec();
+    last_state = h->frame_id;
+  });
+  const ros::WallTime wait_until = ros::WallTime::now() + ros::WallDuration(30.0);
+  while ((rgb_pub.getNumSubscribers() == 0 || depth_pub.getNumSubscribers() == 0 || pose_sub.getNumPublishers() == 0 ||
+          ack_sub.getNumPublishers() == 0) && ros::WallTime::now() < wait_until) {
+    ros::spinOnce();
+    ros::WallDuration(0.05).sleep();
+  }
+  ASSERT_GT(rgb_pub.getNumSubscribers(), 0u) << "SLAM node did not subscribe";
+
+  synth::SceneContent content;
+  synth::CameraMotion motion;
+  synth::parseScenario(scenario, content, motion);
+  const synth::SyntheticScene scene(content, motion, 1);
+  io::Trajectory gt;
+  std::set<double> image_stamps;
+  for (int i = 0; i < frames; ++i) {
+    const double t = i / 30.0;
+    const ros::Time stamp(1700000000.0 + t);
+    const synth::RenderedView v = synth::renderView(scene.boxesAt(t), scene.cameraPose(t), synth::PinholeIntrinsics{});
+    cv::Mat bgr, depth;
+    synth::applySensorModel(v, synth::SensorModel{}, 1, static_cast<uint32_t>(i), bgr, depth);
+    depth.setTo(std::numeric_limits<float>::quiet_NaN(), depth == 0);
+    gt.push_back({stamp.toSec(), scene.cameraPose(t)});
+    image_stamps.insert(stamp.toSec());
+    rgb_pub.publish(toImage(bgr, "bgr8", stamp));
+    depth_pub.publish(toImage(depth, "32FC1", stamp));
+    const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(20.0);
+    while (acked < stamp.toSec() - 1e-6 && ros::WallTime::now() < deadline) {
+      ros::spinOnce();
+      ros::WallDuration(0.001).sleep();
+    }
+    ASSERT_GE(acked, stamp.toSec() - 1e-6) << "no acknowledgement for frame " << i;
+  }
+  const ros::WallTime drain = ros::WallTime::now() + ros::WallDuration(1.0);
+  while (ros::WallTime::now() < drain) {
+    ros::spinOnce();
+    ros::WallDuration(0.01).sleep();
+  }
+  EXPECT_EQ(last_state, "ok");
+  ASSERT_GE(poses.size(), static_cast<size_t>(frames - 2)) << "frames not tracked";
+  for (const auto& p : poses) EXPECT_EQ(image_stamps.count(p.stamp), 1u) << "pose stamp " << p.stamp << " is no image stamp";
+  ASSERT_FALSE(last_path.poses.empty());
+  EXPECT_EQ(last_path.header.frame_id, "map");
+  EXPECT_NEAR(last_path.poses.back().header.stamp.toSec(), gt.back().stamp, 1e-6);
+  const auto result = eval::evaluateTrajectory(gt, poses, {});
+  std::printf("ROS graph, lockstep, %s, %d frames: ATE RMSE %.4f m (bound %.3f)\n", scenario.c_str(), frames,
+              result.ate.rmse, max_ate);
+  EXPECT_LT(result.ate.rmse, max_ate);
+}
+
+int main(int argc, char** argv) {
+  testing::InitGoogleTest(&argc, argv);
+  ros::init(argc, argv, "test_ros_graph");
+  return RUN_ALL_TESTS();
+}

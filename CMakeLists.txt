@@ -61,6 +61,8 @@ add_executable(geoyolo_evaluate src/tools/evaluate_main.cpp)
 target_link_libraries(geoyolo_evaluate geoyolo_core)
 add_executable(geoyolo_synth src/tools/synth_main.cpp)
 target_link_libraries(geoyolo_synth geoyolo_core)
+add_executable(geoyolo_bench_orb src/tools/bench_orb_main.cpp)
+target_link_libraries(geoyolo_bench_orb geoyolo_core)
 add_executable(geoyolo_learn_orb_pattern src/tools/learn_orb_pattern_main.cpp)
 target_link_libraries(geoyolo_learn_orb_pattern geoyolo_core)
 
@@ -89,7 +91,7 @@ add_executable(geoyolo_run src/tools/run_main.cpp)
 target_link_libraries(geoyolo_run geoyolo_ros)
 
 install(TARGETS geoyolo_core geoyolo_ros geoyolo_slam_ros geoyolo_nodelets slam_node player_node
-  geoyolo_evaluate geoyolo_synth geoyolo_run geoyolo_to_bag geoyolo_learn_orb_pattern
+  geoyolo_evaluate geoyolo_synth geoyolo_run geoyolo_to_bag geoyolo_learn_orb_pattern geoyolo_bench_orb
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})

@@ -16,3 +16,18 @@ depth:
 dataset:
   max_association_dt_s: 0.02
   groundtruth_frame: camera
+orb:
+  n_features: 1000         # per frame
+  scale_factor: 1.2
+  n_levels: 8
+  fast_threshold_high: 20
+  fast_threshold_low: 7
+tracking:
+  close_depth_m: 3.0       # depth trusted like stereo below this (ORB-SLAM's ThDepth)
+  min_inliers: 30
+  max_frames_between_keyframes: 30
+  keyframe_ref_ratio: 0.75
+  lockstep_mapping_busy_frames: 0
+mapping:
+  bundle_adjustment: true
+  ba_threads: 2

@@ -52,6 +52,7 @@ SlamConfig loadSlamConfig(const std::string& path) {
   read(tr, "max_frames_between_keyframes", c.tracking.max_frames_between_keyframes, wt);
   read(tr, "min_frames_between_keyframes", c.tracking.min_frames_between_keyframes, wt);
   read(tr, "keyframe_ref_ratio", c.tracking.keyframe_ref_ratio, wt);
+  read(tr, "lockstep_mapping_busy_frames", c.tracking.lockstep_mapping_busy_frames, wt);
   read(tr, "min_new_points", c.tracking.min_new_points, wt);
   read(tr, "relocalization_candidates", c.tracking.relocalization_candidates, wt);
   requirePositive(c.tracking.close_depth_m, "close_depth_m", wt);

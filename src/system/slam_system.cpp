@@ -12,14 +12,21 @@ SlamSystem::SlamSystem(const SlamConfig& config, MappingMode mode)
     tracker_->setKeyFrameSink([this](const map::KeyFramePtr& kf) { mapper_->enqueue(kf); },
                               [this] { return mapper_->idle(); });
   } else {
-    tracker_->setKeyFrameSink([this](const map::KeyFramePtr& kf) { mapper_->processKeyFrame(kf); },
-                              [] { return true; });
+    tracker_->setKeyFrameSink(
+        [this](const map::KeyFramePtr& kf) {
+          last_keyframe_frame_ = frames_;
+          mapper_->processKeyFrame(kf);
+        },
+        [this] {
+          return frames_ >= last_keyframe_frame_ + static_cast<size_t>(config_.tracking.lockstep_mapping_busy_frames);
+        });
   }
 }
 
 SlamSystem::~SlamSystem() { finish(); }
 
 tracking::TrackingResult SlamSystem::processFrame(const cv::Mat& bgr, const cv::Mat& depth_m, double stamp) {
+  ++frames_;
   return tracker_->track(bgr, depth_m, stamp);
 }
 

@@ -45,6 +45,7 @@ class SlamSystem {
   map::Map map_;
   std::unique_ptr<tracking::Tracker> tracker_;
   std::unique_ptr<mapping::LocalMapper> mapper_;
+  size_t frames_ = 0, last_keyframe_frame_ = 0;
 };
 
 }  // namespace geoyolo::system

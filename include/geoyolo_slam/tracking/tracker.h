@@ -28,6 +28,10 @@ struct TrackingParams {
   double close_depth_m = 3.0;           ///< "close" points: depth trusted like stereo
   int max_frames_between_keyframes = 30;
   int min_frames_between_keyframes = 0;
+  /// Lockstep mode runs local mapping inline, so it is always idle when asked;
+  /// it counts as busy for this many frames after a keyframe, about the time
+  /// local mapping needs in real time (keeps the keyframe rate realistic).
+  int lockstep_mapping_busy_frames = 0;
   float keyframe_ref_ratio = 0.75f;     ///< new keyframe when tracked < ratio * reference's points
   int min_new_points = 100;             ///< closest points created per keyframe at least
   int relocalization_candidates = 20;   ///< most recent keyframes tried after a loss

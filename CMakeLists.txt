@@ -12,7 +12,7 @@ find_package(catkin REQUIRED COMPONENTS
   roscpp rosbag std_msgs sensor_msgs geometry_msgs nav_msgs tf2_msgs tf2_ros message_filters nodelet pluginlib
   message_generation)
 find_package(Eigen3 REQUIRED NO_MODULE)
-find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d dnn)
 find_package(yaml-cpp REQUIRED)
 find_package(Ceres REQUIRED)
 
@@ -52,6 +52,8 @@ add_library(geoyolo_core
   src/tracking/tracker.cpp
   src/system/slam_config.cpp
   src/system/slam_system.cpp
+  src/detection/segmentation.cpp
+  src/detection/yolo_segmenter.cpp
 )
 target_include_directories(geoyolo_core PUBLIC include ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(geoyolo_core PUBLIC Eigen3::Eigen ${OpenCV_LIBS} yaml-cpp Ceres::ceres)
@@ -61,6 +63,8 @@ add_executable(geoyolo_evaluate src/tools/evaluate_main.cpp)
 target_link_libraries(geoyolo_evaluate geoyolo_core)
 add_executable(geoyolo_synth src/tools/synth_main.cpp)
 target_link_libraries(geoyolo_synth geoyolo_core)
+add_executable(geoyolo_detect src/tools/detect_main.cpp)
+target_link_libraries(geoyolo_detect geoyolo_core)
 add_executable(geoyolo_bench_orb src/tools/bench_orb_main.cpp)
 target_link_libraries(geoyolo_bench_orb geoyolo_core)
 add_executable(geoyolo_learn_orb_pattern src/tools/learn_orb_pattern_main.cpp)
@@ -91,7 +95,7 @@ add_executable(geoyolo_run src/tools/run_main.cpp)
 target_link_libraries(geoyolo_run geoyolo_ros)
 
 install(TARGETS geoyolo_core geoyolo_ros geoyolo_slam_ros geoyolo_nodelets slam_node player_node
-  geoyolo_evaluate geoyolo_synth geoyolo_run geoyolo_to_bag geoyolo_learn_orb_pattern geoyolo_bench_orb
+  geoyolo_evaluate geoyolo_synth geoyolo_run geoyolo_to_bag geoyolo_learn_orb_pattern geoyolo_bench_orb geoyolo_detect
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
@@ -105,11 +109,14 @@ if(CATKIN_ENABLE_TESTING)
   if(DEFINED ENV{GEOYOLO_SHARED_DIR})
     set(GEOYOLO_SHARED_DIR "$ENV{GEOYOLO_SHARED_DIR}")
   else()
-    get_filename_component(GEOYOLO_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" ABSOLUTE)
+    # REALPATH: the package is reached through the workspace's symlink.
+    get_filename_component(repo_dir "${PROJECT_SOURCE_DIR}" REALPATH)
+    get_filename_component(GEOYOLO_SHARED_DIR "${repo_dir}/../shared" ABSOLUTE)
   endif()
   set(test_defs GEOYOLO_SHARED_DIR="${GEOYOLO_SHARED_DIR}"
-                GEOYOLO_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
-  foreach(t test_io test_eval test_synth test_optimization test_features test_slam)
+                GEOYOLO_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config"
+                GEOYOLO_SCRIPTS_DIR="${PROJECT_SOURCE_DIR}/scripts")
+  foreach(t test_io test_eval test_synth test_optimization test_features test_slam test_detection)
     catkin_add_gtest(${t} test/${t}.cpp test/test_support.cpp)
     target_link_libraries(${t} geoyolo_core ${OpenCV_LIBS} gtest_main)
     target_compile_definitions(${t} PRIVATE ${test_defs})

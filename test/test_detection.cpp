@@ -1,0 +1,200 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// YOLOv8-seg through OpenCV DNN on the shared test images and TUM frames,
+// depth completion inside masks, class groups, bad models and images, and
+// the export-model fix on a graph with the failing pattern.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <opencv2/dnn.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <random>
+
+#include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/detection/yolo_segmenter.h"
+#include "geoyolo_slam/io/depth.h"
+#include "test_support.h"
+
+using namespace geoyolo;
+namespace fs = std::filesystem;
+
+namespace {
+std::string model(int size) { return test::sharedDir() + "/models/yolov8n-seg-" + std::to_string(size) + ".onnx"; }
+
+detection::YoloSegmenter& segmenter640() {
+  static detection::YoloSegmenter s({model(640), 640});
+  return s;
+}
+
+int countClass(const detection::Segmentation& seg, const std::string& name, float min_score) {
+  int n = 0;
+  for (const auto& i : seg.instances) n += (i.class_name == name && i.score >= min_score) ? 1 : 0;
+  return n;
+}
+
+// The mask must sit inside its box, fill a plausible part of it, and be centred in it.
+void expectMaskFitsBox(const detection::Segmentation& seg, const detection::Instance& inst) {
+  const cv::Mat mask = seg.labels == inst.id;
+  ASSERT_EQ(cv::countNonZero(mask), static_cast<int>(inst.area));
+  const cv::Rect bb = cv::boundingRect(mask);
+  EXPECT_EQ((bb & inst.box), bb) << inst.class_name << " mask leaves its box";
+  const double fill = inst.area / static_cast<double>(inst.box.area());
+  EXPECT_GT(fill, 0.2) << inst.class_name;
+  const cv::Moments m = cv::moments(mask, true);
+  const cv::Point2d c(m.m10 / m.m00, m.m01 / m.m00);
+  EXPECT_LT(std::abs(c.x - (inst.box.x + inst.box.width / 2.0)), 0.25 * inst.box.width) << inst.class_name;
+  EXPECT_LT(std::abs(c.y - (inst.box.y + inst.box.height / 2.0)), 0.25 * inst.box.height) << inst.class_name;
+}
+}  // namespace
+
+TEST(YoloSegmenter, BusImageHasTheBusAndFourPersons) {
+  GEOYOLO_REQUIRE_SHARED("models/yolov8n-seg-640.onnx");
+  const cv::Mat img = cv::imread(test::sharedDir() + "/images/bus.jpg");
+  ASSERT_FALSE(img.empty());
+  const detection::Segmentation seg = segmenter640().segment(img);
+  EXPECT_EQ(countClass(seg, "bus", 0.8f), 1);
+  EXPECT_GE(countClass(seg, "person", 0.25f), 4);
+  ASSERT_EQ(seg.labels.size(), img.size());
+  for (const auto& inst : seg.instances) {
+    if (inst.class_name == "bus" || inst.class_name == "person") expectMaskFitsBox(seg, inst);
+    if (inst.class_name == "person") EXPECT_EQ(inst.group, detection::ClassGroup::kPriorDynamic);
+  }
+  for (size_t i = 1; i < seg.instances.size(); ++i) EXPECT_GE(seg.instances[i - 1].score, seg.instances[i].score);
+}
+
+TEST(YoloSegmenter, ZidaneHasTwoPersonsAtBothSizes) {
+  GEOYOLO_REQUIRE_SHARED("models/yolov8n-seg-320.onnx");
+  const cv::Mat img = cv::imread(test::sharedDir() + "/images/zidane.jpg");
+  EXPECT_EQ(countClass(segmenter640().segment(img), "person", 0.5f), 2);
+  detection::YoloSegmenter s320({model(320), 320});
+  EXPECT_EQ(countClass(s320.segment(img), "person", 0.5f), 2);
+}
+
+TEST(YoloSegmenter, BothSeatedPersonsInTumSittingFrames) {
+  GEOYOLO_REQUIRE_SHARED("data/tum_fr3_sitting_xyz_rgb20/rgb");
+  int frames = 0, both = 0;
+  for (const auto& e : fs::directory_iterator(test::sharedDir() + "/data/tum_fr3_sitting_xyz_rgb20/rgb")) {
+    const cv::Mat img = cv::imread(e.path().string());
+    ASSERT_FALSE(img.empty());
+    ++frames;
+    both += countClass(segmenter640().segment(img), "person", 0.25f) >= 2 ? 1 : 0;
+  }
+  EXPECT_EQ(frames, 20);
+  EXPECT_GE(both, 18);
+}
+
+TEST(YoloSegmenter, BadModelsAndImagesGiveClearErrors) {
+  GEOYOLO_REQUIRE_SHARED("models/yolov8n-seg-320.onnx");
+  auto message = [](auto&& fn) {
+    try {
+      fn();
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(message([] { detection::YoloSegmenter s({"/nonexistent/model.onnx", 640}); }).find("model file not found"),
+            std::string::npos);
+  const std::string dir = test::makeTempDir("det");
+  test::writeText(dir + "/corrupt.onnx", "this is not an onnx file");
+  EXPECT_NE(message([&] { detection::YoloSegmenter s({dir + "/corrupt.onnx", 640}); }).find("cannot load model"),
+            std::string::npos);
+  // The 320 model run at 640 does not produce the expected shapes.
+  const std::string wrong = message([] { detection::YoloSegmenter s({model(320), 640}); });
+  EXPECT_NE(wrong.find("does not take a 640x640 input"), std::string::npos) << wrong;
+  EXPECT_NE(message([] { segmenter640().segment(cv::Mat()); }).find("empty image"), std::string::npos);
+  EXPECT_NE(message([] { segmenter640().segment(cv::Mat(480, 640, CV_8UC1, cv::Scalar(9))); }).find("BGR8"),
+            std::string::npos);
+}
+
+TEST(ClassGroups, DefaultsAndYaml) {
+  const detection::ClassGroups d;
+  EXPECT_EQ(d.groupOf("person"), detection::ClassGroup::kPriorDynamic);
+  EXPECT_EQ(d.groupOf("chair"), detection::ClassGroup::kMovable);
+  EXPECT_EQ(d.groupOf("tv"), detection::ClassGroup::kStatic);
+  const auto y = detection::ClassGroups::fromYaml(test::configPath("classes.yaml"));
+  EXPECT_EQ(y.groupOf("dog"), detection::ClassGroup::kPriorDynamic);
+  EXPECT_EQ(y.groupOf("laptop"), detection::ClassGroup::kMovable);
+  const std::string dir = test::makeTempDir("cls");
+  test::writeText(dir + "/bad.yaml", "prior_dynamic: [person, unicorn]\n");
+  EXPECT_THROW(detection::ClassGroups::fromYaml(dir + "/bad.yaml"), Error);
+  EXPECT_EQ(detection::cocoClassNames().size(), 80u);
+}
+
+TEST(DepthCompletion, FillsHolesFromTheSameInstanceWithinTwoCentimetres) {
+  // Two instances side by side at different depths (a sloped plane each), 15 %
+  // random holes plus a hole stripe along their common border.
+  cv::Mat truth(120, 160, CV_32FC1), labels(120, 160, CV_16UC1, cv::Scalar(0));
+  for (int r = 0; r < truth.rows; ++r) {
+    for (int c = 0; c < truth.cols; ++c) {
+      const bool left = c < 80;
+      truth.at<float>(r, c) = left ? 1.5f + 0.002f * r : 3.0f + 0.001f * c;
+      if (r >= 10 && r < 110 && c >= 10 && c < 150) labels.at<uint16_t>(r, c) = left ? 1 : 2;
+    }
+  }
+  cv::Mat depth = truth.clone();
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<float> u(0, 1);
+  for (int r = 0; r < depth.rows; ++r) {
+    for (int c = 0; c < depth.cols; ++c) {
+      if (u(rng) < 0.15f || (c >= 77 && c <= 82)) depth.at<float>(r, c) = 0;
+    }
+  }
+  const cv::Mat before = depth.clone();
+  const auto stats = detection::completeDepthInMasks(depth, labels);
+  EXPECT_GT(stats.holes_in_masks, 1000u);
+  EXPECT_GT(stats.filledFraction(), 0.99);
+  double worst = 0;
+  for (int r = 0; r < depth.rows; ++r) {
+    for (int c = 0; c < depth.cols; ++c) {
+      if (labels.at<uint16_t>(r, c) == 0) {
+        EXPECT_EQ(depth.at<float>(r, c), before.at<float>(r, c)) << "outside the masks nothing changes";
+      } else if (before.at<float>(r, c) == 0 && depth.at<float>(r, c) > 0) {
+        worst = std::max(worst, static_cast<double>(std::abs(depth.at<float>(r, c) - truth.at<float>(r, c))));
+      }
+    }
+  }
+  EXPECT_LT(worst, 0.02) << "a fill took depth from the other instance";
+}
+
+TEST(DepthCompletion, RealTumFrameWithYoloMasks) {
+  GEOYOLO_REQUIRE_SHARED("data/tum_single_frame/TUM_depth.png");
+  const cv::Mat img = cv::imread(test::sharedDir() + "/data/tum_single_frame/TUM_color.png");
+  const cv::Mat raw = cv::imread(test::sharedDir() + "/data/tum_single_frame/TUM_depth.png", cv::IMREAD_UNCHANGED);
+  cv::Mat depth = io::decodeDepth(raw, io::DepthSpec{}, "TUM_depth.png");
+  const auto seg = segmenter640().segment(img);
+  ASSERT_FALSE(seg.instances.empty());
+  const auto stats = detection::completeDepthInMasks(depth, seg.labels);
+  std::printf("tum_single_frame: %zu instances, %zu in-mask holes, %.1f %% filled\n", seg.instances.size(),
+              stats.holes_in_masks, 100 * stats.filledFraction());
+  EXPECT_GT(stats.filledFraction(), 0.5);
+}
+
+TEST(ExportModel, ExpandsTheStrideConstantSoOpenCvRunsIt) {
+  const std::string dir = test::makeTempDir("export");
+  const std::string cmd = "/usr/bin/python3 " + std::string(GEOYOLO_SCRIPTS_DIR) + "/export_model.py --self-test " + dir;
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  const int n = 84;
+  cv::Mat a(std::vector<int>{1, 4, 1, n}, CV_32F), b(std::vector<int>{1, 112, 1, n}, CV_32F),
+      p(std::vector<int>{1, 32, 16, 16}, CV_32F);
+  cv::randu(a, 0, 1), cv::randu(b, 0, 1), cv::randu(p, -1, 1);
+  auto run = [&](const std::string& file, std::vector<cv::Mat>& outs) {
+    cv::dnn::Net net = cv::dnn::readNetFromONNX(file);
+    net.setInput(a, "a");
+    net.setInput(b, "b");
+    net.setInput(p, "p");
+    net.forward(outs, std::vector<cv::String>{"output0", "output1"});
+  };
+  std::vector<cv::Mat> outs;
+  // The plain pattern reproduces OpenCV 4.6's failure...
+  EXPECT_THROW(run(dir + "/pattern.onnx", outs), cv::Exception);
+  // ...the exported graph runs and computes stride * box.
+  ASSERT_NO_THROW(run(dir + "/pattern_fixed.onnx", outs));
+  ASSERT_EQ(outs[0].size[1], 116);
+  for (int j = 0; j < n; ++j) {
+    const float stride = 8.0f * static_cast<float>(j % 3 + 1);
+    EXPECT_FLOAT_EQ(outs[0].ptr<float>()[2 * n + j], a.ptr<float>()[2 * n + j] * stride);
+  }
+}

@@ -10,10 +10,13 @@
 #include <opencv2/dnn.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <map>
 #include <random>
 
 #include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/detection/mask_source.h"
 #include "geoyolo_slam/detection/yolo_segmenter.h"
+#include "geoyolo_slam/synth/sequence.h"
 #include "geoyolo_slam/io/depth.h"
 #include "test_support.h"
 
@@ -197,4 +200,48 @@ TEST(ExportModel, ExpandsTheStrideConstantSoOpenCvRunsIt) {
     const float stride = 8.0f * static_cast<float>(j % 3 + 1);
     EXPECT_FLOAT_EQ(outs[0].ptr<float>()[2 * n + j], a.ptr<float>()[2 * n + j] * stride);
   }
+}
+
+TEST(MaskSources, OracleReadsTheGeneratorsGroundTruth) {
+  const std::string dir = test::makeTempDir("oracle");
+  synth::SequenceOptions o;
+  o.scenario = "walking_static";
+  o.frames = 140;  // the carried box starts moving at 3 s
+  o.out_dir = dir;
+  synth::generateSequence(o);
+  detection::OracleMaskSource oracle(dir);
+  const std::string first = dir + "/rgb/" + synth::formatStamp(o.start_stamp) + ".png";
+  const detection::Segmentation seg = oracle.masksFor(cv::Mat(), first);
+  std::map<uint16_t, detection::Instance> by_id;
+  for (const auto& i : seg.instances) by_id[i.id] = i;
+  ASSERT_TRUE(by_id.count(synth::SyntheticScene::kSeatedPerson));
+  EXPECT_EQ(by_id[synth::SyntheticScene::kSeatedPerson].class_name, "person");
+  EXPECT_EQ(by_id[synth::SyntheticScene::kSeatedPerson].group, detection::ClassGroup::kPriorDynamic);
+  EXPECT_EQ(static_cast<int>(by_id[synth::SyntheticScene::kSeatedPerson].area),
+            cv::countNonZero(seg.labels == synth::SyntheticScene::kSeatedPerson));
+  const auto flags0 = oracle.movingFlags(first);
+  EXPECT_TRUE(flags0.at(synth::SyntheticScene::kWalkingPerson));
+  EXPECT_FALSE(flags0.at(synth::SyntheticScene::kSeatedPerson));
+  const std::string later = dir + "/rgb/" + synth::formatStamp(o.start_stamp + 135 / 30.0) + ".png";
+  EXPECT_TRUE(oracle.movingFlags(later).at(synth::SyntheticScene::kCarriedBox));
+  EXPECT_THROW(oracle.masksFor(cv::Mat(), dir + "/rgb/999.png"), Error);
+  EXPECT_THROW(detection::OracleMaskSource("/nonexistent/seq"), Error);
+}
+
+TEST(MaskSources, FolderRoundTrip) {
+  GEOYOLO_REQUIRE_SHARED("models/yolov8n-seg-640.onnx");
+  const cv::Mat img = cv::imread(test::sharedDir() + "/images/zidane.jpg");
+  const detection::Segmentation seg = segmenter640().segment(img);
+  const std::string dir = test::makeTempDir("maskdir");
+  detection::writeSegmentation(dir, "zidane", seg);
+  detection::FolderMaskSource folder(dir);
+  const detection::Segmentation back = folder.masksFor(img, "/any/where/zidane.jpg");
+  EXPECT_EQ(cv::countNonZero(back.labels != seg.labels), 0);
+  ASSERT_EQ(back.instances.size(), seg.instances.size());
+  for (size_t i = 0; i < seg.instances.size(); ++i) {
+    EXPECT_EQ(back.instances[i].class_name, seg.instances[i].class_name);
+    EXPECT_EQ(back.instances[i].box, seg.instances[i].box);
+    EXPECT_NEAR(back.instances[i].score, seg.instances[i].score, 1e-4);
+  }
+  EXPECT_THROW(folder.masksFor(img, "missing.png"), Error);
 }

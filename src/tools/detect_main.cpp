@@ -9,6 +9,7 @@
 
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/common/timing.h"
+#include "geoyolo_slam/detection/mask_source.h"
 #include "geoyolo_slam/detection/yolo_segmenter.h"
 #include "geoyolo_slam/io/atomic_file.h"
 
@@ -20,10 +21,11 @@ namespace {
 void usage(FILE* out) {
   std::fprintf(out,
                "usage: geoyolo_detect --model M.onnx [--size 640|320] [--conf 0.25] [--classes classes.yaml]\n"
-               "                      [--json FILE] [--overlay DIR] <image-or-folder>...\n\n"
+               "                      [--json FILE] [--overlay DIR] [--masks-out DIR] <image-or-folder>...\n\n"
                "Instance segmentation with a YOLOv8-seg ONNX model through OpenCV DNN. Prints one line per\n"
                "instance and a timing table; --json writes {\"frames\": [{\"file\", \"instances\": [...]}]};\n"
-               "--overlay writes each image with its masks and boxes drawn.\n");
+               "--overlay writes each image with its masks and boxes drawn; --masks-out saves label PNG + JSON per\n"
+               "image, for `run --masks <DIR>` (slow networks offline, SLAM runs reuse them).\n");
 }
 
 cv::Mat overlay(const cv::Mat& bgr, const detection::Segmentation& seg) {
@@ -55,7 +57,7 @@ std::string jsonEscape(const std::string& s) {
 
 int main(int argc, char** argv) {
   detection::SegmenterParams params;
-  std::string json_path, overlay_dir, classes_path;
+  std::string json_path, overlay_dir, classes_path, masks_dir;
   std::vector<std::string> inputs;
   try {
     for (int i = 1; i < argc; ++i) {
@@ -79,6 +81,8 @@ int main(int argc, char** argv) {
         json_path = value();
       } else if (a == "--overlay") {
         overlay_dir = value();
+      } else if (a == "--masks-out") {
+        masks_dir = value();
       } else if (!a.empty() && a[0] == '-') {
         throw Error("unknown option " + a);
       } else {
@@ -120,20 +124,14 @@ int main(int argc, char** argv) {
       timing.add("inference", t.inference);
       timing.add("decode", t.decode);
       std::printf("%s: %zu instances\n", files[f].c_str(), seg.instances.size());
-      json += std::string(f ? ", " : "") + "{\"file\": \"" + jsonEscape(files[f]) + "\", \"instances\": [";
-      for (size_t k = 0; k < seg.instances.size(); ++k) {
-        const auto& in = seg.instances[k];
+      json += std::string(f ? ", " : "") + "{\"file\": \"" + jsonEscape(files[f]) + "\", \"instances\": " +
+              detection::instancesJson(seg);
+      for (const auto& in : seg.instances) {
         std::printf("  %-14s %.2f  box %d %d %d %d  area %u  %s\n", in.class_name.c_str(), in.score, in.box.x, in.box.y,
                     in.box.width, in.box.height, in.area, detection::toString(in.group).c_str());
-        char buf[384];
-        std::snprintf(buf, sizeof(buf),
-                      "%s{\"id\": %u, \"class_id\": %d, \"class_name\": \"%s\", \"score\": %.4f, \"box\": [%d, %d, %d, %d], "
-                      "\"area\": %u, \"group\": \"%s\"}",
-                      k ? ", " : "", in.id, in.class_id, jsonEscape(in.class_name).c_str(), in.score, in.box.x, in.box.y,
-                      in.box.width, in.box.height, in.area, detection::toString(in.group).c_str());
-        json += buf;
       }
-      json += "]}";
+      if (!masks_dir.empty()) detection::writeSegmentation(masks_dir, fs::path(files[f]).stem().string(), seg);
+      json += "}";
       if (!overlay_dir.empty()) {
         const std::string out = (fs::path(overlay_dir) / (fs::path(files[f]).stem().string() + "_overlay.png")).string();
         if (!cv::imwrite(out, overlay(bgr, seg))) throw Error("cannot write " + out);

@@ -55,6 +55,7 @@ add_library(geoyolo_core
   src/detection/segmentation.cpp
   src/detection/yolo_segmenter.cpp
   src/detection/mask_source.cpp
+  src/dynamics/motion_check.cpp
 )
 target_include_directories(geoyolo_core PUBLIC include ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(geoyolo_core PUBLIC Eigen3::Eigen ${OpenCV_LIBS} yaml-cpp Ceres::ceres)

@@ -31,6 +31,16 @@ void FeatureSet::assignDepthAndGrid(const cv::Mat& depth_m, const camera::Pinhol
   }
 }
 
+void FeatureSet::assignInstances(const cv::Mat& labels) {
+  instance.assign(keypoints.size(), 0);
+  excluded.assign(keypoints.size(), 0);
+  if (labels.empty()) return;
+  for (size_t i = 0; i < keypoints.size(); ++i) {
+    const int u = cvRound(keypoints[i].pt.x), v = cvRound(keypoints[i].pt.y);
+    if (u >= 0 && v >= 0 && u < labels.cols && v < labels.rows) instance[i] = labels.at<uint16_t>(v, u);
+  }
+}
+
 void FeatureSet::featuresInArea(float u, float v, float r, int min_level, int max_level,
                                 std::vector<size_t>& out) const {
   out.clear();
@@ -47,6 +57,7 @@ void FeatureSet::featuresInArea(float u, float v, float r, int min_level, int ma
         const int level = keypoints[i].octave;
         if (min_level >= 0 && level < min_level) continue;
         if (max_level >= 0 && level > max_level) continue;
+        if (!excluded.empty() && excluded[i]) continue;
         const float dx = points[i].x - u, dy = points[i].y - v;
         if (dx * dx + dy * dy <= r2) out.push_back(i);
       }

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "geoyolo_slam/dynamics/motion_check.h"
 #include "geoyolo_slam/features/orb_extractor.h"
 #include "geoyolo_slam/map/keyframe.h"
 
@@ -81,6 +82,11 @@ void MapPoint::updateNormalAndDepth(const ScaleInfo& scales) {
   const int level = reference_->features().keypoints[it->second].octave;
   max_distance_ = dist * scales.scale[static_cast<size_t>(level)];
   min_distance_ = max_distance_ / scales.scale[static_cast<size_t>(scales.levels - 1)];
+}
+
+void MapPoint::observeMotion(bool dynamic, double alpha, double beta, double threshold) {
+  moving_probability_ = dynamics::updateMovingProbability(moving_probability_, dynamic, alpha, beta);
+  excluded_ = moving_probability_ > threshold;
 }
 
 void MapPoint::setDescriptor(const uint8_t* d) {

@@ -89,7 +89,7 @@ int searchByProjection(map::Frame& current, const map::Frame& last, float radius
   std::vector<size_t> candidates;
   for (size_t i = 0; i < last.map_points.size(); ++i) {
     const map::MapPointPtr& mp = last.map_points[i];
-    if (!mp || last.outlier[i] || mp->isBad()) continue;
+    if (!mp || last.outlier[i] || mp->isBad() || mp->isExcluded()) continue;
     const Eigen::Vector3d pc = current.T_cw * mp->position();
     if (pc.z() <= 0) continue;
     const Eigen::Vector2d uv = cam.project(pc);
@@ -159,11 +159,12 @@ int searchByDescriptors(const map::KeyFrame& kf, map::Frame& frame, float ratio)
   std::vector<int> taken_dist(frame.size(), 256);
   for (size_t i = 0; i < kf.mapPoints().size(); ++i) {
     const map::MapPointPtr& mp = kf.mapPoint(i);
-    if (!mp || mp->isBad()) continue;
+    if (!mp || mp->isBad() || mp->isExcluded()) continue;
     const uint8_t* d1 = kf.features().descriptor(i);
     int best = 256, second = 256;
     size_t best_idx = 0;
     for (size_t j = 0; j < frame.size(); ++j) {
+      if (!frame.features.excluded.empty() && frame.features.excluded[j]) continue;
       const int d = descriptorDistance(d1, frame.features.descriptor(j));
       if (d < best) second = best, best = d, best_idx = j;
       else if (d < second) second = d;

@@ -63,7 +63,7 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
     const size_t n_local = keyframes.size();
     for (size_t i = 0; i < n_local; ++i) {
       for (const map::MapPointPtr& mp : keyframes[i]->mapPoints()) {
-        if (!mp || mp->isBad() || mp->ba_local_kf == tag) continue;
+        if (!mp || mp->isBad() || mp->isExcluded() || mp->ba_local_kf == tag) continue;
         mp->ba_local_kf = tag;
         points.push_back(mp);
       }

@@ -60,6 +60,10 @@ int optimizePose(map::Frame& frame, const camera::PinholeCamera& cam, const map:
     const map::MapPointPtr& mp = frame.map_points[i];
     if (!mp) continue;
     frame.outlier[i] = 0;
+    if (mp->isExcluded()) {  // believed to be on a moving object
+      frame.outlier[i] = 1;
+      continue;
+    }
     const int level = frame.features.keypoints[i].octave;
     terms.push_back({i, frame.features.u_right[i] > 0, std::sqrt(scales.inv_sigma2[static_cast<size_t>(level)]),
                      mp->position()});

@@ -58,6 +58,25 @@ SlamConfig loadSlamConfig(const std::string& path) {
   requirePositive(c.tracking.close_depth_m, "close_depth_m", wt);
   requirePositive(c.tracking.motion_search_radius_px, "motion_search_radius_px", wt);
 
+  const std::string wd = path + " dynamics";
+  const YAML::Node dy = root["dynamics"];
+  std::string mode = tracking::toString(c.tracking.dynamics_mode);
+  read(dy, "mode", mode, wd);
+  c.tracking.dynamics_mode = tracking::parseDynamicsMode(mode);
+  auto& d = c.tracking.dynamics;
+  read(dy, "epipolar_thresh_sigma", d.epipolar_thresh_sigma, wd);
+  read(dy, "depth_thresh_sigma", d.depth_thresh_sigma, wd);
+  read(dy, "reprojection_thresh_sigma", d.reprojection_thresh_sigma, wd);
+  read(dy, "instance_outlier_ratio", d.instance_outlier_ratio, wd);
+  read(dy, "min_matches", d.min_matches, wd);
+  read(dy, "alpha", d.alpha, wd);
+  read(dy, "beta", d.beta, wd);
+  read(dy, "moving_threshold", d.moving_threshold, wd);
+  read(dy, "window_frames", d.window_frames, wd);
+  read(dy, "check_interval_frames", d.check_interval_frames, wd);
+  read(dy, "min_gap_frames", d.min_gap_frames, wd);
+  if (!(d.alpha > 0.5 && d.alpha < 1 && d.beta > 0.5 && d.beta < 1)) throw Error(wd + ": alpha and beta must be in (0.5, 1)");
+
   const std::string wm = path + " mapping";
   const YAML::Node mp = root["mapping"];
   read(mp, "triangulation_neighbours", c.mapping.triangulation_neighbours, wm);

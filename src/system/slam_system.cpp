@@ -25,9 +25,10 @@ SlamSystem::SlamSystem(const SlamConfig& config, MappingMode mode)
 
 SlamSystem::~SlamSystem() { finish(); }
 
-tracking::TrackingResult SlamSystem::processFrame(const cv::Mat& bgr, const cv::Mat& depth_m, double stamp) {
+tracking::TrackingResult SlamSystem::processFrame(const cv::Mat& bgr, const cv::Mat& depth_m, double stamp,
+                                                  const detection::Segmentation* masks) {
   ++frames_;
-  return tracker_->track(bgr, depth_m, stamp);
+  return tracker_->track(bgr, depth_m, stamp, masks);
 }
 
 void SlamSystem::finish() {

@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 // geoyolo_run: the single-process SLAM runner over a TUM/Bonn folder.
+#include <array>
 #include <atomic>
+#include <map>
 #include <chrono>
 #include <csignal>
 #include <cstdio>
@@ -8,6 +10,8 @@
 #include <string>
 
 #include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/detection/mask_source.h"
+#include "geoyolo_slam/detection/yolo_segmenter.h"
 #include "geoyolo_slam/eval/trajectory_eval.h"
 #include "geoyolo_slam/io/atomic_file.h"
 #include "geoyolo_slam/io/frame_source.h"
@@ -22,7 +26,8 @@ void onSignal(int) { g_interrupted = true; }
 void usage(FILE* out) {
   std::fprintf(out,
                "usage: geoyolo_run <dataset-folder|bag> --config FILE [--out DIR] [--max-frames N]\n"
-               "                   [--mapping lockstep|threaded] [--quiet]\n"
+               "                   [--mapping lockstep|threaded] [--masks none|oracle|yolo|DIR] [--model M.onnx]\n"
+               "                   [--model-size 320|640] [--dynamics off|semantic|geometry|full] [--quiet]\n"
                "\n"
                "Runs RGB-D SLAM over a TUM/Bonn folder or a TUM-layout rosbag and writes, in DIR (default ./out/run):\n"
                "  trajectory.txt           every tracked frame, TUM format, camera-to-world\n"
@@ -32,13 +37,18 @@ void usage(FILE* out) {
                "  run.json                 frames, tracked, lost, keyframes, ATE when groundtruth exists\n"
                "  --mapping lockstep  local mapping after each keyframe, deterministic (default)\n"
                "  --mapping threaded  local mapping in its own thread (real-time behaviour)\n"
+               "  --masks     instance masks: none, oracle (synthetic ground truth), yolo (--model) or a folder\n"
+               "              written by geoyolo_detect --masks-out; default: oracle for a synthetic sequence,\n"
+               "              yolo when --model is given, else none\n"
+               "  --dynamics  moving-object handling (default: the config's, normally full)\n"
                "Ctrl-C stops the run and still writes every output.\n");
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string folder, config_path, out_dir = "out/run", mapping = "lockstep";
+  std::string folder, config_path, out_dir = "out/run", mapping = "lockstep", masks_arg, model_path, dynamics_arg;
+  int model_size = 320;
   long max_frames = -1;
   bool quiet = false;
   try {
@@ -59,6 +69,14 @@ int main(int argc, char** argv) {
         max_frames = std::stol(value());
       } else if (a == "--mapping") {
         mapping = value();
+      } else if (a == "--masks") {
+        masks_arg = value();
+      } else if (a == "--model") {
+        model_path = value();
+      } else if (a == "--model-size") {
+        model_size = std::stoi(value());
+      } else if (a == "--dynamics") {
+        dynamics_arg = value();
       } else if (a == "--quiet") {
         quiet = true;
       } else if (!a.empty() && a[0] == '-') {
@@ -74,7 +92,33 @@ int main(int argc, char** argv) {
       return 2;
     }
     if (mapping != "lockstep" && mapping != "threaded") throw geoyolo::Error("--mapping must be lockstep or threaded");
-    const geoyolo::system::SlamConfig config = geoyolo::system::loadSlamConfig(config_path);
+    geoyolo::system::SlamConfig config = geoyolo::system::loadSlamConfig(config_path);
+    if (!dynamics_arg.empty()) config.tracking.dynamics_mode = geoyolo::tracking::parseDynamicsMode(dynamics_arg);
+    namespace fs = std::filesystem;
+    if (masks_arg.empty()) {
+      masks_arg = fs::exists(fs::path(folder) / "masks.txt") ? "oracle" : (!model_path.empty() ? "yolo" : "none");
+    }
+    std::unique_ptr<geoyolo::detection::MaskSource> mask_source;
+    geoyolo::detection::OracleMaskSource* oracle = nullptr;
+    if (masks_arg == "oracle") {
+      auto o = std::make_unique<geoyolo::detection::OracleMaskSource>(folder);
+      oracle = o.get();
+      mask_source = std::move(o);
+    } else if (masks_arg == "yolo") {
+      if (model_path.empty()) throw geoyolo::Error("--masks yolo needs --model M.onnx");
+      struct YoloSource : geoyolo::detection::MaskSource {
+        explicit YoloSource(const geoyolo::detection::SegmenterParams& p) : seg(p) {}
+        geoyolo::detection::Segmentation masksFor(const cv::Mat& bgr, const std::string&) override { return seg.segment(bgr); }
+        std::string name() const override { return "yolo"; }
+        geoyolo::detection::YoloSegmenter seg;
+      };
+      geoyolo::detection::SegmenterParams sp;
+      sp.model_path = model_path;
+      sp.input_size = model_size;
+      mask_source = std::make_unique<YoloSource>(sp);
+    } else if (masks_arg != "none") {
+      mask_source = std::make_unique<geoyolo::detection::FolderMaskSource>(masks_arg);
+    }
     std::unique_ptr<geoyolo::io::FrameSource> source;
     if (std::filesystem::is_directory(folder)) {
       source = std::make_unique<geoyolo::io::TumFolderSource>(
@@ -97,6 +141,9 @@ int main(int argc, char** argv) {
     size_t processed = 0, tracked = 0, keyframes = 0, empty_depth = 0, out_of_order = 0;
     double last_stamp = -1e300;
     geoyolo::io::Trajectory online;  // poses as published at tracking time (before later BA)
+    // Per object label: [pred moving & truly moving, pred moving & static, pred static & moving,
+    // pred static & static, undecided] over object-frames.
+    std::map<uint16_t, std::array<size_t, 5>> confusion;
     const auto t0 = std::chrono::steady_clock::now();
     for (size_t i = 0; i < n && !g_interrupted; ++i) {
       geoyolo::io::RgbdFrame frame;
@@ -120,7 +167,26 @@ int main(int argc, char** argv) {
         ++empty_depth;
         if (empty_depth <= 5) std::fprintf(stderr, "geoyolo_run: warning: %s has no valid depth\n", frame.depth_path.c_str());
       }
-      const auto r = slam.processFrame(frame.bgr, frame.depth_m, frame.stamp);
+      geoyolo::detection::Segmentation seg;
+      if (mask_source) {
+        {
+          geoyolo::ScopedTimer t(&slam.timing(), "detection.masks");
+          seg = mask_source->masksFor(frame.bgr, frame.rgb_path);
+        }
+        geoyolo::ScopedTimer t(&slam.timing(), "detection.depth_completion");
+        geoyolo::detection::completeDepthInMasks(frame.depth_m, seg.labels);
+      }
+      const auto r = slam.processFrame(frame.bgr, frame.depth_m, frame.stamp, mask_source ? &seg : nullptr);
+      if (oracle) {
+        const auto truth = oracle->movingFlags(frame.rgb_path);
+        for (const auto& o : r.objects) {
+          const auto it = truth.find(o.label);
+          if (it == truth.end()) continue;
+          auto& c = confusion[o.label];
+          if (o.state == geoyolo::map::MotionState::kUnknown) ++c[4];
+          else ++c[(o.state == geoyolo::map::MotionState::kMoving ? 0 : 2) + (it->second ? 0 : 1)];
+        }
+      }
       if (r.tracked) online.push_back({frame.stamp, r.T_wc});
       ++processed;
       tracked += r.tracked;
@@ -135,7 +201,6 @@ int main(int argc, char** argv) {
     slam.finish();
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
-    namespace fs = std::filesystem;
     const auto traj = slam.frameTrajectory();
     geoyolo::io::writeTumTrajectory((fs::path(out_dir) / "trajectory.txt").string(), traj);
     geoyolo::io::writeTumTrajectory((fs::path(out_dir) / "keyframe_trajectory.txt").string(), slam.keyframeTrajectory());
@@ -156,16 +221,38 @@ int main(int argc, char** argv) {
         std::fprintf(stderr, "geoyolo_run: warning: no ATE: %s\n", e.what());
       }
     }
+    std::string motion_json = "null";
+    if (oracle) {
+      size_t tp = 0, fp = 0, fn = 0, tn = 0;
+      std::printf("\nmotion states vs ground truth (object-frames)\n%-6s %9s %9s %9s %9s %9s\n", "object", "mov|mov",
+                  "mov|sta", "sta|mov", "sta|sta", "unknown");
+      motion_json = "{\"objects\": {";
+      for (const auto& [label, c] : confusion) {
+        std::printf("%-6u %9zu %9zu %9zu %9zu %9zu\n", label, c[0], c[1], c[2], c[3], c[4]);
+        tp += c[0], fp += c[1], fn += c[2], tn += c[3];
+        motion_json += (motion_json.back() == '{' ? "" : ", ") + std::string("\"") + std::to_string(label) + "\": [" +
+                       std::to_string(c[0]) + ", " + std::to_string(c[1]) + ", " + std::to_string(c[2]) + ", " +
+                       std::to_string(c[3]) + ", " + std::to_string(c[4]) + "]";
+      }
+      const double precision = tp + fp ? static_cast<double>(tp) / (tp + fp) : 1.0;
+      const double recall = tp + fn ? static_cast<double>(tp) / (tp + fn) : 1.0;
+      std::printf("moving: precision %.3f recall %.3f\n", precision, recall);
+      char buf[128];
+      std::snprintf(buf, sizeof(buf), "}, \"precision\": %.4f, \"recall\": %.4f}", precision, recall);
+      motion_json += buf;
+    }
     char summary[1024];
     std::snprintf(summary, sizeof(summary),
                   "{\"dataset\": \"%s\", \"config\": \"%s\", \"mapping\": \"%s\", \"frames\": %zu, \"tracked\": %zu, "
                   "\"lost\": %zu, \"relocalizations\": %zu, \"keyframes\": %zu, \"map_points\": %zu, "
                   "\"empty_depth_frames\": %zu, \"out_of_order_frames\": %zu, \"seconds\": %.2f, "
-                  "\"interrupted\": %s, \"evaluation\": ",
+                  "\"interrupted\": %s, \"masks\": \"%s\", \"dynamics\": \"%s\", \"evaluation\": ",
                   folder.c_str(), config_path.c_str(), mapping.c_str(), processed, tracked,
                   slam.tracker().framesLost(), slam.tracker().relocalizations(), slam.map().numActiveKeyFrames(),
-                  slam.map().mapPoints().size(), empty_depth, out_of_order, seconds, g_interrupted ? "true" : "false");
-    geoyolo::io::writeFileAtomically((fs::path(out_dir) / "run.json").string(), summary + ate_json + "}\n");
+                  slam.map().mapPoints().size(), empty_depth, out_of_order, seconds, g_interrupted ? "true" : "false",
+                  masks_arg.c_str(), geoyolo::tracking::toString(config.tracking.dynamics_mode).c_str());
+    geoyolo::io::writeFileAtomically((fs::path(out_dir) / "run.json").string(),
+                                     summary + ate_json + ", \"motion_states\": " + motion_json + "}\n");
 
     std::printf("\n%zu frames in %.1f s (%.1f fps): %zu tracked, %zu lost, %zu relocalizations, %zu keyframes\n",
                 processed, seconds, processed / std::max(seconds, 1e-9), tracked, slam.tracker().framesLost(),

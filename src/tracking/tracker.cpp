@@ -8,6 +8,8 @@
 #include <opencv2/imgproc.hpp>
 #include <unordered_map>
 
+#include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/features/orb_extractor.h"
 #include "geoyolo_slam/matching/orb_matcher.h"
 #include "geoyolo_slam/optimization/pose_optimizer.h"
 
@@ -39,7 +41,26 @@ void Tracker::setKeyFrameSink(KeyFrameSink sink, IdleQuery mapping_idle) {
   mapping_idle_ = std::move(mapping_idle);
 }
 
-TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, double stamp) {
+DynamicsMode parseDynamicsMode(const std::string& s) {
+  if (s == "off") return DynamicsMode::kOff;
+  if (s == "semantic") return DynamicsMode::kSemanticOnly;
+  if (s == "geometry") return DynamicsMode::kGeometryOnly;
+  if (s == "full") return DynamicsMode::kFull;
+  throw Error("unknown dynamics mode '" + s + "' (off, semantic, geometry, full)");
+}
+
+std::string toString(DynamicsMode m) {
+  switch (m) {
+    case DynamicsMode::kOff: return "off";
+    case DynamicsMode::kSemanticOnly: return "semantic";
+    case DynamicsMode::kGeometryOnly: return "geometry";
+    case DynamicsMode::kFull: return "full";
+  }
+  return "full";
+}
+
+TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, double stamp,
+                              const detection::Segmentation* masks) {
   ScopedTimer total(timing_, "tracking.total");
   map::Frame f;
   f.id = next_frame_id_++;
@@ -55,6 +76,16 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
   }
   f.map_points.assign(f.size(), nullptr);
   f.outlier.assign(f.size(), 0);
+  const bool use_masks = masks && (params_.dynamics_mode == DynamicsMode::kFull ||
+                                   params_.dynamics_mode == DynamicsMode::kSemanticOnly);
+  if (use_masks) {
+    ScopedTimer t(timing_, "dynamics.follow_objects");
+    f.features.assignInstances(masks->labels);
+    followObjects(f, *masks);
+  } else {
+    f.features.assignInstances(cv::Mat());
+  }
+  applyExclusion(f);
 
   TrackingResult result;
   result.features = static_cast<int>(f.size());
@@ -99,22 +130,49 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
     ok = trackLocalMap(f, inliers);
   }
   map::KeyFramePtr new_kf;
+  const bool full_masks = use_masks && params_.dynamics_mode == DynamicsMode::kFull;
+  const int interval = params_.dynamics.check_interval_frames;
+  if (ok && full_masks && interval > 0 && f.id % static_cast<uint64_t>(interval) == 0) {
+    ScopedTimer t(timing_, "dynamics.frame_check");
+    decideMotionStates(f);
+    applyExclusion(f);
+  }
   if (ok) {
     state_ = (f.id == last_reloc_frame_) ? TrackingState::kRelocalized : TrackingState::kOk;
     velocity_ = f.T_cw * last_.T_cw.inverse();
     velocity_valid_ = state_ == TrackingState::kOk || last_.id + 1 == f.id;
     if (f.reference == nullptr) f.reference = reference_;
     if (needNewKeyFrame(f, inliers)) {
+      {
+        ScopedTimer t(timing_, "dynamics.keyframe_check");
+        if (use_masks && params_.dynamics_mode == DynamicsMode::kFull) {
+          decideMotionStates(f);
+          applyExclusion(f);
+        }
+        updateMovingBeliefs(f, use_masks ? masks->labels : cv::Mat(), depth_m);
+      }
       ScopedTimer t(timing_, "tracking.keyframe_creation");
       new_kf = createKeyFrame(f);
     }
     history_.push_back({stamp, reference_, f.T_cw * reference_->pose().inverse()});
     discardOutliers(f);
+    if (params_.dynamics_mode == DynamicsMode::kFull && use_masks) {
+      map::Frame snapshot;  // what the window search needs: features, pose, objects
+      snapshot.id = f.id;
+      snapshot.T_cw = f.T_cw;
+      snapshot.features = f.features;
+      snapshot.objects = f.objects;
+      window_.push_back(std::move(snapshot));
+      while (static_cast<int>(window_.size()) > params_.dynamics.window_frames) window_.pop_front();
+    }
+    result.objects = f.objects;
     last_ = std::move(f);
   } else {
     if (state_ != TrackingState::kLost) velocity_valid_ = false;
     state_ = TrackingState::kLost;
     ++frames_lost_;
+    result.objects = f.objects;
+    last_.objects = f.objects;  // keep following objects through the loss
   }
   result.state = state_;
   result.tracked = ok;
@@ -260,7 +318,7 @@ void Tracker::collectLocalMap(const map::Frame& f) {
     for (const map::MapPointPtr& mp : kf->mapPoints()) {
       if (!mp || mp->isBad() || mp->track_reference_frame == f.id) continue;
       mp->track_reference_frame = f.id;
-      local_points_.push_back(mp);
+      if (!mp->isExcluded()) local_points_.push_back(mp);
     }
   }
 }
@@ -379,11 +437,14 @@ bool Tracker::needNewKeyFrame(const map::Frame& f, int inliers) const {
 }
 
 map::KeyFramePtr Tracker::createKeyFrame(map::Frame& f) {
-  // Outliers and temporary points never enter a keyframe.
+  // Outliers, temporary points and features on moving objects never enter a keyframe.
   for (size_t i = 0; i < f.size(); ++i) {
-    if (f.map_points[i] && (f.outlier[i] || f.map_points[i]->numObservations() == 0)) f.map_points[i].reset();
+    if (f.map_points[i] && (f.outlier[i] || f.map_points[i]->numObservations() == 0 || f.features.excluded[i])) {
+      f.map_points[i].reset();
+    }
   }
   auto kf = std::make_shared<map::KeyFrame>(map_.newKeyFrameId(), f.id, f.stamp, f.features, f.map_points, f.T_cw);
+  kf->objects = f.objects;
   std::vector<std::pair<float, size_t>> by_depth;
   for (size_t i = 0; i < f.size(); ++i) {
     if (f.features.hasDepth(i)) by_depth.emplace_back(f.features.depth[i], i);
@@ -392,7 +453,7 @@ map::KeyFramePtr Tracker::createKeyFrame(map::Frame& f) {
   const Eigen::Isometry3d T_wc = f.T_cw.inverse();
   int created = 0;
   for (const auto& [z, i] : by_depth) {
-    if (!f.map_points[i]) {
+    if (!f.map_points[i] && !f.features.excluded[i]) {
       const Eigen::Vector3d p = T_wc * cam_.backProject(f.features.points[i].x, f.features.points[i].y, z);
       auto mp = std::make_shared<map::MapPoint>(map_.newMapPointId(), p, kf.get());
       mp->addObservation(kf.get(), i);
@@ -419,6 +480,162 @@ void Tracker::discardOutliers(map::Frame& f) const {
       f.map_points[i].reset();
       f.outlier[i] = 0;
     }
+  }
+}
+
+void Tracker::followObjects(map::Frame& f, const detection::Segmentation& masks) {
+  f.objects.clear();
+  std::vector<char> used(last_.objects.size(), 0);
+  for (const detection::Instance& in : masks.instances) {
+    map::TrackedObject o;
+    o.label = in.id;
+    o.class_name = in.class_name;
+    o.group = static_cast<uint8_t>(in.group);
+    o.box = in.box;
+    // The same object as in the last frame: same class, best box overlap.
+    double best_iou = 0.3;
+    int best = -1;
+    for (size_t k = 0; k < last_.objects.size(); ++k) {
+      const map::TrackedObject& p = last_.objects[k];
+      if (used[k] || p.class_name != o.class_name) continue;
+      const double inter = (p.box & o.box).area();
+      const double iou = inter / (p.box.area() + o.box.area() - inter);
+      if (iou > best_iou) best_iou = iou, best = static_cast<int>(k);
+    }
+    if (best >= 0) {
+      used[static_cast<size_t>(best)] = 1;
+      const map::TrackedObject& p = last_.objects[static_cast<size_t>(best)];
+      o.track_id = p.track_id;
+      o.state = p.state;
+      o.outlier_ratio = p.outlier_ratio;
+    } else {
+      o.track_id = next_track_id_++;
+    }
+    f.objects.push_back(o);
+  }
+}
+
+void Tracker::applyExclusion(map::Frame& f) const {
+  auto& ex = f.features.excluded;
+  std::fill(ex.begin(), ex.end(), 0);
+  if (f.objects.empty()) return;
+  std::unordered_map<uint16_t, const map::TrackedObject*> by_label;
+  for (const auto& o : f.objects) by_label[o.label] = &o;
+  const bool semantic = params_.dynamics_mode == DynamicsMode::kSemanticOnly;
+  for (size_t i = 0; i < f.size(); ++i) {
+    const uint16_t l = f.features.instance[i];
+    if (!l) continue;
+    const auto it = by_label.find(l);
+    if (it == by_label.end()) continue;
+    const map::TrackedObject& o = *it->second;
+    const bool prior_dynamic = o.group == static_cast<uint8_t>(detection::ClassGroup::kPriorDynamic);
+    // Semantic-only drops every prior-dynamic object; the full system drops
+    // moving objects and prior-dynamic ones it has not judged yet.
+    ex[i] = semantic ? prior_dynamic
+                     : (o.state == map::MotionState::kMoving || (o.state == map::MotionState::kUnknown && prior_dynamic));
+  }
+  for (size_t i = 0; i < f.size(); ++i) {
+    if (ex[i] && f.map_points[i]) f.map_points[i].reset();
+  }
+}
+
+void Tracker::decideMotionStates(map::Frame& f) {
+  const dynamics::MotionCheckParams& P = params_.dynamics;
+  // Reference views, best first (DESIGN.md 5.2): the last keyframe, then the
+  // window's frames since it, oldest first: a longer baseline shows slow
+  // motion better, and the first view with enough matches decides.
+  struct View {
+    const map::FeatureSet* features;
+    Eigen::Isometry3d T_cw;
+    const std::vector<map::TrackedObject>* objects;
+  };
+  std::vector<View> views;
+  const uint64_t gap = static_cast<uint64_t>(P.min_gap_frames);
+  if (last_keyframe_ && f.id >= last_keyframe_->frameId() + gap) {
+    views.push_back({&last_keyframe_->features(), last_keyframe_->pose(), &last_keyframe_->objects});
+  }
+  for (const map::Frame& w : window_) {
+    if (f.id >= w.id + gap && (!last_keyframe_ || w.id != last_keyframe_->frameId())) {
+      views.push_back({&w.features, w.T_cw, &w.objects});
+    }
+  }
+  for (map::TrackedObject& o : f.objects) {
+    std::vector<size_t> mine;
+    for (size_t i = 0; i < f.size(); ++i) {
+      if (f.features.instance[i] == o.label) mine.push_back(i);
+    }
+    if (static_cast<int>(mine.size()) < P.min_matches) continue;
+    for (const View& v : views) {
+      uint16_t ref_label = 0;
+      for (const auto& r : *v.objects) {
+        if (r.track_id == o.track_id) ref_label = r.label;
+      }
+      if (!ref_label) continue;
+      std::vector<dynamics::Correspondence> matches;
+      const map::FeatureSet& rf = *v.features;
+      for (size_t i : mine) {
+        int best = 256, second = 256;
+        size_t best_j = 0;
+        for (size_t j = 0; j < rf.size(); ++j) {
+          if (rf.instance.empty() || rf.instance[j] != ref_label) continue;
+          const int d = features::descriptorDistance(f.features.descriptor(i), rf.descriptor(j));
+          if (d < best) second = best, best = d, best_j = j;
+          else if (d < second) second = d;
+        }
+        if (best > matching::kDistLow || best > 0.8 * second) continue;
+        dynamics::Correspondence c;
+        c.x1 = Eigen::Vector2d(rf.points[best_j].x, rf.points[best_j].y);
+        c.x2 = Eigen::Vector2d(f.features.points[i].x, f.features.points[i].y);
+        c.z1 = rf.depth[best_j];
+        c.z2 = f.features.depth[i];
+        c.sigma_px = scales_.scale[static_cast<size_t>(f.features.keypoints[i].octave)];
+        matches.push_back(c);
+      }
+      const double ratio = dynamics::outlierRatio(matches, f.T_cw * v.T_cw.inverse(), cam_, P);
+      if (getenv("GEOYOLO_DEBUG")) {
+        const Eigen::Isometry3d T21 = f.T_cw * v.T_cw.inverse();
+        const Eigen::Matrix3d F = matching::fundamental(T21, cam_);
+        double se = 0, sd = 0, sr = 0;
+        for (auto& c : matches) { auto r = dynamics::jointResiduals(c, T21, F, cam_, P); se += r.epipolar_sigma; sd += r.depth_sigma; sr += r.reprojection_sigma; }
+        const double n = std::max<size_t>(1, matches.size());
+        fprintf(stderr, "frame %lu obj %u track %d mine %zu matches %zu ratio %.2f  mean epi %.2f depth %.2f reproj %.2f |t| %.3f\n", (unsigned long)f.id, o.label, o.track_id, mine.size(), matches.size(), ratio, se/n, sd/n, sr/n, T21.translation().norm());
+      }
+      if (ratio < 0) continue;  // too few matches here: look further back
+      o.outlier_ratio = ratio;
+      o.state = ratio > P.instance_outlier_ratio ? map::MotionState::kMoving : map::MotionState::kStatic;
+      break;
+    }
+  }
+}
+
+void Tracker::updateMovingBeliefs(map::Frame& f, const cv::Mat& labels, const cv::Mat& depth_m) {
+  const dynamics::MotionCheckParams& P = params_.dynamics;
+  const DynamicsMode mode = params_.dynamics_mode;
+  if (mode == DynamicsMode::kOff || mode == DynamicsMode::kSemanticOnly) return;
+  // Points the keyframe tracks as static inliers: z = s. In geometry-only
+  // mode the pose optimization's outliers are the dynamic observations.
+  for (size_t i = 0; i < f.size(); ++i) {
+    const map::MapPointPtr& mp = f.map_points[i];
+    if (!mp || mp->numObservations() == 0) continue;
+    mp->observeMotion(mode == DynamicsMode::kGeometryOnly && f.outlier[i], P.alpha, P.beta, P.moving_threshold);
+  }
+  if (mode != DynamicsMode::kFull || labels.empty()) return;
+  // Local-map points that now lie on a moving object (same depth as the
+  // object at their projection, not merely hidden behind it): z = d.
+  std::unordered_map<uint16_t, bool> moving;
+  for (const auto& o : f.objects) moving[o.label] = o.state == map::MotionState::kMoving;
+  for (const map::MapPointPtr& mp : local_points_) {
+    if (mp->last_frame_seen == f.id) continue;
+    const Eigen::Vector3d pc = f.T_cw * mp->position();
+    if (pc.z() <= 0) continue;
+    const Eigen::Vector2d uv = cam_.project(pc);
+    const int u = static_cast<int>(std::lround(uv.x())), v = static_cast<int>(std::lround(uv.y()));
+    if (u < 0 || v < 0 || u >= labels.cols || v >= labels.rows) continue;
+    const uint16_t l = labels.at<uint16_t>(v, u);
+    if (!l || !moving[l]) continue;
+    const float z = depth_m.at<float>(v, u);
+    if (z <= 0 || std::abs(z - pc.z()) > 3 * dynamics::depthSigma(z) + 0.05) continue;
+    mp->observeMotion(true, P.alpha, P.beta, P.moving_threshold);
   }
 }
 

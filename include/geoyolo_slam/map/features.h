@@ -26,6 +26,9 @@ struct FeatureSet {
   cv::Mat descriptors;                  ///< N x 32 CV_8U
   std::vector<float> depth;             ///< metres, 0 = no depth
   std::vector<float> u_right;           ///< u - bf / depth, -1 = no depth
+  std::vector<uint16_t> instance;       ///< object label at the keypoint, 0 = none
+  std::vector<uint8_t> excluded;        ///< 1: on an object judged moving (or not yet judged
+                                        ///< and prior-dynamic): never matched to the map
 
   size_t size() const { return keypoints.size(); }
   const uint8_t* descriptor(size_t i) const { return descriptors.ptr<uint8_t>(static_cast<int>(i)); }
@@ -34,6 +37,9 @@ struct FeatureSet {
   /// Fills depth / u_right from a CV_32F depth image (metres) at the raw
   /// keypoint positions (registered depth) and builds the search grid.
   void assignDepthAndGrid(const cv::Mat& depth_m, const camera::PinholeCamera& camera);
+
+  /// Object labels at the raw keypoint positions (empty labels: all 0).
+  void assignInstances(const cv::Mat& labels);
 
   /// Indices of features within radius r of (u, v) with min_level <= octave
   /// <= max_level (-1 = unbounded). Writes into `out` (cleared first).

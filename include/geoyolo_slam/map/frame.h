@@ -3,11 +3,13 @@
 
 #include <Eigen/Geometry>
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "geoyolo_slam/map/features.h"
 #include "geoyolo_slam/map/keyframe.h"
 #include "geoyolo_slam/map/map_point.h"
+#include "geoyolo_slam/map/tracked_object.h"
 
 namespace geoyolo::map {
 
@@ -21,6 +23,7 @@ struct Frame {
   std::vector<char> outlier;
   Eigen::Isometry3d T_cw = Eigen::Isometry3d::Identity();  ///< world -> camera
   KeyFramePtr reference;  ///< keyframe whose map points the frame tracked most
+  std::vector<TrackedObject> objects;
 
   size_t size() const { return features.size(); }
   Eigen::Vector3d cameraCenter() const { return T_cw.inverse().translation(); }

@@ -10,6 +10,7 @@
 
 #include "geoyolo_slam/map/features.h"
 #include "geoyolo_slam/map/map_point.h"
+#include "geoyolo_slam/map/tracked_object.h"
 
 namespace geoyolo::map {
 
@@ -56,6 +57,7 @@ class KeyFrame {
   /// Pose of a (possibly culled) keyframe through its parent chain.
   Eigen::Isometry3d poseThroughTree() const;
 
+  std::vector<TrackedObject> objects;  ///< objects in view and their motion states at this keyframe
   bool not_erase = false;           ///< protected from culling while in use
   uint64_t ba_local_kf = 0;         ///< markers of local BA / local map passes
   uint64_t ba_fixed_kf = 0;

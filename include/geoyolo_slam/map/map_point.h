@@ -59,6 +59,13 @@ class MapPoint {
   void increaseFound(int n = 1) { found_ += n; }
   float foundRatio() const { return static_cast<float>(found_) / static_cast<float>(visible_); }
 
+  /// Belief that the point is on a moving object (DESIGN.md 6), 0.5 at birth.
+  double movingProbability() const { return moving_probability_; }
+  /// Bayesian update with one keyframe observation; the point is excluded
+  /// from tracking, BA and the dense map while the belief exceeds threshold.
+  void observeMotion(bool dynamic, double alpha, double beta, double threshold);
+  bool isExcluded() const { return excluded_; }
+
   KeyFrame* referenceKeyFrame() const { return reference_; }
   uint64_t firstKeyFrameId() const { return first_kf_id_; }
 
@@ -79,6 +86,8 @@ class MapPoint {
   uint64_t first_kf_id_;
   KeyFrame* reference_;
   bool bad_ = false;
+  double moving_probability_ = 0.5;
+  bool excluded_ = false;
   std::shared_ptr<MapPoint> replaced_by_;
 };
 

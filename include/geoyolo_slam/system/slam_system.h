@@ -26,7 +26,8 @@ class SlamSystem {
   SlamSystem(const SlamConfig& config, MappingMode mode);
   ~SlamSystem();
 
-  tracking::TrackingResult processFrame(const cv::Mat& bgr, const cv::Mat& depth_m, double stamp);
+  tracking::TrackingResult processFrame(const cv::Mat& bgr, const cv::Mat& depth_m, double stamp,
+                                        const detection::Segmentation* masks = nullptr);
   /// Lets local mapping finish its queue (threaded mode) before results are read.
   void finish();
 

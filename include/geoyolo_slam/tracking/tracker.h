@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #pragma once
 
+#include <deque>
 #include <functional>
 #include <memory>
 #include <opencv2/core.hpp>
@@ -9,6 +10,8 @@
 
 #include "geoyolo_slam/camera/pinhole_camera.h"
 #include "geoyolo_slam/common/timing.h"
+#include "geoyolo_slam/detection/segmentation.h"
+#include "geoyolo_slam/dynamics/motion_check.h"
 #include "geoyolo_slam/features/orb_extractor.h"
 #include "geoyolo_slam/io/trajectory_io.h"
 #include "geoyolo_slam/map/frame.h"
@@ -18,6 +21,16 @@ namespace geoyolo::tracking {
 
 enum class TrackingState { kNotInitialized, kOk, kLost, kRelocalized };
 std::string toString(TrackingState s);
+
+/// How moving objects are handled (the ablation of issue 5).
+enum class DynamicsMode {
+  kOff,           ///< static-world SLAM: masks ignored
+  kSemanticOnly,  ///< every prior-dynamic object dropped, no geometry
+  kGeometryOnly,  ///< no masks: pose-optimization outliers feed the moving probability
+  kFull           ///< masks + joint depth/epipolar check + moving probability
+};
+DynamicsMode parseDynamicsMode(const std::string& s);
+std::string toString(DynamicsMode m);
 
 struct TrackingParams {
   int min_init_features = 500;          ///< features with depth needed to start the map
@@ -36,6 +49,8 @@ struct TrackingParams {
   int min_new_points = 100;             ///< closest points created per keyframe at least
   int relocalization_candidates = 20;   ///< most recent keyframes tried after a loss
   size_t max_local_keyframes = 80;
+  DynamicsMode dynamics_mode = DynamicsMode::kFull;
+  dynamics::MotionCheckParams dynamics;
 };
 
 /// Per-frame outcome.
@@ -45,6 +60,7 @@ struct TrackingResult {
   bool keyframe = false;         ///< the frame became a keyframe
   Eigen::Isometry3d T_wc = Eigen::Isometry3d::Identity();
   int features = 0, inliers = 0;
+  std::vector<map::TrackedObject> objects;  ///< objects in view with their motion states
 };
 
 /// ORB-SLAM-style RGB-D tracking: map initialisation from the first frame
@@ -65,8 +81,10 @@ class Tracker {
 
   void setKeyFrameSink(KeyFrameSink sink, IdleQuery mapping_idle);
 
-  /// Tracks one frame: BGR8 (or grey) colour and CV_32F depth in metres.
-  TrackingResult track(const cv::Mat& image, const cv::Mat& depth_m, double stamp);
+  /// Tracks one frame: BGR8 (or grey) colour, CV_32F depth in metres and,
+  /// optionally, the frame's instance masks.
+  TrackingResult track(const cv::Mat& image, const cv::Mat& depth_m, double stamp,
+                       const detection::Segmentation* masks = nullptr);
 
   TrackingState state() const { return state_; }
   const map::ScaleInfo& scales() const { return scales_; }
@@ -92,6 +110,11 @@ class Tracker {
   bool needNewKeyFrame(const map::Frame& f, int inliers) const;
   map::KeyFramePtr createKeyFrame(map::Frame& f);
   void discardOutliers(map::Frame& f) const;
+  // Dynamic objects (DESIGN.md 5, 6).
+  void followObjects(map::Frame& f, const detection::Segmentation& masks);
+  void applyExclusion(map::Frame& f) const;
+  void decideMotionStates(map::Frame& f);
+  void updateMovingBeliefs(map::Frame& f, const cv::Mat& labels, const cv::Mat& depth_m);
 
   map::Map& map_;
   const camera::PinholeCamera& cam_;
@@ -114,6 +137,8 @@ class Tracker {
   std::vector<map::KeyFrame*> local_keyframes_;
   std::vector<map::MapPointPtr> local_points_;
   std::vector<map::MapPointPtr> temporary_points_;
+  std::deque<map::Frame> window_;  ///< recent frames for the following dynamic window
+  int next_track_id_ = 1;
 
   struct FrameRecord {
     double stamp;

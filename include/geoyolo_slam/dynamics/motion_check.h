@@ -1,0 +1,70 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#pragma once
+
+#include <Eigen/Geometry>
+#include <cstdint>
+#include <vector>
+
+#include "geoyolo_slam/camera/pinhole_camera.h"
+
+namespace geoyolo::dynamics {
+
+/// Thresholds of the joint outlier check (DESIGN.md 5.1), in units of the
+/// expected noise: pixels / pyramid-level sigma for the epipolar distance,
+/// Kinect depth sigma(z) = 0.0012 + 0.0019 (z - 0.4)^2 for the depth residual.
+struct MotionCheckParams {
+  double epipolar_thresh_sigma = 3.0;  ///< defaults from residuals of static objects: see README
+  double depth_thresh_sigma = 6.0;
+  double reprojection_thresh_sigma = 6.0;
+  double instance_outlier_ratio = 0.35;  ///< instance moving when this share of its matches are outliers
+  int min_matches = 5;                    ///< fewer: no decision from this pair
+  double alpha = 0.9;                     ///< p(z = d | m = d)
+  double beta = 0.9;                      ///< p(z = s | m = s)
+  double moving_threshold = 0.5;          ///< map points above are excluded
+  int window_frames = 10;                 ///< following dynamic window (5.2)
+  /// Besides every keyframe, objects are re-checked every this many frames
+  /// (0: keyframes only), so a box that starts to move is caught early.
+  int check_interval_frames = 1;
+  /// A reference view must be this many frames older than the checked one:
+  /// over a shorter time a walking person moves too little to stand out.
+  int min_gap_frames = 5;
+};
+
+/// One feature correspondence between a reference view (1) and the current view (2).
+struct Correspondence {
+  Eigen::Vector2d x1, x2;  ///< undistorted pixels
+  double z1 = 0, z2 = 0;   ///< measured depths (0 = none)
+  double sigma_px = 1.0;   ///< keypoint position sigma (pyramid level scale)
+};
+
+struct Residuals {
+  double epipolar_sigma = 0;  ///< |x2^T F x1| / |(F x1)_12| / sigma_px
+  double depth_sigma = -1;    ///< |z_pred - z2| / sigma(z2); -1 when a depth is missing
+  double reprojection_sigma = -1;  ///< |pi(T_21 p1) - x2| / sigma; -1 without depth at x1
+  bool outlier = false;
+};
+
+/// Kinect depth noise at z (metres), Nguyen et al. 2012.
+inline double depthSigma(double z) { return 0.0012 + 0.0019 * (z - 0.4) * (z - 0.4); }
+
+/// Joint depth + epipolar residuals of a correspondence under the relative
+/// pose T_21 (view 1 -> view 2) estimated from the static scene. The
+/// epipolar term misses motion along the epipolar line, the depth term
+/// catches it when the depth changes. Motion along the epipolar line at
+/// constant depth (a person walking across the view while the camera moves
+/// sideways) escapes both, so with depth at x1 the full reprojection of the
+/// back-projected point is checked too; any term over its threshold makes
+/// the feature an outlier.
+Residuals jointResiduals(const Correspondence& c, const Eigen::Isometry3d& T_21, const Eigen::Matrix3d& F21,
+                         const camera::PinholeCamera& cam, const MotionCheckParams& params);
+
+/// Share of outliers among an instance's correspondences, or -1 when there
+/// are fewer than params.min_matches.
+double outlierRatio(const std::vector<Correspondence>& matches, const Eigen::Isometry3d& T_21,
+                    const camera::PinholeCamera& cam, const MotionCheckParams& params);
+
+/// Bayesian update of a point's belief of being dynamic (DESIGN.md 6):
+/// bel' = eta p(z | m) bel with p(d|d) = alpha, p(s|s) = beta.
+double updateMovingProbability(double belief, bool observed_dynamic, double alpha, double beta);
+
+}  // namespace geoyolo::dynamics

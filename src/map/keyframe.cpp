@@ -5,6 +5,8 @@
 
 namespace geoyolo::map {
 
+bool KeyFrameIdLess::operator()(const KeyFrame* a, const KeyFrame* b) const { return a->id() < b->id(); }
+
 KeyFrame::KeyFrame(uint64_t id, uint64_t frame_id, double stamp, FeatureSet features,
                    std::vector<MapPointPtr> map_points, const Eigen::Isometry3d& T_cw)
     : id_(id), frame_id_(frame_id), stamp_(stamp), features_(std::move(features)),
@@ -34,7 +36,7 @@ std::vector<KeyFrame*> KeyFrame::bestCovisible(size_t n) const {
 }
 
 void KeyFrame::updateConnections() {
-  std::map<KeyFrame*, int> counter;
+  std::map<KeyFrame*, int, KeyFrameIdLess> counter;
   for (const MapPointPtr& mp : map_points_) {
     if (!mp || mp->isBad()) continue;
     for (const auto& [kf, idx] : mp->observations()) {
@@ -54,8 +56,8 @@ void KeyFrame::updateConnections() {
       kf->weights_[this] = w;
       kf->ordered_.clear();
       for (const auto& [k2, w2] : kf->weights_) kf->ordered_.push_back(k2);
-      std::sort(kf->ordered_.begin(), kf->ordered_.end(),
-                [kf](KeyFrame* a, KeyFrame* b) { return kf->weights_[a] > kf->weights_[b]; });
+      std::stable_sort(kf->ordered_.begin(), kf->ordered_.end(),
+                       [kf](KeyFrame* a, KeyFrame* b) { return kf->weights_[a] > kf->weights_[b]; });
     }
   }
   if (edges.empty()) {
@@ -63,7 +65,7 @@ void KeyFrame::updateConnections() {
     best->weights_[this] = best_w;
     best->ordered_.push_back(this);
   }
-  std::sort(edges.begin(), edges.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+  std::stable_sort(edges.begin(), edges.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
   weights_.clear();
   ordered_.clear();
   for (const auto& [w, kf] : edges) {
@@ -85,9 +87,9 @@ void KeyFrame::setBad() {
   }
   // Re-parent each child to its most covisible keyframe among the candidates
   // (this keyframe's parent and already re-parented siblings).
-  std::set<KeyFrame*> candidates;
+  std::set<KeyFrame*, KeyFrameIdLess> candidates;
   if (parent_) candidates.insert(parent_);
-  std::set<KeyFrame*> remaining = children_;
+  std::set<KeyFrame*, KeyFrameIdLess> remaining = children_;
   while (!remaining.empty()) {
     KeyFrame *best_child = nullptr, *best_parent = nullptr;
     int best_w = -1;

@@ -283,7 +283,7 @@ bool Tracker::trackReferenceKeyFrame(map::Frame& f) {
 void Tracker::collectLocalMap(const map::Frame& f) {
   // Keyframes that see the frame's points vote; their best covisible
   // neighbours, children and parent join (ORB-SLAM's UpdateLocalKeyFrames).
-  std::unordered_map<map::KeyFrame*, int> votes;
+  std::map<map::KeyFrame*, int, map::KeyFrameIdLess> votes;  // by id: same order in every run
   for (size_t i = 0; i < f.size(); ++i) {
     const map::MapPointPtr& mp = f.map_points[i];
     if (!mp || f.outlier[i] || mp->isBad()) continue;
@@ -592,14 +592,6 @@ void Tracker::decideMotionStates(map::Frame& f) {
         matches.push_back(c);
       }
       const double ratio = dynamics::outlierRatio(matches, f.T_cw * v.T_cw.inverse(), cam_, P);
-      if (getenv("GEOYOLO_DEBUG")) {
-        const Eigen::Isometry3d T21 = f.T_cw * v.T_cw.inverse();
-        const Eigen::Matrix3d F = matching::fundamental(T21, cam_);
-        double se = 0, sd = 0, sr = 0;
-        for (auto& c : matches) { auto r = dynamics::jointResiduals(c, T21, F, cam_, P); se += r.epipolar_sigma; sd += r.depth_sigma; sr += r.reprojection_sigma; }
-        const double n = std::max<size_t>(1, matches.size());
-        fprintf(stderr, "frame %lu obj %u track %d mine %zu matches %zu ratio %.2f  mean epi %.2f depth %.2f reproj %.2f |t| %.3f\n", (unsigned long)f.id, o.label, o.track_id, mine.size(), matches.size(), ratio, se/n, sd/n, sr/n, T21.translation().norm());
-      }
       if (ratio < 0) continue;  // too few matches here: look further back
       o.outlier_ratio = ratio;
       o.state = ratio > P.instance_outlier_ratio ? map::MotionState::kMoving : map::MotionState::kStatic;

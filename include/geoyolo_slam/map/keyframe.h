@@ -47,7 +47,7 @@ class KeyFrame {
   void eraseConnection(KeyFrame* other);
 
   KeyFrame* parent() const { return parent_; }
-  const std::set<KeyFrame*>& children() const { return children_; }
+  const std::set<KeyFrame*, KeyFrameIdLess>& children() const { return children_; }
 
   /// Removes the keyframe from the graph (keyframe culling): observations
   /// dropped, children re-parented, pose kept relative to the parent so that
@@ -73,10 +73,10 @@ class KeyFrame {
   FeatureSet features_;
   std::vector<MapPointPtr> map_points_;
   Eigen::Isometry3d T_cw_;
-  std::map<KeyFrame*, int> weights_;
+  std::map<KeyFrame*, int, KeyFrameIdLess> weights_;
   std::vector<KeyFrame*> ordered_;
   KeyFrame* parent_ = nullptr;
-  std::set<KeyFrame*> children_;
+  std::set<KeyFrame*, KeyFrameIdLess> children_;
   bool first_connection_ = true;
   bool bad_ = false;
   Eigen::Isometry3d T_cp_ = Eigen::Isometry3d::Identity();  // to parent, set when culled

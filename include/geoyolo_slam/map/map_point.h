@@ -13,6 +13,14 @@ namespace geoyolo::map {
 
 class KeyFrame;
 
+/// Orders keyframes by id, not by address, so that every pass over a
+/// keyframe container runs in the same order in every run (reproducible
+/// lockstep results).
+struct KeyFrameIdLess {
+  bool operator()(const KeyFrame* a, const KeyFrame* b) const;
+};
+using ObservationMap = std::map<KeyFrame*, size_t, KeyFrameIdLess>;
+
 /// A 3-D landmark. Not internally locked: every access from tracking or
 /// local mapping happens under Map::mutex() (see Map).
 class MapPoint {
@@ -24,7 +32,7 @@ class MapPoint {
   void setPosition(const Eigen::Vector3d& p) { position_ = p; }
 
   /// Keyframe -> index of the keypoint observing this point.
-  const std::map<KeyFrame*, size_t>& observations() const { return observations_; }
+  const ObservationMap& observations() const { return observations_; }
   size_t numObservations() const { return observations_.size(); }
   void addObservation(KeyFrame* kf, size_t index) { observations_[kf] = index; }
   void eraseObservation(KeyFrame* kf);
@@ -80,7 +88,7 @@ class MapPoint {
   Eigen::Vector3d position_;
   Eigen::Vector3d normal_ = Eigen::Vector3d::Zero();
   cv::Mat descriptor_;
-  std::map<KeyFrame*, size_t> observations_;
+  ObservationMap observations_;
   float min_distance_ = 0, max_distance_ = 0;
   int visible_ = 1, found_ = 1;
   uint64_t first_kf_id_;

@@ -118,7 +118,7 @@ if(CATKIN_ENABLE_TESTING)
   set(test_defs GEOYOLO_SHARED_DIR="${GEOYOLO_SHARED_DIR}"
                 GEOYOLO_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config"
                 GEOYOLO_SCRIPTS_DIR="${PROJECT_SOURCE_DIR}/scripts")
-  foreach(t test_io test_eval test_synth test_optimization test_features test_slam test_detection)
+  foreach(t test_io test_eval test_synth test_optimization test_features test_slam test_detection test_dynamics)
     catkin_add_gtest(${t} test/${t}.cpp test/test_support.cpp)
     target_link_libraries(${t} geoyolo_core ${OpenCV_LIBS} gtest_main)
     target_compile_definitions(${t} PRIVATE ${test_defs})

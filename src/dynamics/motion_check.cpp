@@ -3,6 +3,7 @@
 
 #include <cmath>
 
+#include "geoyolo_slam/features/orb_extractor.h"
 #include "geoyolo_slam/matching/orb_matcher.h"
 
 namespace geoyolo::dynamics {
@@ -39,6 +40,50 @@ double outlierRatio(const std::vector<Correspondence>& matches, const Eigen::Iso
   int outliers = 0;
   for (const Correspondence& c : matches) outliers += jointResiduals(c, T_21, F21, cam, params).outlier ? 1 : 0;
   return outliers / static_cast<double>(matches.size());
+}
+
+ObjectDecision checkObject(const map::FeatureSet& cur, const Eigen::Isometry3d& T_cw, uint16_t label,
+                           const std::vector<ReferenceView>& views, const camera::PinholeCamera& cam,
+                           const std::vector<float>& level_scale, const MotionCheckParams& params) {
+  ObjectDecision d;
+  std::vector<size_t> mine;
+  for (size_t i = 0; i < cur.size(); ++i) {
+    if (cur.instance[i] == label) mine.push_back(i);
+  }
+  if (static_cast<int>(mine.size()) < params.min_matches) return d;
+  std::vector<Correspondence> matches;
+  for (size_t v = 0; v < views.size(); ++v) {
+    const ReferenceView& view = views[v];
+    if (!view.label || !view.features || view.features->instance.empty()) continue;
+    const map::FeatureSet& rf = *view.features;
+    matches.clear();
+    for (size_t i : mine) {
+      int best = 256, second = 256;
+      size_t best_j = 0;
+      for (size_t j = 0; j < rf.size(); ++j) {
+        if (rf.instance[j] != view.label) continue;
+        const int dist = features::descriptorDistance(cur.descriptor(i), rf.descriptor(j));
+        if (dist < best) second = best, best = dist, best_j = j;
+        else if (dist < second) second = dist;
+      }
+      if (best > matching::kDistLow || best > 0.8 * second) continue;
+      Correspondence c;
+      c.x1 = Eigen::Vector2d(rf.points[best_j].x, rf.points[best_j].y);
+      c.x2 = Eigen::Vector2d(cur.points[i].x, cur.points[i].y);
+      c.z1 = rf.depth[best_j];
+      c.z2 = cur.depth[i];
+      c.sigma_px = level_scale[static_cast<size_t>(cur.keypoints[i].octave)];
+      matches.push_back(c);
+    }
+    const double ratio = outlierRatio(matches, T_cw * view.T_cw.inverse(), cam, params);
+    if (ratio < 0) continue;  // too few matches here: the next view back
+    d.view = static_cast<int>(v);
+    d.matches = matches.size();
+    d.outlier_ratio = ratio;
+    d.moving = ratio > params.instance_outlier_ratio;
+    return d;
+  }
+  return d;
 }
 
 double updateMovingProbability(double belief, bool observed_dynamic, double alpha, double beta) {

@@ -542,8 +542,8 @@ void Tracker::applyExclusion(map::Frame& f) const {
 void Tracker::decideMotionStates(map::Frame& f) {
   const dynamics::MotionCheckParams& P = params_.dynamics;
   // Reference views, best first (DESIGN.md 5.2): the last keyframe, then the
-  // window's frames since it, oldest first: a longer baseline shows slow
-  // motion better, and the first view with enough matches decides.
+  // window's frames, oldest first: a longer baseline shows slow motion
+  // better; views closer than min_gap_frames in time are not used.
   struct View {
     const map::FeatureSet* features;
     Eigen::Isometry3d T_cw;
@@ -559,44 +559,18 @@ void Tracker::decideMotionStates(map::Frame& f) {
       views.push_back({&w.features, w.T_cw, &w.objects});
     }
   }
+  std::vector<dynamics::ReferenceView> refs(views.size());
   for (map::TrackedObject& o : f.objects) {
-    std::vector<size_t> mine;
-    for (size_t i = 0; i < f.size(); ++i) {
-      if (f.features.instance[i] == o.label) mine.push_back(i);
-    }
-    if (static_cast<int>(mine.size()) < P.min_matches) continue;
-    for (const View& v : views) {
-      uint16_t ref_label = 0;
-      for (const auto& r : *v.objects) {
-        if (r.track_id == o.track_id) ref_label = r.label;
+    for (size_t v = 0; v < views.size(); ++v) {
+      refs[v] = {views[v].features, views[v].T_cw, 0};
+      for (const auto& r : *views[v].objects) {
+        if (r.track_id == o.track_id) refs[v].label = r.label;
       }
-      if (!ref_label) continue;
-      std::vector<dynamics::Correspondence> matches;
-      const map::FeatureSet& rf = *v.features;
-      for (size_t i : mine) {
-        int best = 256, second = 256;
-        size_t best_j = 0;
-        for (size_t j = 0; j < rf.size(); ++j) {
-          if (rf.instance.empty() || rf.instance[j] != ref_label) continue;
-          const int d = features::descriptorDistance(f.features.descriptor(i), rf.descriptor(j));
-          if (d < best) second = best, best = d, best_j = j;
-          else if (d < second) second = d;
-        }
-        if (best > matching::kDistLow || best > 0.8 * second) continue;
-        dynamics::Correspondence c;
-        c.x1 = Eigen::Vector2d(rf.points[best_j].x, rf.points[best_j].y);
-        c.x2 = Eigen::Vector2d(f.features.points[i].x, f.features.points[i].y);
-        c.z1 = rf.depth[best_j];
-        c.z2 = f.features.depth[i];
-        c.sigma_px = scales_.scale[static_cast<size_t>(f.features.keypoints[i].octave)];
-        matches.push_back(c);
-      }
-      const double ratio = dynamics::outlierRatio(matches, f.T_cw * v.T_cw.inverse(), cam_, P);
-      if (ratio < 0) continue;  // too few matches here: look further back
-      o.outlier_ratio = ratio;
-      o.state = ratio > P.instance_outlier_ratio ? map::MotionState::kMoving : map::MotionState::kStatic;
-      break;
     }
+    const dynamics::ObjectDecision d = dynamics::checkObject(f.features, f.T_cw, o.label, refs, cam_, scales_.scale, P);
+    if (d.view < 0) continue;  // no view had enough matches: the state stays
+    o.outlier_ratio = d.outlier_ratio;
+    o.state = d.moving ? map::MotionState::kMoving : map::MotionState::kStatic;
   }
 }
 

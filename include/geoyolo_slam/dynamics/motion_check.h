@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "geoyolo_slam/camera/pinhole_camera.h"
+#include "geoyolo_slam/map/features.h"
 
 namespace geoyolo::dynamics {
 
@@ -62,6 +63,30 @@ Residuals jointResiduals(const Correspondence& c, const Eigen::Isometry3d& T_21,
 /// are fewer than params.min_matches.
 double outlierRatio(const std::vector<Correspondence>& matches, const Eigen::Isometry3d& T_21,
                     const camera::PinholeCamera& cam, const MotionCheckParams& params);
+
+/// A view to check an object against: its features, pose and the label the
+/// same object has there (0 = not in view).
+struct ReferenceView {
+  const map::FeatureSet* features = nullptr;
+  Eigen::Isometry3d T_cw = Eigen::Isometry3d::Identity();
+  uint16_t label = 0;
+};
+
+struct ObjectDecision {
+  int view = -1;              ///< index of the view that decided, -1: none had enough matches
+  size_t matches = 0;
+  double outlier_ratio = -1;
+  bool moving = false;
+};
+
+/// The following dynamic window (DESIGN.md 5.2): the object's features in
+/// the current view (label in `current`) are matched by descriptor (<= 50
+/// bits, ratio 0.8) to the same object's features in each reference view in
+/// turn; the first view with params.min_matches matches decides through the
+/// joint outlier ratio. level_scale: pyramid scale per octave.
+ObjectDecision checkObject(const map::FeatureSet& current, const Eigen::Isometry3d& T_cw, uint16_t label,
+                           const std::vector<ReferenceView>& views, const camera::PinholeCamera& cam,
+                           const std::vector<float>& level_scale, const MotionCheckParams& params);
 
 /// Bayesian update of a point's belief of being dynamic (DESIGN.md 6):
 /// bel' = eta p(z | m) bel with p(d|d) = alpha, p(s|s) = beta.

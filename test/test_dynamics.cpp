@@ -1,0 +1,193 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// Dynamic objects: joint residuals on constructed geometry, the Bayesian
+// moving probability, the following dynamic window, and motion states of the
+// scripted synthetic objects end to end.
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "geoyolo_slam/detection/mask_source.h"
+#include "geoyolo_slam/dynamics/motion_check.h"
+#include "geoyolo_slam/eval/trajectory_eval.h"
+#include "geoyolo_slam/io/tum_dataset.h"
+#include "geoyolo_slam/matching/orb_matcher.h"
+#include "geoyolo_slam/synth/sequence.h"
+#include "geoyolo_slam/system/slam_system.h"
+#include "test_support.h"
+
+using namespace geoyolo;
+
+namespace {
+camera::PinholeCamera testCamera() {
+  io::CameraConfig c;
+  c.fx = c.fy = 525, c.cx = 319.5, c.cy = 239.5;
+  return camera::PinholeCamera(c);
+}
+
+Eigen::Isometry3d sideways(double x) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.translation() = Eigen::Vector3d(-x, 0, 0);  // camera 2 moved x to the right
+  return T;
+}
+
+dynamics::Correspondence observe(const camera::PinholeCamera& cam, const Eigen::Isometry3d& T21,
+                                 const Eigen::Vector3d& p1, const Eigen::Vector3d& p2_world_moved) {
+  dynamics::Correspondence c;
+  c.x1 = cam.project(p1);
+  c.z1 = p1.z();
+  const Eigen::Vector3d q = T21 * p2_world_moved;
+  c.x2 = cam.project(q);
+  c.z2 = q.z();
+  return c;
+}
+}  // namespace
+
+TEST(JointCheck, StaticPointHasNoResidual) {
+  const auto cam = testCamera();
+  const Eigen::Isometry3d T21 = sideways(0.2);
+  const Eigen::Vector3d p(0.4, -0.3, 2.5);
+  const auto r = dynamics::jointResiduals(observe(cam, T21, p, p), T21, matching::fundamental(T21, cam), cam, {});
+  EXPECT_LT(r.epipolar_sigma, 1e-6);
+  EXPECT_LT(r.depth_sigma, 1e-6);
+  EXPECT_LT(r.reprojection_sigma, 1e-6);
+  EXPECT_FALSE(r.outlier);
+}
+
+TEST(JointCheck, EachTermCatchesTheMotionTheOthersMiss) {
+  const auto cam = testCamera();
+  const Eigen::Isometry3d T21 = sideways(0.2);
+  const Eigen::Matrix3d F = matching::fundamental(T21, cam);
+  const Eigen::Vector3d p(0.4, -0.3, 2.5);
+  const dynamics::MotionCheckParams params;
+  // Up by 10 cm: off the (horizontal) epipolar line.
+  const auto up = dynamics::jointResiduals(observe(cam, T21, p, p + Eigen::Vector3d(0, -0.1, 0)), T21, F, cam, params);
+  EXPECT_GT(up.epipolar_sigma, params.epipolar_thresh_sigma);
+  EXPECT_TRUE(up.outlier);
+  // Away from the camera by 30 cm along the viewing ray of view 1: the
+  // image point slides along the epipolar line; depth catches it.
+  const Eigen::Vector3d away = p * (2.8 / 2.5);
+  const auto d = dynamics::jointResiduals(observe(cam, T21, p, away), T21, F, cam, params);
+  EXPECT_LT(d.epipolar_sigma, 0.01);
+  EXPECT_GT(d.depth_sigma, params.depth_thresh_sigma);
+  EXPECT_TRUE(d.outlier);
+  // Sideways by 20 cm at the same depth: on the epipolar line, depth
+  // unchanged; only the reprojection of the back-projected point sees it.
+  const auto side = dynamics::jointResiduals(observe(cam, T21, p, p + Eigen::Vector3d(0.2, 0, 0)), T21, F, cam, params);
+  EXPECT_LT(side.epipolar_sigma, 0.01);
+  EXPECT_LT(side.depth_sigma, 1.0);
+  EXPECT_GT(side.reprojection_sigma, params.reprojection_thresh_sigma);
+  EXPECT_TRUE(side.outlier);
+  // Depth noise of the model size is not an outlier.
+  const auto noisy = dynamics::jointResiduals(observe(cam, T21, p, p * (1 + 2 * dynamics::depthSigma(2.5) / 2.5)), T21, F,
+                                              cam, params);
+  EXPECT_FALSE(noisy.outlier);
+}
+
+TEST(MovingProbability, BayesSequenceMatchesHandComputedValues) {
+  // alpha = beta = 0.9 from 0.5: d -> 0.9, d -> 0.81 / 0.82, s -> 0.9, d -> 0.81 / 0.82.
+  double b = 0.5;
+  b = dynamics::updateMovingProbability(b, true, 0.9, 0.9);
+  EXPECT_NEAR(b, 0.9, 1e-12);
+  b = dynamics::updateMovingProbability(b, true, 0.9, 0.9);
+  EXPECT_NEAR(b, 0.81 / 0.82, 1e-12);
+  b = dynamics::updateMovingProbability(b, false, 0.9, 0.9);
+  EXPECT_NEAR(b, 0.9, 1e-12);
+  b = dynamics::updateMovingProbability(b, true, 0.9, 0.9);
+  EXPECT_NEAR(b, 0.81 / 0.82, 1e-12);
+  map::MapPoint mp(1, Eigen::Vector3d::Zero(), nullptr);
+  EXPECT_DOUBLE_EQ(mp.movingProbability(), 0.5);
+  EXPECT_FALSE(mp.isExcluded());
+  mp.observeMotion(true, 0.9, 0.9, 0.5);
+  EXPECT_TRUE(mp.isExcluded());
+  mp.observeMotion(false, 0.9, 0.9, 0.5);
+  EXPECT_FALSE(mp.isExcluded()) << "0.9 -> 0.5 after one static observation";
+}
+
+TEST(DynamicWindow, FallsBackToAnEarlierFrameWhenTheKeyframeHasNoMatches) {
+  const auto cam = testCamera();
+  std::mt19937 rng(2);
+  std::uniform_int_distribution<int> byte(0, 255);
+  std::uniform_real_distribution<double> ux(100, 540), uy(100, 380), uz(2.0, 3.0);
+  // 40 features of object 7 seen from the window frame (pose identity) and,
+  // after the camera moved 15 cm, from the current frame; the object itself
+  // moved 25 cm sideways in between.
+  map::FeatureSet window, current, keyframe;
+  const Eigen::Isometry3d T_window = Eigen::Isometry3d::Identity(), T_cur = sideways(0.15);
+  for (int i = 0; i < 40; ++i) {
+    const Eigen::Vector3d p = cam.backProject(ux(rng), uy(rng), uz(rng));
+    cv::Mat d(1, 32, CV_8U);
+    for (int b = 0; b < 32; ++b) d.at<uint8_t>(b) = static_cast<uint8_t>(byte(rng));
+    auto add = [&](map::FeatureSet& fs, const Eigen::Vector3d& pc, const cv::Mat& desc) {
+      const Eigen::Vector2d uv = cam.project(pc);
+      fs.keypoints.emplace_back(static_cast<float>(uv.x()), static_cast<float>(uv.y()), 31.f, 0.f, 1.f, 0);
+      fs.points.emplace_back(static_cast<float>(uv.x()), static_cast<float>(uv.y()));
+      fs.depth.push_back(static_cast<float>(pc.z()));
+      fs.u_right.push_back(-1);
+      fs.instance.push_back(7);
+      fs.descriptors.push_back(desc);
+    };
+    add(window, p, d);
+    add(current, T_cur * (p + Eigen::Vector3d(0.25, 0, 0)), d);
+    cv::Mat other(1, 32, CV_8U);
+    for (int b = 0; b < 32; ++b) other.at<uint8_t>(b) = static_cast<uint8_t>(byte(rng));  // nothing matches
+    add(keyframe, p, other);
+  }
+  const std::vector<float> scale(8, 1.0f);
+  const dynamics::MotionCheckParams params;
+  const std::vector<dynamics::ReferenceView> views = {{&keyframe, T_window, 7}, {&window, T_window, 7}};
+  const auto d = dynamics::checkObject(current, T_cur, 7, views, cam, scale, params);
+  EXPECT_EQ(d.view, 1) << "the keyframe has no matches: the window frame decides";
+  EXPECT_EQ(d.matches, 40u);
+  EXPECT_TRUE(d.moving);
+  EXPECT_GT(d.outlier_ratio, 0.9);
+  // The same object at rest: judged static from the same window frame.
+  map::FeatureSet still = current;
+  for (size_t i = 0; i < still.size(); ++i) {
+    const Eigen::Vector3d p = cam.backProject(window.points[i].x, window.points[i].y, window.depth[i]);
+    const Eigen::Vector2d uv = cam.project(T_cur * p);
+    still.points[i] = cv::Point2f(static_cast<float>(uv.x()), static_cast<float>(uv.y()));
+    still.depth[i] = static_cast<float>((T_cur * p).z());
+  }
+  const auto s = dynamics::checkObject(still, T_cur, 7, views, cam, scale, params);
+  EXPECT_EQ(s.view, 1);
+  EXPECT_FALSE(s.moving);
+  EXPECT_LT(s.outlier_ratio, 0.05);
+  // No view with the object: no decision.
+  EXPECT_EQ(dynamics::checkObject(current, T_cur, 7, {{&keyframe, T_window, 0}}, cam, scale, params).view, -1);
+}
+
+TEST(DynamicScenes, ScriptedObjectsGetTheirTrueMotionState) {
+  const std::string dir = test::makeTempDir("dyn");
+  synth::SequenceOptions o;
+  o.scenario = "walking_xyz";
+  o.frames = 240;  // the box rests 3 s, is carried 3 s, rests again
+  o.out_dir = dir;
+  synth::generateSequence(o);
+  const system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
+  system::SlamSystem slam(config, system::MappingMode::kLockstep);
+  io::TumDatasetReader reader(dir, {config.camera.max_association_dt_s, config.camera.depth});
+  detection::OracleMaskSource oracle(dir);
+  size_t seated_static = 0, seated_decided = 0, box_moving = 0, box_truly_moving = 0, walker_moving = 0, walker = 0;
+  for (size_t i = 0; i < reader.size(); ++i) {
+    io::RgbdFrame f = reader.load(i);
+    const detection::Segmentation seg = oracle.masksFor(f.bgr, f.rgb_path);
+    const auto r = slam.processFrame(f.bgr, f.depth_m, f.stamp, &seg);
+    const auto truth = oracle.movingFlags(f.rgb_path);
+    for (const auto& obj : r.objects) {
+      if (obj.state == map::MotionState::kUnknown) continue;
+      const bool moving = obj.state == map::MotionState::kMoving;
+      if (obj.label == synth::SyntheticScene::kSeatedPerson) seated_static += !moving, ++seated_decided;
+      if (obj.label == synth::SyntheticScene::kWalkingPerson) walker_moving += moving, ++walker;
+      if (obj.label == synth::SyntheticScene::kCarriedBox && truth.at(obj.label)) box_moving += moving, ++box_truly_moving;
+    }
+  }
+  slam.finish();
+  ASSERT_GT(seated_decided, 100u);
+  EXPECT_GE(seated_static, 0.95 * seated_decided) << "the seated person is a static object";
+  ASSERT_GT(walker, 100u);
+  EXPECT_GE(walker_moving, 0.9 * walker);
+  ASSERT_GT(box_truly_moving, 20u);
+  EXPECT_GE(box_moving, 0.5 * box_truly_moving) << "a carried box (not a COCO dynamic class) is moving";
+  const auto est = slam.frameTrajectory();
+  EXPECT_LT(eval::evaluateTrajectory(reader.groundtruth(), est, {}).ate.rmse, 0.015);
+}

@@ -32,3 +32,16 @@ tracking:
 mapping:
   bundle_adjustment: true
   ba_threads: 2
+dynamics:
+  mode: full                   # off | semantic | geometry | full
+  epipolar_thresh_sigma: 3.0   # epipolar distance / keypoint level sigma
+  depth_thresh_sigma: 6.0      # depth residual / Kinect sigma(z)
+  reprojection_thresh_sigma: 6.0
+  instance_outlier_ratio: 0.35 # object moving above this share of outlier matches
+  min_matches: 5
+  alpha: 0.9                   # p(z=d | m=d)
+  beta: 0.9                    # p(z=s | m=s)
+  moving_threshold: 0.5        # map points above are excluded
+  window_frames: 10            # following dynamic window
+  check_interval_frames: 1     # objects re-checked every frame (0: keyframes only)
+  min_gap_frames: 5            # reference views at least this many frames back

@@ -13,25 +13,12 @@
 #include <set>
 
 #include "geoyolo_slam/eval/trajectory_eval.h"
+#include "geoyolo_slam/ros/bag_frame_source.h"
 #include "geoyolo_slam/synth/renderer.h"
 #include "geoyolo_slam/synth/scene.h"
 
 using namespace geoyolo;
 
-namespace {
-sensor_msgs::Image toImage(const cv::Mat& m, const std::string& encoding, const ros::Time& stamp) {
-  sensor_msgs::Image img;
-  img.header.stamp = stamp;
-  img.header.frame_id = "camera";
-  img.height = static_cast<uint32_t>(m.rows);
-  img.width = static_cast<uint32_t>(m.cols);
-  img.encoding = encoding;
-  img.step = static_cast<uint32_t>(m.cols * m.elemSize());
-  img.data.resize(static_cast<size_t>(img.step) * img.height);
-  for (int r = 0; r < m.rows; ++r) std::memcpy(&img.data[static_cast<size_t>(r) * img.step], m.ptr(r), img.step);
-  return img;
-}
-}  // namespace
 
 TEST(RosGraph, LockstepSyntheticTrajectory) {
   ros::NodeHandle nh, pnh("~");
@@ -85,8 +72,8 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
     depth.setTo(std::numeric_limits<float>::quiet_NaN(), depth == 0);
     gt.push_back({stamp.toSec(), scene.cameraPose(t)});
     image_stamps.insert(stamp.toSec());
-    rgb_pub.publish(toImage(bgr, "bgr8", stamp));
-    depth_pub.publish(toImage(depth, "32FC1", stamp));
+    rgb_pub.publish(ros_io::toImageMsg(bgr, "bgr8", stamp, "camera"));
+    depth_pub.publish(ros_io::toImageMsg(depth, "32FC1", stamp, "camera"));
     const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(20.0);
     while (acked < stamp.toSec() - 1e-6 && ros::WallTime::now() < deadline) {
       ros::spinOnce();

@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/common/json.h"
 #include "geoyolo_slam/io/atomic_file.h"
 
 namespace fs = std::filesystem;
@@ -41,14 +42,6 @@ YAML::Node readJson(const std::string& path) {
   }
 }
 
-std::string jsonEscape(const std::string& s) {
-  std::string o;
-  for (char c : s) {
-    if (c == '"' || c == '\\') o += '\\';
-    o += c;
-  }
-  return o;
-}
 
 }  // namespace
 

@@ -5,6 +5,7 @@
 #include <tf2_msgs/TFMessage.h>
 
 #include <Eigen/Geometry>
+#include <cstring>
 #include <filesystem>
 #include <opencv2/imgproc.hpp>
 
@@ -36,6 +37,21 @@ cv::Mat colourToBgr(const std::string& encoding, int width, int height, size_t s
     throw Error(what + ": unsupported colour encoding '" + encoding + "' (rgb8, bgr8, mono8)");
   }
   return out;
+}
+
+sensor_msgs::Image toImageMsg(const cv::Mat& m, const std::string& encoding, const ros::Time& stamp,
+                              const std::string& frame_id) {
+  sensor_msgs::Image img;
+  img.header.stamp = stamp;
+  img.header.frame_id = frame_id;
+  img.height = static_cast<uint32_t>(m.rows);
+  img.width = static_cast<uint32_t>(m.cols);
+  img.encoding = encoding;
+  img.is_bigendian = 0;
+  img.step = static_cast<uint32_t>(m.cols * m.elemSize());
+  img.data.resize(static_cast<size_t>(img.step) * img.height);
+  for (int r = 0; r < m.rows; ++r) std::memcpy(&img.data[static_cast<size_t>(r) * img.step], m.ptr(r), img.step);
+  return img;
 }
 
 cv::Mat depthToMetres(const std::string& encoding, int width, int height, size_t step, const uint8_t* data,

@@ -17,23 +17,6 @@
 #include "geoyolo_slam/ros/bag_frame_source.h"
 #include "geoyolo_slam/system/slam_config.h"
 
-namespace {
-
-sensor_msgs::Image toImage(const cv::Mat& m, const std::string& encoding, const ros::Time& stamp, const std::string& frame) {
-  sensor_msgs::Image img;
-  img.header.stamp = stamp;
-  img.header.frame_id = frame;
-  img.height = static_cast<uint32_t>(m.rows);
-  img.width = static_cast<uint32_t>(m.cols);
-  img.encoding = encoding;
-  img.step = static_cast<uint32_t>(m.cols * m.elemSize());
-  img.data.resize(static_cast<size_t>(img.step) * img.height);
-  for (int r = 0; r < m.rows; ++r) std::memcpy(&img.data[static_cast<size_t>(r) * img.step], m.ptr(r), img.step);
-  return img;
-}
-
-}  // namespace
-
 int main(int argc, char** argv) {
   ros::init(argc, argv, "geoyolo_player");
   ros::NodeHandle nh, pnh("~");
@@ -113,8 +96,8 @@ int main(int argc, char** argv) {
       depth.setTo(std::numeric_limits<float>::quiet_NaN(), f.depth_m == 0);
       info.header.stamp = stamp;
       info.header.frame_id = frame_id;
-      rgb_pub.publish(toImage(f.bgr, "bgr8", stamp, frame_id));
-      depth_pub.publish(toImage(depth, "32FC1", stamp, frame_id));
+      rgb_pub.publish(geoyolo::ros_io::toImageMsg(f.bgr, "bgr8", stamp, frame_id));
+      depth_pub.publish(geoyolo::ros_io::toImageMsg(depth, "32FC1", stamp, frame_id));
       info_pub.publish(info);
       if (lockstep) {
         const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(ack_timeout_s);

@@ -177,14 +177,7 @@ void SlamRos::publishTrackingImage(const sensor_msgs::ImageConstPtr& rgb, const 
     }
   }
   cv::putText(canvas, state, {10, 24}, cv::FONT_HERSHEY_SIMPLEX, 0.7, cv::Scalar(255, 255, 255), 2);
-  sensor_msgs::Image img;
-  img.header = rgb->header;
-  img.height = static_cast<uint32_t>(canvas.rows);
-  img.width = static_cast<uint32_t>(canvas.cols);
-  img.encoding = "bgr8";
-  img.step = static_cast<uint32_t>(canvas.cols * 3);
-  img.data.assign(canvas.data, canvas.data + canvas.total() * 3);
-  image_pub_.publish(img);
+  image_pub_.publish(toImageMsg(canvas, "bgr8", rgb->header.stamp, rgb->header.frame_id));
 }
 
 void SlamRos::writeOutputs() {

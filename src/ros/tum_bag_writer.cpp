@@ -14,6 +14,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/ros/bag_frame_source.h"
 
 namespace geoyolo::ros_io {
 
@@ -32,23 +33,6 @@ sensor_msgs::CameraInfo cameraInfo(const io::CameraConfig& c, const ros::Time& s
   info.R = {1, 0, 0, 0, 1, 0, 0, 0, 1};
   info.P = {c.fx, 0, c.cx, 0, 0, c.fy, c.cy, 0, 0, 0, 1, 0};
   return info;
-}
-
-sensor_msgs::Image imageMessage(const cv::Mat& m, const std::string& encoding,
-                                const ros::Time& stamp, const std::string& frame) {
-  sensor_msgs::Image img;
-  img.header.stamp = stamp;
-  img.header.frame_id = frame;
-  img.height = static_cast<uint32_t>(m.rows);
-  img.width = static_cast<uint32_t>(m.cols);
-  img.encoding = encoding;
-  img.is_bigendian = 0;
-  img.step = static_cast<uint32_t>(m.cols * m.elemSize());
-  img.data.resize(img.step * img.height);
-  for (int r = 0; r < m.rows; ++r) {
-    std::memcpy(&img.data[static_cast<size_t>(r) * img.step], m.ptr(r), img.step);
-  }
-  return img;
 }
 
 }  // namespace
@@ -77,10 +61,10 @@ BagWriteSummary writeTumBag(const io::TumDatasetReader& dataset, const io::Camer
       cv::cvtColor(f.bgr, rgb, cv::COLOR_BGR2RGB);
       cv::Mat depth = f.depth_m.clone();
       depth.setTo(std::numeric_limits<float>::quiet_NaN(), f.depth_m == 0);
-      bag.write(layout.rgb_topic, stamp, imageMessage(rgb, "rgb8", stamp, layout.camera_frame));
+      bag.write(layout.rgb_topic, stamp, toImageMsg(rgb, "rgb8", stamp, layout.camera_frame));
       bag.write(layout.rgb_info_topic, stamp, cameraInfo(camera, stamp, layout.camera_frame));
       bag.write(layout.depth_topic, depth_stamp,
-                imageMessage(depth, "32FC1", depth_stamp, layout.camera_frame));
+                toImageMsg(depth, "32FC1", depth_stamp, layout.camera_frame));
       bag.write(layout.depth_info_topic, depth_stamp,
                 cameraInfo(camera, depth_stamp, layout.camera_frame));
       ++summary.frames;

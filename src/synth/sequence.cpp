@@ -8,6 +8,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/common/json.h"
 #include "geoyolo_slam/io/atomic_file.h"
 #include "geoyolo_slam/io/depth.h"
 #include "geoyolo_slam/io/trajectory_io.h"
@@ -34,14 +35,6 @@ void writeImage(const std::string& path, const cv::Mat& image) {
   if (!cv::imwrite(path, image)) throw Error("cannot write image " + path);
 }
 
-std::string jsonEscape(const std::string& s) {
-  std::string out;
-  for (char ch : s) {
-    if (ch == '"' || ch == '\\') out += '\\';
-    out += ch;
-  }
-  return out;
-}
 
 }  // namespace
 

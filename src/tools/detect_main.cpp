@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/common/json.h"
 #include "geoyolo_slam/common/timing.h"
 #include "geoyolo_slam/detection/mask_source.h"
 #include "geoyolo_slam/detection/yolo_segmenter.h"
@@ -44,14 +45,6 @@ cv::Mat overlay(const cv::Mat& bgr, const detection::Segmentation& seg) {
   return out;
 }
 
-std::string jsonEscape(const std::string& s) {
-  std::string o;
-  for (char c : s) {
-    if (c == '"' || c == '\\') o += '\\';
-    o += c;
-  }
-  return o;
-}
 
 }  // namespace
 

@@ -25,6 +25,32 @@ std::string toString(TrackingState s) {
   return "unknown";
 }
 
+namespace {
+
+// Keypoints with depth, nearest first (ORB-SLAM's order for new RGB-D points).
+std::vector<std::pair<float, size_t>> featuresByDepth(const map::FeatureSet& fs) {
+  std::vector<std::pair<float, size_t>> by_depth;
+  for (size_t i = 0; i < fs.size(); ++i) {
+    if (fs.hasDepth(i)) by_depth.emplace_back(fs.depth[i], i);
+  }
+  std::sort(by_depth.begin(), by_depth.end());
+  return by_depth;
+}
+
+}  // namespace
+
+map::MapPointPtr Tracker::newMapPoint(const map::KeyFramePtr& kf, size_t i, const Eigen::Isometry3d& T_wc) {
+  const map::FeatureSet& fs = kf->features();
+  const Eigen::Vector3d p = T_wc * cam_.backProject(fs.points[i].x, fs.points[i].y, fs.depth[i]);
+  auto mp = std::make_shared<map::MapPoint>(map_.newMapPointId(), p, kf.get());
+  mp->addObservation(kf.get(), i);
+  kf->setMapPoint(i, mp);
+  mp->computeDistinctiveDescriptor();
+  mp->updateNormalAndDepth(scales_);
+  map_.addMapPoint(mp);
+  return mp;
+}
+
 Tracker::Tracker(map::Map& map, const camera::PinholeCamera& cam, const features::OrbParams& orb,
                  const TrackingParams& params, TimingLog* timing)
     : map_(map), cam_(cam), params_(params), timing_(timing), extractor_(orb) {
@@ -192,15 +218,7 @@ bool Tracker::initialize(map::Frame& f) {
   f.T_cw = Eigen::Isometry3d::Identity();
   auto kf = std::make_shared<map::KeyFrame>(map_.newKeyFrameId(), f.id, f.stamp, f.features, f.map_points, f.T_cw);
   for (size_t i = 0; i < f.size(); ++i) {
-    if (!f.features.hasDepth(i)) continue;
-    const Eigen::Vector3d p = cam_.backProject(f.features.points[i].x, f.features.points[i].y, f.features.depth[i]);
-    auto mp = std::make_shared<map::MapPoint>(map_.newMapPointId(), p, kf.get());
-    mp->addObservation(kf.get(), i);
-    kf->setMapPoint(i, mp);
-    mp->computeDistinctiveDescriptor();
-    mp->updateNormalAndDepth(scales_);
-    map_.addMapPoint(mp);
-    f.map_points[i] = mp;
+    if (f.features.hasDepth(i)) f.map_points[i] = newMapPoint(kf, i, Eigen::Isometry3d::Identity());
   }
   map_.addKeyFrame(kf);
   last_keyframe_ = reference_ = kf;
@@ -216,14 +234,9 @@ void Tracker::updateLastFrame() {
   }
   // Temporary "visual odometry" points from the last frame's depth, so the
   // motion model has enough matches where the map is thin (ORB-SLAM RGB-D).
-  std::vector<std::pair<float, size_t>> by_depth;
-  for (size_t i = 0; i < last_.size(); ++i) {
-    if (last_.features.hasDepth(i)) by_depth.emplace_back(last_.features.depth[i], i);
-  }
-  std::sort(by_depth.begin(), by_depth.end());
   const Eigen::Isometry3d T_wc = last_.T_cw.inverse();
   int created = 0;
-  for (const auto& [z, i] : by_depth) {
+  for (const auto& [z, i] : featuresByDepth(last_.features)) {
     const map::MapPointPtr& mp = last_.map_points[i];
     if (!mp || mp->numObservations() < 1) {
       const Eigen::Vector3d p = T_wc * cam_.backProject(last_.features.points[i].x, last_.features.points[i].y, z);
@@ -445,24 +458,10 @@ map::KeyFramePtr Tracker::createKeyFrame(map::Frame& f) {
   }
   auto kf = std::make_shared<map::KeyFrame>(map_.newKeyFrameId(), f.id, f.stamp, f.features, f.map_points, f.T_cw);
   kf->objects = f.objects;
-  std::vector<std::pair<float, size_t>> by_depth;
-  for (size_t i = 0; i < f.size(); ++i) {
-    if (f.features.hasDepth(i)) by_depth.emplace_back(f.features.depth[i], i);
-  }
-  std::sort(by_depth.begin(), by_depth.end());
   const Eigen::Isometry3d T_wc = f.T_cw.inverse();
   int created = 0;
-  for (const auto& [z, i] : by_depth) {
-    if (!f.map_points[i] && !f.features.excluded[i]) {
-      const Eigen::Vector3d p = T_wc * cam_.backProject(f.features.points[i].x, f.features.points[i].y, z);
-      auto mp = std::make_shared<map::MapPoint>(map_.newMapPointId(), p, kf.get());
-      mp->addObservation(kf.get(), i);
-      kf->setMapPoint(i, mp);
-      mp->computeDistinctiveDescriptor();
-      mp->updateNormalAndDepth(scales_);
-      map_.addMapPoint(mp);
-      f.map_points[i] = mp;
-    }
+  for (const auto& [z, i] : featuresByDepth(f.features)) {
+    if (!f.map_points[i] && !f.features.excluded[i]) f.map_points[i] = newMapPoint(kf, i, T_wc);
     ++created;
     if (z > params_.close_depth_m && created > params_.min_new_points) break;
   }

@@ -4,6 +4,7 @@
 #include <memory>
 #include <rosbag/bag.h>
 #include <rosbag/view.h>
+#include <sensor_msgs/Image.h>
 #include <string>
 #include <vector>
 
@@ -45,6 +46,10 @@ class BagFrameSource : public io::FrameSource {
 /// unsupported encoding or inconsistent size.
 cv::Mat colourToBgr(const std::string& encoding, int width, int height, size_t step, const uint8_t* data,
                     const std::string& what);
+/// An OpenCV image as a sensor_msgs/Image (rows copied, no padding).
+sensor_msgs::Image toImageMsg(const cv::Mat& image, const std::string& encoding, const ros::Time& stamp,
+                              const std::string& frame_id);
+
 cv::Mat depthToMetres(const std::string& encoding, int width, int height, size_t step, const uint8_t* data,
                       const std::string& what);
 

@@ -75,7 +75,7 @@ target_link_libraries(geoyolo_learn_orb_pattern geoyolo_core)
 
 # ---------------------------------------------------------------------------
 # ROS layer: thin tools and nodes.
-add_library(geoyolo_ros src/ros/tum_bag_writer.cpp src/ros/bag_frame_source.cpp)
+add_library(geoyolo_ros src/ros/tum_bag_writer.cpp src/ros/bag_frame_source.cpp src/ros/masks_msg.cpp)
 target_include_directories(geoyolo_ros PUBLIC include ${catkin_INCLUDE_DIRS})
 target_link_libraries(geoyolo_ros geoyolo_core ${catkin_LIBRARIES})
 add_dependencies(geoyolo_ros ${PROJECT_NAME}_generate_messages_cpp ${catkin_EXPORTED_TARGETS})
@@ -88,6 +88,8 @@ add_library(geoyolo_nodelets src/ros/slam_nodelet.cpp)
 target_link_libraries(geoyolo_nodelets geoyolo_slam_ros)
 add_executable(slam_node src/ros/slam_node_main.cpp)
 target_link_libraries(slam_node geoyolo_slam_ros)
+add_executable(detection_node src/ros/detection_node.cpp)
+target_link_libraries(detection_node geoyolo_ros)
 add_executable(player_node src/ros/player_node.cpp)
 target_link_libraries(player_node geoyolo_ros)
 add_dependencies(player_node ${PROJECT_NAME}_generate_messages_cpp)
@@ -96,7 +98,7 @@ add_dependencies(player_node ${PROJECT_NAME}_generate_messages_cpp)
 add_executable(geoyolo_run src/tools/run_main.cpp)
 target_link_libraries(geoyolo_run geoyolo_ros)
 
-install(TARGETS geoyolo_core geoyolo_ros geoyolo_slam_ros geoyolo_nodelets slam_node player_node
+install(TARGETS geoyolo_core geoyolo_ros geoyolo_slam_ros geoyolo_nodelets slam_node player_node detection_node
   geoyolo_evaluate geoyolo_synth geoyolo_run geoyolo_to_bag geoyolo_learn_orb_pattern geoyolo_bench_orb geoyolo_detect
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}

@@ -8,6 +8,9 @@
   <arg name="output_dir" default="$(env HOME)/.ros/geoyolo"/>
   <arg name="rate" default="1.0"/>
   <arg name="nodelet" default="false"/>
+  <arg name="detection" default="true" doc="dynamic objects: YOLOv8-seg masks (needs model:=)"/>
+  <arg name="model" default="$(optenv GEOYOLO_MODEL)"/>
+  <arg name="model_size" default="320"/>
   <include file="$(find geoyolo_slam)/launch/slam.launch">
     <arg name="source" value="$(eval arg('bag') if arg('bag') else arg('dataset'))"/>
     <arg name="config" value="$(arg config)"/>
@@ -16,5 +19,8 @@
     <arg name="output_dir" value="$(arg output_dir)"/>
     <arg name="rate" value="$(arg rate)"/>
     <arg name="nodelet" value="$(arg nodelet)"/>
+    <arg name="detection" value="$(arg detection)"/>
+    <arg name="model" value="$(arg model)"/>
+    <arg name="model_size" value="$(arg model_size)"/>
   </include>
 </launch>

@@ -8,11 +8,22 @@
   <arg name="rate" default="1.0" doc="playback speed in real-time mode"/>
   <arg name="max_frames" default="-1"/>
   <arg name="nodelet" default="false" doc="run the SLAM as a nodelet in a manager"/>
+  <arg name="detection" default="false" doc="run the YOLOv8-seg detection node: dynamic objects handled"/>
+  <arg name="model" default="$(optenv GEOYOLO_MODEL)" doc="YOLOv8-seg ONNX (e.g. ../shared/models/yolov8n-seg-320.onnx)"/>
+  <arg name="model_size" default="320"/>
+  <arg name="masks" value="$(eval ('sync' if arg('lockstep') else 'latest') if arg('detection') else 'none')"/>
+
+  <node if="$(arg detection)" pkg="geoyolo_slam" type="detection_node" name="geoyolo_detection" output="screen">
+    <param name="model" value="$(arg model)"/>
+    <param name="input_size" value="$(arg model_size)"/>
+    <param name="classes" value="$(find geoyolo_slam)/config/classes.yaml"/>
+  </node>
 
   <node unless="$(arg nodelet)" pkg="geoyolo_slam" type="slam_node" name="geoyolo_slam" output="screen">
     <param name="config" value="$(arg config)"/>
     <param name="mapping_mode" value="$(eval 'lockstep' if arg('lockstep') else 'threaded')"/>
     <param name="output_dir" value="$(arg output_dir)"/>
+    <param name="masks" value="$(arg masks)"/>
   </node>
   <group if="$(arg nodelet)">
     <node pkg="nodelet" type="nodelet" name="geoyolo_manager" args="manager" output="screen"/>
@@ -20,6 +31,7 @@
       <param name="config" value="$(arg config)"/>
       <param name="mapping_mode" value="$(eval 'lockstep' if arg('lockstep') else 'threaded')"/>
       <param name="output_dir" value="$(arg output_dir)"/>
+      <param name="masks" value="$(arg masks)"/>
     </node>
   </group>
 
@@ -29,6 +41,7 @@
     <param name="lockstep" value="$(arg lockstep)"/>
     <param name="rate" value="$(arg rate)"/>
     <param name="max_frames" value="$(arg max_frames)"/>
+    <param name="wait_for_detection" value="$(arg detection)"/>
   </node>
 
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find geoyolo_slam)/rviz/geoyolo.rviz"/>

@@ -30,15 +30,27 @@ int main(int argc, char** argv) {
   pnh.param("lockstep", lockstep, true);
   pnh.param("rate", rate, 1.0);
   pnh.param("ack_timeout_s", ack_timeout_s, 10.0);
-  pnh.param("wait_for_subscribers_s", wait_subscribers_s, 10.0);
+  pnh.param("wait_for_subscribers_s", wait_subscribers_s, 30.0);
   pnh.param("max_frames", max_frames, -1);
   pnh.param("shutdown_on_complete", shutdown_on_complete, true);
+  bool wait_for_detection = false;
+  pnh.param("wait_for_detection", wait_for_detection, false);
 
   auto rgb_pub = nh.advertise<sensor_msgs::Image>("camera/rgb/image_color", 2);
   auto depth_pub = nh.advertise<sensor_msgs::Image>("camera/depth/image", 2);
   auto info_pub = nh.advertise<sensor_msgs::CameraInfo>("camera/rgb/camera_info", 2);
   auto state_pub = nh.advertise<geoyolo_slam::RunState>("geoyolo/run_state", 10, true);
   std::atomic<double> acked{-1.0};
+  // The detection node is up once the masks topic is advertised.
+  const std::string masks_topic = ros::names::resolve("geoyolo/masks");
+  auto detectionUp = [&] {
+    ros::master::V_TopicInfo topics;
+    if (!ros::master::getTopics(topics)) return false;
+    for (const auto& t : topics) {
+      if (t.name == masks_topic) return true;
+    }
+    return false;
+  };
   auto ack_sub = nh.subscribe<std_msgs::Header>("geoyolo/tracked", 10,
                                                 [&](const std_msgs::HeaderConstPtr& h) { acked = h->stamp.toSec(); });
   geoyolo_slam::RunState state;
@@ -66,8 +78,10 @@ int main(int argc, char** argv) {
     const size_t total = max_frames >= 0 ? std::min(source->size(), static_cast<size_t>(max_frames)) : source->size();
     // Give the SLAM time to subscribe so that the first frames are not lost.
     const ros::WallTime wait_until = ros::WallTime::now() + ros::WallDuration(wait_subscribers_s);
-    while (ros::ok() && (rgb_pub.getNumSubscribers() == 0 || depth_pub.getNumSubscribers() == 0 ||
-                         (lockstep && ack_sub.getNumPublishers() == 0)) &&
+    const uint32_t rgb_subscribers = wait_for_detection ? 2 : 1;  // the SLAM, and the detection node
+    while (ros::ok() && (rgb_pub.getNumSubscribers() < rgb_subscribers || depth_pub.getNumSubscribers() == 0 ||
+                         (lockstep && ack_sub.getNumPublishers() == 0) ||
+                         (wait_for_detection && !detectionUp())) &&
            ros::WallTime::now() < wait_until) {
       ros::WallDuration(0.05).sleep();
     }

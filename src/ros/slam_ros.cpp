@@ -14,6 +14,7 @@
 #include "geoyolo_slam/io/atomic_file.h"
 #include "geoyolo_slam/io/depth.h"
 #include "geoyolo_slam/ros/bag_frame_source.h"
+#include "geoyolo_slam/ros/masks_msg.h"
 
 namespace geoyolo::ros_io {
 
@@ -59,11 +60,34 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
 
   // Small queues: frames that arrive while tracking is busy are dropped, as a
   // live camera forces (the lockstep player waits for the acknowledgement).
+  pnh_.param<std::string>("masks", mask_mode_, "none");
+  if (mask_mode_ != "none" && mask_mode_ != "sync" && mask_mode_ != "latest") {
+    throw Error("~masks must be none, sync or latest, not " + mask_mode_);
+  }
   rgb_sub_.subscribe(nh_, "camera/rgb/image_color", static_cast<uint32_t>(queue));
   depth_sub_.subscribe(nh_, "camera/depth/image", static_cast<uint32_t>(queue));
-  sync_ = std::make_unique<message_filters::Synchronizer<SyncPolicy>>(SyncPolicy(10), rgb_sub_, depth_sub_);
-  sync_->getPolicy()->setMaxIntervalDuration(ros::Duration(config_.camera.max_association_dt_s));
-  sync_->registerCallback(boost::bind(&SlamRos::onFrame, this, boost::placeholders::_1, boost::placeholders::_2));
+  using boost::placeholders::_1;
+  using boost::placeholders::_2;
+  using boost::placeholders::_3;
+  if (mask_mode_ == "sync") {
+    masks_sub_.subscribe(nh_, "geoyolo/masks", 10);
+    sync_masks_ = std::make_unique<message_filters::Synchronizer<SyncMasksPolicy>>(SyncMasksPolicy(30), rgb_sub_,
+                                                                                   depth_sub_, masks_sub_);
+    sync_masks_->getPolicy()->setMaxIntervalDuration(ros::Duration(config_.camera.max_association_dt_s));
+    sync_masks_->registerCallback(boost::bind(&SlamRos::onFrameWithMasks, this, _1, _2, _3));
+  } else {
+    if (mask_mode_ == "latest") {
+      masks_cache_sub_ = nh_.subscribe<geoyolo_slam::ObjectMasks>(
+          "geoyolo/masks", 10, [this](const geoyolo_slam::ObjectMasksConstPtr& m) {
+            std::lock_guard<std::mutex> lock(cache_mutex_);
+            masks_cache_.push_back(m);
+            while (masks_cache_.size() > 30) masks_cache_.pop_front();
+          });
+    }
+    sync_ = std::make_unique<message_filters::Synchronizer<SyncPolicy>>(SyncPolicy(10), rgb_sub_, depth_sub_);
+    sync_->getPolicy()->setMaxIntervalDuration(ros::Duration(config_.camera.max_association_dt_s));
+    sync_->registerCallback(boost::bind(&SlamRos::onFrame, this, _1, _2));
+  }
   ROS_INFO("geoyolo: SLAM ready (%s, %s mapping), listening on %s and %s", config_path.c_str(), mode.c_str(),
            rgb_sub_.getTopic().c_str(), depth_sub_.getTopic().c_str());
 }
@@ -77,6 +101,18 @@ SlamRos::~SlamRos() {
 }
 
 void SlamRos::onFrame(const sensor_msgs::ImageConstPtr& rgb, const sensor_msgs::ImageConstPtr& depth) {
+  geoyolo_slam::ObjectMasksConstPtr masks;
+  if (mask_mode_ == "latest") {
+    std::lock_guard<std::mutex> lock(cache_mutex_);
+    for (const auto& m : masks_cache_) {
+      if (std::abs((m->header.stamp - rgb->header.stamp).toSec()) < 1e-4) masks = m;
+    }
+  }
+  onFrameWithMasks(rgb, depth, masks);
+}
+
+void SlamRos::onFrameWithMasks(const sensor_msgs::ImageConstPtr& rgb, const sensor_msgs::ImageConstPtr& depth,
+                               const geoyolo_slam::ObjectMasksConstPtr& masks_msg) {
   const double stamp = rgb->header.stamp.toSec();
   if (stamp <= last_stamp_) {
     if (++out_of_order_ <= 5) ROS_WARN("geoyolo: frame %.6f is older than the last one: dropped", stamp);
@@ -103,9 +139,20 @@ void SlamRos::onFrame(const sensor_msgs::ImageConstPtr& rgb, const sensor_msgs::
     ROS_ERROR_THROTTLE(5.0, "geoyolo: frame %.6f dropped: %s", stamp, e.what());
     return;
   }
+  detection::Segmentation seg;
+  bool have_masks = false;
+  if (masks_msg) {
+    try {
+      seg = fromMasksMsg(*masks_msg);
+      have_masks = seg.labels.size() == bgr.size();
+      if (have_masks) detection::completeDepthInMasks(depth_m, seg.labels);
+    } catch (const std::exception& e) {
+      ROS_WARN_THROTTLE(5.0, "geoyolo: masks of frame %.6f ignored: %s", stamp, e.what());
+    }
+  }
   last_stamp_ = stamp;
   ++frames_;
-  const tracking::TrackingResult r = slam_->processFrame(bgr, depth_m, stamp);
+  const tracking::TrackingResult r = slam_->processFrame(bgr, depth_m, stamp, have_masks ? &seg : nullptr);
 
   std_msgs::String state;
   state.data = tracking::toString(r.state);

@@ -9,6 +9,10 @@
 #include <ros/ros.h>
 #include <sensor_msgs/Image.h>
 #include <tf2_ros/transform_broadcaster.h>
+#include <geoyolo_slam/ObjectMasks.h>
+
+#include <deque>
+#include <mutex>
 
 #include <memory>
 #include <string>
@@ -38,7 +42,11 @@ class SlamRos {
 
  private:
   using SyncPolicy = message_filters::sync_policies::ApproximateTime<sensor_msgs::Image, sensor_msgs::Image>;
+  using SyncMasksPolicy =
+      message_filters::sync_policies::ApproximateTime<sensor_msgs::Image, sensor_msgs::Image, geoyolo_slam::ObjectMasks>;
   void onFrame(const sensor_msgs::ImageConstPtr& rgb, const sensor_msgs::ImageConstPtr& depth);
+  void onFrameWithMasks(const sensor_msgs::ImageConstPtr& rgb, const sensor_msgs::ImageConstPtr& depth,
+                        const geoyolo_slam::ObjectMasksConstPtr& masks);
   void publishMapPoints(const ros::Time& stamp);
   void publishTrackingImage(const sensor_msgs::ImageConstPtr& rgb, const cv::Mat& bgr, const std::string& state);
 
@@ -53,6 +61,14 @@ class SlamRos {
 
   message_filters::Subscriber<sensor_msgs::Image> rgb_sub_, depth_sub_;
   std::unique_ptr<message_filters::Synchronizer<SyncPolicy>> sync_;
+  // ~masks: none | sync (every frame waits for its masks: lockstep accuracy
+  // mode) | latest (frames use masks that already arrived; never waits).
+  std::string mask_mode_ = "none";
+  message_filters::Subscriber<geoyolo_slam::ObjectMasks> masks_sub_;
+  std::unique_ptr<message_filters::Synchronizer<SyncMasksPolicy>> sync_masks_;
+  ros::Subscriber masks_cache_sub_;
+  std::mutex cache_mutex_;
+  std::deque<geoyolo_slam::ObjectMasksConstPtr> masks_cache_;
   ros::Publisher pose_pub_, path_pub_, state_pub_, image_pub_, points_pub_, ack_pub_;
   tf2_ros::TransformBroadcaster tf_;
   nav_msgs::Path path_;

@@ -138,7 +138,7 @@ Eigen::Isometry3d lookAt(const Eigen::Vector3d& eye, const Eigen::Vector3d& targ
 }
 
 // Walking person: back and forth along x at y = 1.75 m, 0.7 m/s.
-constexpr double kWalkSpeed = 0.7, kWalkX0 = -0.9, kWalkX1 = 1.4, kWalkY = 1.75;
+constexpr double kWalkSpeed = 0.7, kWalkX0 = -1.0, kWalkX1 = 1.3, kWalkY = 0.8;
 // Carried box: rests 3 s on the floor, is carried 3 s to the cabinet, rests
 // 3 s, is carried back (period 12 s).
 constexpr double kBoxPeriod = 12.0;

@@ -187,7 +187,19 @@ TEST(DynamicScenes, ScriptedObjectsGetTheirTrueMotionState) {
   ASSERT_GT(walker, 100u);
   EXPECT_GE(walker_moving, 0.9 * walker);
   ASSERT_GT(box_truly_moving, 20u);
-  EXPECT_GE(box_moving, 0.5 * box_truly_moving) << "a carried box (not a COCO dynamic class) is moving";
-  const auto est = slam.frameTrajectory();
-  EXPECT_LT(eval::evaluateTrajectory(reader.groundtruth(), est, {}).ate.rmse, 0.015);
+  EXPECT_GE(box_moving, 0.8 * box_truly_moving) << "a carried box (not a COCO dynamic class) is moving";
+  const double ate_full = eval::evaluateTrajectory(reader.groundtruth(), slam.frameTrajectory(), {}).ate.rmse;
+  EXPECT_LT(ate_full, 0.015);
+  // The same sequence as a static-world SLAM: the walking person drags it away.
+  system::SlamConfig off = config;
+  off.tracking.dynamics_mode = tracking::DynamicsMode::kOff;
+  system::SlamSystem baseline(off, system::MappingMode::kLockstep);
+  for (size_t i = 0; i < reader.size(); ++i) {
+    io::RgbdFrame f = reader.load(i);
+    baseline.processFrame(f.bgr, f.depth_m, f.stamp);
+  }
+  baseline.finish();
+  const double ate_off = eval::evaluateTrajectory(reader.groundtruth(), baseline.frameTrajectory(), {}).ate.rmse;
+  std::printf("walking_xyz 240 frames: ATE full %.4f m, dynamics off %.4f m\n", ate_full, ate_off);
+  EXPECT_GT(ate_off, 2.0 * ate_full);
 }

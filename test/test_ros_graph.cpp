@@ -9,11 +9,14 @@
 #include <std_msgs/Header.h>
 
 #include <cstring>
+#include <opencv2/imgproc.hpp>
 #include <limits>
 #include <set>
 
 #include "geoyolo_slam/eval/trajectory_eval.h"
 #include "geoyolo_slam/ros/bag_frame_source.h"
+#include "geoyolo_slam/ros/masks_msg.h"
+#include <geoyolo_slam/ObjectMasks.h>
 #include "geoyolo_slam/synth/renderer.h"
 #include "geoyolo_slam/synth/scene.h"
 
@@ -28,6 +31,9 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
   pnh.param<std::string>("scenario", scenario, "sitting_xyz");
   pnh.param("frames", frames, 150);
   pnh.param("max_ate_m", max_ate, 0.02);
+  bool publish_masks = false;
+  pnh.param("publish_masks", publish_masks, false);
+  auto masks_pub = nh.advertise<geoyolo_slam::ObjectMasks>("geoyolo/masks", 10);
 
   auto rgb_pub = nh.advertise<sensor_msgs::Image>("camera/rgb/image_color", 2);
   auto depth_pub = nh.advertise<sensor_msgs::Image>("camera/depth/image", 2);
@@ -51,7 +57,8 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
   });
   const ros::WallTime wait_until = ros::WallTime::now() + ros::WallDuration(30.0);
   while ((rgb_pub.getNumSubscribers() == 0 || depth_pub.getNumSubscribers() == 0 || pose_sub.getNumPublishers() == 0 ||
-          ack_sub.getNumPublishers() == 0) && ros::WallTime::now() < wait_until) {
+          ack_sub.getNumPublishers() == 0 || (publish_masks && masks_pub.getNumSubscribers() == 0)) &&
+         ros::WallTime::now() < wait_until) {
     ros::spinOnce();
     ros::WallDuration(0.05).sleep();
   }
@@ -72,6 +79,30 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
     depth.setTo(std::numeric_limits<float>::quiet_NaN(), depth == 0);
     gt.push_back({stamp.toSec(), scene.cameraPose(t)});
     image_stamps.insert(stamp.toSec());
+    if (publish_masks) {  // ground-truth masks, as the detection node would send them
+      detection::Segmentation seg;
+      seg.labels = v.labels;
+      for (const auto& info : scene.instances()) {
+        const cv::Mat m = v.labels == info.id;
+        const int area = cv::countNonZero(m);
+        if (!area) continue;
+        detection::Instance in;
+        in.id = info.id;
+        in.class_id = info.coco_class_id;
+        in.class_name = info.class_name;
+        in.score = 1.0f;
+        in.box = cv::boundingRect(m);
+        in.area = static_cast<uint32_t>(area);
+        in.group = info.group == "prior_dynamic" ? detection::ClassGroup::kPriorDynamic
+                   : info.group == "movable"     ? detection::ClassGroup::kMovable
+                                                 : detection::ClassGroup::kStatic;
+        seg.instances.push_back(in);
+      }
+      std_msgs::Header h;
+      h.stamp = stamp;
+      h.frame_id = "camera";
+      masks_pub.publish(ros_io::toMasksMsg(seg, h));
+    }
     rgb_pub.publish(ros_io::toImageMsg(bgr, "bgr8", stamp, "camera"));
     depth_pub.publish(ros_io::toImageMsg(depth, "32FC1", stamp, "camera"));
     const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(20.0);

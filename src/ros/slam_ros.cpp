@@ -68,26 +68,10 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
   depth_sub_.subscribe(nh_, "camera/depth/image", static_cast<uint32_t>(queue));
   using boost::placeholders::_1;
   using boost::placeholders::_2;
-  using boost::placeholders::_3;
-  if (mask_mode_ == "sync") {
-    masks_sub_.subscribe(nh_, "geoyolo/masks", 10);
-    sync_masks_ = std::make_unique<message_filters::Synchronizer<SyncMasksPolicy>>(SyncMasksPolicy(30), rgb_sub_,
-                                                                                   depth_sub_, masks_sub_);
-    sync_masks_->getPolicy()->setMaxIntervalDuration(ros::Duration(config_.camera.max_association_dt_s));
-    sync_masks_->registerCallback(boost::bind(&SlamRos::onFrameWithMasks, this, _1, _2, _3));
-  } else {
-    if (mask_mode_ == "latest") {
-      masks_cache_sub_ = nh_.subscribe<geoyolo_slam::ObjectMasks>(
-          "geoyolo/masks", 10, [this](const geoyolo_slam::ObjectMasksConstPtr& m) {
-            std::lock_guard<std::mutex> lock(cache_mutex_);
-            masks_cache_.push_back(m);
-            while (masks_cache_.size() > 30) masks_cache_.pop_front();
-          });
-    }
-    sync_ = std::make_unique<message_filters::Synchronizer<SyncPolicy>>(SyncPolicy(10), rgb_sub_, depth_sub_);
-    sync_->getPolicy()->setMaxIntervalDuration(ros::Duration(config_.camera.max_association_dt_s));
-    sync_->registerCallback(boost::bind(&SlamRos::onFrame, this, _1, _2));
-  }
+  if (mask_mode_ != "none") masks_sub_ = nh_.subscribe("geoyolo/masks", 30, &SlamRos::onMasks, this);
+  sync_ = std::make_unique<message_filters::Synchronizer<SyncPolicy>>(SyncPolicy(10), rgb_sub_, depth_sub_);
+  sync_->getPolicy()->setMaxIntervalDuration(ros::Duration(config_.camera.max_association_dt_s));
+  sync_->registerCallback(boost::bind(&SlamRos::onFrame, this, _1, _2));
   ROS_INFO("geoyolo: SLAM ready (%s, %s mapping), listening on %s and %s", config_path.c_str(), mode.c_str(),
            rgb_sub_.getTopic().c_str(), depth_sub_.getTopic().c_str());
 }
@@ -100,13 +84,54 @@ SlamRos::~SlamRos() {
   }
 }
 
+namespace {
+geoyolo_slam::ObjectMasksConstPtr takeMasks(std::deque<geoyolo_slam::ObjectMasksConstPtr>& cache, const ros::Time& stamp) {
+  for (auto it = cache.begin(); it != cache.end(); ++it) {
+    if (std::abs(((*it)->header.stamp - stamp).toSec()) < 1e-6) {
+      auto m = *it;
+      cache.erase(it);
+      return m;
+    }
+  }
+  return nullptr;
+}
+}  // namespace
+
+void SlamRos::onMasks(const geoyolo_slam::ObjectMasksConstPtr& masks) {
+  std::pair<sensor_msgs::ImageConstPtr, sensor_msgs::ImageConstPtr> ready;
+  {
+    std::lock_guard<std::mutex> lock(cache_mutex_);
+    masks_cache_.push_back(masks);
+    while (masks_cache_.size() > 30) masks_cache_.pop_front();
+    for (auto it = pending_.begin(); it != pending_.end(); ++it) {
+      if (std::abs((it->first->header.stamp - masks->header.stamp).toSec()) < 1e-6) {
+        ready = *it;
+        pending_.erase(it);
+        masks_cache_.pop_back();
+        break;
+      }
+    }
+  }
+  if (ready.first) onFrameWithMasks(ready.first, ready.second, masks);
+}
+
 void SlamRos::onFrame(const sensor_msgs::ImageConstPtr& rgb, const sensor_msgs::ImageConstPtr& depth) {
   geoyolo_slam::ObjectMasksConstPtr masks;
-  if (mask_mode_ == "latest") {
+  std::pair<sensor_msgs::ImageConstPtr, sensor_msgs::ImageConstPtr> overdue;
+  if (mask_mode_ != "none") {
     std::lock_guard<std::mutex> lock(cache_mutex_);
-    for (const auto& m : masks_cache_) {
-      if (std::abs((m->header.stamp - rgb->header.stamp).toSec()) < 1e-4) masks = m;
+    masks = takeMasks(masks_cache_, rgb->header.stamp);
+    if (!masks && mask_mode_ == "sync") {
+      pending_.emplace_back(rgb, depth);  // processed when its masks arrive
+      if (pending_.size() <= 5) return;
+      overdue = pending_.front();  // the detection node lost it: track it without masks
+      pending_.pop_front();
     }
+  }
+  if (overdue.first) {
+    ROS_WARN_THROTTLE(5.0, "geoyolo: no masks for frame %.6f: tracked without them", overdue.first->header.stamp.toSec());
+    onFrameWithMasks(overdue.first, overdue.second, nullptr);
+    return;
   }
   onFrameWithMasks(rgb, depth, masks);
 }

@@ -42,8 +42,6 @@ class SlamRos {
 
  private:
   using SyncPolicy = message_filters::sync_policies::ApproximateTime<sensor_msgs::Image, sensor_msgs::Image>;
-  using SyncMasksPolicy =
-      message_filters::sync_policies::ApproximateTime<sensor_msgs::Image, sensor_msgs::Image, geoyolo_slam::ObjectMasks>;
   void onFrame(const sensor_msgs::ImageConstPtr& rgb, const sensor_msgs::ImageConstPtr& depth);
   void onFrameWithMasks(const sensor_msgs::ImageConstPtr& rgb, const sensor_msgs::ImageConstPtr& depth,
                         const geoyolo_slam::ObjectMasksConstPtr& masks);
@@ -63,12 +61,15 @@ class SlamRos {
   std::unique_ptr<message_filters::Synchronizer<SyncPolicy>> sync_;
   // ~masks: none | sync (every frame waits for its masks: lockstep accuracy
   // mode) | latest (frames use masks that already arrived; never waits).
+  // Masks are paired with rgb + depth by their exact stamp (the detection
+  // node copies the image header); in sync mode a frame whose masks have
+  // not arrived yet waits in pending_ (bounded) until they do.
   std::string mask_mode_ = "none";
-  message_filters::Subscriber<geoyolo_slam::ObjectMasks> masks_sub_;
-  std::unique_ptr<message_filters::Synchronizer<SyncMasksPolicy>> sync_masks_;
-  ros::Subscriber masks_cache_sub_;
+  void onMasks(const geoyolo_slam::ObjectMasksConstPtr& masks);
+  ros::Subscriber masks_sub_;
   std::mutex cache_mutex_;
   std::deque<geoyolo_slam::ObjectMasksConstPtr> masks_cache_;
+  std::deque<std::pair<sensor_msgs::ImageConstPtr, sensor_msgs::ImageConstPtr>> pending_;
   ros::Publisher pose_pub_, path_pub_, state_pub_, image_pub_, points_pub_, ack_pub_;
   tf2_ros::TransformBroadcaster tf_;
   nav_msgs::Path path_;

@@ -261,7 +261,11 @@ bool Tracker::trackWithMotionModel(map::Frame& f) {
   }
   if (matches < 20) return false;
   optimization::optimizePose(f, cam_, scales_);
-  int in_map = 0;
+  return dropOutlierMatches(f) >= 10;
+}
+
+int Tracker::dropOutlierMatches(map::Frame& f) const {
+  int in_map = 0;  // inliers that are map points (not temporary depth points)
   for (size_t i = 0; i < f.size(); ++i) {
     if (!f.map_points[i]) continue;
     if (f.outlier[i]) {
@@ -271,7 +275,7 @@ bool Tracker::trackWithMotionModel(map::Frame& f) {
       ++in_map;
     }
   }
-  return in_map >= 10;
+  return in_map;
 }
 
 bool Tracker::trackReferenceKeyFrame(map::Frame& f) {
@@ -280,17 +284,7 @@ bool Tracker::trackReferenceKeyFrame(map::Frame& f) {
   if (matches < 15) return false;
   f.T_cw = last_.T_cw;
   optimization::optimizePose(f, cam_, scales_);
-  int in_map = 0;
-  for (size_t i = 0; i < f.size(); ++i) {
-    if (!f.map_points[i]) continue;
-    if (f.outlier[i]) {
-      f.map_points[i].reset();
-      f.outlier[i] = 0;
-    } else {
-      ++in_map;
-    }
-  }
-  return in_map >= 10;
+  return dropOutlierMatches(f) >= 10;
 }
 
 void Tracker::collectLocalMap(const map::Frame& f) {

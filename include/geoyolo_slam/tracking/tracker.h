@@ -110,6 +110,8 @@ class Tracker {
   bool needNewKeyFrame(const map::Frame& f, int inliers) const;
   map::KeyFramePtr createKeyFrame(map::Frame& f);
   void discardOutliers(map::Frame& f) const;
+  /// Drops the matches pose optimization flagged; returns the inliers on map points.
+  int dropOutlierMatches(map::Frame& f) const;
   /// A map point from keypoint i's depth, observed by kf, added to the map.
   map::MapPointPtr newMapPoint(const map::KeyFramePtr& kf, size_t i, const Eigen::Isometry3d& T_wc);
   // Dynamic objects (DESIGN.md 5, 6).

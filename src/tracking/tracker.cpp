@@ -158,10 +158,12 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
   map::KeyFramePtr new_kf;
   const bool full_masks = use_masks && params_.dynamics_mode == DynamicsMode::kFull;
   const int interval = params_.dynamics.check_interval_frames;
+  bool checked = false;  // motion states decided for this frame already
   if (ok && full_masks && interval > 0 && f.id % static_cast<uint64_t>(interval) == 0) {
     ScopedTimer t(timing_, "dynamics.frame_check");
     decideMotionStates(f);
     applyExclusion(f);
+    checked = true;
   }
   if (ok) {
     state_ = (f.id == last_reloc_frame_) ? TrackingState::kRelocalized : TrackingState::kOk;
@@ -171,7 +173,7 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
     if (needNewKeyFrame(f, inliers)) {
       {
         ScopedTimer t(timing_, "dynamics.keyframe_check");
-        if (use_masks && params_.dynamics_mode == DynamicsMode::kFull) {
+        if (full_masks && !checked) {  // keyframes are always checked, once
           decideMotionStates(f);
           applyExclusion(f);
         }

@@ -39,6 +39,28 @@ cv::Mat colourToBgr(const std::string& encoding, int width, int height, size_t s
   return out;
 }
 
+std::unique_ptr<io::FrameSource> openFrameSource(const std::string& path, const io::CameraConfig& camera) {
+  if (std::filesystem::is_directory(path)) {
+    return std::make_unique<io::TumFolderSource>(
+        path, io::TumDatasetReader::Options{camera.max_association_dt_s, camera.depth});
+  }
+  return std::make_unique<BagFrameSource>(path, camera.max_association_dt_s);
+}
+
+sensor_msgs::CameraInfo cameraInfoMsg(const io::CameraConfig& c, const ros::Time& stamp, const std::string& frame_id) {
+  sensor_msgs::CameraInfo info;
+  info.header.stamp = stamp;
+  info.header.frame_id = frame_id;
+  info.width = static_cast<uint32_t>(c.width);
+  info.height = static_cast<uint32_t>(c.height);
+  info.distortion_model = "plumb_bob";
+  info.D.assign(c.distortion.begin(), c.distortion.end());
+  info.K = {c.fx, 0, c.cx, 0, c.fy, c.cy, 0, 0, 1};
+  info.R = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+  info.P = {c.fx, 0, c.cx, 0, 0, c.fy, c.cy, 0, 0, 0, 1, 0};
+  return info;
+}
+
 sensor_msgs::Image toImageMsg(const cv::Mat& m, const std::string& encoding, const ros::Time& stamp,
                               const std::string& frame_id) {
   sensor_msgs::Image img;

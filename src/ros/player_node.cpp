@@ -68,13 +68,7 @@ int main(int argc, char** argv) {
     if (config_path.empty()) throw geoyolo::Error("parameter ~config (camera YAML) is not set");
     if (!(rate > 0)) throw geoyolo::Error("parameter ~rate must be positive");
     const auto config = geoyolo::system::loadSlamConfig(config_path);
-    std::unique_ptr<geoyolo::io::FrameSource> source;
-    if (std::filesystem::is_directory(dataset)) {
-      source = std::make_unique<geoyolo::io::TumFolderSource>(
-          dataset, geoyolo::io::TumDatasetReader::Options{config.camera.max_association_dt_s, config.camera.depth});
-    } else {
-      source = std::make_unique<geoyolo::ros_io::BagFrameSource>(dataset, config.camera.max_association_dt_s);
-    }
+    const auto source = geoyolo::ros_io::openFrameSource(dataset, config.camera);
     const size_t total = max_frames >= 0 ? std::min(source->size(), static_cast<size_t>(max_frames)) : source->size();
     // Give the SLAM time to subscribe so that the first frames are not lost.
     const ros::WallTime wait_until = ros::WallTime::now() + ros::WallDuration(wait_subscribers_s);
@@ -87,14 +81,6 @@ int main(int argc, char** argv) {
     }
     ROS_INFO("geoyolo player: %zu frames from %s (%s)", total, dataset.c_str(), lockstep ? "lockstep" : "real time");
     report(geoyolo_slam::RunState::STARTED, 0, static_cast<uint32_t>(total), "");
-    sensor_msgs::CameraInfo info;
-    info.width = static_cast<uint32_t>(config.camera.width);
-    info.height = static_cast<uint32_t>(config.camera.height);
-    info.distortion_model = "plumb_bob";
-    info.D.assign(config.camera.distortion.begin(), config.camera.distortion.end());
-    info.K = {config.camera.fx, 0, config.camera.cx, 0, config.camera.fy, config.camera.cy, 0, 0, 1};
-    info.R = {1, 0, 0, 0, 1, 0, 0, 0, 1};
-    info.P = {config.camera.fx, 0, config.camera.cx, 0, 0, config.camera.fy, config.camera.cy, 0, 0, 0, 1, 0};
     const ros::WallTime start = ros::WallTime::now();
     const double first_stamp = total ? source->load(0).stamp : 0.0;
     size_t timeouts = 0;
@@ -108,11 +94,9 @@ int main(int argc, char** argv) {
       const ros::Time stamp(f.stamp);
       cv::Mat depth = f.depth_m.clone();
       depth.setTo(std::numeric_limits<float>::quiet_NaN(), f.depth_m == 0);
-      info.header.stamp = stamp;
-      info.header.frame_id = frame_id;
       rgb_pub.publish(geoyolo::ros_io::toImageMsg(f.bgr, "bgr8", stamp, frame_id));
       depth_pub.publish(geoyolo::ros_io::toImageMsg(depth, "32FC1", stamp, frame_id));
-      info_pub.publish(info);
+      info_pub.publish(geoyolo::ros_io::cameraInfoMsg(config.camera, stamp, frame_id));
       if (lockstep) {
         const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(ack_timeout_s);
         while (ros::ok() && acked.load() < f.stamp - 1e-6 && ros::WallTime::now() < deadline) {

@@ -20,21 +20,6 @@ namespace geoyolo::ros_io {
 
 namespace {
 
-sensor_msgs::CameraInfo cameraInfo(const io::CameraConfig& c, const ros::Time& stamp,
-                                   const std::string& frame) {
-  sensor_msgs::CameraInfo info;
-  info.header.stamp = stamp;
-  info.header.frame_id = frame;
-  info.width = static_cast<uint32_t>(c.width);
-  info.height = static_cast<uint32_t>(c.height);
-  info.distortion_model = "plumb_bob";
-  info.D.assign(c.distortion.begin(), c.distortion.end());
-  info.K = {c.fx, 0, c.cx, 0, c.fy, c.cy, 0, 0, 1};
-  info.R = {1, 0, 0, 0, 1, 0, 0, 0, 1};
-  info.P = {c.fx, 0, c.cx, 0, 0, c.fy, c.cy, 0, 0, 0, 1, 0};
-  return info;
-}
-
 }  // namespace
 
 BagWriteSummary writeTumBag(const io::TumDatasetReader& dataset, const io::CameraConfig& camera,
@@ -62,11 +47,11 @@ BagWriteSummary writeTumBag(const io::TumDatasetReader& dataset, const io::Camer
       cv::Mat depth = f.depth_m.clone();
       depth.setTo(std::numeric_limits<float>::quiet_NaN(), f.depth_m == 0);
       bag.write(layout.rgb_topic, stamp, toImageMsg(rgb, "rgb8", stamp, layout.camera_frame));
-      bag.write(layout.rgb_info_topic, stamp, cameraInfo(camera, stamp, layout.camera_frame));
+      bag.write(layout.rgb_info_topic, stamp, cameraInfoMsg(camera, stamp, layout.camera_frame));
       bag.write(layout.depth_topic, depth_stamp,
                 toImageMsg(depth, "32FC1", depth_stamp, layout.camera_frame));
       bag.write(layout.depth_info_topic, depth_stamp,
-                cameraInfo(camera, depth_stamp, layout.camera_frame));
+                cameraInfoMsg(camera, depth_stamp, layout.camera_frame));
       ++summary.frames;
     }
     for (const io::StampedPose& p : dataset.groundtruth()) {

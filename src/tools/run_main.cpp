@@ -106,26 +106,14 @@ int main(int argc, char** argv) {
       mask_source = std::move(o);
     } else if (masks_arg == "yolo") {
       if (model_path.empty()) throw geoyolo::Error("--masks yolo needs --model M.onnx");
-      struct YoloSource : geoyolo::detection::MaskSource {
-        explicit YoloSource(const geoyolo::detection::SegmenterParams& p) : seg(p) {}
-        geoyolo::detection::Segmentation masksFor(const cv::Mat& bgr, const std::string&) override { return seg.segment(bgr); }
-        std::string name() const override { return "yolo"; }
-        geoyolo::detection::YoloSegmenter seg;
-      };
       geoyolo::detection::SegmenterParams sp;
       sp.model_path = model_path;
       sp.input_size = model_size;
-      mask_source = std::make_unique<YoloSource>(sp);
+      mask_source = std::make_unique<geoyolo::detection::YoloMaskSource>(sp);
     } else if (masks_arg != "none") {
       mask_source = std::make_unique<geoyolo::detection::FolderMaskSource>(masks_arg);
     }
-    std::unique_ptr<geoyolo::io::FrameSource> source;
-    if (std::filesystem::is_directory(folder)) {
-      source = std::make_unique<geoyolo::io::TumFolderSource>(
-          folder, geoyolo::io::TumDatasetReader::Options{config.camera.max_association_dt_s, config.camera.depth});
-    } else {
-      source = std::make_unique<geoyolo::ros_io::BagFrameSource>(folder, config.camera.max_association_dt_s);
-    }
+    const auto source = geoyolo::ros_io::openFrameSource(folder, config.camera);
     const geoyolo::io::FrameSource& reader = *source;
     geoyolo::io::ensureDirectory(out_dir);
     if (reader.unmatchedRgb() > 0) {

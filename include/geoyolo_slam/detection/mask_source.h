@@ -6,6 +6,7 @@
 #include <string>
 
 #include "geoyolo_slam/detection/segmentation.h"
+#include "geoyolo_slam/detection/yolo_segmenter.h"
 
 namespace geoyolo::detection {
 
@@ -55,6 +56,17 @@ class FolderMaskSource : public MaskSource {
 
  private:
   std::string dir_;
+};
+
+/// The network itself (YoloSegmenter) on each frame.
+class YoloMaskSource : public MaskSource {
+ public:
+  explicit YoloMaskSource(const SegmenterParams& params, const ClassGroups& groups = {}) : segmenter_(params, groups) {}
+  Segmentation masksFor(const cv::Mat& bgr, const std::string&) override { return segmenter_.segment(bgr); }
+  std::string name() const override { return "yolo"; }
+
+ private:
+  YoloSegmenter segmenter_;
 };
 
 /// Writes a Segmentation in FolderMaskSource's format (atomically).

@@ -4,6 +4,7 @@
 #include <memory>
 #include <rosbag/bag.h>
 #include <rosbag/view.h>
+#include <sensor_msgs/CameraInfo.h>
 #include <sensor_msgs/Image.h>
 #include <string>
 #include <vector>
@@ -46,6 +47,13 @@ class BagFrameSource : public io::FrameSource {
 /// unsupported encoding or inconsistent size.
 cv::Mat colourToBgr(const std::string& encoding, int width, int height, size_t step, const uint8_t* data,
                     const std::string& what);
+/// A TUM/Bonn folder or a TUM-layout bag, by what `path` is, read with the
+/// config's association tolerance and depth encoding.
+std::unique_ptr<io::FrameSource> openFrameSource(const std::string& path, const io::CameraConfig& camera);
+
+/// camera_info of a config (plumb_bob, K, R = I, P).
+sensor_msgs::CameraInfo cameraInfoMsg(const io::CameraConfig& camera, const ros::Time& stamp, const std::string& frame_id);
+
 /// An OpenCV image as a sensor_msgs/Image (rows copied, no padding).
 sensor_msgs::Image toImageMsg(const cv::Mat& image, const std::string& encoding, const ros::Time& stamp,
                               const std::string& frame_id);

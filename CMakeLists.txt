@@ -15,13 +15,15 @@ find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d dnn)
 find_package(yaml-cpp REQUIRED)
 find_package(Ceres REQUIRED)
+find_package(PCL 1.10 REQUIRED COMPONENTS common io filters kdtree search)
+find_package(octomap REQUIRED)
 
 add_message_files(FILES ObjectInstance.msg ObjectMasks.msg RunState.msg)
 generate_messages(DEPENDENCIES std_msgs sensor_msgs geometry_msgs)
 
 catkin_package(
   INCLUDE_DIRS include
-  LIBRARIES geoyolo_core
+  LIBRARIES geoyolo_core geoyolo_dense
   CATKIN_DEPENDS message_runtime roscpp std_msgs sensor_msgs geometry_msgs nav_msgs nodelet
 )
 
@@ -59,6 +61,17 @@ add_library(geoyolo_core
 )
 target_include_directories(geoyolo_core PUBLIC include ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(geoyolo_core PUBLIC Eigen3::Eigen ${OpenCV_LIBS} yaml-cpp Ceres::ceres)
+
+# Dense static mapping (DESIGN.md 8): PCL + OctoMap, still ROS-free.
+add_library(geoyolo_dense
+  src/dense/restoration.cpp
+  src/dense/dense_mapper.cpp
+  src/dense/dense_config.cpp
+  src/dense/dense_eval.cpp
+)
+target_include_directories(geoyolo_dense PUBLIC include ${PCL_INCLUDE_DIRS} ${OCTOMAP_INCLUDE_DIRS})
+target_compile_definitions(geoyolo_dense PUBLIC ${PCL_DEFINITIONS})
+target_link_libraries(geoyolo_dense PUBLIC geoyolo_core ${PCL_LIBRARIES} ${OCTOMAP_LIBRARIES})
 
 # Command-line tools over the core.
 add_executable(geoyolo_evaluate src/tools/evaluate_main.cpp)
@@ -125,6 +138,9 @@ if(CATKIN_ENABLE_TESTING)
     target_link_libraries(${t} geoyolo_core ${OpenCV_LIBS} gtest_main)
     target_compile_definitions(${t} PRIVATE ${test_defs})
   endforeach()
+  catkin_add_gtest(test_dense test/test_dense.cpp test/test_support.cpp)
+  target_link_libraries(test_dense geoyolo_dense ${OpenCV_LIBS} gtest_main)
+  target_compile_definitions(test_dense PRIVATE ${test_defs})
   find_package(rostest REQUIRED)
   add_rostest_gtest(test_ros_graph test/rostest/lockstep_synthetic.test test/test_ros_graph.cpp)
   target_link_libraries(test_ros_graph geoyolo_ros gtest)

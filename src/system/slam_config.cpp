@@ -1,29 +1,13 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "geoyolo_slam/system/slam_config.h"
 
-#include <yaml-cpp/yaml.h>
-
 #include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/common/yaml_read.h"
 
 namespace geoyolo::system {
 
-namespace {
-
-template <typename T>
-void read(const YAML::Node& section, const char* key, T& value, const std::string& where) {
-  if (!section || !section[key]) return;
-  try {
-    value = section[key].as<T>();
-  } catch (const YAML::Exception&) {
-    throw Error(where + ": key '" + key + "' has the wrong type");
-  }
-}
-
-void requirePositive(double v, const char* key, const std::string& where) {
-  if (!(v > 0)) throw Error(where + ": '" + std::string(key) + "' must be positive");
-}
-
-}  // namespace
+using yaml::read;
+using yaml::requirePositive;
 
 SlamConfig loadSlamConfig(const std::string& path) {
   SlamConfig c;

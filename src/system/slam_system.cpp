@@ -45,4 +45,13 @@ io::Trajectory SlamSystem::keyframeTrajectory() {
   return tracker_->keyframeTrajectory();
 }
 
+std::map<uint64_t, Eigen::Isometry3d> SlamSystem::keyframePoses() {
+  std::lock_guard<std::mutex> lock(map_.mutex());
+  std::map<uint64_t, Eigen::Isometry3d> out;
+  for (const map::KeyFramePtr& kf : map_.allKeyFrames()) {
+    out.emplace(kf->id(), (kf->isBad() ? kf->poseThroughTree() : kf->pose()).inverse());
+  }
+  return out;
+}
+
 }  // namespace geoyolo::system

@@ -124,6 +124,8 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
     }
     result.state = state_;
     result.T_wc = f.T_cw.inverse();
+    result.objects = f.objects;
+    if (result.keyframe) result.keyframe_id = last_keyframe_->id();
     if (result.tracked) {
       history_.push_back({stamp, reference_, Eigen::Isometry3d::Identity()});
       last_ = f;
@@ -205,6 +207,7 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
   result.state = state_;
   result.tracked = ok;
   result.keyframe = new_kf != nullptr;
+  if (new_kf) result.keyframe_id = new_kf->id();
   result.inliers = inliers;
   result.T_wc = ok ? last_.T_cw.inverse() : Eigen::Isometry3d::Identity();
   lock.unlock();

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #pragma once
 
+#include <map>
 #include <memory>
 
 #include "geoyolo_slam/camera/pinhole_camera.h"
@@ -33,6 +34,9 @@ class SlamSystem {
 
   io::Trajectory frameTrajectory();
   io::Trajectory keyframeTrajectory();
+  /// Current camera-to-map pose of every keyframe ever made, culled ones
+  /// included (through the spanning tree), by keyframe id.
+  std::map<uint64_t, Eigen::Isometry3d> keyframePoses();
   TimingLog& timing() { return timing_; }
   const tracking::Tracker& tracker() const { return *tracker_; }
   map::Map& map() { return map_; }

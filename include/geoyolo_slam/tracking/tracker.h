@@ -58,6 +58,7 @@ struct TrackingResult {
   TrackingState state = TrackingState::kNotInitialized;
   bool tracked = false;          ///< a pose was estimated for this frame
   bool keyframe = false;         ///< the frame became a keyframe
+  uint64_t keyframe_id = 0;      ///< its id, when it did
   Eigen::Isometry3d T_wc = Eigen::Isometry3d::Identity();
   int features = 0, inliers = 0;
   std::vector<map::TrackedObject> objects;  ///< objects in view with their motion states

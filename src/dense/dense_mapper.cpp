@@ -1,0 +1,424 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "geoyolo_slam/dense/dense_mapper.h"
+
+#include <octomap/OcTree.h>
+#include <pcl/common/transforms.h>
+#include <pcl/filters/statistical_outlier_removal.h>
+#include <pcl/filters/voxel_grid.h>
+#include <pcl/io/pcd_io.h>
+#include <pcl/io/ply_io.h>
+
+#include <opencv2/imgproc.hpp>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+
+#include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/io/atomic_file.h"
+
+namespace geoyolo::dense {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+double msSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+bool finitePose(const Eigen::Isometry3d& T) { return T.matrix().allFinite(); }
+
+Cloud::Ptr voxelize(const Cloud::Ptr& in, double leaf) {
+  auto out = std::make_shared<Cloud>();
+  if (in->empty()) return out;
+  pcl::VoxelGrid<pcl::PointXYZRGB> grid;
+  grid.setInputCloud(in);
+  const float l = static_cast<float>(leaf);
+  grid.setLeafSize(l, l, l);
+  grid.filter(*out);
+  return out;
+}
+
+std::string tempSibling(const std::string& path) {
+  const fs::path p(path);
+  return (p.parent_path() / ("." + p.filename().string() + ".tmp")).string();
+}
+
+void commit(const std::string& tmp, const std::string& path) {
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  if (ec) {
+    fs::remove(tmp, ec);
+    throw Error("cannot write " + path + ": rename failed");
+  }
+}
+
+}  // namespace
+
+DenseMapper::DenseMapper(const Intrinsics& K, const DenseParams& params)
+    : K_(K), params_(params), cached_(std::make_shared<Cloud>()) {
+  if (params_.voxel_m <= 0 || params_.octomap_resolution_m <= 0 || params_.pixel_step < 1)
+    throw Error("dense mapping: voxel_m, octomap_resolution_m and pixel_step must be positive");
+  if (params_.octomap) octree_ = std::make_unique<octomap::OcTree>(params_.octomap_resolution_m);
+}
+
+DenseMapper::~DenseMapper() = default;
+
+KeyFrameReport DenseMapper::addKeyFrame(const DenseKeyFrameInput& kf) {
+  const auto t0 = std::chrono::steady_clock::now();
+  KeyFrameReport rep;
+  const std::string name = "keyframe " + std::to_string(kf.id);
+  if (kf.bgr.empty() || kf.bgr.type() != CV_8UC3) {
+    rep.message = name + ": colour image missing or not bgr8: skipped";
+    return rep;
+  }
+  if (kf.depth_m.type() != CV_32FC1 || kf.depth_m.size() != kf.bgr.size()) {
+    rep.message = name + ": depth is not 32FC1 metres of the colour image's size: skipped";
+    return rep;
+  }
+  if (kf.bgr.cols != K_.width || kf.bgr.rows != K_.height) {
+    rep.message = name + ": image is " + std::to_string(kf.bgr.cols) + "x" + std::to_string(kf.bgr.rows) +
+                  ", the camera is " + std::to_string(K_.width) + "x" + std::to_string(K_.height) + ": skipped";
+    return rep;
+  }
+  if (!kf.labels.empty() && (kf.labels.type() != CV_16UC1 || kf.labels.size() != kf.bgr.size())) {
+    rep.message = name + ": instance labels are not 16UC1 of the image's size: skipped";
+    return rep;
+  }
+  if (!finitePose(kf.T_wc)) {
+    rep.message = name + ": pose is not finite: skipped";
+    return rep;
+  }
+  cv::Mat depth = kf.depth_m.clone();
+  cv::patchNaNs(depth, 0.0);
+  const double min_d = params_.restoration.min_depth_m, max_d = params_.restoration.max_depth_m;
+  depth.setTo(0, (depth < min_d) | (depth > max_d));
+  if (cv::countNonZero(depth) == 0) {
+    rep.message = name + ": no valid depth in [" + std::to_string(min_d) + ", " + std::to_string(max_d) +
+                  "] m: skipped";
+    return rep;
+  }
+
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (entries_.count(kf.id)) {
+    rep.message = name + ": received twice: the second copy is ignored";
+    return rep;
+  }
+  cv::Mat removed;
+  bool new_mover = false;
+  if (params_.remove_moving) {
+    for (const map::TrackedObject& o : kf.objects)
+      if (o.state == map::MotionState::kMoving && o.track_id >= 0) new_mover |= moved_tracks_.insert(o.track_id).second;
+    if (!kf.labels.empty())
+      removed = removedMask(kf.labels, kf.objects, params_.drop_undecided_prior_dynamic, params_.mask_dilation_px,
+                            &moved_tracks_);
+  }
+  if (new_mover) cached_.reset();  // its earlier points leave the map
+
+  // Sources: the newest earlier keyframes that still hold images. Objects
+  // that have moved since are not background there either.
+  std::vector<RestorationSource> sources;
+  std::vector<cv::Mat> source_masks;
+  source_masks.reserve(params_.source_keyframes);
+  for (auto it = entries_.rbegin(); it != entries_.rend() && static_cast<int>(sources.size()) < params_.source_keyframes;
+       ++it) {
+    const Entry& s = it->second;
+    if (s.bgr.empty()) continue;
+    const cv::Mat* mask = s.removed.empty() ? nullptr : &s.removed;
+    if (!s.labels.empty() && params_.remove_moving) {
+      cv::Mat moved = removedMask(s.labels, s.tracked, false, params_.mask_dilation_px, &moved_tracks_);
+      if (cv::countNonZero(moved) > 0) {
+        source_masks.push_back(mask ? (moved | *mask) : moved);
+        mask = &source_masks.back();
+      }
+    }
+    sources.push_back({&s.bgr, &s.depth_m, mask, s.T_wc});
+  }
+  RestorationParams rp = params_.restoration;
+  if (!params_.restore) rp.multi_view = rp.interpolate = false;
+  RestoredImage r = restoreKeyFrame(kf.bgr, depth, removed, kf.T_wc, sources, K_, rp);
+  rep.removed_pixels = r.removed;
+  rep.warped = r.warped;
+  rep.interpolated = r.interpolated;
+  rep.unfilled = r.unfilled;
+  rep.restore_ms = msSince(t0);
+
+  const auto t1 = std::chrono::steady_clock::now();
+  // Interpolation restores the image; for geometry only pixels near known
+  // depth are trusted (a wide hole's interpolated surface is a guess).
+  cv::Mat in_cloud = r.depth_m > 0;
+  if (r.interpolated > 0) {
+    cv::Mat known = (r.fill != kInterpolated) & (r.depth_m > 0), dist;
+    cv::distanceTransform(~known, dist, cv::DIST_L2, 3);
+    in_cloud &= (r.fill != kInterpolated) | (dist <= params_.restoration.cloud_interpolation_reach_px);
+  }
+  auto raw = std::make_shared<Cloud>();
+  raw->reserve((r.depth_m.total() / (params_.pixel_step * params_.pixel_step)));
+  // Points of kept objects go to per-track clouds, so that an object which
+  // moves later takes its earlier points with it.
+  std::vector<int> track_of(65536, -1);
+  std::map<int, Cloud::Ptr> object_raw;
+  const bool split = !kf.labels.empty();
+  for (const map::TrackedObject& o : kf.objects)
+    if (o.label != 0 && o.track_id >= 0) track_of[o.label] = o.track_id;
+  const int step = params_.pixel_step;
+  for (int v = 0; v < r.depth_m.rows; v += step) {
+    const float* d = r.depth_m.ptr<float>(v);
+    const cv::Vec3b* c = r.bgr.ptr<cv::Vec3b>(v);
+    const uint8_t* keep = in_cloud.ptr<uint8_t>(v);
+    const uint16_t* lab = split ? kf.labels.ptr<uint16_t>(v) : nullptr;
+    const uint8_t* fk = r.fill.ptr<uint8_t>(v);
+    for (int u = 0; u < r.depth_m.cols; u += step) {
+      const float z = d[u];
+      if (!keep[u] || !(z >= min_d && z <= max_d)) continue;
+      pcl::PointXYZRGB p;
+      p.x = static_cast<float>((u - K_.cx) / K_.fx * z);
+      p.y = static_cast<float>((v - K_.cy) / K_.fy * z);
+      p.z = z;
+      p.b = c[u][0];
+      p.g = c[u][1];
+      p.r = c[u][2];
+      const int track = (lab && fk[u] == kOriginal) ? track_of[lab[u]] : -1;
+      if (track < 0) {
+        raw->push_back(p);
+      } else {
+        Cloud::Ptr& oc = object_raw[track];
+        if (!oc) oc = std::make_shared<Cloud>();
+        oc->push_back(p);
+      }
+    }
+  }
+  Entry e;
+  e.id = kf.id;
+  e.stamp = kf.stamp;
+  e.T_wc = e.T_wc_fused = kf.T_wc;
+  e.local = voxelize(raw, params_.voxel_m);
+  rep.points = e.local->size();
+  for (auto& [track, oc] : object_raw) {
+    e.objects[track] = voxelize(oc, params_.voxel_m);
+    rep.points += e.objects[track]->size();
+  }
+  e.labels = kf.labels;
+  e.tracked = kf.objects;
+  e.bgr = r.bgr;
+  e.depth_m = r.depth_m;
+  // Restored pixels may lend to later keyframes; pixels still unknown may not.
+  e.removed = r.fill == kUnfilled;
+  if (params_.octomap && !octree_stale_) insertIntoOctree(e);
+  entries_.emplace(e.id, std::move(e));
+  // Bounded memory: only the newest keyframes keep their images.
+  int with_images = 0;
+  for (auto it = entries_.rbegin(); it != entries_.rend(); ++it) {
+    if (it->second.bgr.empty()) continue;
+    if (++with_images > params_.max_image_keyframes) {
+      it->second.bgr.release();
+      it->second.depth_m.release();
+      it->second.removed.release();
+      it->second.labels.release();
+    }
+  }
+  cached_.reset();
+  last_ = std::move(r);
+  rep.fuse_ms = msSince(t1);
+  rep.accepted = true;
+  return rep;
+}
+
+PoseUpdateReport DenseMapper::updatePoses(const std::map<uint64_t, Eigen::Isometry3d>& T_wc) {
+  PoseUpdateReport rep;
+  std::lock_guard<std::mutex> lock(mutex_);
+  const double max_angle = params_.repose_rotation_deg * M_PI / 180.0;
+  for (const auto& [id, T] : T_wc) {
+    auto it = entries_.find(id);
+    if (it == entries_.end()) {
+      rep.unknown_ids.push_back(id);
+      continue;
+    }
+    if (!finitePose(T)) {
+      rep.unknown_ids.push_back(id);
+      continue;
+    }
+    Entry& e = it->second;
+    const Eigen::Isometry3d delta = e.T_wc.inverse() * T;
+    if (delta.translation().norm() < 1e-9 && Eigen::AngleAxisd(delta.linear()).angle() < 1e-9) {
+      ++rep.unchanged;
+      continue;
+    }
+    e.T_wc = T;
+    ++rep.updated;
+    const Eigen::Isometry3d moved = e.T_wc_fused.inverse() * T;
+    if (moved.translation().norm() > params_.repose_translation_m ||
+        Eigen::AngleAxisd(moved.linear()).angle() > max_angle)
+      octree_stale_ = true;
+  }
+  if (rep.updated) cached_.reset();
+  return rep;
+}
+
+size_t DenseMapper::removeKeyFrames(const std::vector<uint64_t>& ids) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  size_t n = 0;
+  for (uint64_t id : ids) n += entries_.erase(id);
+  if (n) {
+    cached_.reset();
+    octree_stale_ = true;
+  }
+  return n;
+}
+
+void DenseMapper::insertIntoOctree(const Entry& e) {
+  // Rays are cast at the OctoMap's own resolution: a coarser copy of the
+  // keyframe cloud gives the same carving for a fraction of the rays.
+  auto seen = std::make_shared<Cloud>(*e.local);
+  for (const auto& [track, oc] : e.objects) *seen += *oc;
+  Cloud::Ptr coarse = voxelize(seen, params_.octomap_resolution_m);
+  octomap::Pointcloud pc;
+  pc.reserve(coarse->size());
+  const Eigen::Isometry3f T = e.T_wc.cast<float>();
+  for (const auto& p : coarse->points) {
+    const Eigen::Vector3f w = T * Eigen::Vector3f(p.x, p.y, p.z);
+    pc.push_back(w.x(), w.y(), w.z());
+  }
+  const Eigen::Vector3d o = e.T_wc.translation();
+  octree_->insertPointCloud(pc, octomap::point3d(o.x(), o.y(), o.z()), params_.restoration.max_depth_m + 0.5,
+                            false, true);
+}
+
+void DenseMapper::rebuildOctreeIfStale() {
+  if (!params_.octomap || !octree_stale_) return;
+  octree_ = std::make_unique<octomap::OcTree>(params_.octomap_resolution_m);
+  for (auto& [id, e] : entries_) {
+    insertIntoOctree(e);
+    e.T_wc_fused = e.T_wc;
+  }
+  octree_stale_ = false;
+  cached_.reset();
+}
+
+Cloud::Ptr DenseMapper::fuseLocked() {
+  rebuildOctreeIfStale();
+  if (cached_) return cached_;
+  auto all = std::make_shared<Cloud>();
+  for (const auto& [id, e] : entries_) {
+    Cloud local = *e.local;
+    for (const auto& [track, oc] : e.objects)
+      if (!moved_tracks_.count(track)) local += *oc;
+    Cloud moved;
+    pcl::transformPointCloud(local, moved, Eigen::Affine3f(e.T_wc.cast<float>().matrix()));
+    *all += moved;
+  }
+  Cloud::Ptr fused = voxelize(all, params_.voxel_m);
+  if (params_.sor_k > 0 && fused->size() > static_cast<size_t>(params_.sor_k)) {
+    auto filtered = std::make_shared<Cloud>();
+    pcl::StatisticalOutlierRemoval<pcl::PointXYZRGB> sor;
+    sor.setInputCloud(fused);
+    sor.setMeanK(params_.sor_k);
+    sor.setStddevMulThresh(params_.sor_std);
+    sor.filter(*filtered);
+    fused = filtered;
+  }
+  if (params_.octomap && params_.carve_cloud && octree_) {
+    auto kept = std::make_shared<Cloud>();
+    kept->reserve(fused->size());
+    for (const auto& p : fused->points) {
+      const octomap::OcTreeNode* n = octree_->search(p.x, p.y, p.z);
+      if (!n || octree_->isNodeOccupied(n)) kept->push_back(p);
+    }
+    fused = kept;
+  }
+  fused->width = static_cast<uint32_t>(fused->size());
+  fused->height = 1;
+  fused->is_dense = true;
+  cached_ = fused;
+  return cached_;
+}
+
+Cloud::Ptr DenseMapper::cloud() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return fuseLocked();
+}
+
+const octomap::OcTree* DenseMapper::octree() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  rebuildOctreeIfStale();
+  return octree_.get();
+}
+
+void DenseMapper::save(const std::string& dir) {
+  io::ensureDirectory(dir);
+  std::lock_guard<std::mutex> lock(mutex_);
+  Cloud::Ptr c = fuseLocked();
+  saveCloud(*c, (fs::path(dir) / "static_cloud.ply").string());
+  saveCloud(*c, (fs::path(dir) / "static_cloud.pcd").string());
+  if (octree_) {
+    const std::string path = (fs::path(dir) / "static_map.bt").string();
+    const std::string tmp = tempSibling(path);
+    if (!octree_->writeBinary(tmp)) throw Error("cannot write " + path);
+    commit(tmp, path);
+  }
+}
+
+size_t DenseMapper::keyframes() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return entries_.size();
+}
+
+size_t DenseMapper::keyframesWithImages() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  size_t n = 0;
+  for (const auto& [id, e] : entries_) n += !e.bgr.empty();
+  return n;
+}
+
+RestoredImage DenseMapper::lastRestored() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return last_;
+}
+
+void saveCloud(const Cloud& cloud, const std::string& path) {
+  const std::string ext = fs::path(path).extension().string();
+  if (ext != ".ply" && ext != ".pcd") throw Error("cannot write " + path + ": the extension must be .ply or .pcd");
+  const fs::path parent = fs::path(path).parent_path();
+  if (!parent.empty()) io::ensureDirectory(parent.string());
+  const std::string tmp = tempSibling(path);
+  int rc = 0;
+  if (cloud.empty()) {
+    // PCL refuses to write empty clouds; an empty map is still a valid file.
+    std::string text;
+    if (ext == ".ply") {
+      text = "ply\nformat binary_little_endian 1.0\nelement vertex 0\nproperty float x\nproperty float y\n"
+             "property float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n";
+    } else {
+      text = "# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z rgb\nSIZE 4 4 4 4\n"
+             "TYPE F F F U\nCOUNT 1 1 1 1\nWIDTH 0\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 0\nDATA binary\n";
+    }
+    io::writeFileAtomically(path, text);
+    return;
+  }
+  if (ext == ".ply") {
+    pcl::PLYWriter writer;  // without PCL's camera element, which other readers warn about
+    rc = writer.write(tmp, cloud, true, false);
+  } else {
+    rc = pcl::io::savePCDFileBinary(tmp, cloud);
+  }
+  if (rc != 0) {
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    throw Error("cannot write " + path);
+  }
+  commit(tmp, path);
+}
+
+Cloud::Ptr loadCloud(const std::string& path) {
+  const std::string ext = fs::path(path).extension().string();
+  if (ext != ".ply" && ext != ".pcd") throw Error("cannot read " + path + ": the extension must be .ply or .pcd");
+  if (!fs::is_regular_file(path)) throw Error("cannot read " + path + ": no such file");
+  auto cloud = std::make_shared<Cloud>();
+  const int rc = ext == ".ply" ? pcl::io::loadPLYFile(path, *cloud) : pcl::io::loadPCDFile(path, *cloud);
+  if (rc < 0) throw Error("cannot read " + path + ": not a valid " + ext.substr(1) + " point cloud");
+  return cloud;
+}
+
+}  // namespace geoyolo::dense

@@ -1,0 +1,387 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// Dense static mapping (issue 6): restoration, fusion, carving, metrics,
+// files and bad input, on views rendered from the synthetic scene.
+#include <gtest/gtest.h>
+#include <octomap/OcTree.h>
+
+#include <filesystem>
+#include <fstream>
+#include <opencv2/imgproc.hpp>
+
+#include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/dense/dense_config.h"
+#include "geoyolo_slam/dense/dense_eval.h"
+#include "geoyolo_slam/dense/dense_mapper.h"
+#include "geoyolo_slam/detection/segmentation.h"
+#include "test_support.h"
+
+namespace fs = std::filesystem;
+using namespace geoyolo;
+using geoyolo::synth::SyntheticScene;
+
+namespace {
+
+struct View {
+  double t;
+  Eigen::Isometry3d T_wc;
+  cv::Mat bgr, depth, labels;
+  cv::Mat truth_bgr, truth_depth;  // the scene without its moving objects
+  std::vector<map::TrackedObject> objects;
+};
+
+const synth::PinholeIntrinsics kK;
+
+dense::Intrinsics denseK() {
+  dense::Intrinsics k;
+  k.width = kK.width, k.height = kK.height, k.fx = kK.fx, k.fy = kK.fy, k.cx = kK.cx, k.cy = kK.cy;
+  return k;
+}
+
+/// A sensor-noised view of the walking scene with its ground-truth masks and
+/// motion states, plus the clean render of the background alone.
+View renderView(const SyntheticScene& scene, double t, uint32_t frame) {
+  View v;
+  v.t = t;
+  v.T_wc = scene.cameraPose(t);
+  const auto boxes = scene.boxesAt(t);
+  const synth::RenderedView clean = synth::renderView(boxes, v.T_wc, kK);
+  synth::applySensorModel(clean, synth::SensorModel{}, 7, frame, v.bgr, v.depth);
+  v.labels = clean.labels;
+  std::vector<synth::Box> still;
+  for (const auto& b : boxes)
+    if (b.instance != SyntheticScene::kWalkingPerson && b.instance != SyntheticScene::kCarriedBox) still.push_back(b);
+  const synth::RenderedView bg = synth::renderView(still, v.T_wc, kK);
+  v.truth_bgr = bg.bgr;
+  v.truth_depth = bg.depth_m;
+  for (const auto& in : scene.instances()) {
+    map::TrackedObject o;
+    o.label = in.id;
+    o.track_id = in.id;
+    o.class_name = in.class_name;
+    o.group = static_cast<uint8_t>(in.group == "prior_dynamic" ? detection::ClassGroup::kPriorDynamic
+                                                                  : detection::ClassGroup::kMovable);
+    o.state = scene.isMoving(in.id, t) ? map::MotionState::kMoving : map::MotionState::kStatic;
+    v.objects.push_back(o);
+  }
+  return v;
+}
+
+dense::DenseKeyFrameInput input(const View& v, uint64_t id) {
+  dense::DenseKeyFrameInput in;
+  in.id = id;
+  in.stamp = v.t;
+  in.T_wc = v.T_wc;
+  in.bgr = v.bgr;
+  in.depth_m = v.depth;
+  in.labels = v.labels;
+  in.objects = v.objects;
+  return in;
+}
+
+struct InpaintError {
+  double colour = 0, depth = 0;
+  size_t pixels = 0;
+};
+
+/// Mean absolute colour (grey levels, over channels) and depth error of the
+/// restored pixels against the true background.
+InpaintError inpaintError(const dense::RestoredImage& r, const View& v) {
+  InpaintError e;
+  for (int y = 0; y < r.fill.rows; ++y) {
+    for (int x = 0; x < r.fill.cols; ++x) {
+      const uint8_t f = r.fill.at<uint8_t>(y, x);
+      if (f != dense::kWarped && f != dense::kInterpolated) continue;
+      const float zt = v.truth_depth.at<float>(y, x);
+      if (!(zt > 0.4f && zt < 4.0f)) continue;
+      const cv::Vec3b a = r.bgr.at<cv::Vec3b>(y, x), b = v.truth_bgr.at<cv::Vec3b>(y, x);
+      e.colour += (std::abs(a[0] - b[0]) + std::abs(a[1] - b[1]) + std::abs(a[2] - b[2])) / 3.0;
+      e.depth += std::abs(r.depth_m.at<float>(y, x) - zt);
+      ++e.pixels;
+    }
+  }
+  if (e.pixels) e.colour /= e.pixels, e.depth /= e.pixels;
+  return e;
+}
+
+}  // namespace
+
+TEST(Interpolation, ReproducesLinearRampsExactly) {
+  cv::Mat bgr(60, 80, CV_8UC3), depth(60, 80, CV_32FC1);
+  for (int y = 0; y < 60; ++y)
+    for (int x = 0; x < 80; ++x) {
+      bgr.at<cv::Vec3b>(y, x) = cv::Vec3b(2 * x, 3 * y, 50);
+      depth.at<float>(y, x) = 1.0f + 0.01f * x + 0.02f * y;
+    }
+  const cv::Mat truth_bgr = bgr.clone(), truth_depth = depth.clone();
+  cv::Mat hole(60, 80, CV_8UC1, cv::Scalar(0));
+  hole(cv::Rect(20, 15, 30, 25)).setTo(255);
+  bgr.setTo(cv::Scalar(0, 0, 0), hole);
+  depth.setTo(0, hole);
+  for (double lambda : {0.0, 0.05}) {
+    cv::Mat b = bgr.clone(), d = depth.clone();
+    EXPECT_EQ(dense::interpolateHoles(b, d, hole, lambda, lambda * 100, 40), 30u * 25u);
+    double max_c = 0, max_d = 0;
+    for (int y = 15; y < 40; ++y)
+      for (int x = 20; x < 50; ++x) {
+        for (int c = 0; c < 3; ++c)
+          max_c = std::max(max_c, std::abs(double(b.at<cv::Vec3b>(y, x)[c]) - truth_bgr.at<cv::Vec3b>(y, x)[c]));
+        max_d = std::max(max_d, double(std::abs(d.at<float>(y, x) - truth_depth.at<float>(y, x))));
+      }
+    EXPECT_LE(max_c, 1.0) << "lambda " << lambda;
+    EXPECT_LT(max_d, 1e-4) << "lambda " << lambda;
+  }
+}
+
+TEST(Interpolation, LeavesPixelsOutOfReachUnfilled) {
+  cv::Mat bgr(50, 50, CV_8UC3, cv::Scalar(100, 100, 100)), depth(50, 50, CV_32FC1, cv::Scalar(2.0f));
+  cv::Mat hole(50, 50, CV_8UC1, cv::Scalar(0));
+  hole(cv::Rect(5, 5, 40, 40)).setTo(255);
+  depth.setTo(0, hole);
+  EXPECT_LT(dense::interpolateHoles(bgr, depth, hole, 0.0, 0.0, 10), 40u * 40u);
+  EXPECT_EQ(depth.at<float>(25, 25), 0.0f);  // 20 px from any valid pixel
+  EXPECT_FLOAT_EQ(depth.at<float>(5, 25), 2.0f);
+}
+
+TEST(RemovedMask, DropsMovingAndUndecidedPersonsOnly) {
+  cv::Mat labels(40, 40, CV_16UC1, cv::Scalar(0));
+  labels(cv::Rect(0, 0, 10, 10)).setTo(1);   // moving box
+  labels(cv::Rect(20, 0, 10, 10)).setTo(2);  // static person
+  labels(cv::Rect(0, 20, 10, 10)).setTo(3);  // undecided person
+  labels(cv::Rect(20, 20, 10, 10)).setTo(4); // undecided chair
+  std::vector<map::TrackedObject> objects(4);
+  const auto pd = static_cast<uint8_t>(detection::ClassGroup::kPriorDynamic);
+  const auto mv = static_cast<uint8_t>(detection::ClassGroup::kMovable);
+  objects[0] = {1, 1, "box", mv, {}, map::MotionState::kMoving, 0.9};
+  objects[1] = {2, 2, "person", pd, {}, map::MotionState::kStatic, 0.0};
+  objects[2] = {3, 3, "person", pd, {}, map::MotionState::kUnknown, -1};
+  objects[3] = {4, 4, "chair", mv, {}, map::MotionState::kUnknown, -1};
+  const cv::Mat m = dense::removedMask(labels, objects, true, 0);
+  EXPECT_EQ(m.at<uint8_t>(5, 5), 255);
+  EXPECT_EQ(m.at<uint8_t>(5, 25), 0);
+  EXPECT_EQ(m.at<uint8_t>(25, 5), 255);
+  EXPECT_EQ(m.at<uint8_t>(25, 25), 0);
+  EXPECT_EQ(dense::removedMask(labels, objects, false, 0).at<uint8_t>(25, 5), 0);
+  EXPECT_EQ(dense::removedMask(labels, objects, true, 3).at<uint8_t>(5, 12), 255);  // dilated
+}
+
+// The issue's inpainting check: the moving objects' region of four keyframes
+// is restored and compared with the true background behind it.
+TEST(Restoration, MultiViewFillBeatsInterpolationAlone) {
+  const SyntheticScene scene(synth::SceneContent::kWalking, synth::CameraMotion::kXyz, 1);
+  const dense::Intrinsics K = denseK();
+  dense::RestorationParams plain;
+  plain.multi_view = false;
+  plain.lambda_colour = plain.lambda_depth = 0.0;
+  dense::RestorationParams edge = plain;
+  edge.lambda_colour = dense::RestorationParams{}.lambda_colour;
+  edge.lambda_depth = dense::RestorationParams{}.lambda_depth;
+  dense::RestorationParams full_plain = plain, full_edge = edge;
+  full_plain.multi_view = full_edge.multi_view = true;
+  InpaintError sum[4];
+  for (double t_target : {3.0, 4.0, 5.0, 6.0}) {
+    const uint32_t frame = static_cast<uint32_t>(t_target * 30);
+    const View target = renderView(scene, t_target, frame);
+    std::vector<View> sources;
+    for (int k = 1; k <= 6; ++k) sources.push_back(renderView(scene, t_target - 0.5 * k, frame - 15 * k));
+    const cv::Mat removed = dense::removedMask(target.labels, target.objects, true, 4);
+    ASSERT_GT(cv::countNonZero(removed), 5000) << "a moving object must be in view at t=" << t_target;
+    std::vector<cv::Mat> source_removed;
+    std::set<int> moving_now;  // as the mapper does: what moves now never was background
+    for (const auto& o : target.objects)
+      if (o.state == map::MotionState::kMoving) moving_now.insert(o.track_id);
+    for (const View& s : sources) source_removed.push_back(dense::removedMask(s.labels, s.objects, true, 4, &moving_now));
+    std::vector<dense::RestorationSource> src;
+    for (size_t i = 0; i < sources.size(); ++i)
+      src.push_back({&sources[i].bgr, &sources[i].depth, &source_removed[i], sources[i].T_wc});
+    const dense::RestorationParams* variants[4] = {&plain, &edge, &full_plain, &full_edge};
+    for (int v = 0; v < 4; ++v) {
+      const dense::RestoredImage r = dense::restoreKeyFrame(target.bgr, target.depth, removed, target.T_wc, src, K, *variants[v]);
+      const InpaintError e = inpaintError(r, target);
+      sum[v].colour += e.colour / 4, sum[v].depth += e.depth / 4, sum[v].pixels += e.pixels;
+      if (v == 3) EXPECT_LT(r.unfilled, r.removed / 20) << "t=" << t_target;
+    }
+  }
+  const char* names[4] = {"plain bilinear", "edge-aware bilinear", "multi-view + plain", "multi-view + edge-aware"};
+  for (int v = 0; v < 4; ++v)
+    std::printf("%-24s colour %6.2f  depth %.4f m  (%zu px)\n", names[v], sum[v].colour, sum[v].depth, sum[v].pixels);
+  // The multi-view fill recovers the true background; interpolation alone cannot.
+  EXPECT_LT(sum[3].colour, 0.6 * sum[0].colour);
+  EXPECT_LT(sum[3].depth, 0.5 * sum[0].depth);
+  EXPECT_LT(sum[3].depth, 0.05);
+  // The edge-aware weight must not make the restoration worse (measured: it
+  // changes these errors by about 1 %, see docs/dense_mapping.md).
+  EXPECT_LT(sum[3].colour, sum[2].colour * 1.02);
+  EXPECT_LT(sum[3].depth, sum[2].depth * 1.02);
+  EXPECT_LT(sum[1].depth, sum[0].depth * 1.02);
+}
+
+namespace {
+
+/// Keyframes every 0.5 s of the walking scene (ground-truth poses, masks and
+/// motion states), fed to a mapper with the given settings.
+struct MappedScene {
+  SyntheticScene scene{synth::SceneContent::kWalking, synth::CameraMotion::kXyz, 1};
+  std::vector<double> frame_times, keyframe_times;
+  std::vector<View> views;
+  MappedScene() {
+    for (int i = 0; i < 240; ++i) frame_times.push_back(i / 30.0);
+    for (int k = 0; k < 16; ++k) {
+      keyframe_times.push_back(0.5 * k);
+      views.push_back(renderView(scene, 0.5 * k, 15 * k));
+    }
+  }
+  dense::DenseMetrics map(dense::DenseParams p, dense::DenseMapper** keep = nullptr) const {
+    static std::vector<std::unique_ptr<dense::DenseMapper>> alive;
+    auto mapper = std::make_unique<dense::DenseMapper>(denseK(), p);
+    for (size_t k = 0; k < views.size(); ++k) {
+      const auto rep = mapper->addKeyFrame(input(views[k], k));
+      EXPECT_TRUE(rep.accepted) << rep.message;
+    }
+    const dense::DenseMetrics m =
+        dense::evaluateSyntheticMap(*mapper->cloud(), scene, frame_times, keyframe_times, kK);
+    if (keep) {
+      *keep = mapper.get();
+      alive.push_back(std::move(mapper));
+    }
+    return m;
+  }
+};
+
+const MappedScene& mappedScene() {
+  static const MappedScene s;
+  return s;
+}
+
+}  // namespace
+
+TEST(DenseMapper, RestorationRemovesTheGhostsOfRawFusion) {
+  const MappedScene& s = mappedScene();
+  dense::DenseParams raw;
+  raw.remove_moving = false;
+  raw.carve_cloud = false;
+  dense::DenseParams removed_only;
+  removed_only.restore = false;
+  removed_only.carve_cloud = false;
+  const dense::DenseParams full;
+  const auto m_raw = s.map(raw), m_removed = s.map(removed_only), m_full = s.map(full);
+  for (const auto& [name, m] : {std::pair<const char*, dense::DenseMetrics>{"raw fusion", m_raw},
+                                {"moving removed", m_removed},
+                                {"removed + restored + carved", m_full}})
+    std::printf("%-28s points %7zu ghosts %.4f%%  accuracy mean %.4f m median %.4f m  completeness %.3f (%zu)\n", name,
+                m.points, 100 * m.ghost_ratio, m.accuracy_mean_m, m.accuracy_median_m, m.completeness, m.hidden_samples);
+  EXPECT_GT(m_raw.ghost_ratio, 0.01);  // the walking person and the box leave trails
+  EXPECT_LT(m_full.ghost_ratio, 0.005);
+  EXPECT_LT(m_full.accuracy_mean_m, 0.02);
+  // Other keyframes see most of the hidden background directly; restoration
+  // must not lose any of it.
+  EXPECT_GE(m_full.completeness, m_removed.completeness - 0.002);
+  EXPECT_GT(m_full.completeness, 0.95);
+}
+
+TEST(DenseMapper, BoundsMemoryAndRefusesOnPoseUpdate) {
+  const MappedScene& s = mappedScene();
+  dense::DenseParams p;
+  p.max_image_keyframes = 6;
+  p.source_keyframes = 4;
+  dense::DenseMapper* mapper = nullptr;
+  s.map(p, &mapper);
+  EXPECT_EQ(mapper->keyframes(), s.views.size());
+  EXPECT_EQ(mapper->keyframesWithImages(), 6u);
+  const auto before = mapper->cloud();
+  Eigen::Vector3d c0 = Eigen::Vector3d::Zero();
+  for (const auto& q : before->points) c0 += Eigen::Vector3d(q.x, q.y, q.z);
+  c0 /= before->size();
+  // Every keyframe moves by 1 m along x: the re-fused cloud follows.
+  std::map<uint64_t, Eigen::Isometry3d> poses;
+  for (size_t k = 0; k < s.views.size(); ++k) {
+    Eigen::Isometry3d T = s.views[k].T_wc;
+    T.translation().x() += 1.0;
+    poses[k] = T;
+  }
+  poses[999] = Eigen::Isometry3d::Identity();
+  const auto rep = mapper->updatePoses(poses);
+  EXPECT_EQ(rep.updated, s.views.size());
+  ASSERT_EQ(rep.unknown_ids.size(), 1u);
+  EXPECT_EQ(rep.unknown_ids[0], 999u);
+  const auto after = mapper->cloud();
+  Eigen::Vector3d c1 = Eigen::Vector3d::Zero();
+  for (const auto& q : after->points) c1 += Eigen::Vector3d(q.x, q.y, q.z);
+  c1 /= after->size();
+  EXPECT_NEAR(c1.x() - c0.x(), 1.0, 0.02);
+  EXPECT_NEAR(c1.y() - c0.y(), 0.0, 0.02);
+  EXPECT_NEAR(static_cast<double>(after->size()), static_cast<double>(before->size()), 0.05 * before->size());
+}
+
+TEST(DenseMapper, BadKeyFramesAreReportedAndTheMapSurvives) {
+  dense::DenseMapper mapper(denseK(), dense::DenseParams{});
+  const View v = renderView(mappedScene().scene, 1.0, 30);
+  ASSERT_TRUE(mapper.addKeyFrame(input(v, 1)).accepted);
+  const size_t points = mapper.cloud()->size();
+
+  dense::DenseKeyFrameInput no_depth = input(v, 2);
+  no_depth.depth_m = cv::Mat(v.depth.size(), CV_32FC1, cv::Scalar(0));
+  auto rep = mapper.addKeyFrame(no_depth);
+  EXPECT_FALSE(rep.accepted);
+  EXPECT_NE(rep.message.find("no valid depth"), std::string::npos) << rep.message;
+
+  dense::DenseKeyFrameInput nan_pose = input(v, 3);
+  nan_pose.T_wc.translation().x() = std::nan("");
+  rep = mapper.addKeyFrame(nan_pose);
+  EXPECT_FALSE(rep.accepted);
+  EXPECT_NE(rep.message.find("not finite"), std::string::npos) << rep.message;
+
+  dense::DenseKeyFrameInput mm = input(v, 4);
+  v.depth.convertTo(mm.depth_m, CV_16UC1, 1000.0);
+  rep = mapper.addKeyFrame(mm);
+  EXPECT_FALSE(rep.accepted);
+  EXPECT_NE(rep.message.find("32FC1"), std::string::npos) << rep.message;
+
+  EXPECT_FALSE(mapper.addKeyFrame(input(v, 1)).accepted);  // repeated id
+  EXPECT_EQ(mapper.keyframes(), 1u);
+  EXPECT_EQ(mapper.cloud()->size(), points);
+  EXPECT_THROW(mapper.save("/proc/geoyolo-not-writable"), Error);
+}
+
+TEST(DenseMapper, SavesCloudAndOctoMapThatLoadBack) {
+  dense::DenseMapper mapper(denseK(), dense::DenseParams{});
+  const View v = renderView(mappedScene().scene, 2.0, 60);
+  ASSERT_TRUE(mapper.addKeyFrame(input(v, 7)).accepted);
+  const std::string dir = test::makeTempDir("dense_save");
+  mapper.save(dir);
+  const auto ply = dense::loadCloud(dir + "/static_cloud.ply");
+  const auto pcd = dense::loadCloud(dir + "/static_cloud.pcd");
+  EXPECT_EQ(ply->size(), mapper.cloud()->size());
+  EXPECT_EQ(pcd->size(), ply->size());
+  EXPECT_GT(ply->size(), 1000u);
+  EXPECT_EQ(ply->points[10].r, mapper.cloud()->points[10].r);
+  EXPECT_EQ(pcd->points[10].g, mapper.cloud()->points[10].g);
+  EXPECT_FLOAT_EQ(ply->points[10].z, mapper.cloud()->points[10].z);
+  octomap::OcTree tree(0.1);
+  ASSERT_TRUE(tree.readBinary(dir + "/static_map.bt"));
+  EXPECT_NEAR(tree.getResolution(), 0.05, 1e-9);
+  EXPECT_GT(tree.getNumLeafNodes(), 100u);
+  for (const auto& f : fs::directory_iterator(dir)) EXPECT_NE(f.path().filename().string()[0], '.') << f.path();
+
+  // An empty map is still a valid pair of files; a bad extension is an error.
+  dense::saveCloud(dense::Cloud(), dir + "/empty.ply");
+  dense::saveCloud(dense::Cloud(), dir + "/empty.pcd");
+  EXPECT_EQ(dense::loadCloud(dir + "/empty.pcd")->size(), 0u);
+  EXPECT_THROW(dense::saveCloud(*ply, dir + "/cloud.xyz"), Error);
+  EXPECT_THROW(dense::loadCloud(dir + "/missing.ply"), Error);
+  test::writeText(dir + "/junk.pcd", "not a cloud\n");
+  EXPECT_THROW(dense::loadCloud(dir + "/junk.pcd"), Error);
+}
+
+TEST(DenseConfig, ReadsTheDenseSectionAndRejectsBadValues) {
+  const std::string dir = test::makeTempDir("dense_cfg");
+  test::writeText(dir + "/ok.yaml", "dense:\n  voxel_m: 0.03\n  lambda_colour: 0.0\n  carve_cloud: false\n");
+  const auto p = dense::loadDenseParams(dir + "/ok.yaml");
+  EXPECT_DOUBLE_EQ(p.voxel_m, 0.03);
+  EXPECT_DOUBLE_EQ(p.restoration.lambda_colour, 0.0);
+  EXPECT_FALSE(p.carve_cloud);
+  test::writeText(dir + "/bad.yaml", "dense:\n  voxel_m: -1\n");
+  EXPECT_THROW(dense::loadDenseParams(dir + "/bad.yaml"), Error);
+  test::writeText(dir + "/type.yaml", "dense:\n  restore: maybe\n");
+  EXPECT_THROW(dense::loadDenseParams(dir + "/type.yaml"), Error);
+  EXPECT_NO_THROW(dense::loadDenseParams(test::configPath("bonn.yaml")));
+}

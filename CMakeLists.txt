@@ -10,7 +10,7 @@ add_compile_options(-Wall -Wextra)
 
 find_package(catkin REQUIRED COMPONENTS
   roscpp rosbag std_msgs sensor_msgs geometry_msgs nav_msgs tf2_msgs tf2_ros message_filters nodelet pluginlib
-  message_generation)
+  visualization_msgs message_generation)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d dnn)
 find_package(yaml-cpp REQUIRED)
@@ -18,13 +18,13 @@ find_package(Ceres REQUIRED)
 find_package(PCL 1.10 REQUIRED COMPONENTS common io filters kdtree search)
 find_package(octomap REQUIRED)
 
-add_message_files(FILES ObjectInstance.msg ObjectMasks.msg RunState.msg)
+add_message_files(FILES ObjectInstance.msg ObjectMasks.msg RunState.msg ObjectState.msg Keyframe.msg MapUpdate.msg)
 generate_messages(DEPENDENCIES std_msgs sensor_msgs geometry_msgs)
 
 catkin_package(
   INCLUDE_DIRS include
   LIBRARIES geoyolo_core geoyolo_dense
-  CATKIN_DEPENDS message_runtime roscpp std_msgs sensor_msgs geometry_msgs nav_msgs nodelet
+  CATKIN_DEPENDS message_runtime roscpp std_msgs sensor_msgs geometry_msgs nav_msgs visualization_msgs nodelet
 )
 
 # ---------------------------------------------------------------------------
@@ -82,13 +82,18 @@ add_executable(geoyolo_detect src/tools/detect_main.cpp)
 target_link_libraries(geoyolo_detect geoyolo_core)
 add_executable(geoyolo_bench_orb src/tools/bench_orb_main.cpp)
 target_link_libraries(geoyolo_bench_orb geoyolo_core)
+add_executable(geoyolo_bench_dense src/tools/bench_dense_main.cpp)
+target_link_libraries(geoyolo_bench_dense geoyolo_dense)
+add_executable(geoyolo_convert_cloud src/tools/convert_cloud_main.cpp)
+target_link_libraries(geoyolo_convert_cloud geoyolo_dense)
 add_executable(geoyolo_learn_orb_pattern src/tools/learn_orb_pattern_main.cpp)
 target_link_libraries(geoyolo_learn_orb_pattern geoyolo_core)
 
 
 # ---------------------------------------------------------------------------
 # ROS layer: thin tools and nodes.
-add_library(geoyolo_ros src/ros/tum_bag_writer.cpp src/ros/bag_frame_source.cpp src/ros/masks_msg.cpp)
+add_library(geoyolo_ros src/ros/tum_bag_writer.cpp src/ros/bag_frame_source.cpp src/ros/masks_msg.cpp
+  src/ros/keyframe_msg.cpp)
 target_include_directories(geoyolo_ros PUBLIC include ${catkin_INCLUDE_DIRS})
 target_link_libraries(geoyolo_ros geoyolo_core ${catkin_LIBRARIES})
 add_dependencies(geoyolo_ros ${PROJECT_NAME}_generate_messages_cpp ${catkin_EXPORTED_TARGETS})
@@ -97,8 +102,12 @@ add_executable(geoyolo_to_bag src/ros/to_bag_main.cpp)
 target_link_libraries(geoyolo_to_bag geoyolo_ros)
 add_library(geoyolo_slam_ros src/ros/slam_ros.cpp)
 target_link_libraries(geoyolo_slam_ros geoyolo_ros)
+add_library(geoyolo_dense_ros src/ros/dense_ros.cpp)
+target_link_libraries(geoyolo_dense_ros geoyolo_ros geoyolo_dense)
 add_library(geoyolo_nodelets src/ros/slam_nodelet.cpp)
-target_link_libraries(geoyolo_nodelets geoyolo_slam_ros)
+target_link_libraries(geoyolo_nodelets geoyolo_slam_ros geoyolo_dense_ros)
+add_executable(dense_mapping_node src/ros/dense_node_main.cpp)
+target_link_libraries(dense_mapping_node geoyolo_dense_ros)
 add_executable(slam_node src/ros/slam_node_main.cpp)
 target_link_libraries(slam_node geoyolo_slam_ros)
 add_executable(detection_node src/ros/detection_node.cpp)
@@ -109,10 +118,12 @@ add_dependencies(player_node ${PROJECT_NAME}_generate_messages_cpp)
 
 # The single-process runner reads folders (core) and bags (ROS layer).
 add_executable(geoyolo_run src/tools/run_main.cpp)
-target_link_libraries(geoyolo_run geoyolo_ros)
+target_link_libraries(geoyolo_run geoyolo_ros geoyolo_dense)
 
-install(TARGETS geoyolo_core geoyolo_ros geoyolo_slam_ros geoyolo_nodelets slam_node player_node detection_node
+install(TARGETS geoyolo_core geoyolo_ros geoyolo_slam_ros geoyolo_dense_ros geoyolo_nodelets slam_node player_node detection_node
+  dense_mapping_node
   geoyolo_evaluate geoyolo_synth geoyolo_run geoyolo_to_bag geoyolo_learn_orb_pattern geoyolo_bench_orb geoyolo_detect
+  geoyolo_bench_dense geoyolo_convert_cloud geoyolo_dense
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})

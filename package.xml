@@ -21,6 +21,9 @@
   <depend>sensor_msgs</depend>
   <depend>geometry_msgs</depend>
   <depend>nav_msgs</depend>
+  <depend>visualization_msgs</depend>
+  <depend>libpcl-all-dev</depend>
+  <depend>octomap</depend>
   <depend>tf2_msgs</depend>
   <depend>tf2_ros</depend>
   <depend>message_filters</depend>

@@ -45,3 +45,17 @@ dynamics:
   window_frames: 10            # following dynamic window
   check_interval_frames: 1     # objects re-checked every frame (0: keyframes only)
   min_gap_frames: 5            # reference views at least this many frames back
+dense:                         # dense static map (DESIGN.md 8)
+  remove_moving: true          # false: fuse raw keyframes (the naive baseline)
+  restore: true                # multi-view fill + edge-aware interpolation of removed pixels
+  mask_dilation_px: 4
+  source_keyframes: 6          # earlier keyframes warped into a keyframe's holes
+  max_image_keyframes: 12      # keyframes whose images stay in memory
+  lambda_colour: 0.02          # W = 1 / (1 + lambda G), G = Sobel of grey (0..255)
+  lambda_depth: 2.0            # the same with G of depth (m per pixel)
+  voxel_m: 0.02
+  sor_k: 16
+  sor_std: 2.0
+  octomap_resolution_m: 0.05
+  carve_cloud: true            # drop points whose OctoMap voxel later views saw through
+  max_depth_m: 4.0

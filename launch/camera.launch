@@ -16,5 +16,10 @@
     <param name="depth_factor_16uc1" value="$(arg depth_factor_16uc1)"/>
     <param name="output_dir" value="$(arg output_dir)"/>
   </node>
+  <arg name="dense" default="true"/>
+  <node if="$(arg dense)" pkg="geoyolo_slam" type="dense_mapping_node" name="geoyolo_dense_mapping" output="screen">
+    <param name="config" value="$(arg config)"/>
+    <param name="output_dir" value="$(arg output_dir)"/>
+  </node>
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find geoyolo_slam)/rviz/geoyolo.rviz"/>
 </launch>

@@ -11,6 +11,7 @@
   <arg name="detection" default="false" doc="run the YOLOv8-seg detection node: dynamic objects handled"/>
   <arg name="model" default="$(optenv GEOYOLO_MODEL)" doc="YOLOv8-seg ONNX (e.g. ../shared/models/yolov8n-seg-320.onnx)"/>
   <arg name="model_size" default="320"/>
+  <arg name="dense" default="true" doc="run the dense mapping node: static cloud and OctoMap, saved to output_dir"/>
   <arg name="masks" value="$(eval ('sync' if arg('lockstep') else 'latest') if arg('detection') else 'none')"/>
 
   <node if="$(arg detection)" pkg="geoyolo_slam" type="detection_node" name="geoyolo_detection" output="screen">
@@ -33,7 +34,17 @@
       <param name="output_dir" value="$(arg output_dir)"/>
       <param name="masks" value="$(arg masks)"/>
     </node>
+    <node if="$(arg dense)" pkg="nodelet" type="nodelet" name="geoyolo_dense_mapping"
+          args="load geoyolo_slam/DenseNodelet geoyolo_manager" output="screen">
+      <param name="config" value="$(arg config)"/>
+      <param name="output_dir" value="$(arg output_dir)"/>
+    </node>
   </group>
+  <node if="$(eval arg('dense') and not arg('nodelet'))" pkg="geoyolo_slam" type="dense_mapping_node"
+        name="geoyolo_dense_mapping" output="screen">
+    <param name="config" value="$(arg config)"/>
+    <param name="output_dir" value="$(arg output_dir)"/>
+  </node>
 
   <node pkg="geoyolo_slam" type="player_node" name="geoyolo_player" output="screen" required="true">
     <param name="dataset" value="$(arg source)"/>

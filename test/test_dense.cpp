@@ -198,7 +198,9 @@ TEST(Restoration, MultiViewFillBeatsInterpolationAlone) {
       const dense::RestoredImage r = dense::restoreKeyFrame(target.bgr, target.depth, removed, target.T_wc, src, K, *variants[v]);
       const InpaintError e = inpaintError(r, target);
       sum[v].colour += e.colour / 4, sum[v].depth += e.depth / 4, sum[v].pixels += e.pixels;
-      if (v == 3) EXPECT_LT(r.unfilled, r.removed / 20) << "t=" << t_target;
+      if (v == 3) {
+        EXPECT_LT(r.unfilled, r.removed / 20) << "t=" << t_target;
+      }
     }
   }
   const char* names[4] = {"plain bilinear", "edge-aware bilinear", "multi-view + plain", "multi-view + edge-aware"};
@@ -368,8 +370,10 @@ TEST(DenseMapper, SavesCloudAndOctoMapThatLoadBack) {
   EXPECT_EQ(dense::loadCloud(dir + "/empty.pcd")->size(), 0u);
   EXPECT_THROW(dense::saveCloud(*ply, dir + "/cloud.xyz"), Error);
   EXPECT_THROW(dense::loadCloud(dir + "/missing.ply"), Error);
-  test::writeText(dir + "/junk.pcd", "not a cloud\n");
+  test::writeText(dir + "/junk.pcd", "not a cloud\n");  // crashes PCL's own reader
   EXPECT_THROW(dense::loadCloud(dir + "/junk.pcd"), Error);
+  test::writeText(dir + "/junk.ply", "ply\nformat ascii 1.0\n");
+  EXPECT_THROW(dense::loadCloud(dir + "/junk.ply"), Error);
 }
 
 TEST(DenseConfig, ReadsTheDenseSectionAndRejectsBadValues) {

@@ -11,12 +11,17 @@
 #include <cstring>
 #include <opencv2/imgproc.hpp>
 #include <limits>
+#include <array>
+#include <map>
 #include <set>
 
 #include "geoyolo_slam/eval/trajectory_eval.h"
 #include "geoyolo_slam/ros/bag_frame_source.h"
 #include "geoyolo_slam/ros/masks_msg.h"
+#include <geoyolo_slam/Keyframe.h>
+#include <geoyolo_slam/MapUpdate.h>
 #include <geoyolo_slam/ObjectMasks.h>
+#include <sensor_msgs/PointCloud2.h>
 #include "geoyolo_slam/synth/renderer.h"
 #include "geoyolo_slam/synth/scene.h"
 
@@ -34,6 +39,31 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
   bool publish_masks = false;
   pnh.param("publish_masks", publish_masks, false);
   auto masks_pub = nh.advertise<geoyolo_slam::ObjectMasks>("geoyolo/masks", 10);
+  // With dense mapping in the graph: keyframes carry motion states, map
+  // updates carry poses, and a static cloud comes out.
+  bool check_dense = false;
+  pnh.param("check_dense", check_dense, false);
+  std::vector<double> keyframe_stamps;
+  std::map<uint16_t, std::array<int, 3>> states;  // label -> unknown, static, moving (keyframes)
+  size_t updates = 0, cloud_points = 0;
+  auto kf_sub = nh.subscribe<geoyolo_slam::Keyframe>("geoyolo/keyframe", 100, [&](const geoyolo_slam::KeyframeConstPtr& k) {
+    keyframe_stamps.push_back(k->header.stamp.toSec());
+    EXPECT_EQ(k->rgb.encoding, "bgr8");
+    EXPECT_EQ(k->depth.encoding, "32FC1");
+    EXPECT_EQ(k->descriptors.size(), 32 * k->depths.size());
+    EXPECT_EQ(k->keypoints.size(), 4 * k->depths.size());
+    for (const auto& o : k->objects) ++states[o.label][o.state];
+  });
+  auto update_sub = nh.subscribe<geoyolo_slam::MapUpdate>("geoyolo/map_update", 100, [&](const geoyolo_slam::MapUpdateConstPtr& u) {
+    EXPECT_EQ(u->keyframe_ids.size(), u->keyframe_poses.size());
+    EXPECT_EQ(u->point_positions.size(), 3 * u->point_ids.size());
+    EXPECT_EQ(u->moving_probabilities.size(), u->point_ids.size());
+    ++updates;
+  });
+  auto cloud_sub = nh.subscribe<sensor_msgs::PointCloud2>("geoyolo/static_cloud", 2, [&](const sensor_msgs::PointCloud2ConstPtr& c) {
+    EXPECT_EQ(c->header.frame_id, "map");
+    cloud_points = static_cast<size_t>(c->width) * c->height;
+  });
 
   auto rgb_pub = nh.advertise<sensor_msgs::Image>("camera/rgb/image_color", 2);
   auto depth_pub = nh.advertise<sensor_msgs::Image>("camera/depth/image", 2);
@@ -57,7 +87,8 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
   });
   const ros::WallTime wait_until = ros::WallTime::now() + ros::WallDuration(30.0);
   while ((rgb_pub.getNumSubscribers() == 0 || depth_pub.getNumSubscribers() == 0 || pose_sub.getNumPublishers() == 0 ||
-          ack_sub.getNumPublishers() == 0 || (publish_masks && masks_pub.getNumSubscribers() == 0)) &&
+          ack_sub.getNumPublishers() == 0 || (publish_masks && masks_pub.getNumSubscribers() == 0) ||
+          (check_dense && (cloud_sub.getNumPublishers() == 0 || kf_sub.getNumPublishers() == 0))) &&
          ros::WallTime::now() < wait_until) {
     ros::spinOnce();
     ros::WallDuration(0.05).sleep();
@@ -112,8 +143,8 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
     }
     ASSERT_GE(acked, stamp.toSec() - 1e-6) << "no acknowledgement for frame " << i;
   }
-  const ros::WallTime drain = ros::WallTime::now() + ros::WallDuration(1.0);
-  while (ros::WallTime::now() < drain) {
+  const ros::WallTime drain = ros::WallTime::now() + ros::WallDuration(check_dense ? 6.0 : 1.0);
+  while (ros::WallTime::now() < drain && (!check_dense || cloud_points == 0 || ros::WallTime::now() < drain - ros::WallDuration(4.0))) {
     ros::spinOnce();
     ros::WallDuration(0.01).sleep();
   }
@@ -127,6 +158,21 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
   std::printf("ROS graph, lockstep, %s, %d frames: ATE RMSE %.4f m (bound %.3f)\n", scenario.c_str(), frames,
               result.ate.rmse, max_ate);
   EXPECT_LT(result.ate.rmse, max_ate);
+  if (!check_dense) return;
+  ASSERT_GE(keyframe_stamps.size(), 3u);
+  for (double st : keyframe_stamps) EXPECT_EQ(image_stamps.count(st), 1u) << "keyframe stamp " << st;
+  EXPECT_GE(updates, keyframe_stamps.size() - 1);
+  // Motion states on the keyframe topic: the walking person moves, the
+  // seated person does not (decided keyframes only).
+  const auto& walking = states[synth::SyntheticScene::kWalkingPerson];
+  const auto& seated = states[synth::SyntheticScene::kSeatedPerson];
+  std::printf("keyframes %zu; walking person unknown/static/moving %d/%d/%d; seated person %d/%d/%d; cloud %zu points\n",
+              keyframe_stamps.size(), walking[0], walking[1], walking[2], seated[0], seated[1], seated[2], cloud_points);
+  EXPECT_GE(walking[2], 2);
+  EXPECT_GE(walking[2], 4 * walking[1]);
+  EXPECT_GE(seated[1], 2);
+  EXPECT_GE(seated[1], 4 * seated[2]);
+  EXPECT_GT(cloud_points, 10000u);
 }
 
 int main(int argc, char** argv) {

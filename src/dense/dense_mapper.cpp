@@ -14,6 +14,8 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
+#include <sstream>
 
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/io/atomic_file.h"
@@ -411,10 +413,58 @@ void saveCloud(const Cloud& cloud, const std::string& path) {
   commit(tmp, path);
 }
 
+namespace {
+
+// PCL's readers trust their input (a PCD file with a garbage header crashes
+// PCDReader 1.13): the header is checked here first.
+void checkCloudHeader(const std::string& path, const std::string& ext) {
+  std::ifstream f(path, std::ios::binary);
+  std::string head(8192, '\0');
+  f.read(&head[0], static_cast<std::streamsize>(head.size()));
+  head.resize(static_cast<size_t>(f.gcount()));
+  const std::string bad = "cannot read " + path + ": not a valid " + ext.substr(1) + " point cloud";
+  if (ext == ".ply") {
+    if (head.rfind("ply", 0) != 0 || head.find("end_header") == std::string::npos ||
+        head.find("element vertex") == std::string::npos)
+      throw Error(bad + " (no ply header)");
+    return;
+  }
+  std::istringstream lines(head);
+  std::string line;
+  bool fields = false, xyz = false, points = false, data = false;
+  while (std::getline(lines, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream words(line);
+    std::string key;
+    words >> key;
+    if (key == "FIELDS") {
+      fields = true;
+      std::set<std::string> names;
+      for (std::string w; words >> w;) names.insert(w);
+      xyz = names.count("x") && names.count("y") && names.count("z");
+    } else if (key == "POINTS") {
+      long n = -1;
+      words >> n;
+      points = n >= 0;
+    } else if (key == "DATA") {
+      data = true;
+      break;
+    } else if (key != "VERSION" && key != "SIZE" && key != "TYPE" && key != "COUNT" && key != "WIDTH" &&
+               key != "HEIGHT" && key != "VIEWPOINT") {
+      throw Error(bad + " (unexpected header line '" + line.substr(0, 40) + "')");
+    }
+  }
+  if (!fields || !points || !data) throw Error(bad + " (header lacks FIELDS, POINTS or DATA)");
+  if (!xyz) throw Error(bad + " (no x y z fields)");
+}
+
+}  // namespace
+
 Cloud::Ptr loadCloud(const std::string& path) {
   const std::string ext = fs::path(path).extension().string();
   if (ext != ".ply" && ext != ".pcd") throw Error("cannot read " + path + ": the extension must be .ply or .pcd");
   if (!fs::is_regular_file(path)) throw Error("cannot read " + path + ": no such file");
+  checkCloudHeader(path, ext);
   auto cloud = std::make_shared<Cloud>();
   const int rc = ext == ".ply" ? pcl::io::loadPLYFile(path, *cloud) : pcl::io::loadPCDFile(path, *cloud);
   if (rc < 0) throw Error("cannot read " + path + ": not a valid " + ext.substr(1) + " point cloud");

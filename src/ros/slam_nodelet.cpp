@@ -4,6 +4,7 @@
 #include <nodelet/nodelet.h>
 #include <pluginlib/class_list_macros.hpp>
 
+#include "geoyolo_slam/ros/dense_ros.h"
 #include "geoyolo_slam/ros/slam_ros.h"
 
 namespace geoyolo::ros_io {
@@ -21,6 +22,20 @@ class SlamNodelet : public nodelet::Nodelet {
   std::unique_ptr<SlamRos> slam_;  // writes outputs when the nodelet is unloaded
 };
 
+class DenseNodelet : public nodelet::Nodelet {
+ private:
+  void onInit() override {
+    try {
+      dense_ = std::make_unique<DenseRos>(getNodeHandle(), getPrivateNodeHandle());
+    } catch (const std::exception& e) {
+      NODELET_FATAL("geoyolo dense: %s", e.what());
+      throw;
+    }
+  }
+  std::unique_ptr<DenseRos> dense_;  // saves the map when the nodelet is unloaded
+};
+
 }  // namespace geoyolo::ros_io
 
 PLUGINLIB_EXPORT_CLASS(geoyolo::ros_io::SlamNodelet, nodelet::Nodelet)
+PLUGINLIB_EXPORT_CLASS(geoyolo::ros_io::DenseNodelet, nodelet::Nodelet)

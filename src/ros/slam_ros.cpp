@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "geoyolo_slam/ros/slam_ros.h"
 
+#include "geoyolo_slam/ros/keyframe_msg.h"
+
 #include <geometry_msgs/TransformStamped.h>
 #include <sensor_msgs/PointCloud2.h>
 #include <sensor_msgs/point_cloud2_iterator.h>
@@ -17,21 +19,6 @@
 #include "geoyolo_slam/ros/masks_msg.h"
 
 namespace geoyolo::ros_io {
-
-namespace {
-geometry_msgs::Pose toPoseMsg(const Eigen::Isometry3d& T) {
-  geometry_msgs::Pose p;
-  const Eigen::Quaterniond q(T.rotation());
-  p.position.x = T.translation().x();
-  p.position.y = T.translation().y();
-  p.position.z = T.translation().z();
-  p.orientation.x = q.x();
-  p.orientation.y = q.y();
-  p.orientation.z = q.z();
-  p.orientation.w = q.w();
-  return p;
-}
-}  // namespace
 
 SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
   std::string config_path, mode;
@@ -56,6 +43,9 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
   image_pub_ = nh_.advertise<sensor_msgs::Image>("geoyolo/tracking_image", 1);
   points_pub_ = nh_.advertise<sensor_msgs::PointCloud2>("geoyolo/map_points", 1, true);
   ack_pub_ = nh_.advertise<std_msgs::Header>("geoyolo/tracked", 10);
+  // Keyframes carry their images: a deep queue so that lockstep runs lose none.
+  keyframe_pub_ = nh_.advertise<geoyolo_slam::Keyframe>("geoyolo/keyframe", 100);
+  map_update_pub_ = nh_.advertise<geoyolo_slam::MapUpdate>("geoyolo/map_update", 20);
   path_.header.frame_id = map_frame_;
 
   // Small queues: frames that arrive while tracking is busy are dropped, as a
@@ -200,6 +190,7 @@ void SlamRos::onFrameWithMasks(const sensor_msgs::ImageConstPtr& rgb, const sens
     path_.poses.push_back(pose);
     path_pub_.publish(path_);
   }
+  if (r.keyframe) publishKeyframe(r, rgb->header.stamp, bgr, depth_m, have_masks ? seg.labels : cv::Mat());
   if (publish_image_ && image_pub_.getNumSubscribers() > 0) publishTrackingImage(rgb, bgr, state.data);
   if ((rgb->header.stamp - last_points_pub_).toSec() >= map_points_period_s_) {
     publishMapPoints(rgb->header.stamp);
@@ -210,6 +201,26 @@ void SlamRos::onFrameWithMasks(const sensor_msgs::ImageConstPtr& rgb, const sens
   ack.seq = static_cast<uint32_t>(frames_);
   ack.frame_id = state.data;
   ack_pub_.publish(ack);
+}
+
+void SlamRos::publishKeyframe(const tracking::TrackingResult& r, const ros::Time& stamp, const cv::Mat& bgr,
+                              const cv::Mat& depth_m, const cv::Mat& labels) {
+  const bool want_kf = keyframe_pub_.getNumSubscribers() > 0, want_update = map_update_pub_.getNumSubscribers() > 0;
+  if (!want_kf && !want_update) return;
+  std_msgs::Header header;
+  header.stamp = stamp;
+  header.frame_id = map_frame_;
+  geoyolo_slam::Keyframe kf_msg;
+  geoyolo_slam::MapUpdate update;
+  {
+    std::lock_guard<std::mutex> lock(slam_->map().mutex());
+    const map::KeyFramePtr kf = slam_->map().keyframeById(r.keyframe_id);
+    if (!kf) return;
+    if (want_kf) kf_msg = toKeyframeMsg(*kf, r.T_wc, bgr, depth_m, labels, r.objects, header);
+    if (want_update) update = toMapUpdateMsg(slam_->map(), kf.get(), header);
+  }
+  if (want_kf) keyframe_pub_.publish(kf_msg);
+  if (want_update) map_update_pub_.publish(update);
 }
 
 void SlamRos::publishMapPoints(const ros::Time& stamp) {

@@ -10,6 +10,7 @@
 #include <string>
 
 #include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/dense/dense_config.h"
 #include "geoyolo_slam/detection/mask_source.h"
 #include "geoyolo_slam/detection/yolo_segmenter.h"
 #include "geoyolo_slam/eval/trajectory_eval.h"
@@ -27,7 +28,7 @@ void usage(FILE* out) {
   std::fprintf(out,
                "usage: geoyolo_run <dataset-folder|bag> --config FILE [--out DIR] [--max-frames N]\n"
                "                   [--mapping lockstep|threaded] [--masks none|oracle|yolo|DIR] [--model M.onnx]\n"
-               "                   [--model-size 320|640] [--dynamics off|semantic|geometry|full] [--quiet]\n"
+               "                   [--model-size 320|640] [--dynamics off|semantic|geometry|full] [--dense] [--quiet]\n"
                "\n"
                "Runs RGB-D SLAM over a TUM/Bonn folder or a TUM-layout rosbag and writes, in DIR (default ./out/run):\n"
                "  trajectory.txt           every tracked frame, TUM format, camera-to-world\n"
@@ -41,6 +42,8 @@ void usage(FILE* out) {
                "              written by geoyolo_detect --masks-out; default: oracle for a synthetic sequence,\n"
                "              yolo when --model is given, else none\n"
                "  --dynamics  moving-object handling (default: the config's, normally full)\n"
+               "  --dense     build the dense static map (the config's dense: section); writes\n"
+               "              static_cloud.ply, static_cloud.pcd and static_map.bt\n"
                "Ctrl-C stops the run and still writes every output.\n");
 }
 
@@ -51,6 +54,7 @@ int main(int argc, char** argv) {
   int model_size = 320;
   long max_frames = -1;
   bool quiet = false;
+  bool dense_on = false;
   try {
     for (int i = 1; i < argc; ++i) {
       const std::string a = argv[i];
@@ -77,6 +81,8 @@ int main(int argc, char** argv) {
         model_size = std::stoi(value());
       } else if (a == "--dynamics") {
         dynamics_arg = value();
+      } else if (a == "--dense") {
+        dense_on = true;
       } else if (a == "--quiet") {
         quiet = true;
       } else if (!a.empty() && a[0] == '-') {
@@ -125,6 +131,12 @@ int main(int argc, char** argv) {
 
     geoyolo::system::SlamSystem slam(config, mapping == "lockstep" ? geoyolo::system::MappingMode::kLockstep
                                                                     : geoyolo::system::MappingMode::kThreaded);
+    std::unique_ptr<geoyolo::dense::DenseMapper> dense;
+    if (dense_on) {
+      dense = std::make_unique<geoyolo::dense::DenseMapper>(geoyolo::dense::intrinsicsOf(config.camera),
+                                                            geoyolo::dense::loadDenseParams(config_path));
+    }
+    size_t dense_skipped = 0;
     const size_t n = max_frames >= 0 ? std::min(reader.size(), static_cast<size_t>(max_frames)) : reader.size();
     size_t processed = 0, tracked = 0, keyframes = 0, empty_depth = 0, out_of_order = 0;
     double last_stamp = -1e300;
@@ -175,6 +187,22 @@ int main(int argc, char** argv) {
           else ++c[(o.state == geoyolo::map::MotionState::kMoving ? 0 : 2) + (it->second ? 0 : 1)];
         }
       }
+      if (dense && r.keyframe) {
+        geoyolo::ScopedTimer t(&slam.timing(), "dense.keyframe");
+        geoyolo::dense::DenseKeyFrameInput in;
+        in.id = r.keyframe_id;
+        in.stamp = frame.stamp;
+        in.T_wc = r.T_wc;
+        in.bgr = frame.bgr;
+        in.depth_m = frame.depth_m;
+        in.labels = seg.labels;
+        in.objects = r.objects;
+        const auto rep = dense->addKeyFrame(in);
+        if (!rep.accepted && ++dense_skipped <= 5) std::fprintf(stderr, "geoyolo_run: warning: dense map: %s\n", rep.message.c_str());
+        slam.timing().add("dense.restore", rep.restore_ms);
+        slam.timing().add("dense.fuse", rep.fuse_ms);
+        dense->updatePoses(slam.keyframePoses());
+      }
       if (r.tracked) online.push_back({frame.stamp, r.T_wc});
       ++processed;
       tracked += r.tracked;
@@ -193,6 +221,13 @@ int main(int argc, char** argv) {
     geoyolo::io::writeTumTrajectory((fs::path(out_dir) / "trajectory.txt").string(), traj);
     geoyolo::io::writeTumTrajectory((fs::path(out_dir) / "keyframe_trajectory.txt").string(), slam.keyframeTrajectory());
     geoyolo::io::writeTumTrajectory((fs::path(out_dir) / "online_trajectory.txt").string(), online);
+    size_t dense_points = 0;
+    if (dense) {
+      geoyolo::ScopedTimer t(&slam.timing(), "dense.final_fuse_and_save");
+      dense->updatePoses(slam.keyframePoses());
+      dense->save(out_dir);
+      dense_points = dense->cloud()->size();
+    }
     geoyolo::io::writeFileAtomically((fs::path(out_dir) / "timing.csv").string(), slam.timing().csv());
 
     std::string ate_json = "null";
@@ -246,6 +281,8 @@ int main(int argc, char** argv) {
                 processed, seconds, processed / std::max(seconds, 1e-9), tracked, slam.tracker().framesLost(),
                 slam.tracker().relocalizations(), slam.map().numActiveKeyFrames());
     if (ate_rmse >= 0) std::printf("ATE RMSE %.4f m over %zu poses\n", ate_rmse, traj.size());
+    if (dense) std::printf("dense static map: %zu points from %zu keyframes (static_cloud.ply/.pcd, static_map.bt)\n",
+                           dense_points, dense->keyframes());
     std::printf("\n%s", slam.timing().table().c_str());
     std::printf("outputs in %s\n", out_dir.c_str());
     return g_interrupted ? 130 : 0;

@@ -46,6 +46,8 @@ class SlamRos {
   void onFrameWithMasks(const sensor_msgs::ImageConstPtr& rgb, const sensor_msgs::ImageConstPtr& depth,
                         const geoyolo_slam::ObjectMasksConstPtr& masks);
   void publishMapPoints(const ros::Time& stamp);
+  void publishKeyframe(const tracking::TrackingResult& r, const ros::Time& stamp, const cv::Mat& bgr,
+                       const cv::Mat& depth_m, const cv::Mat& labels);
   void publishTrackingImage(const sensor_msgs::ImageConstPtr& rgb, const cv::Mat& bgr, const std::string& state);
 
   ros::NodeHandle nh_, pnh_;
@@ -70,7 +72,7 @@ class SlamRos {
   std::mutex cache_mutex_;
   std::deque<geoyolo_slam::ObjectMasksConstPtr> masks_cache_;
   std::deque<std::pair<sensor_msgs::ImageConstPtr, sensor_msgs::ImageConstPtr>> pending_;
-  ros::Publisher pose_pub_, path_pub_, state_pub_, image_pub_, points_pub_, ack_pub_;
+  ros::Publisher pose_pub_, path_pub_, state_pub_, image_pub_, points_pub_, ack_pub_, keyframe_pub_, map_update_pub_;
   tf2_ros::TransformBroadcaster tf_;
   nav_msgs::Path path_;
   ros::Time last_points_pub_;

@@ -1,0 +1,44 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#pragma once
+
+#include <geoyolo_slam/Keyframe.h>
+#include <geoyolo_slam/MapUpdate.h>
+#include <ros/ros.h>
+
+#include <memory>
+#include <string>
+
+#include "geoyolo_slam/dense/dense_mapper.h"
+
+namespace geoyolo::ros_io {
+
+/// The dense_mapping node (DESIGN.md 8, 11): geoyolo/keyframe and
+/// geoyolo/map_update in; geoyolo/static_cloud (PointCloud2, map frame,
+/// rate-limited) and geoyolo/occupied_voxels (OctoMap as a cube-list marker)
+/// out; static_cloud.ply/.pcd and static_map.bt written to ~output_dir on
+/// shutdown (Ctrl-C included).
+///
+/// Params: ~config (YAML with camera: and an optional dense: section),
+/// ~output_dir, ~publish_period_s (2.0), ~map_frame ("map").
+class DenseRos {
+ public:
+  DenseRos(ros::NodeHandle nh, ros::NodeHandle pnh);
+  ~DenseRos();
+  void writeOutputs();
+
+ private:
+  void onKeyframe(const geoyolo_slam::KeyframeConstPtr& msg);
+  void onMapUpdate(const geoyolo_slam::MapUpdateConstPtr& msg);
+  void onTimer(const ros::TimerEvent&);
+
+  ros::NodeHandle nh_, pnh_;
+  std::unique_ptr<dense::DenseMapper> mapper_;
+  std::string map_frame_, output_dir_;
+  ros::Subscriber keyframe_sub_, update_sub_;
+  ros::Publisher cloud_pub_, voxels_pub_;
+  ros::Timer timer_;
+  bool dirty_ = false, outputs_written_ = false;
+  size_t received_ = 0, rejected_ = 0;
+};
+
+}  // namespace geoyolo::ros_io

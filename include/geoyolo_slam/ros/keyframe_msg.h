@@ -1,0 +1,34 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#pragma once
+
+#include <geometry_msgs/Pose.h>
+#include <geoyolo_slam/Keyframe.h>
+#include <geoyolo_slam/MapUpdate.h>
+
+#include <Eigen/Geometry>
+#include <map>
+#include <vector>
+
+#include "geoyolo_slam/map/map.h"
+#include "geoyolo_slam/map/tracked_object.h"
+
+namespace geoyolo::ros_io {
+
+geometry_msgs::Pose toPoseMsg(const Eigen::Isometry3d& T);
+/// Throws geoyolo::Error on a non-finite pose or a zero quaternion.
+Eigen::Isometry3d fromPoseMsg(const geometry_msgs::Pose& p);
+
+/// The keyframe message of DESIGN.md 11. The caller holds the map mutex (the
+/// keyframe's features and map points are read). `labels` may be empty.
+geoyolo_slam::Keyframe toKeyframeMsg(const map::KeyFrame& kf, const Eigen::Isometry3d& T_wc, const cv::Mat& bgr,
+                                     const cv::Mat& depth_m, const cv::Mat& labels,
+                                     const std::vector<map::TrackedObject>& objects, const std_msgs::Header& header);
+std::vector<map::TrackedObject> objectsFromMsg(const geoyolo_slam::Keyframe& msg);
+
+/// Every keyframe's current pose (culled ones through the spanning tree) and
+/// the newest keyframe's map points. The caller holds the map mutex.
+geoyolo_slam::MapUpdate toMapUpdateMsg(const map::Map& map, const map::KeyFrame* newest, const std_msgs::Header& header);
+/// Poses by keyframe id; throws geoyolo::Error when the arrays disagree in length.
+std::map<uint64_t, Eigen::Isometry3d> posesFromMapUpdate(const geoyolo_slam::MapUpdate& msg);
+
+}  // namespace geoyolo::ros_io

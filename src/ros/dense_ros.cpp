@@ -1,0 +1,143 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "geoyolo_slam/ros/dense_ros.h"
+
+#include <octomap/OcTree.h>
+#include <sensor_msgs/PointCloud2.h>
+#include <sensor_msgs/point_cloud2_iterator.h>
+#include <visualization_msgs/Marker.h>
+
+#include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/dense/dense_config.h"
+#include "geoyolo_slam/io/camera_config.h"
+#include "geoyolo_slam/ros/bag_frame_source.h"
+#include "geoyolo_slam/ros/keyframe_msg.h"
+
+namespace geoyolo::ros_io {
+
+DenseRos::DenseRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
+  std::string config_path;
+  if (!pnh_.getParam("config", config_path)) throw Error("parameter ~config (camera + dense YAML) is not set");
+  const io::CameraConfig camera = io::loadCameraConfig(config_path);
+  mapper_ = std::make_unique<dense::DenseMapper>(dense::intrinsicsOf(camera), dense::loadDenseParams(config_path));
+  pnh_.param<std::string>("map_frame", map_frame_, "map");
+  pnh_.param<std::string>("output_dir", output_dir_, "");
+  double period = 2.0;
+  pnh_.param("publish_period_s", period, 2.0);
+  if (!(period > 0)) throw Error("~publish_period_s must be positive");
+  cloud_pub_ = nh_.advertise<sensor_msgs::PointCloud2>("geoyolo/static_cloud", 1, true);
+  voxels_pub_ = nh_.advertise<visualization_msgs::Marker>("geoyolo/occupied_voxels", 1, true);
+  keyframe_sub_ = nh_.subscribe("geoyolo/keyframe", 100, &DenseRos::onKeyframe, this);
+  update_sub_ = nh_.subscribe("geoyolo/map_update", 20, &DenseRos::onMapUpdate, this);
+  timer_ = nh_.createTimer(ros::Duration(period), &DenseRos::onTimer, this);
+}
+
+DenseRos::~DenseRos() {
+  try {
+    writeOutputs();
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "geoyolo dense: could not write outputs: %s\n", e.what());
+  }
+}
+
+void DenseRos::onKeyframe(const geoyolo_slam::KeyframeConstPtr& msg) {
+  ++received_;
+  dense::DenseKeyFrameInput in;
+  try {
+    in.id = msg->id;
+    in.stamp = msg->header.stamp.toSec();
+    in.T_wc = fromPoseMsg(msg->pose);
+    const auto& rgb = msg->rgb;
+    in.bgr = colourToBgr(rgb.encoding, static_cast<int>(rgb.width), static_cast<int>(rgb.height), rgb.step,
+                         rgb.data.data(), "geoyolo/keyframe rgb");
+    const auto& d = msg->depth;
+    in.depth_m = depthToMetres(d.encoding, static_cast<int>(d.width), static_cast<int>(d.height), d.step, d.data.data(),
+                               "geoyolo/keyframe depth");
+    if (msg->labels.width > 0) {
+      const auto& l = msg->labels;
+      if (l.encoding != "16UC1" || l.step < 2 * l.width || l.data.size() < l.step * l.height)
+        throw Error("labels must be 16UC1, not " + l.encoding);
+      in.labels = cv::Mat(static_cast<int>(l.height), static_cast<int>(l.width), CV_16UC1,
+                          const_cast<uint8_t*>(l.data.data()), l.step).clone();
+    }
+    in.objects = objectsFromMsg(*msg);
+  } catch (const std::exception& e) {
+    ++rejected_;
+    ROS_WARN("geoyolo dense: keyframe %lu ignored: %s", static_cast<unsigned long>(msg->id), e.what());
+    return;
+  }
+  const dense::KeyFrameReport rep = mapper_->addKeyFrame(in);
+  if (!rep.accepted) {
+    ++rejected_;
+    ROS_WARN("geoyolo dense: %s", rep.message.c_str());
+    return;
+  }
+  dirty_ = true;
+  ROS_DEBUG("geoyolo dense: keyframe %lu: %zu removed px (%zu warped, %zu interpolated), %zu points, %.1f + %.1f ms",
+            static_cast<unsigned long>(msg->id), rep.removed_pixels, rep.warped, rep.interpolated, rep.points,
+            rep.restore_ms, rep.fuse_ms);
+}
+
+void DenseRos::onMapUpdate(const geoyolo_slam::MapUpdateConstPtr& msg) {
+  try {
+    const dense::PoseUpdateReport rep = mapper_->updatePoses(posesFromMapUpdate(*msg));
+    // Keyframes the mapper has not received yet are normal (the update can
+    // overtake its keyframe); only report them in debug output.
+    if (!rep.unknown_ids.empty())
+      ROS_DEBUG("geoyolo dense: map update names %zu unknown keyframes", rep.unknown_ids.size());
+    dirty_ |= rep.updated > 0;
+  } catch (const std::exception& e) {
+    ROS_WARN_THROTTLE(5.0, "geoyolo dense: map update ignored: %s", e.what());
+  }
+}
+
+void DenseRos::onTimer(const ros::TimerEvent&) {
+  if (!dirty_) return;
+  dirty_ = false;
+  if (cloud_pub_.getNumSubscribers() > 0) {
+    const dense::Cloud::Ptr c = mapper_->cloud();
+    sensor_msgs::PointCloud2 msg;
+    msg.header.stamp = ros::Time::now();
+    msg.header.frame_id = map_frame_;
+    sensor_msgs::PointCloud2Modifier mod(msg);
+    mod.setPointCloud2FieldsByString(2, "xyz", "rgb");
+    mod.resize(c->size());
+    sensor_msgs::PointCloud2Iterator<float> x(msg, "x"), y(msg, "y"), z(msg, "z");
+    sensor_msgs::PointCloud2Iterator<uint8_t> rgb(msg, "rgb");
+    for (const auto& p : c->points) {
+      *x = p.x, *y = p.y, *z = p.z;
+      rgb[0] = p.b, rgb[1] = p.g, rgb[2] = p.r;
+      ++x, ++y, ++z, ++rgb;
+    }
+    cloud_pub_.publish(msg);
+  }
+  if (voxels_pub_.getNumSubscribers() > 0) {
+    const octomap::OcTree* tree = mapper_->octree();
+    if (!tree) return;
+    visualization_msgs::Marker m;
+    m.header.stamp = ros::Time::now();
+    m.header.frame_id = map_frame_;
+    m.ns = "occupied";
+    m.type = visualization_msgs::Marker::CUBE_LIST;
+    m.pose.orientation.w = 1.0;
+    m.scale.x = m.scale.y = m.scale.z = tree->getResolution();
+    m.color.r = 0.2f, m.color.g = 0.6f, m.color.b = 1.0f, m.color.a = 0.8f;
+    for (auto it = tree->begin_leafs(), end = tree->end_leafs(); it != end; ++it) {
+      if (!tree->isNodeOccupied(*it)) continue;
+      geometry_msgs::Point p;
+      p.x = it.getX(), p.y = it.getY(), p.z = it.getZ();
+      m.points.push_back(p);
+    }
+    voxels_pub_.publish(m);
+  }
+}
+
+void DenseRos::writeOutputs() {
+  if (outputs_written_ || !mapper_) return;
+  outputs_written_ = true;
+  if (output_dir_.empty()) return;
+  mapper_->save(output_dir_);
+  std::fprintf(stderr, "geoyolo dense: %zu keyframes received (%zu rejected), %zu points saved to %s\n", received_,
+               rejected_, mapper_->cloud()->size(), output_dir_.c_str());
+}
+
+}  // namespace geoyolo::ros_io

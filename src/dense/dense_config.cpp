@@ -53,4 +53,17 @@ Intrinsics intrinsicsOf(const io::CameraConfig& c) {
   return k;
 }
 
+DenseKeyFrameInput keyFrameInput(const tracking::TrackingResult& r, double stamp, const cv::Mat& bgr,
+                                 const cv::Mat& depth_m, const cv::Mat& labels) {
+  DenseKeyFrameInput in;
+  in.id = r.keyframe_id;
+  in.stamp = stamp;
+  in.T_wc = r.T_wc;
+  in.bgr = bgr;
+  in.depth_m = depth_m;
+  in.labels = labels;
+  in.objects = r.objects;
+  return in;
+}
+
 }  // namespace geoyolo::dense

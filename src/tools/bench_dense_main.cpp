@@ -143,20 +143,13 @@ int main(int argc, char** argv) {
       frame_times.push_back(frame.stamp - t0);
       if (!r.keyframe) continue;
       keyframe_times.push_back(frame.stamp - t0);
-      dense::DenseKeyFrameInput in;
-      in.id = r.keyframe_id;
-      in.stamp = frame.stamp;
-      in.T_wc = r.T_wc;
+      dense::DenseKeyFrameInput in = dense::keyFrameInput(r, frame.stamp, frame.bgr, frame.depth_m, seg.labels);
       if (poses == "groundtruth") {
         const auto it = gt.lower_bound(frame.stamp - 1e-4);
         if (it == gt.end() || std::abs(it->first - frame.stamp) > 1e-3)
           throw Error(folder + ": no groundtruth pose at " + std::to_string(frame.stamp));
         in.T_wc = it->second;
       }
-      in.bgr = frame.bgr;
-      in.depth_m = frame.depth_m;
-      in.labels = seg.labels;
-      in.objects = r.objects;
       for (size_t k = 0; k < variants.size(); ++k) {
         const auto rep = variants[k].mapper->addKeyFrame(in);
         if (!rep.accepted) std::fprintf(stderr, "warning: %s\n", rep.message.c_str());

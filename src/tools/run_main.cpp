@@ -189,15 +189,8 @@ int main(int argc, char** argv) {
       }
       if (dense && r.keyframe) {
         geoyolo::ScopedTimer t(&slam.timing(), "dense.keyframe");
-        geoyolo::dense::DenseKeyFrameInput in;
-        in.id = r.keyframe_id;
-        in.stamp = frame.stamp;
-        in.T_wc = r.T_wc;
-        in.bgr = frame.bgr;
-        in.depth_m = frame.depth_m;
-        in.labels = seg.labels;
-        in.objects = r.objects;
-        const auto rep = dense->addKeyFrame(in);
+        const auto rep =
+            dense->addKeyFrame(geoyolo::dense::keyFrameInput(r, frame.stamp, frame.bgr, frame.depth_m, seg.labels));
         if (!rep.accepted && ++dense_skipped <= 5) std::fprintf(stderr, "geoyolo_run: warning: dense map: %s\n", rep.message.c_str());
         slam.timing().add("dense.restore", rep.restore_ms);
         slam.timing().add("dense.fuse", rep.fuse_ms);

@@ -11,6 +11,7 @@
   <arg name="detection" default="true" doc="dynamic objects: YOLOv8-seg masks (needs model:=)"/>
   <arg name="model" default="$(optenv GEOYOLO_MODEL)"/>
   <arg name="model_size" default="320"/>
+  <arg name="keyframe_masks" default="false" doc="real-time: segment keyframes only, masks applied late"/>
   <arg name="dense" default="true" doc="dense static map (geoyolo/static_cloud, static_cloud.ply in output_dir)"/>
   <include file="$(find geoyolo_slam)/launch/slam.launch">
     <arg name="source" value="$(eval arg('bag') if arg('bag') else arg('dataset'))"/>
@@ -23,6 +24,7 @@
     <arg name="detection" value="$(arg detection)"/>
     <arg name="model" value="$(arg model)"/>
     <arg name="model_size" value="$(arg model_size)"/>
+    <arg name="keyframe_masks" value="$(arg keyframe_masks)"/>
     <arg name="dense" value="$(arg dense)"/>
   </include>
 </launch>

@@ -8,8 +8,21 @@
   <arg name="depth_factor_16uc1" default="1000.0" doc="raw units per metre of a 16UC1 depth topic (REP 118: mm)"/>
   <arg name="rviz" default="true"/>
   <arg name="output_dir" default="$(env HOME)/.ros/geoyolo"/>
+  <arg name="model" default="$(optenv GEOYOLO_MODEL)" doc="YOLOv8-seg ONNX; empty: no detection (static-world SLAM)"/>
+  <arg name="model_size" default="320"/>
+  <arg name="detection" default="$(eval arg('model') != '')"/>
+  <arg name="keyframe_masks" default="true"
+       doc="true: keyframes only, masks applied late (never waits); false: every frame, newest masks used"/>
+  <node if="$(arg detection)" pkg="geoyolo_slam" type="detection_node" name="geoyolo_detection" output="screen">
+    <remap from="camera/rgb/image_color" to="$(arg rgb)"/>
+    <param name="model" value="$(arg model)"/>
+    <param name="input_size" value="$(arg model_size)"/>
+    <param name="classes" value="$(find geoyolo_slam)/config/classes.yaml"/>
+    <param name="keyframes_only" value="$(arg keyframe_masks)"/>
+  </node>
   <node pkg="geoyolo_slam" type="slam_node" name="geoyolo_slam" output="screen">
     <remap from="camera/rgb/image_color" to="$(arg rgb)"/>
+    <param name="masks" value="$(eval ('keyframes' if arg('keyframe_masks') else 'latest') if arg('detection') else 'none')"/>
     <remap from="camera/depth/image" to="$(arg depth)"/>
     <param name="config" value="$(arg config)"/>
     <param name="mapping_mode" value="threaded"/>

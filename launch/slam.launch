@@ -12,12 +12,15 @@
   <arg name="model" default="$(optenv GEOYOLO_MODEL)" doc="YOLOv8-seg ONNX (e.g. ../shared/models/yolov8n-seg-320.onnx)"/>
   <arg name="model_size" default="320"/>
   <arg name="dense" default="true" doc="run the dense mapping node: static cloud and OctoMap, saved to output_dir"/>
-  <arg name="masks" value="$(eval ('sync' if arg('lockstep') else 'latest') if arg('detection') else 'none')"/>
+  <arg name="keyframe_masks" default="false"
+       doc="real-time mode: only keyframes are segmented, tracking never waits and applies their masks late"/>
+  <arg name="masks" value="$(eval ('keyframes' if arg('keyframe_masks') else ('sync' if arg('lockstep') else 'latest')) if arg('detection') else 'none')"/>
 
   <node if="$(arg detection)" pkg="geoyolo_slam" type="detection_node" name="geoyolo_detection" output="screen">
     <param name="model" value="$(arg model)"/>
     <param name="input_size" value="$(arg model_size)"/>
     <param name="classes" value="$(find geoyolo_slam)/config/classes.yaml"/>
+    <param name="keyframes_only" value="$(arg keyframe_masks)"/>
   </node>
 
   <node unless="$(arg nodelet)" pkg="geoyolo_slam" type="slam_node" name="geoyolo_slam" output="screen">

@@ -4,6 +4,7 @@
 // scripted synthetic objects end to end.
 #include <gtest/gtest.h>
 
+#include <deque>
 #include <random>
 
 #include "geoyolo_slam/detection/mask_source.h"
@@ -202,4 +203,80 @@ TEST(DynamicScenes, ScriptedObjectsGetTheirTrueMotionState) {
   const double ate_off = eval::evaluateTrajectory(reader.groundtruth(), baseline.frameTrajectory(), {}).ate.rmse;
   std::printf("walking_xyz 240 frames: ATE full %.4f m, dynamics off %.4f m\n", ate_full, ate_off);
   EXPECT_GT(ate_off, 2.0 * ate_full);
+}
+
+TEST(DynamicScenes, RealTimeKeyframeMasksArriveLateAndStillReachTracking) {
+  // Real-time mode: frames are tracked without masks; each keyframe's masks
+  // arrive 2 frames later and act on later frames through the map points.
+  const std::string dir = test::makeTempDir("dyn_rt");
+  synth::SequenceOptions o;
+  o.scenario = "walking_xyz";
+  o.frames = 240;
+  o.out_dir = dir;
+  synth::generateSequence(o);
+  system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
+  config.tracking.late_keyframe_masks = true;
+  system::SlamSystem slam(config, system::MappingMode::kLockstep);
+  io::TumDatasetReader reader(dir, {config.camera.max_association_dt_s, config.camera.depth});
+  detection::OracleMaskSource oracle(dir);
+  struct Pending {
+    size_t at;
+    double stamp;
+    detection::Segmentation seg;
+  };
+  std::deque<Pending> pending;
+  size_t keyframes = 0, applied = 0, walker = 0, walker_moving = 0, seated = 0, seated_static = 0;
+  size_t walker_points = 0, walker_points_excluded = 0, background_points = 0, background_excluded = 0;
+  double last_plain_stamp = -1;
+  for (size_t i = 0; i < reader.size(); ++i) {
+    while (!pending.empty() && pending.front().at <= i) {
+      std::vector<map::TrackedObject> objects;
+      const uint64_t id = slam.addKeyFrameMasks(pending.front().stamp, pending.front().seg, &objects);
+      pending.pop_front();
+      ASSERT_NE(id, 0u) << "masks of a keyframe found their keyframe";
+      ++applied;
+      for (const auto& obj : objects) {
+        if (obj.state == map::MotionState::kUnknown) continue;
+        const bool moving = obj.state == map::MotionState::kMoving;
+        if (obj.label == synth::SyntheticScene::kWalkingPerson) walker_moving += moving, ++walker;
+        if (obj.label == synth::SyntheticScene::kSeatedPerson) seated_static += !moving, ++seated;
+      }
+      std::lock_guard<std::mutex> lock(slam.map().mutex());
+      const map::KeyFramePtr kf = slam.map().keyframeById(id);
+      ASSERT_TRUE(kf);
+      for (size_t k = 0; k < kf->features().size(); ++k) {
+        const map::MapPointPtr& mp = kf->mapPoint(k);
+        if (!mp || mp->isBad()) continue;
+        const uint16_t l = kf->features().instance[k];
+        if (l == synth::SyntheticScene::kWalkingPerson) walker_points++, walker_points_excluded += mp->isExcluded();
+        if (l == 0) background_points++, background_excluded += mp->isExcluded();
+      }
+    }
+    io::RgbdFrame f = reader.load(i);
+    const auto r = slam.processFrame(f.bgr, f.depth_m, f.stamp);  // no masks at tracking time
+    EXPECT_TRUE(r.objects.empty());
+    if (r.keyframe) {
+      ++keyframes;
+      pending.push_back({i + 2, f.stamp, oracle.masksFor(f.bgr, f.rgb_path)});
+      // A frame that is not a keyframe has nothing to attach masks to.
+      if (last_plain_stamp > 0) EXPECT_EQ(slam.addKeyFrameMasks(last_plain_stamp, pending.back().seg), 0u);
+    } else {
+      last_plain_stamp = f.stamp;
+    }
+  }
+  slam.finish();
+  std::printf("real-time: %zu keyframes, %zu masks applied; walker moving %zu/%zu, seated static %zu/%zu; "
+              "walker points excluded %zu/%zu, background %zu/%zu\n",
+              keyframes, applied, walker_moving, walker, seated_static, seated, walker_points_excluded, walker_points,
+              background_excluded, background_points);
+  EXPECT_GE(applied + 1, keyframes);
+  ASSERT_GT(walker, 5u);
+  EXPECT_GE(walker_moving, 0.8 * walker);
+  ASSERT_GT(seated, 5u);
+  EXPECT_GE(seated_static, 0.8 * seated);
+  EXPECT_GE(walker_points_excluded, 0.9 * walker_points) << "the walker's points leave tracking";
+  EXPECT_LE(background_excluded, 0.02 * background_points);
+  const double ate = eval::evaluateTrajectory(reader.groundtruth(), slam.frameTrajectory(), {}).ate.rmse;
+  std::printf("real-time walking_xyz 240 frames: ATE %.4f m\n", ate);
+  EXPECT_LT(ate, 0.015);
 }

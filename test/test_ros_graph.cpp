@@ -39,6 +39,19 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
   bool publish_masks = false;
   pnh.param("publish_masks", publish_masks, false);
   auto masks_pub = nh.advertise<geoyolo_slam::ObjectMasks>("geoyolo/masks", 10);
+  // keyframe_masks: the SLAM node's real-time mode (~masks:=keyframes). This
+  // node plays the detection node in ~keyframes_only mode: it answers each
+  // image on geoyolo/keyframe_image with that frame's ground-truth masks.
+  bool keyframe_masks = false;
+  pnh.param("keyframe_masks", keyframe_masks, false);
+  std::map<double, detection::Segmentation> recent_masks;
+  size_t keyframe_images = 0;
+  auto kf_image_sub = nh.subscribe<sensor_msgs::Image>("geoyolo/keyframe_image", 10, [&](const sensor_msgs::ImageConstPtr& im) {
+    ++keyframe_images;
+    const auto it = recent_masks.find(im->header.stamp.toSec());
+    ASSERT_NE(it, recent_masks.end()) << "keyframe image with an unknown stamp";
+    masks_pub.publish(ros_io::toMasksMsg(it->second, im->header));
+  });
   // With dense mapping in the graph: keyframes carry motion states, map
   // updates carry poses, and a static cloud comes out.
   bool check_dense = false;
@@ -87,7 +100,8 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
   });
   const ros::WallTime wait_until = ros::WallTime::now() + ros::WallDuration(30.0);
   while ((rgb_pub.getNumSubscribers() == 0 || depth_pub.getNumSubscribers() == 0 || pose_sub.getNumPublishers() == 0 ||
-          ack_sub.getNumPublishers() == 0 || (publish_masks && masks_pub.getNumSubscribers() == 0) ||
+          ack_sub.getNumPublishers() == 0 || ((publish_masks || keyframe_masks) && masks_pub.getNumSubscribers() == 0) ||
+          (keyframe_masks && kf_image_sub.getNumPublishers() == 0) ||
           (check_dense && (cloud_sub.getNumPublishers() == 0 || kf_sub.getNumPublishers() == 0))) &&
          ros::WallTime::now() < wait_until) {
     ros::spinOnce();
@@ -110,7 +124,7 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
     depth.setTo(std::numeric_limits<float>::quiet_NaN(), depth == 0);
     gt.push_back({stamp.toSec(), scene.cameraPose(t)});
     image_stamps.insert(stamp.toSec());
-    if (publish_masks) {  // ground-truth masks, as the detection node would send them
+    if (publish_masks || keyframe_masks) {  // ground-truth masks, as the detection node would send them
       detection::Segmentation seg;
       seg.labels = v.labels;
       for (const auto& info : scene.instances()) {
@@ -132,7 +146,9 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
       std_msgs::Header h;
       h.stamp = stamp;
       h.frame_id = "camera";
-      masks_pub.publish(ros_io::toMasksMsg(seg, h));
+      if (publish_masks) masks_pub.publish(ros_io::toMasksMsg(seg, h));
+      recent_masks[stamp.toSec()] = std::move(seg);
+      while (recent_masks.size() > 60) recent_masks.erase(recent_masks.begin());
     }
     rgb_pub.publish(ros_io::toImageMsg(bgr, "bgr8", stamp, "camera"));
     depth_pub.publish(ros_io::toImageMsg(depth, "32FC1", stamp, "camera"));
@@ -160,6 +176,10 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
   EXPECT_LT(result.ate.rmse, max_ate);
   if (!check_dense) return;
   ASSERT_GE(keyframe_stamps.size(), 3u);
+  if (keyframe_masks) {
+    std::printf("keyframe images sent for segmentation: %zu\n", keyframe_images);
+    EXPECT_GE(keyframe_images, keyframe_stamps.size());
+  }
   for (double st : keyframe_stamps) EXPECT_EQ(image_stamps.count(st), 1u) << "keyframe stamp " << st;
   EXPECT_GE(updates, keyframe_stamps.size() - 1);
   // Motion states on the keyframe topic: the walking person moves, the

@@ -2,6 +2,8 @@
 // detection_node: YOLOv8-seg masks for every colour image it can keep up
 // with. The subscriber queue holds one image, so when inference is slower
 // than the camera the newest frame is processed and stale ones are dropped.
+// With ~keyframes_only it serves keyframes instead (geoyolo/keyframe_image,
+// from the SLAM node's ~masks:=keyframes real-time mode), queueing a few.
 #include <geoyolo_slam/ObjectMasks.h>
 #include <ros/ros.h>
 #include <sensor_msgs/Image.h>
@@ -18,7 +20,7 @@ int main(int argc, char** argv) {
   ros::NodeHandle nh, pnh("~");
   geoyolo::detection::SegmenterParams params;
   std::string classes;
-  bool overlay = true;
+  bool overlay = true, keyframes_only = false;
   pnh.param<std::string>("model", params.model_path, "");
   pnh.param("input_size", params.input_size, 320);
   double conf = params.confidence, iou = params.nms_iou, mask = params.mask_threshold;
@@ -27,6 +29,7 @@ int main(int argc, char** argv) {
   pnh.param("mask_threshold", mask, mask);
   pnh.param<std::string>("classes", classes, "");
   pnh.param("publish_overlay", overlay, true);
+  pnh.param("keyframes_only", keyframes_only, false);
   params.confidence = static_cast<float>(conf);
   params.nms_iou = static_cast<float>(iou);
   params.mask_threshold = static_cast<float>(mask);
@@ -41,11 +44,12 @@ int main(int argc, char** argv) {
   }
   auto masks_pub = nh.advertise<geoyolo_slam::ObjectMasks>("geoyolo/masks", 5);
   auto overlay_pub = nh.advertise<sensor_msgs::Image>("geoyolo/masks_overlay", 1);
-  auto sub = nh.subscribe<sensor_msgs::Image>("camera/rgb/image_color", 1, [&](const sensor_msgs::ImageConstPtr& img) {
+  const std::string input = keyframes_only ? "geoyolo/keyframe_image" : "camera/rgb/image_color";
+  auto sub = nh.subscribe<sensor_msgs::Image>(input, keyframes_only ? 5 : 1, [&](const sensor_msgs::ImageConstPtr& img) {
     try {
       const cv::Mat bgr = geoyolo::ros_io::colourToBgr(img->encoding, static_cast<int>(img->width),
                                                        static_cast<int>(img->height), img->step, img->data.data(),
-                                                       "camera/rgb/image_color");
+                                                       input);
       const geoyolo::detection::Segmentation seg = segmenter->segment(bgr);
       geoyolo_slam::ObjectMasks msg = geoyolo::ros_io::toMasksMsg(seg, img->header);
       msg.latency_ms = static_cast<float>((ros::Time::now() - img->header.stamp).toSec() * 1000.0);
@@ -65,8 +69,8 @@ int main(int argc, char** argv) {
       ROS_ERROR_THROTTLE(5.0, "geoyolo detection: frame dropped: %s", e.what());
     }
   });
-  ROS_INFO("geoyolo detection: %s at %d, publishing %s", params.model_path.c_str(), params.input_size,
-           masks_pub.getTopic().c_str());
+  ROS_INFO("geoyolo detection: %s at %d, %s -> %s", params.model_path.c_str(), params.input_size,
+           sub.getTopic().c_str(), masks_pub.getTopic().c_str());
   ros::spin();
   return 0;
 }

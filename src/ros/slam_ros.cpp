@@ -9,6 +9,7 @@
 #include <std_msgs/Header.h>
 #include <std_msgs/String.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <opencv2/imgproc.hpp>
 
@@ -35,6 +36,12 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
   int queue = 2;
   pnh_.param("queue_size", queue, 2);
 
+  pnh_.param<std::string>("masks", mask_mode_, "none");
+  if (mask_mode_ != "none" && mask_mode_ != "sync" && mask_mode_ != "latest" && mask_mode_ != "keyframes") {
+    throw Error("~masks must be none, sync, latest or keyframes, not " + mask_mode_);
+  }
+  pnh_.param("keyframe_masks_timeout_frames", keyframe_masks_timeout_frames_, 30);
+  config_.tracking.late_keyframe_masks = mask_mode_ == "keyframes";
   slam_ = std::make_unique<system::SlamSystem>(
       config_, mode == "lockstep" ? system::MappingMode::kLockstep : system::MappingMode::kThreaded);
   pose_pub_ = nh_.advertise<geometry_msgs::PoseStamped>("geoyolo/pose", 10);
@@ -50,15 +57,16 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
 
   // Small queues: frames that arrive while tracking is busy are dropped, as a
   // live camera forces (the lockstep player waits for the acknowledgement).
-  pnh_.param<std::string>("masks", mask_mode_, "none");
-  if (mask_mode_ != "none" && mask_mode_ != "sync" && mask_mode_ != "latest") {
-    throw Error("~masks must be none, sync or latest, not " + mask_mode_);
-  }
   rgb_sub_.subscribe(nh_, "camera/rgb/image_color", static_cast<uint32_t>(queue));
   depth_sub_.subscribe(nh_, "camera/depth/image", static_cast<uint32_t>(queue));
   using boost::placeholders::_1;
   using boost::placeholders::_2;
-  if (mask_mode_ != "none") masks_sub_ = nh_.subscribe("geoyolo/masks", 30, &SlamRos::onMasks, this);
+  if (mask_mode_ == "keyframes") {
+    keyframe_image_pub_ = nh_.advertise<sensor_msgs::Image>("geoyolo/keyframe_image", 10);
+    masks_sub_ = nh_.subscribe("geoyolo/masks", 30, &SlamRos::onKeyframeMasks, this);
+  } else if (mask_mode_ != "none") {
+    masks_sub_ = nh_.subscribe("geoyolo/masks", 30, &SlamRos::onMasks, this);
+  }
   sync_ = std::make_unique<message_filters::Synchronizer<SyncPolicy>>(SyncPolicy(10), rgb_sub_, depth_sub_);
   sync_->getPolicy()->setMaxIntervalDuration(ros::Duration(config_.camera.max_association_dt_s));
   sync_->registerCallback(boost::bind(&SlamRos::onFrame, this, _1, _2));
@@ -105,10 +113,37 @@ void SlamRos::onMasks(const geoyolo_slam::ObjectMasksConstPtr& masks) {
   if (ready.first) onFrameWithMasks(ready.first, ready.second, masks);
 }
 
+void SlamRos::onKeyframeMasks(const geoyolo_slam::ObjectMasksConstPtr& masks) {
+  detection::Segmentation seg;
+  try {
+    seg = fromMasksMsg(*masks);
+  } catch (const std::exception& e) {
+    ROS_WARN_THROTTLE(5.0, "geoyolo: keyframe masks %.6f ignored: %s", masks->header.stamp.toSec(), e.what());
+    return;
+  }
+  std::vector<map::TrackedObject> objects;
+  const uint64_t id = slam_->addKeyFrameMasks(masks->header.stamp.toSec(), seg, &objects);
+  if (id == 0) {
+    ROS_DEBUG("geoyolo: masks %.6f match no recent keyframe", masks->header.stamp.toSec());
+    return;
+  }
+  AwaitingKeyframe kf;
+  {
+    std::lock_guard<std::mutex> lock(cache_mutex_);
+    const auto it = std::find_if(awaiting_.begin(), awaiting_.end(),
+                                 [id](const AwaitingKeyframe& a) { return a.result.keyframe_id == id; });
+    if (it == awaiting_.end()) return;
+    kf = std::move(*it);
+    awaiting_.erase(it);
+  }
+  kf.result.objects = objects;
+  publishKeyframe(kf.result, kf.stamp, kf.bgr, kf.depth_m, seg.labels.size() == kf.bgr.size() ? seg.labels : cv::Mat());
+}
+
 void SlamRos::onFrame(const sensor_msgs::ImageConstPtr& rgb, const sensor_msgs::ImageConstPtr& depth) {
   geoyolo_slam::ObjectMasksConstPtr masks;
   std::pair<sensor_msgs::ImageConstPtr, sensor_msgs::ImageConstPtr> overdue;
-  if (mask_mode_ != "none") {
+  if (mask_mode_ == "sync" || mask_mode_ == "latest") {
     std::lock_guard<std::mutex> lock(cache_mutex_);
     masks = takeMasks(masks_cache_, rgb->header.stamp);
     if (!masks && mask_mode_ == "sync") {
@@ -190,7 +225,30 @@ void SlamRos::onFrameWithMasks(const sensor_msgs::ImageConstPtr& rgb, const sens
     path_.poses.push_back(pose);
     path_pub_.publish(path_);
   }
-  if (r.keyframe) publishKeyframe(r, rgb->header.stamp, bgr, depth_m, have_masks ? seg.labels : cv::Mat());
+  if (r.keyframe && mask_mode_ == "keyframes") {
+    {
+      std::lock_guard<std::mutex> lock(cache_mutex_);
+      awaiting_.push_back({r, rgb->header.stamp, bgr, depth_m, frames_});
+    }
+    keyframe_image_pub_.publish(rgb);  // to the detection node; the keyframe message waits for the masks
+  } else if (r.keyframe) {
+    publishKeyframe(r, rgb->header.stamp, bgr, depth_m, have_masks ? seg.labels : cv::Mat());
+  }
+  if (mask_mode_ == "keyframes") {
+    std::vector<AwaitingKeyframe> overdue;
+    {
+      std::lock_guard<std::mutex> lock(cache_mutex_);
+      while (!awaiting_.empty() &&
+             frames_ > awaiting_.front().frame + static_cast<size_t>(keyframe_masks_timeout_frames_)) {
+        overdue.push_back(std::move(awaiting_.front()));
+        awaiting_.pop_front();
+      }
+    }
+    for (const AwaitingKeyframe& a : overdue) {
+      ROS_WARN_THROTTLE(5.0, "geoyolo: no masks for keyframe %.6f: published without them", a.stamp.toSec());
+      publishKeyframe(a.result, a.stamp, a.bgr, a.depth_m, cv::Mat());
+    }
+  }
   if (publish_image_ && image_pub_.getNumSubscribers() > 0) publishTrackingImage(rgb, bgr, state.data);
   if ((rgb->header.stamp - last_points_pub_).toSec() >= map_points_period_s_) {
     publishMapPoints(rgb->header.stamp);

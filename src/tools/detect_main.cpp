@@ -13,6 +13,8 @@
 #include "geoyolo_slam/detection/mask_source.h"
 #include "geoyolo_slam/detection/yolo_segmenter.h"
 #include "geoyolo_slam/io/atomic_file.h"
+#include "geoyolo_slam/io/depth.h"
+#include "geoyolo_slam/io/tum_dataset.h"
 
 namespace fs = std::filesystem;
 using namespace geoyolo;
@@ -22,11 +24,15 @@ namespace {
 void usage(FILE* out) {
   std::fprintf(out,
                "usage: geoyolo_detect --model M.onnx [--size 640|320] [--conf 0.25] [--classes classes.yaml]\n"
-               "                      [--json FILE] [--overlay DIR] [--masks-out DIR] <image-or-folder>...\n\n"
+               "                      [--json FILE] [--overlay DIR] [--masks-out DIR] [--frames N] [--quiet]\n"
+               "                      [--row] <image-or-folder-or-dataset>...\n\n"
                "Instance segmentation with a YOLOv8-seg ONNX model through OpenCV DNN. Prints one line per\n"
                "instance and a timing table; --json writes {\"frames\": [{\"file\", \"instances\": [...]}]};\n"
                "--overlay writes each image with its masks and boxes drawn; --masks-out saves label PNG + JSON per\n"
-               "image, for `run --masks <DIR>` (slow networks offline, SLAM runs reuse them).\n");
+               "image, for `run --masks <DIR>` (slow networks offline, SLAM runs reuse them).\n"
+               "A TUM/Bonn dataset folder (rgb.txt + depth.txt) is read with its associated depth, and depth\n"
+               "completion inside the masks is timed and counted too. --frames N keeps the first N images,\n"
+               "--quiet drops the per-instance lines, --row prints one markdown row of medians (for bench detect).\n");
 }
 
 cv::Mat overlay(const cv::Mat& bgr, const detection::Segmentation& seg) {
@@ -52,6 +58,8 @@ int main(int argc, char** argv) {
   detection::SegmenterParams params;
   std::string json_path, overlay_dir, classes_path, masks_dir;
   std::vector<std::string> inputs;
+  size_t max_frames = 0;
+  bool quiet = false, row = false;
   try {
     for (int i = 1; i < argc; ++i) {
       const std::string a = argv[i];
@@ -76,6 +84,12 @@ int main(int argc, char** argv) {
         overlay_dir = value();
       } else if (a == "--masks-out") {
         masks_dir = value();
+      } else if (a == "--frames") {
+        max_frames = static_cast<size_t>(std::stoul(value()));
+      } else if (a == "--quiet") {
+        quiet = true;
+      } else if (a == "--row") {
+        row = quiet = true;
       } else if (!a.empty() && a[0] == '-') {
         throw Error("unknown option " + a);
       } else {
@@ -86,9 +100,17 @@ int main(int argc, char** argv) {
       usage(stderr);
       return 2;
     }
-    std::vector<std::string> files;
+    // An image file, or a depth file to complete inside the masks (empty for none).
+    std::vector<std::string> files, depth_files;
     for (const std::string& in : inputs) {
-      if (fs::is_directory(in)) {
+      if (fs::is_directory(in) && fs::exists(fs::path(in) / "rgb.txt") && fs::exists(fs::path(in) / "depth.txt")) {
+        const io::TumDatasetReader dataset(in, io::TumDatasetReader::Options{});
+        for (const io::FrameRecord& r : dataset.records()) {
+          files.push_back(r.rgb_path);
+          depth_files.resize(files.size() - 1);
+          depth_files.push_back(r.depth_path);
+        }
+      } else if (fs::is_directory(in)) {
         std::vector<std::string> found;
         for (const auto& e : fs::directory_iterator(in)) {
           const std::string ext = e.path().extension().string();
@@ -102,10 +124,15 @@ int main(int argc, char** argv) {
         throw Error("image or folder not found: " + in);
       }
     }
+    depth_files.resize(files.size());
+    if (max_frames > 0 && files.size() > max_frames) files.resize(max_frames), depth_files.resize(max_frames);
+    if (files.empty()) throw Error("no .png/.jpg images found in the inputs");
     const detection::ClassGroups groups = classes_path.empty() ? detection::ClassGroups() : detection::ClassGroups::fromYaml(classes_path);
     detection::YoloSegmenter segmenter(params, groups);
     if (!overlay_dir.empty()) io::ensureDirectory(overlay_dir);
     TimingLog timing;
+    detection::DepthCompletionStats completion;
+    size_t depth_frames = 0, instances = 0;
     std::string json = "{\"model\": \"" + jsonEscape(params.model_path) + "\", \"input_size\": " +
                        std::to_string(params.input_size) + ", \"frames\": [";
     for (size_t f = 0; f < files.size(); ++f) {
@@ -116,10 +143,23 @@ int main(int argc, char** argv) {
       timing.add("preprocess", t.preprocess);
       timing.add("inference", t.inference);
       timing.add("decode", t.decode);
-      std::printf("%s: %zu instances\n", files[f].c_str(), seg.instances.size());
+      timing.add("segment total", t.preprocess + t.inference + t.decode);
+      instances += seg.instances.size();
+      if (!depth_files[f].empty()) {
+        const cv::Mat raw = cv::imread(depth_files[f], cv::IMREAD_UNCHANGED);
+        cv::Mat depth = io::decodeDepth(raw, io::DepthSpec{}, depth_files[f]);
+        ScopedTimer timer(&timing, "depth completion");
+        const detection::DepthCompletionStats s = detection::completeDepthInMasks(depth, seg.labels);
+        timer.stop();
+        completion.holes_in_masks += s.holes_in_masks;
+        completion.filled += s.filled;
+        ++depth_frames;
+      }
+      if (!quiet) std::printf("%s: %zu instances\n", files[f].c_str(), seg.instances.size());
       json += std::string(f ? ", " : "") + "{\"file\": \"" + jsonEscape(files[f]) + "\", \"instances\": " +
               detection::instancesJson(seg);
       for (const auto& in : seg.instances) {
+        if (quiet) break;
         std::printf("  %-14s %.2f  box %d %d %d %d  area %u  %s\n", in.class_name.c_str(), in.score, in.box.x, in.box.y,
                     in.box.width, in.box.height, in.area, detection::toString(in.group).c_str());
       }
@@ -132,7 +172,25 @@ int main(int argc, char** argv) {
     }
     json += "]}\n";
     if (!json_path.empty()) io::writeFileAtomically(json_path, json);
+    if (row) {
+      // | size | images | instances/img | preprocess | inference | decode | completion | total | holes filled |
+      auto med = [&](const char* stage) { return timing.summary(stage).median; };
+      const double total = med("segment total") + (depth_frames ? med("depth completion") : 0.0);
+      char completion_ms[32] = "-", filled[48] = "-";
+      if (depth_frames) {
+        std::snprintf(completion_ms, sizeof(completion_ms), "%.1f", med("depth completion"));
+        std::snprintf(filled, sizeof(filled), "%.1f %% of %zu", 100 * completion.filledFraction(), completion.holes_in_masks);
+      }
+      std::printf("| %d | %zu | %.1f | %.1f | %.1f / %.1f | %.1f | %s | %.1f | %s |\n", params.input_size, files.size(),
+                  static_cast<double>(instances) / static_cast<double>(files.size()), med("preprocess"),
+                  med("inference"), timing.summary("inference").p90, med("decode"), completion_ms, total, filled);
+      return 0;
+    }
     std::printf("\n%zu images at %dx%d\n%s", files.size(), params.input_size, params.input_size, timing.table().c_str());
+    if (depth_frames) {
+      std::printf("depth completion in %zu frames: %zu holes inside masks, %zu filled (%.1f %%)\n", depth_frames,
+                  completion.holes_in_masks, completion.filled, 100 * completion.filledFraction());
+    }
     return 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "geoyolo_detect: error: %s\n", e.what());

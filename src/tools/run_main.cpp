@@ -5,6 +5,7 @@
 #include <map>
 #include <chrono>
 #include <csignal>
+#include <deque>
 #include <cstdio>
 #include <filesystem>
 #include <string>
@@ -29,6 +30,7 @@ void usage(FILE* out) {
                "usage: geoyolo_run <dataset-folder|bag> --config FILE [--out DIR] [--max-frames N]\n"
                "                   [--mapping lockstep|threaded] [--masks none|oracle|yolo|DIR] [--model M.onnx]\n"
                "                   [--model-size 320|640] [--dynamics off|semantic|geometry|full] [--dense] [--quiet]\n"
+               "                   [--mode lockstep|realtime] [--mask-delay FRAMES]\n"
                "\n"
                "Runs RGB-D SLAM over a TUM/Bonn folder or a TUM-layout rosbag and writes, in DIR (default ./out/run):\n"
                "  trajectory.txt           every tracked frame, TUM format, camera-to-world\n"
@@ -42,6 +44,10 @@ void usage(FILE* out) {
                "              written by geoyolo_detect --masks-out; default: oracle for a synthetic sequence,\n"
                "              yolo when --model is given, else none\n"
                "  --dynamics  moving-object handling (default: the config's, normally full)\n"
+               "  --mode lockstep  every frame is tracked with its own masks (the accuracy mode, default)\n"
+               "  --mode realtime  tracking never waits: only keyframes are segmented, and their masks reach\n"
+               "              tracking --mask-delay frames later (default 2, about a 320 YOLO call at 30 Hz);\n"
+               "              the decision acts on later frames through the map points' moving probability\n"
                "  --dense     build the dense static map (the config's dense: section); writes\n"
                "              static_cloud.ply, static_cloud.pcd and static_map.bt\n"
                "Ctrl-C stops the run and still writes every output.\n");
@@ -53,6 +59,8 @@ int main(int argc, char** argv) {
   std::string folder, config_path, out_dir = "out/run", mapping = "lockstep", masks_arg, model_path, dynamics_arg;
   int model_size = 320;
   long max_frames = -1;
+  std::string timing_mode = "lockstep";
+  int mask_delay = 2;
   bool quiet = false;
   bool dense_on = false;
   try {
@@ -81,6 +89,10 @@ int main(int argc, char** argv) {
         model_size = std::stoi(value());
       } else if (a == "--dynamics") {
         dynamics_arg = value();
+      } else if (a == "--mode") {
+        timing_mode = value();
+      } else if (a == "--mask-delay") {
+        mask_delay = std::stoi(value());
       } else if (a == "--dense") {
         dense_on = true;
       } else if (a == "--quiet") {
@@ -98,8 +110,12 @@ int main(int argc, char** argv) {
       return 2;
     }
     if (mapping != "lockstep" && mapping != "threaded") throw geoyolo::Error("--mapping must be lockstep or threaded");
+    if (timing_mode != "lockstep" && timing_mode != "realtime") throw geoyolo::Error("--mode must be lockstep or realtime");
+    if (mask_delay < 0) throw geoyolo::Error("--mask-delay must be >= 0");
+    const bool realtime = timing_mode == "realtime";
     geoyolo::system::SlamConfig config = geoyolo::system::loadSlamConfig(config_path);
     if (!dynamics_arg.empty()) config.tracking.dynamics_mode = geoyolo::tracking::parseDynamicsMode(dynamics_arg);
+    config.tracking.late_keyframe_masks = realtime;
     namespace fs = std::filesystem;
     if (masks_arg.empty()) {
       masks_arg = fs::exists(fs::path(folder) / "masks.txt") ? "oracle" : (!model_path.empty() ? "yolo" : "none");
@@ -144,8 +160,50 @@ int main(int argc, char** argv) {
     // Per object label: [pred moving & truly moving, pred moving & static, pred static & moving,
     // pred static & static, undecided] over object-frames.
     std::map<uint16_t, std::array<size_t, 5>> confusion;
+    auto score = [&](const std::vector<geoyolo::map::TrackedObject>& objects, const std::string& rgb_path) {
+      if (!oracle) return;
+      const auto truth = oracle->movingFlags(rgb_path);
+      for (const auto& o : objects) {
+        const auto it = truth.find(o.label);
+        if (it == truth.end()) continue;
+        auto& c = confusion[o.label];
+        if (o.state == geoyolo::map::MotionState::kUnknown) ++c[4];
+        else ++c[(o.state == geoyolo::map::MotionState::kMoving ? 0 : 2) + (it->second ? 0 : 1)];
+      }
+    };
+    auto addDense = [&](const geoyolo::tracking::TrackingResult& r, const geoyolo::io::RgbdFrame& f, const cv::Mat& labels) {
+      geoyolo::ScopedTimer t(&slam.timing(), "dense.keyframe");
+      const auto rep = dense->addKeyFrame(geoyolo::dense::keyFrameInput(r, f.stamp, f.bgr, f.depth_m, labels));
+      if (!rep.accepted && ++dense_skipped <= 5) std::fprintf(stderr, "geoyolo_run: warning: dense map: %s\n", rep.message.c_str());
+      slam.timing().add("dense.restore", rep.restore_ms);
+      slam.timing().add("dense.fuse", rep.fuse_ms);
+      dense->updatePoses(slam.keyframePoses());
+    };
+    // Real-time mode: keyframe masks in flight, delivered mask_delay frames later.
+    struct InFlight {
+      size_t deliver_at;
+      geoyolo::tracking::TrackingResult result;
+      geoyolo::io::RgbdFrame frame;
+      geoyolo::detection::Segmentation seg;
+    };
+    std::deque<InFlight> in_flight;
+    size_t late_applied = 0;
+    auto deliver = [&](size_t now) {
+      while (!in_flight.empty() && in_flight.front().deliver_at <= now) {
+        InFlight& m = in_flight.front();
+        std::vector<geoyolo::map::TrackedObject> objects;
+        if (slam.addKeyFrameMasks(m.frame.stamp, m.seg, &objects) != 0) {
+          ++late_applied;
+          score(objects, m.frame.rgb_path);
+          m.result.objects = objects;
+        }
+        if (dense) addDense(m.result, m.frame, m.seg.labels);
+        in_flight.pop_front();
+      }
+    };
     const auto t0 = std::chrono::steady_clock::now();
     for (size_t i = 0; i < n && !g_interrupted; ++i) {
+      if (realtime) deliver(i);
       geoyolo::io::RgbdFrame frame;
       {
         geoyolo::ScopedTimer t(&slam.timing(), "io.read_frame");
@@ -168,7 +226,7 @@ int main(int argc, char** argv) {
         if (empty_depth <= 5) std::fprintf(stderr, "geoyolo_run: warning: %s has no valid depth\n", frame.depth_path.c_str());
       }
       geoyolo::detection::Segmentation seg;
-      if (mask_source) {
+      if (mask_source && !realtime) {
         {
           geoyolo::ScopedTimer t(&slam.timing(), "detection.masks");
           seg = mask_source->masksFor(frame.bgr, frame.rgb_path);
@@ -176,25 +234,21 @@ int main(int argc, char** argv) {
         geoyolo::ScopedTimer t(&slam.timing(), "detection.depth_completion");
         geoyolo::detection::completeDepthInMasks(frame.depth_m, seg.labels);
       }
-      const auto r = slam.processFrame(frame.bgr, frame.depth_m, frame.stamp, mask_source ? &seg : nullptr);
-      if (oracle) {
-        const auto truth = oracle->movingFlags(frame.rgb_path);
-        for (const auto& o : r.objects) {
-          const auto it = truth.find(o.label);
-          if (it == truth.end()) continue;
-          auto& c = confusion[o.label];
-          if (o.state == geoyolo::map::MotionState::kUnknown) ++c[4];
-          else ++c[(o.state == geoyolo::map::MotionState::kMoving ? 0 : 2) + (it->second ? 0 : 1)];
+      const auto r = slam.processFrame(frame.bgr, frame.depth_m, frame.stamp,
+                                       mask_source && !realtime ? &seg : nullptr);
+      if (!realtime) score(r.objects, frame.rgb_path);
+      if (realtime && r.keyframe && (mask_source || dense)) {
+        // The detector's call for this keyframe (timed apart: it runs in
+        // parallel with tracking in the real system).
+        InFlight m{i + static_cast<size_t>(mask_delay), r, frame, {}};
+        if (mask_source) {
+          geoyolo::ScopedTimer t(&slam.timing(), "detection.masks (async)");
+          m.seg = mask_source->masksFor(frame.bgr, frame.rgb_path);
         }
-      }
-      if (dense && r.keyframe) {
-        geoyolo::ScopedTimer t(&slam.timing(), "dense.keyframe");
-        const auto rep =
-            dense->addKeyFrame(geoyolo::dense::keyFrameInput(r, frame.stamp, frame.bgr, frame.depth_m, seg.labels));
-        if (!rep.accepted && ++dense_skipped <= 5) std::fprintf(stderr, "geoyolo_run: warning: dense map: %s\n", rep.message.c_str());
-        slam.timing().add("dense.restore", rep.restore_ms);
-        slam.timing().add("dense.fuse", rep.fuse_ms);
-        dense->updatePoses(slam.keyframePoses());
+        in_flight.push_back(std::move(m));
+        if (mask_delay == 0) deliver(i);
+      } else if (dense && r.keyframe) {
+        addDense(r, frame, seg.labels);
       }
       if (r.tracked) online.push_back({frame.stamp, r.T_wc});
       ++processed;
@@ -206,6 +260,7 @@ int main(int argc, char** argv) {
         std::fflush(stdout);
       }
     }
+    deliver(static_cast<size_t>(-1));  // masks still in flight at the end
     if (g_interrupted) std::fprintf(stderr, "geoyolo_run: interrupted: writing outputs of %zu frames\n", processed);
     slam.finish();
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -262,11 +317,13 @@ int main(int argc, char** argv) {
                   "{\"dataset\": \"%s\", \"config\": \"%s\", \"mapping\": \"%s\", \"frames\": %zu, \"tracked\": %zu, "
                   "\"lost\": %zu, \"relocalizations\": %zu, \"keyframes\": %zu, \"map_points\": %zu, "
                   "\"empty_depth_frames\": %zu, \"out_of_order_frames\": %zu, \"seconds\": %.2f, "
-                  "\"interrupted\": %s, \"masks\": \"%s\", \"dynamics\": \"%s\", \"evaluation\": ",
+                  "\"interrupted\": %s, \"masks\": \"%s\", \"dynamics\": \"%s\", \"mode\": \"%s\", "
+                  "\"late_keyframe_masks\": %zu, \"evaluation\": ",
                   folder.c_str(), config_path.c_str(), mapping.c_str(), processed, tracked,
                   slam.tracker().framesLost(), slam.tracker().relocalizations(), slam.map().numActiveKeyFrames(),
                   slam.map().mapPoints().size(), empty_depth, out_of_order, seconds, g_interrupted ? "true" : "false",
-                  masks_arg.c_str(), geoyolo::tracking::toString(config.tracking.dynamics_mode).c_str());
+                  masks_arg.c_str(), geoyolo::tracking::toString(config.tracking.dynamics_mode).c_str(),
+                  timing_mode.c_str(), late_applied);
     geoyolo::io::writeFileAtomically((fs::path(out_dir) / "run.json").string(),
                                      summary + ate_json + ", \"motion_states\": " + motion_json + "}\n");
 

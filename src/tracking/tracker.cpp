@@ -116,6 +116,11 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
   TrackingResult result;
   result.features = static_cast<int>(f.size());
   std::unique_lock<std::mutex> lock(map_.mutex());
+  while (!awaiting_masks_.empty() &&
+         f.id > awaiting_masks_.front()->frameId() + static_cast<uint64_t>(params_.provisional_points_frames)) {
+    releaseProvisional(*awaiting_masks_.front());  // its masks never came: use the points as they are
+    awaiting_masks_.pop_front();
+  }
   if (state_ == TrackingState::kNotInitialized) {
     if (initialize(f)) {
       state_ = TrackingState::kOk;
@@ -179,7 +184,10 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
           decideMotionStates(f);
           applyExclusion(f);
         }
-        updateMovingBeliefs(f, use_masks ? masks->labels : cv::Mat(), depth_m);
+        // In real-time mode the observation waits for the keyframe's masks.
+        if (use_masks || !params_.late_keyframe_masks) {
+          updateMovingBeliefs(f, use_masks ? masks->labels : cv::Mat(), depth_m);
+        }
       }
       ScopedTimer t(timing_, "tracking.keyframe_creation");
       new_kf = createKeyFrame(f);
@@ -459,8 +467,12 @@ map::KeyFramePtr Tracker::createKeyFrame(map::Frame& f) {
   kf->objects = f.objects;
   const Eigen::Isometry3d T_wc = f.T_cw.inverse();
   int created = 0;
+  const bool provisional = params_.late_keyframe_masks && params_.provisional_points_frames > 0 && f.objects.empty();
   for (const auto& [z, i] : featuresByDepth(f.features)) {
-    if (!f.map_points[i] && !f.features.excluded[i]) f.map_points[i] = newMapPoint(kf, i, T_wc);
+    if (!f.map_points[i] && !f.features.excluded[i]) {
+      f.map_points[i] = newMapPoint(kf, i, T_wc);
+      if (provisional) f.map_points[i]->setProvisional(true);
+    }
     ++created;
     if (z > params_.close_depth_m && created > params_.min_new_points) break;
   }
@@ -469,7 +481,14 @@ map::KeyFramePtr Tracker::createKeyFrame(map::Frame& f) {
   reference_ = kf;
   f.reference = kf;
   recent_keyframes_.push_back(kf);
+  if (provisional) awaiting_masks_.push_back(kf);
   return kf;
+}
+
+void Tracker::releaseProvisional(const map::KeyFrame& kf) {
+  for (const map::MapPointPtr& mp : kf.mapPoints()) {
+    if (mp && mp->firstKeyFrameId() == kf.id()) mp->setProvisional(false);
+  }
 }
 
 void Tracker::discardOutliers(map::Frame& f) const {
@@ -482,19 +501,25 @@ void Tracker::discardOutliers(map::Frame& f) const {
 }
 
 void Tracker::followObjects(map::Frame& f, const detection::Segmentation& masks) {
-  f.objects.clear();
-  std::vector<char> used(last_.objects.size(), 0);
+  f.objects = associateObjects(masks, last_.objects);
+}
+
+std::vector<map::TrackedObject> Tracker::associateObjects(const detection::Segmentation& masks,
+                                                          const std::vector<map::TrackedObject>& previous) {
+  std::vector<map::TrackedObject> objects;
+  objects.reserve(masks.instances.size());
+  std::vector<char> used(previous.size(), 0);
   for (const detection::Instance& in : masks.instances) {
     map::TrackedObject o;
     o.label = in.id;
     o.class_name = in.class_name;
     o.group = static_cast<uint8_t>(in.group);
     o.box = in.box;
-    // The same object as in the last frame: same class, best box overlap.
+    // The same object as before: same class, best box overlap.
     double best_iou = 0.3;
     int best = -1;
-    for (size_t k = 0; k < last_.objects.size(); ++k) {
-      const map::TrackedObject& p = last_.objects[k];
+    for (size_t k = 0; k < previous.size(); ++k) {
+      const map::TrackedObject& p = previous[k];
       if (used[k] || p.class_name != o.class_name) continue;
       const double inter = (p.box & o.box).area();
       const double iou = inter / (p.box.area() + o.box.area() - inter);
@@ -502,15 +527,92 @@ void Tracker::followObjects(map::Frame& f, const detection::Segmentation& masks)
     }
     if (best >= 0) {
       used[static_cast<size_t>(best)] = 1;
-      const map::TrackedObject& p = last_.objects[static_cast<size_t>(best)];
+      const map::TrackedObject& p = previous[static_cast<size_t>(best)];
       o.track_id = p.track_id;
       o.state = p.state;
       o.outlier_ratio = p.outlier_ratio;
     } else {
       o.track_id = next_track_id_++;
     }
-    f.objects.push_back(o);
+    objects.push_back(o);
   }
+  return objects;
+}
+
+uint64_t Tracker::applyKeyFrameMasks(double stamp, const detection::Segmentation& masks,
+                                     std::vector<map::TrackedObject>* objects_out) {
+  ScopedTimer timer(timing_, "dynamics.late_keyframe_masks");
+  std::lock_guard<std::mutex> lock(map_.mutex());
+  map::KeyFramePtr kf;
+  for (auto it = recent_keyframes_.rbegin(); it != recent_keyframes_.rend() && it - recent_keyframes_.rbegin() < 30; ++it) {
+    if (std::abs((*it)->stamp() - stamp) < 1e-6) {
+      kf = *it;
+      break;
+    }
+  }
+  if (!kf || masks.labels.empty()) return 0;
+  const dynamics::MotionCheckParams& P = params_.dynamics;
+  kf->assignInstances(masks.labels);
+  const std::vector<map::TrackedObject> previous =
+      masked_keyframes_.empty() ? std::vector<map::TrackedObject>() : masked_keyframes_.back()->objects;
+  std::vector<map::TrackedObject> objects = associateObjects(masks, previous);
+  const bool full = params_.dynamics_mode == DynamicsMode::kFull;
+  if (full) {
+    // Reference views: the earlier masked keyframes, newest first, at least
+    // min_gap_frames older (their poses are the optimized ones by now).
+    std::vector<const map::KeyFrame*> ref_kfs;
+    std::vector<dynamics::ReferenceView> refs;
+    for (auto it = masked_keyframes_.rbegin(); it != masked_keyframes_.rend(); ++it) {
+      const map::KeyFrame* r = it->get();
+      if (r->isBad() || kf->frameId() < r->frameId() + static_cast<uint64_t>(P.min_gap_frames)) continue;
+      ref_kfs.push_back(r);
+      refs.push_back({&r->features(), r->pose(), 0});
+    }
+    for (map::TrackedObject& o : objects) {
+      for (size_t v = 0; v < refs.size(); ++v) {
+        refs[v].label = 0;
+        for (const auto& r : ref_kfs[v]->objects) {
+          if (r.track_id == o.track_id) refs[v].label = r.label;
+        }
+      }
+      const dynamics::ObjectDecision d =
+          dynamics::checkObject(kf->features(), kf->pose(), o.label, refs, cam_, scales_.scale, P);
+      if (d.view < 0) continue;
+      o.outlier_ratio = d.outlier_ratio;
+      o.state = d.moving ? map::MotionState::kMoving : map::MotionState::kStatic;
+    }
+  }
+  kf->objects = objects;
+  // The keyframe's observation of its points, now with the masks: a point
+  // on a moving object (or an undecided prior-dynamic one) is observed d.
+  std::unordered_map<uint16_t, bool> dynamic;
+  const bool semantic = params_.dynamics_mode == DynamicsMode::kSemanticOnly;
+  for (const auto& o : objects) {
+    const bool prior = o.group == static_cast<uint8_t>(detection::ClassGroup::kPriorDynamic);
+    dynamic[o.label] = semantic ? prior : (o.state == map::MotionState::kMoving ||
+                                           (o.state == map::MotionState::kUnknown && prior));
+  }
+  std::vector<uint8_t>& excluded = kf->excludedFeatures();
+  const map::FeatureSet& fs = kf->features();
+  for (size_t i = 0; i < fs.size(); ++i) {
+    const uint16_t l = fs.instance[i];
+    const bool d = l && dynamic[l];
+    excluded[i] = d;
+    const map::MapPointPtr& mp = kf->mapPoint(i);
+    if (!mp || mp->isBad()) continue;
+    if (params_.dynamics_mode == DynamicsMode::kOff) continue;
+    if (semantic) {
+      if (d) mp->observeMotion(true, P.alpha, P.beta, P.moving_threshold);
+    } else {
+      mp->observeMotion(d, P.alpha, P.beta, P.moving_threshold);
+    }
+  }
+  releaseProvisional(*kf);
+  awaiting_masks_.erase(std::remove(awaiting_masks_.begin(), awaiting_masks_.end(), kf), awaiting_masks_.end());
+  masked_keyframes_.push_back(kf);
+  while (static_cast<int>(masked_keyframes_.size()) > std::max(2, P.window_frames)) masked_keyframes_.pop_front();
+  if (objects_out) *objects_out = objects;
+  return kf->id();
 }
 
 void Tracker::applyExclusion(map::Frame& f) const {

@@ -26,6 +26,10 @@ class KeyFrame {
   uint64_t frameId() const { return frame_id_; }
   double stamp() const { return stamp_; }
   const FeatureSet& features() const { return features_; }
+  /// Instance labels and exclusion flags of the features, for masks that
+  /// arrive after the keyframe was made (real-time mode); under the map lock.
+  void assignInstances(const cv::Mat& labels) { features_.assignInstances(labels); }
+  std::vector<uint8_t>& excludedFeatures() { return features_.excluded; }
 
   const Eigen::Isometry3d& pose() const { return T_cw_; }  ///< world -> camera
   void setPose(const Eigen::Isometry3d& T_cw) { T_cw_ = T_cw; }

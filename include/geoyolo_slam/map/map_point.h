@@ -72,7 +72,11 @@ class MapPoint {
   /// Bayesian update with one keyframe observation; the point is excluded
   /// from tracking, BA and the dense map while the belief exceeds threshold.
   void observeMotion(bool dynamic, double alpha, double beta, double threshold);
-  bool isExcluded() const { return excluded_; }
+  bool isExcluded() const { return excluded_ || provisional_; }
+  /// Real-time mode: a point made by a keyframe whose masks have not come
+  /// yet is kept out of tracking and BA until they do (or time runs out).
+  void setProvisional(bool p) { provisional_ = p; }
+  bool isProvisional() const { return provisional_; }
 
   KeyFrame* referenceKeyFrame() const { return reference_; }
   uint64_t firstKeyFrameId() const { return first_kf_id_; }
@@ -96,6 +100,7 @@ class MapPoint {
   bool bad_ = false;
   double moving_probability_ = 0.5;
   bool excluded_ = false;
+  bool provisional_ = false;
   std::shared_ptr<MapPoint> replaced_by_;
 };
 

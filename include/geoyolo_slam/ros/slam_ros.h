@@ -66,7 +66,22 @@ class SlamRos {
   // Masks are paired with rgb + depth by their exact stamp (the detection
   // node copies the image header); in sync mode a frame whose masks have
   // not arrived yet waits in pending_ (bounded) until they do.
+  // keyframes (real-time mode): frames never wait and carry no masks; each
+  // keyframe's image goes out on geoyolo/keyframe_image, the detection node
+  // (~keyframes_only) answers, and the masks are applied to that keyframe
+  // late (SlamSystem::addKeyFrameMasks). The keyframe message for the dense
+  // mapper waits for them (at most ~keyframe_masks_timeout_frames frames).
   std::string mask_mode_ = "none";
+  struct AwaitingKeyframe {
+    tracking::TrackingResult result;
+    ros::Time stamp;
+    cv::Mat bgr, depth_m;
+    size_t frame;  // frames_ when it was made
+  };
+  std::deque<AwaitingKeyframe> awaiting_;
+  int keyframe_masks_timeout_frames_ = 30;
+  ros::Publisher keyframe_image_pub_;
+  void onKeyframeMasks(const geoyolo_slam::ObjectMasksConstPtr& masks);
   void onMasks(const geoyolo_slam::ObjectMasksConstPtr& masks);
   ros::Subscriber masks_sub_;
   std::mutex cache_mutex_;

@@ -29,6 +29,12 @@ class SlamSystem {
 
   tracking::TrackingResult processFrame(const cv::Mat& bgr, const cv::Mat& depth_m, double stamp,
                                         const detection::Segmentation* masks = nullptr);
+  /// Real-time mode: masks of an earlier keyframe, by its stamp (see
+  /// Tracker::applyKeyFrameMasks); returns the keyframe id or 0.
+  uint64_t addKeyFrameMasks(double stamp, const detection::Segmentation& masks,
+                            std::vector<map::TrackedObject>* objects = nullptr) {
+    return tracker_->applyKeyFrameMasks(stamp, masks, objects);
+  }
   /// Lets local mapping finish its queue (threaded mode) before results are read.
   void finish();
 

@@ -50,6 +50,13 @@ struct TrackingParams {
   int relocalization_candidates = 20;   ///< most recent keyframes tried after a loss
   size_t max_local_keyframes = 80;
   DynamicsMode dynamics_mode = DynamicsMode::kFull;
+  /// Real-time mode: masks come only for keyframes and after them
+  /// (applyKeyFrameMasks), so a keyframe's moving-probability observation
+  /// waits for its masks instead of being made blind.
+  bool late_keyframe_masks = false;
+  /// Real-time mode: the points a keyframe creates stay out of tracking and
+  /// BA until its masks come, at most this many frames (0: used at once).
+  int provisional_points_frames = 15;
   dynamics::MotionCheckParams dynamics;
 };
 
@@ -87,6 +94,18 @@ class Tracker {
   TrackingResult track(const cv::Mat& image, const cv::Mat& depth_m, double stamp,
                        const detection::Segmentation* masks = nullptr);
 
+  /// Real-time mode (DESIGN.md 5, 6): the masks of an earlier keyframe,
+  /// found by its stamp among the recent ones. Its objects are followed from
+  /// the previous masked keyframe (class + box IoU) and checked against the
+  /// earlier masked keyframes (joint depth/epipolar test, window search); the
+  /// motion states are stored on the keyframe and its map points get their
+  /// Bayesian observation (moving, or undecided prior-dynamic: d; else s), so
+  /// frames tracked from now on leave moving points out. Returns the
+  /// keyframe id, or 0 when no recent keyframe has this stamp (the frame was
+  /// not a keyframe, or masks came too late). Takes the map lock.
+  uint64_t applyKeyFrameMasks(double stamp, const detection::Segmentation& masks,
+                              std::vector<map::TrackedObject>* objects = nullptr);
+
   TrackingState state() const { return state_; }
   const map::ScaleInfo& scales() const { return scales_; }
   const map::Frame& lastFrame() const { return last_; }
@@ -117,6 +136,10 @@ class Tracker {
   map::MapPointPtr newMapPoint(const map::KeyFramePtr& kf, size_t i, const Eigen::Isometry3d& T_wc);
   // Dynamic objects (DESIGN.md 5, 6).
   void followObjects(map::Frame& f, const detection::Segmentation& masks);
+  /// Objects of `masks`, each with the track id and state of the same object
+  /// (class, best box IoU >= 0.3) in `previous`, or a new track id.
+  std::vector<map::TrackedObject> associateObjects(const detection::Segmentation& masks,
+                                                   const std::vector<map::TrackedObject>& previous);
   void applyExclusion(map::Frame& f) const;
   void decideMotionStates(map::Frame& f);
   void updateMovingBeliefs(map::Frame& f, const cv::Mat& labels, const cv::Mat& depth_m);
@@ -143,6 +166,10 @@ class Tracker {
   std::vector<map::MapPointPtr> local_points_;
   std::vector<map::MapPointPtr> temporary_points_;
   std::deque<map::Frame> window_;  ///< recent frames for the following dynamic window
+  std::deque<map::KeyFramePtr> masked_keyframes_;  ///< real-time mode: keyframes whose masks came, newest last
+  std::deque<map::KeyFramePtr> awaiting_masks_;    ///< real-time mode: keyframes with provisional points
+  /// Releases the provisional points kf created (its masks came, or never will).
+  static void releaseProvisional(const map::KeyFrame& kf);
   int next_track_id_ = 1;
 
   struct FrameRecord {

@@ -37,7 +37,9 @@ dynamics:
   depth_thresh_sigma: 6.0      # depth residual / Kinect sigma(z)
   reprojection_thresh_sigma: 6.0
   instance_outlier_ratio: 0.35 # object moving above this share of outlier matches
-  min_matches: 5
+  min_matches: 4                # fewer object matches: no decision from that view
+  mutual_matches: true         # object matches must be each other's best
+  min_moving_outliers: 3       # a moving verdict needs this many outlier matches
   alpha: 0.9                   # p(z=d | m=d)
   beta: 0.9                    # p(z=s | m=s)
   moving_threshold: 0.5        # map points above are excluded

@@ -48,17 +48,21 @@ def main():
                 print("computing YOLO masks of %s once into %s" % (name, masks), flush=True)
                 subprocess.run([os.path.join(BIN, "geoyolo_detect"), "--model", a.model, "--size", a.model_size,
                                 os.path.join(seq, "rgb"), "--masks-out", masks], check=True, stdout=subprocess.DEVNULL)
-        for mode in ("off", "semantic", "geometry", "full"):
+        # "realtime": the full system in real-time mode, keyframe masks 3 frames late
+        # (precision / recall then count keyframe decisions).
+        for mode in ("off", "semantic", "geometry", "full", "realtime"):
             out = os.path.join(a.out, name, mode)
+            extra = ["--dynamics", "full", "--mode", "realtime", "--mask-delay", "3"] if mode == "realtime" \
+                else ["--dynamics", mode]
             r = subprocess.run([os.path.join(BIN, "geoyolo_run"), seq, "--config", config_for(seq), "--out", out,
-                                "--quiet", "--masks", masks, "--dynamics", mode, "--mapping", a.mapping],
+                                "--quiet", "--masks", masks, "--mapping", a.mapping] + extra,
                                capture_output=True, text=True)
             if r.returncode != 0:
                 sys.exit("ablation: error: %s %s: %s" % (name, mode, r.stderr.strip().splitlines()[-1:]))
             run = json.load(open(os.path.join(out, "run.json")))
             ate = run["evaluation"]["ate"]["rmse"] if run["evaluation"] else float("nan")
             ms = run["motion_states"]
-            pr = "%.3f / %.3f" % (ms["precision"], ms["recall"]) if ms and mode == "full" else "-"
+            pr = "%.3f / %.3f" % (ms["precision"], ms["recall"]) if ms and mode in ("full", "realtime") else "-"
             rows.append((name, mode, ate, run["tracked"], run["frames"], pr))
             print("%-24s %-9s done" % (name, mode), file=sys.stderr, flush=True)
     print("\n%-24s %-9s %12s %10s %22s" % ("sequence", "dynamics", "ATE RMSE m", "tracked", "moving prec / recall"))

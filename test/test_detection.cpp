@@ -16,6 +16,7 @@
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/detection/mask_source.h"
 #include "geoyolo_slam/detection/yolo_segmenter.h"
+#include "geoyolo_slam/io/tum_dataset.h"
 #include "geoyolo_slam/synth/sequence.h"
 #include "geoyolo_slam/io/depth.h"
 #include "test_support.h"
@@ -173,6 +174,59 @@ TEST(DepthCompletion, RealTumFrameWithYoloMasks) {
   std::printf("tum_single_frame: %zu instances, %zu in-mask holes, %.1f %% filled\n", seg.instances.size(),
               stats.holes_in_masks, 100 * stats.filledFraction());
   EXPECT_GT(stats.filledFraction(), 0.5);
+}
+
+TEST(DepthCompletion, BonnFramesWithYoloMasksRefillHiddenDepth) {
+  // Real Bonn frames with people (after frame 200) and YOLO-320 masks: the
+  // real holes inside masks are counted, and 10 % of the valid depths inside
+  // the person masks are hidden and must come back close to their values.
+  GEOYOLO_REQUIRE_SHARED("data/rgbd_bonn_crowd_300/rgb.txt");
+  GEOYOLO_REQUIRE_SHARED("models/yolov8n-seg-320.onnx");
+  static detection::YoloSegmenter yolo({model(320), 320});
+  const io::TumDatasetReader reader(test::sharedDir() + "/data/rgbd_bonn_crowd_300", io::TumDatasetReader::Options{});
+  ASSERT_GT(reader.size(), 290u);
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> u(0, 1);
+  detection::DepthCompletionStats real;
+  std::vector<float> errors;
+  size_t hidden = 0;
+  for (size_t i = 210; i < 300; i += 20) {
+    const io::RgbdFrame f = reader.load(i);
+    const auto seg = yolo.segment(f.bgr);
+    cv::Mat depth = f.depth_m.clone();
+    const auto s = detection::completeDepthInMasks(depth, seg.labels);
+    real.holes_in_masks += s.holes_in_masks, real.filled += s.filled;
+    cv::Mat persons = cv::Mat::zeros(seg.labels.size(), CV_8U);
+    for (const auto& in : seg.instances) {
+      if (in.class_name == "person") persons.setTo(255, seg.labels == in.id);
+    }
+    cv::Mat test = f.depth_m.clone();
+    std::vector<std::pair<cv::Point, float>> truth;
+    for (int r = 0; r < test.rows; ++r) {
+      for (int c = 0; c < test.cols; ++c) {
+        if (persons.at<uint8_t>(r, c) && test.at<float>(r, c) > 0 && u(rng) < 0.1f) {
+          truth.push_back({{c, r}, test.at<float>(r, c)});
+          test.at<float>(r, c) = 0;
+        }
+      }
+    }
+    detection::completeDepthInMasks(test, seg.labels);
+    hidden += truth.size();
+    for (const auto& [p, z] : truth) {
+      if (test.at<float>(p) > 0) errors.push_back(std::abs(test.at<float>(p) - z));
+    }
+  }
+  ASSERT_GT(hidden, 5000u) << "people are in these frames";
+  std::sort(errors.begin(), errors.end());
+  const double refilled = static_cast<double>(errors.size()) / static_cast<double>(hidden);
+  const float median = errors[errors.size() / 2], p90 = errors[errors.size() * 9 / 10];
+  std::printf("bonn frames 210-290: real in-mask holes %zu, %.1f %% filled; hidden person depths %zu, %.1f %% refilled, "
+              "error median %.3f m, p90 %.3f m\n",
+              real.holes_in_masks, 100 * real.filledFraction(), hidden, 100 * refilled, median, p90);
+  EXPECT_GT(refilled, 0.99);
+  EXPECT_LT(median, 0.02);
+  EXPECT_LT(p90, 0.03);
+  EXPECT_GT(real.filledFraction(), 0.3);
 }
 
 TEST(ExportModel, ExpandsTheStrideConstantSoOpenCvRunsIt) {

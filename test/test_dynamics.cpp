@@ -248,8 +248,10 @@ TEST(DynamicScenes, RealTimeKeyframeMasksArriveLateAndStillReachTracking) {
         const map::MapPointPtr& mp = kf->mapPoint(k);
         if (!mp || mp->isBad()) continue;
         const uint16_t l = kf->features().instance[k];
-        if (l == synth::SyntheticScene::kWalkingPerson) walker_points++, walker_points_excluded += mp->isExcluded();
-        if (l == 0) background_points++, background_excluded += mp->isExcluded();
+        // Excluded by belief (not merely provisional while a newer keyframe's masks are due).
+        const bool moving = mp->movingProbability() > config.tracking.dynamics.moving_threshold;
+        if (l == synth::SyntheticScene::kWalkingPerson) walker_points++, walker_points_excluded += moving;
+        if (l == 0) background_points++, background_excluded += moving;
       }
     }
     io::RgbdFrame f = reader.load(i);
@@ -279,4 +281,79 @@ TEST(DynamicScenes, RealTimeKeyframeMasksArriveLateAndStillReachTracking) {
   const double ate = eval::evaluateTrajectory(reader.groundtruth(), slam.frameTrajectory(), {}).ate.rmse;
   std::printf("real-time walking_xyz 240 frames: ATE %.4f m\n", ate);
   EXPECT_LT(ate, 0.015);
+}
+
+namespace {
+void addFeature(map::FeatureSet& fs, const camera::PinholeCamera& cam, const Eigen::Vector3d& pc, const cv::Mat& desc,
+                uint16_t label) {
+  const Eigen::Vector2d uv = cam.project(pc);
+  fs.keypoints.emplace_back(static_cast<float>(uv.x()), static_cast<float>(uv.y()), 31.f, 0.f, 1.f, 0);
+  fs.points.emplace_back(static_cast<float>(uv.x()), static_cast<float>(uv.y()));
+  fs.depth.push_back(static_cast<float>(pc.z()));
+  fs.u_right.push_back(-1);
+  fs.instance.push_back(label);
+  fs.descriptors.push_back(desc);
+}
+}  // namespace
+
+TEST(JointCheck, WrongMatchesOnASmallObjectNeitherPassNorDecide) {
+  // A static object with 5 features seen from two views 15 cm apart. Some
+  // current features carry the right descriptor at a wrong place (what a
+  // wrong descriptor match looks like).
+  const auto cam = testCamera();
+  std::mt19937 rng(5);
+  std::uniform_int_distribution<int> byte(0, 255);
+  std::uniform_real_distribution<double> ux(150, 490), uy(150, 330), uz(2.0, 3.0);
+  const Eigen::Isometry3d T_ref = Eigen::Isometry3d::Identity(), T_cur = sideways(0.15);
+  std::vector<Eigen::Vector3d> points;
+  std::vector<cv::Mat> descs;
+  for (int i = 0; i < 5; ++i) {
+    points.push_back(cam.backProject(ux(rng), uy(rng), uz(rng)));
+    cv::Mat d(1, 32, CV_8U);
+    for (int b = 0; b < 32; ++b) d.at<uint8_t>(b) = static_cast<uint8_t>(byte(rng));
+    descs.push_back(d);
+  }
+  auto build = [&](int wrong, map::FeatureSet& ref, map::FeatureSet& cur) {
+    ref = {}, cur = {};
+    for (int i = 0; i < 5; ++i) {
+      addFeature(ref, cam, points[static_cast<size_t>(i)], descs[static_cast<size_t>(i)], 3);
+      const Eigen::Vector3d off = i < wrong ? Eigen::Vector3d(0.0, 0.3, 0.0) : Eigen::Vector3d::Zero();
+      addFeature(cur, cam, T_cur * (points[static_cast<size_t>(i)] + off), descs[static_cast<size_t>(i)], 3);
+    }
+  };
+  const std::vector<float> scale(8, 1.0f);
+  dynamics::MotionCheckParams params;
+  params.min_matches = 4;
+  params.min_moving_outliers = 3;
+  map::FeatureSet ref, cur;
+  build(2, ref, cur);  // 2 of 5 wrong: ratio 0.4 > 0.35 but only 2 outliers
+  EXPECT_EQ(dynamics::checkObject(cur, T_cur, 3, {{&ref, T_ref, 3}}, cam, scale, params).view, -1)
+      << "two outliers are not enough for a moving verdict";
+  build(3, ref, cur);  // 3 of 5 move: moving
+  const auto three = dynamics::checkObject(cur, T_cur, 3, {{&ref, T_ref, 3}}, cam, scale, params);
+  EXPECT_EQ(three.view, 0);
+  EXPECT_TRUE(three.moving);
+  build(1, ref, cur);  // 1 of 5: static
+  const auto one = dynamics::checkObject(cur, T_cur, 3, {{&ref, T_ref, 3}}, cam, scale, params);
+  EXPECT_EQ(one.view, 0);
+  EXPECT_FALSE(one.moving);
+  params.min_moving_outliers = 1;  // the plain ratio rule judges 2 of 5 as moving
+  build(2, ref, cur);
+  EXPECT_TRUE(dynamics::checkObject(cur, T_cur, 3, {{&ref, T_ref, 3}}, cam, scale, params).moving);
+
+  // Mutual matching: a sixth current feature far away whose descriptor
+  // differs from feature 0's by one bit is matched to it one way only.
+  build(0, ref, cur);
+  cv::Mat near = descs[0].clone();
+  near.at<uint8_t>(0) ^= 1;
+  addFeature(cur, cam, T_cur * (points[0] + Eigen::Vector3d(0.3, 0.2, 0)), near, 3);
+  params.min_moving_outliers = 3;
+  const auto mutual = dynamics::checkObject(cur, T_cur, 3, {{&ref, T_ref, 3}}, cam, scale, params, true);
+  EXPECT_EQ(mutual.matches, 5u);
+  EXPECT_EQ(mutual.residuals.size(), 5u);
+  EXPECT_DOUBLE_EQ(mutual.outlier_ratio, 0.0);
+  params.mutual_matches = false;
+  const auto one_way = dynamics::checkObject(cur, T_cur, 3, {{&ref, T_ref, 3}}, cam, scale, params);
+  EXPECT_EQ(one_way.matches, 6u);
+  EXPECT_NEAR(one_way.outlier_ratio, 1.0 / 6.0, 1e-9);
 }

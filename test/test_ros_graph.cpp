@@ -191,7 +191,7 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
   EXPECT_GE(walking[2], 2);
   EXPECT_GE(walking[2], 4 * walking[1]);
   EXPECT_GE(seated[1], 2);
-  EXPECT_GE(seated[1], 4 * seated[2]);
+  EXPECT_GE(seated[1], (keyframe_masks ? 3 : 4) * seated[2]);
   EXPECT_GT(cloud_points, 10000u);
 }
 

@@ -34,17 +34,77 @@ Residuals jointResiduals(const Correspondence& c, const Eigen::Isometry3d& T_21,
 }
 
 double outlierRatio(const std::vector<Correspondence>& matches, const Eigen::Isometry3d& T_21,
-                    const camera::PinholeCamera& cam, const MotionCheckParams& params) {
+                    const camera::PinholeCamera& cam, const MotionCheckParams& params,
+                    std::vector<Residuals>* residuals) {
   if (static_cast<int>(matches.size()) < params.min_matches) return -1.0;
   const Eigen::Matrix3d F21 = matching::fundamental(T_21, cam);
   int outliers = 0;
-  for (const Correspondence& c : matches) outliers += jointResiduals(c, T_21, F21, cam, params).outlier ? 1 : 0;
+  if (residuals) residuals->clear();
+  for (const Correspondence& c : matches) {
+    const Residuals r = jointResiduals(c, T_21, F21, cam, params);
+    outliers += r.outlier ? 1 : 0;
+    if (residuals) residuals->push_back(r);
+  }
   return outliers / static_cast<double>(matches.size());
 }
 
+namespace {
+
+/// Mutual-best descriptor matches (<= kDistLow bits, ratio 0.8) between the
+/// current features `mine` and the reference view's features of the object.
+/// With interior_only, features on either silhouette are left out.
+void matchObject(const map::FeatureSet& cur, const std::vector<size_t>& mine, const map::FeatureSet& rf,
+                 uint16_t ref_label, bool interior_only, const std::vector<float>& level_scale,
+                 const MotionCheckParams& params, std::vector<Correspondence>& matches) {
+  auto usable = [&](const map::FeatureSet& fs, size_t i) {
+    return !interior_only || fs.on_mask_border.empty() || !fs.on_mask_border[i];
+  };
+  matches.clear();
+  std::vector<size_t> theirs;
+  for (size_t j = 0; j < rf.size(); ++j) {
+    if (rf.instance[j] == ref_label && usable(rf, j)) theirs.push_back(j);
+  }
+  std::vector<size_t> own;
+  for (size_t i : mine) {
+    if (usable(cur, i)) own.push_back(i);
+  }
+  // Mutual best matches only: on a textured object a one-way best match is
+  // often a wrong one, and a wrong match looks like motion.
+  std::vector<std::pair<int, int>> best_of_own(own.size(), {256, -1}), best_of_theirs(theirs.size(), {256, -1});
+  std::vector<int> second_of_own(own.size(), 256);
+  for (size_t a = 0; a < own.size(); ++a) {
+    for (size_t b = 0; b < theirs.size(); ++b) {
+      const int dist = features::descriptorDistance(cur.descriptor(own[a]), rf.descriptor(theirs[b]));
+      if (dist < best_of_own[a].first) {
+        second_of_own[a] = best_of_own[a].first;
+        best_of_own[a] = {dist, static_cast<int>(b)};
+      } else if (dist < second_of_own[a]) {
+        second_of_own[a] = dist;
+      }
+      if (dist < best_of_theirs[b].first) best_of_theirs[b] = {dist, static_cast<int>(a)};
+    }
+  }
+  for (size_t a = 0; a < own.size(); ++a) {
+    const auto [best, b] = best_of_own[a];
+    if (b < 0 || best > matching::kDistLow || best > 0.8 * second_of_own[a]) continue;
+    if (params.mutual_matches && best_of_theirs[static_cast<size_t>(b)].second != static_cast<int>(a)) continue;
+    const size_t i = own[a], j = theirs[static_cast<size_t>(b)];
+    Correspondence c;
+    c.x1 = Eigen::Vector2d(rf.points[j].x, rf.points[j].y);
+    c.x2 = Eigen::Vector2d(cur.points[i].x, cur.points[i].y);
+    c.z1 = rf.depth[j];
+    c.z2 = cur.depth[i];
+    c.sigma_px = level_scale[static_cast<size_t>(cur.keypoints[i].octave)];
+    matches.push_back(c);
+  }
+}
+
+}  // namespace
+
 ObjectDecision checkObject(const map::FeatureSet& cur, const Eigen::Isometry3d& T_cw, uint16_t label,
                            const std::vector<ReferenceView>& views, const camera::PinholeCamera& cam,
-                           const std::vector<float>& level_scale, const MotionCheckParams& params) {
+                           const std::vector<float>& level_scale, const MotionCheckParams& params,
+                           bool keep_residuals) {
   ObjectDecision d;
   std::vector<size_t> mine;
   for (size_t i = 0; i < cur.size(); ++i) {
@@ -55,29 +115,26 @@ ObjectDecision checkObject(const map::FeatureSet& cur, const Eigen::Isometry3d& 
   for (size_t v = 0; v < views.size(); ++v) {
     const ReferenceView& view = views[v];
     if (!view.label || !view.features || view.features->instance.empty()) continue;
-    const map::FeatureSet& rf = *view.features;
-    matches.clear();
-    for (size_t i : mine) {
-      int best = 256, second = 256;
-      size_t best_j = 0;
-      for (size_t j = 0; j < rf.size(); ++j) {
-        if (rf.instance[j] != view.label) continue;
-        const int dist = features::descriptorDistance(cur.descriptor(i), rf.descriptor(j));
-        if (dist < best) second = best, best = dist, best_j = j;
-        else if (dist < second) second = dist;
-      }
-      if (best > matching::kDistLow || best > 0.8 * second) continue;
-      Correspondence c;
-      c.x1 = Eigen::Vector2d(rf.points[best_j].x, rf.points[best_j].y);
-      c.x2 = Eigen::Vector2d(cur.points[i].x, cur.points[i].y);
-      c.z1 = rf.depth[best_j];
-      c.z2 = cur.depth[i];
-      c.sigma_px = level_scale[static_cast<size_t>(cur.keypoints[i].octave)];
-      matches.push_back(c);
+    // Silhouette features first left out (params.skip_mask_border): their
+    // patches mix the object with what lies behind it, and under parallax
+    // they seem to move. A small object without enough others uses them.
+    matchObject(cur, mine, *view.features, view.label, params.skip_mask_border, level_scale, params, matches);
+    if (params.skip_mask_border && static_cast<int>(matches.size()) < params.min_matches) {
+      matchObject(cur, mine, *view.features, view.label, false, level_scale, params, matches);
     }
-    const double ratio = outlierRatio(matches, T_cw * view.T_cw.inverse(), cam, params);
+    const Eigen::Isometry3d T_21 = T_cw * view.T_cw.inverse();
+    const double ratio = outlierRatio(matches, T_21, cam, params, keep_residuals ? &d.residuals : nullptr);
     if (ratio < 0) continue;  // too few matches here: the next view back
+    // A moving verdict needs min_moving_outliers outliers: on a few matches
+    // one or two wrong ones would pass the ratio.
+    const double outliers = ratio * static_cast<double>(matches.size());
+    if (ratio > params.instance_outlier_ratio && outliers + 0.5 < params.min_moving_outliers) {
+      d.suspicious = true;  // too few to call it moving, too many to trust it static
+      continue;
+    }
     d.view = static_cast<int>(v);
+    d.suspicious = false;
+    d.T_21 = T_21;
     d.matches = matches.size();
     d.outlier_ratio = ratio;
     d.moving = ratio > params.instance_outlier_ratio;

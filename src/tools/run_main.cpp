@@ -50,6 +50,9 @@ void usage(FILE* out) {
                "              the decision acts on later frames through the map points' moving probability\n"
                "  --dense     build the dense static map (the config's dense: section); writes\n"
                "              static_cloud.ply, static_cloud.pcd and static_map.bt\n"
+               "  --motion-log FILE  one CSV row per correspondence of every object decision (residuals in\n"
+               "              sigmas, baseline, rotation, the ground truth with oracle masks): for\n"
+               "              scripts/calibrate_dynamics.py\n"
                "Ctrl-C stops the run and still writes every output.\n");
 }
 
@@ -59,7 +62,7 @@ int main(int argc, char** argv) {
   std::string folder, config_path, out_dir = "out/run", mapping = "lockstep", masks_arg, model_path, dynamics_arg;
   int model_size = 320;
   long max_frames = -1;
-  std::string timing_mode = "lockstep";
+  std::string timing_mode = "lockstep", motion_log_path;
   int mask_delay = 2;
   bool quiet = false;
   bool dense_on = false;
@@ -89,6 +92,8 @@ int main(int argc, char** argv) {
         model_size = std::stoi(value());
       } else if (a == "--dynamics") {
         dynamics_arg = value();
+      } else if (a == "--motion-log") {
+        motion_log_path = value();
       } else if (a == "--mode") {
         timing_mode = value();
       } else if (a == "--mask-delay") {
@@ -153,6 +158,27 @@ int main(int argc, char** argv) {
                                                             geoyolo::dense::loadDenseParams(config_path));
     }
     size_t dense_skipped = 0;
+    // --motion-log: the truth of the frame being tracked, for the observer.
+    std::map<uint16_t, bool> frame_truth;
+    std::string motion_log;
+    if (!motion_log_path.empty()) {
+      motion_log = "frame,label,track,truth_moving,baseline_m,rotation_deg,matches,outlier_ratio,decided_moving,"
+                   "epipolar_sigma,depth_sigma,reprojection_sigma\n";
+      slam.setMotionCheckObserver([&](uint64_t frame_id, const geoyolo::map::TrackedObject& o,
+                                      const geoyolo::dynamics::ObjectDecision& d) {
+        const auto t = frame_truth.find(o.label);
+        const int truth = t == frame_truth.end() ? -1 : static_cast<int>(t->second);
+        const double rot = Eigen::AngleAxisd(d.T_21.linear()).angle() * 180.0 / M_PI;
+        char row[256];
+        for (const auto& r : d.residuals) {
+          std::snprintf(row, sizeof(row), "%lu,%u,%d,%d,%.4f,%.3f,%zu,%.3f,%d,%.3f,%.3f,%.3f\n",
+                        static_cast<unsigned long>(frame_id), o.label, o.track_id, truth, d.T_21.translation().norm(),
+                        rot, d.matches, d.outlier_ratio, d.moving ? 1 : 0, r.epipolar_sigma, r.depth_sigma,
+                        r.reprojection_sigma);
+          motion_log += row;
+        }
+      });
+    }
     const size_t n = max_frames >= 0 ? std::min(reader.size(), static_cast<size_t>(max_frames)) : reader.size();
     size_t processed = 0, tracked = 0, keyframes = 0, empty_depth = 0, out_of_order = 0;
     double last_stamp = -1e300;
@@ -234,6 +260,7 @@ int main(int argc, char** argv) {
         geoyolo::ScopedTimer t(&slam.timing(), "detection.depth_completion");
         geoyolo::detection::completeDepthInMasks(frame.depth_m, seg.labels);
       }
+      if (oracle && !motion_log_path.empty()) frame_truth = oracle->movingFlags(frame.rgb_path);
       const auto r = slam.processFrame(frame.bgr, frame.depth_m, frame.stamp,
                                        mask_source && !realtime ? &seg : nullptr);
       if (!realtime) score(r.objects, frame.rgb_path);
@@ -277,6 +304,7 @@ int main(int argc, char** argv) {
       dense_points = dense->cloud()->size();
     }
     geoyolo::io::writeFileAtomically((fs::path(out_dir) / "timing.csv").string(), slam.timing().csv());
+    if (!motion_log_path.empty()) geoyolo::io::writeFileAtomically(motion_log_path, motion_log);
 
     std::string ate_json = "null";
     double ate_rmse = -1;

@@ -577,6 +577,7 @@ uint64_t Tracker::applyKeyFrameMasks(double stamp, const detection::Segmentation
       }
       const dynamics::ObjectDecision d =
           dynamics::checkObject(kf->features(), kf->pose(), o.label, refs, cam_, scales_.scale, P);
+      if (d.view < 0 && d.suspicious) o.state = map::MotionState::kUnknown;
       if (d.view < 0) continue;
       o.outlier_ratio = d.outlier_ratio;
       o.state = d.moving ? map::MotionState::kMoving : map::MotionState::kStatic;
@@ -667,7 +668,10 @@ void Tracker::decideMotionStates(map::Frame& f) {
         if (r.track_id == o.track_id) refs[v].label = r.label;
       }
     }
-    const dynamics::ObjectDecision d = dynamics::checkObject(f.features, f.T_cw, o.label, refs, cam_, scales_.scale, P);
+    const dynamics::ObjectDecision d =
+        dynamics::checkObject(f.features, f.T_cw, o.label, refs, cam_, scales_.scale, P, observer_ != nullptr);
+    if (d.view >= 0 && observer_) observer_(f.id, o, d);
+    if (d.view < 0 && d.suspicious) o.state = map::MotionState::kUnknown;
     if (d.view < 0) continue;  // no view had enough matches: the state stays
     o.outlier_ratio = d.outlier_ratio;
     o.state = d.moving ? map::MotionState::kMoving : map::MotionState::kStatic;

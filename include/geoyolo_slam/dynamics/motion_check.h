@@ -18,7 +18,10 @@ struct MotionCheckParams {
   double depth_thresh_sigma = 6.0;
   double reprojection_thresh_sigma = 6.0;
   double instance_outlier_ratio = 0.35;  ///< instance moving when this share of its matches are outliers
-  int min_matches = 5;                    ///< fewer: no decision from this pair
+  int min_matches = 4;                    ///< fewer: no decision from this pair
+  bool mutual_matches = true;             ///< object matches must be each other's best
+  int min_moving_outliers = 3;            ///< a moving verdict needs this many outliers
+  bool skip_mask_border = true;           ///< features on an object's silhouette are not used
   double alpha = 0.9;                     ///< p(z = d | m = d)
   double beta = 0.9;                      ///< p(z = s | m = s)
   double moving_threshold = 0.5;          ///< map points above are excluded
@@ -61,8 +64,10 @@ Residuals jointResiduals(const Correspondence& c, const Eigen::Isometry3d& T_21,
 
 /// Share of outliers among an instance's correspondences, or -1 when there
 /// are fewer than params.min_matches.
+/// residuals (optional) receives each correspondence's residuals.
 double outlierRatio(const std::vector<Correspondence>& matches, const Eigen::Isometry3d& T_21,
-                    const camera::PinholeCamera& cam, const MotionCheckParams& params);
+                    const camera::PinholeCamera& cam, const MotionCheckParams& params,
+                    std::vector<Residuals>* residuals = nullptr);
 
 /// A view to check an object against: its features, pose and the label the
 /// same object has there (0 = not in view).
@@ -77,6 +82,11 @@ struct ObjectDecision {
   size_t matches = 0;
   double outlier_ratio = -1;
   bool moving = false;
+  /// No view decided, but one had outliers over the ratio, too few of them
+  /// for a moving verdict: the object's earlier verdict is no longer trusted.
+  bool suspicious = false;
+  Eigen::Isometry3d T_21 = Eigen::Isometry3d::Identity();  ///< deciding view -> current view
+  std::vector<Residuals> residuals;  ///< of the deciding view's matches, when asked for
 };
 
 /// The following dynamic window (DESIGN.md 5.2): the object's features in
@@ -86,7 +96,8 @@ struct ObjectDecision {
 /// joint outlier ratio. level_scale: pyramid scale per octave.
 ObjectDecision checkObject(const map::FeatureSet& current, const Eigen::Isometry3d& T_cw, uint16_t label,
                            const std::vector<ReferenceView>& views, const camera::PinholeCamera& cam,
-                           const std::vector<float>& level_scale, const MotionCheckParams& params);
+                           const std::vector<float>& level_scale, const MotionCheckParams& params,
+                           bool keep_residuals = false);
 
 /// Bayesian update of a point's belief of being dynamic (DESIGN.md 6):
 /// bel' = eta p(z | m) bel with p(d|d) = alpha, p(s|s) = beta.

@@ -45,6 +45,7 @@ class SlamSystem {
   std::map<uint64_t, Eigen::Isometry3d> keyframePoses();
   TimingLog& timing() { return timing_; }
   const tracking::Tracker& tracker() const { return *tracker_; }
+  void setMotionCheckObserver(tracking::Tracker::MotionCheckObserver o) { tracker_->setMotionCheckObserver(std::move(o)); }
   map::Map& map() { return map_; }
   const camera::PinholeCamera& camera() const { return camera_; }
 

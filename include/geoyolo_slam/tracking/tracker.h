@@ -106,6 +106,12 @@ class Tracker {
   uint64_t applyKeyFrameMasks(double stamp, const detection::Segmentation& masks,
                               std::vector<map::TrackedObject>* objects = nullptr);
 
+  /// Every object decision of the per-frame / keyframe check, with the
+  /// residuals of its matches (for calibrating the thresholds; off when unset).
+  using MotionCheckObserver =
+      std::function<void(uint64_t frame_id, const map::TrackedObject& object, const dynamics::ObjectDecision& d)>;
+  void setMotionCheckObserver(MotionCheckObserver observer) { observer_ = std::move(observer); }
+
   TrackingState state() const { return state_; }
   const map::ScaleInfo& scales() const { return scales_; }
   const map::Frame& lastFrame() const { return last_; }
@@ -151,6 +157,7 @@ class Tracker {
   features::OrbExtractor extractor_;
   map::ScaleInfo scales_;
   KeyFrameSink sink_;
+  MotionCheckObserver observer_;
   IdleQuery mapping_idle_;
 
   TrackingState state_ = TrackingState::kNotInitialized;

@@ -29,6 +29,7 @@ tracking:
   max_frames_between_keyframes: 30
   keyframe_ref_ratio: 0.75
   lockstep_mapping_busy_frames: 0
+  provisional_points_frames: 15 # real-time mode: new keyframe points unused until its masks come (at most N frames)
 mapping:
   bundle_adjustment: true
   ba_threads: 2

@@ -81,6 +81,57 @@ TEST(Slam, AllZeroDepthNeverInitialisesAndNeverCrashes) {
   EXPECT_TRUE(slam.frameTrajectory().empty());
 }
 
+TEST(Slam, LostTrackingRelocalizesByPnPAgainstTheKeyframes) {
+  // Map a static room for 90 frames, lose tracking on 5 blank frames, then
+  // come back 0.7 s later (the motion model and the last frame are useless
+  // there): relocalization must find the pose against the keyframes.
+  synth::SceneContent content;
+  synth::CameraMotion motion;
+  synth::parseScenario("empty_xyz", content, motion);
+  const synth::SyntheticScene scene(content, motion, 1);
+  const system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
+  system::SlamSystem slam(config, system::MappingMode::kLockstep);
+  const Eigen::Isometry3d first = scene.cameraPose(0.0);
+  auto frameAt = [&](int i, cv::Mat& bgr, cv::Mat& depth) {
+    const double t = i / 30.0;
+    const synth::RenderedView v = synth::renderView(scene.boxesAt(t), scene.cameraPose(t), synth::PinholeIntrinsics{});
+    synth::applySensorModel(v, synth::SensorModel{}, 1, static_cast<uint32_t>(i), bgr, depth);
+  };
+  cv::Mat bgr, depth;
+  for (int i = 0; i < 90; ++i) {
+    frameAt(i, bgr, depth);
+    ASSERT_TRUE(slam.processFrame(bgr, depth, 100.0 + i / 30.0).tracked) << "frame " << i;
+  }
+  const cv::Mat blank = cv::Mat::zeros(480, 640, CV_8UC3), no_depth = cv::Mat::zeros(480, 640, CV_32FC1);
+  for (int i = 90; i < 95; ++i) {
+    const auto r = slam.processFrame(blank, no_depth, 100.0 + i / 30.0);
+    EXPECT_FALSE(r.tracked);
+    EXPECT_EQ(r.state, tracking::TrackingState::kLost);
+  }
+  int first_back = -1;
+  for (int i = 111; i < 140; ++i) {
+    frameAt(i, bgr, depth);
+    const auto r = slam.processFrame(bgr, depth, 100.0 + i / 30.0);
+    if (first_back < 0 && r.tracked) {
+      first_back = i;
+      EXPECT_EQ(r.state, tracking::TrackingState::kRelocalized);
+      // The map frame is the first camera's: compare with the true pose there.
+      const Eigen::Isometry3d truth = first.inverse() * scene.cameraPose(i / 30.0);
+      const Eigen::Isometry3d err = truth.inverse() * r.T_wc;
+      const double angle_deg = Eigen::AngleAxisd(err.linear()).angle() * 180.0 / M_PI;
+      std::printf("relocalized at frame %d: position error %.4f m, rotation error %.3f deg\n", i,
+                  err.translation().norm(), angle_deg);
+      EXPECT_LT(err.translation().norm(), 0.03);
+      EXPECT_LT(angle_deg, 1.0);
+    }
+    if (first_back >= 0 && i > first_back) EXPECT_EQ(r.state, tracking::TrackingState::kOk) << "frame " << i;
+  }
+  ASSERT_GE(first_back, 0) << "never relocalized";
+  EXPECT_LE(first_back, 113) << "relocalization took more than 3 frames";
+  EXPECT_EQ(slam.tracker().relocalizations(), 1u);
+  EXPECT_EQ(slam.tracker().framesLost(), static_cast<size_t>(5 + first_back - 111));
+}
+
 TEST(MapPointCulling, RecentPointRules) {
   map::FeatureSet none;
   none.keypoints.resize(2);

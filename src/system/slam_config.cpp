@@ -32,6 +32,7 @@ SlamConfig loadSlamConfig(const std::string& path) {
   read(tr, "local_map_radius_px", c.tracking.local_map_radius_px, wt);
   read(tr, "min_inliers", c.tracking.min_inliers, wt);
   read(tr, "min_inliers_after_reloc", c.tracking.min_inliers_after_reloc, wt);
+  read(tr, "provisional_points_frames", c.tracking.provisional_points_frames, wt);
   read(tr, "close_depth_m", c.tracking.close_depth_m, wt);
   read(tr, "max_frames_between_keyframes", c.tracking.max_frames_between_keyframes, wt);
   read(tr, "min_frames_between_keyframes", c.tracking.min_frames_between_keyframes, wt);

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <deque>
+#include <fstream>
 #include <random>
 
 #include "geoyolo_slam/detection/mask_source.h"
@@ -281,6 +282,30 @@ TEST(DynamicScenes, RealTimeKeyframeMasksArriveLateAndStillReachTracking) {
   const double ate = eval::evaluateTrajectory(reader.groundtruth(), slam.frameTrajectory(), {}).ate.rmse;
   std::printf("real-time walking_xyz 240 frames: ATE %.4f m\n", ate);
   EXPECT_LT(ate, 0.015);
+
+  // The beliefs are saved with the sparse map.
+  const std::string ply = dir + "/map_points.ply";
+  const size_t n = slam.writeMapPoints(ply);
+  std::ifstream in(ply, std::ios::binary);
+  std::string line, header;
+  while (std::getline(in, line) && line != "end_header") header += line + "\n";
+  ASSERT_NE(header.find("element vertex " + std::to_string(n) + "\n"), std::string::npos) << header;
+  ASSERT_NE(header.find("property float moving_probability"), std::string::npos);
+  size_t moving = 0;
+  for (size_t k = 0; k < n; ++k) {
+    float v[4];
+    uint32_t obs = 0;
+    in.read(reinterpret_cast<char*>(v), sizeof(v));
+    in.read(reinterpret_cast<char*>(&obs), sizeof(obs));
+    ASSERT_TRUE(in) << "point " << k << " of " << n;
+    ASSERT_GE(v[3], 0.0f);
+    ASSERT_LE(v[3], 1.0f);
+    moving += v[3] > 0.5f;
+  }
+  std::printf("map_points.ply: %zu points, %zu with moving probability > 0.5\n", n, moving);
+  EXPECT_GT(n, 1000u);
+  EXPECT_GT(moving, 50u) << "the walker's points are saved as moving";
+  EXPECT_LT(moving, n / 4);
 }
 
 namespace {

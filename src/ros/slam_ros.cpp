@@ -287,19 +287,22 @@ void SlamRos::publishMapPoints(const ros::Time& stamp) {
   cloud.header.stamp = stamp;
   cloud.header.frame_id = map_frame_;
   sensor_msgs::PointCloud2Modifier mod(cloud);
-  mod.setPointCloud2Fields(4, "x", 1, sensor_msgs::PointField::FLOAT32, "y", 1, sensor_msgs::PointField::FLOAT32, "z",
-                           1, sensor_msgs::PointField::FLOAT32, "observations", 1, sensor_msgs::PointField::FLOAT32);
+  mod.setPointCloud2Fields(5, "x", 1, sensor_msgs::PointField::FLOAT32, "y", 1, sensor_msgs::PointField::FLOAT32, "z",
+                           1, sensor_msgs::PointField::FLOAT32, "observations", 1, sensor_msgs::PointField::FLOAT32,
+                           "moving_probability", 1, sensor_msgs::PointField::FLOAT32);
   {
     std::lock_guard<std::mutex> lock(slam_->map().mutex());
     const auto& points = slam_->map().mapPoints();
     mod.resize(points.size());
-    sensor_msgs::PointCloud2Iterator<float> x(cloud, "x"), y(cloud, "y"), z(cloud, "z"), obs(cloud, "observations");
+    sensor_msgs::PointCloud2Iterator<float> x(cloud, "x"), y(cloud, "y"), z(cloud, "z"), obs(cloud, "observations"),
+        prob(cloud, "moving_probability");
     for (const auto& mp : points) {
       *x = static_cast<float>(mp->position().x());
       *y = static_cast<float>(mp->position().y());
       *z = static_cast<float>(mp->position().z());
       *obs = static_cast<float>(mp->numObservations());
-      ++x, ++y, ++z, ++obs;
+      *prob = static_cast<float>(mp->movingProbability());
+      ++x, ++y, ++z, ++obs, ++prob;
     }
   }
   points_pub_.publish(cloud);
@@ -331,6 +334,7 @@ void SlamRos::writeOutputs() {
   io::writeTumTrajectory((fs::path(output_dir_) / "trajectory.txt").string(), slam_->frameTrajectory());
   io::writeTumTrajectory((fs::path(output_dir_) / "keyframe_trajectory.txt").string(), slam_->keyframeTrajectory());
   io::writeFileAtomically((fs::path(output_dir_) / "timing.csv").string(), slam_->timing().csv());
+  slam_->writeMapPoints((fs::path(output_dir_) / "map_points.ply").string());
   std::fprintf(stderr, "geoyolo: %zu frames; trajectories and timing.csv written to %s\n", frames_, output_dir_.c_str());
 }
 

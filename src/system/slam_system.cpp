@@ -1,6 +1,10 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "geoyolo_slam/system/slam_system.h"
 
+#include <cstring>
+
+#include "geoyolo_slam/io/atomic_file.h"
+
 namespace geoyolo::system {
 
 SlamSystem::SlamSystem(const SlamConfig& config, MappingMode mode)
@@ -52,6 +56,33 @@ std::map<uint64_t, Eigen::Isometry3d> SlamSystem::keyframePoses() {
     out.emplace(kf->id(), (kf->isBad() ? kf->poseThroughTree() : kf->pose()).inverse());
   }
   return out;
+}
+
+size_t SlamSystem::writeMapPoints(const std::string& path) {
+  std::string body;
+  size_t n = 0;
+  {
+    std::lock_guard<std::mutex> lock(map_.mutex());
+    const auto& points = map_.mapPoints();
+    body.reserve(points.size() * 20);
+    for (const map::MapPointPtr& mp : points) {
+      if (mp->isBad()) continue;
+      const float v[4] = {static_cast<float>(mp->position().x()), static_cast<float>(mp->position().y()),
+                          static_cast<float>(mp->position().z()), static_cast<float>(mp->movingProbability())};
+      const uint32_t obs = static_cast<uint32_t>(mp->numObservations());
+      char rec[20];
+      std::memcpy(rec, v, 16);
+      std::memcpy(rec + 16, &obs, 4);
+      body.append(rec, 20);
+      ++n;
+    }
+  }
+  const std::string header = "ply\nformat binary_little_endian 1.0\ncomment GeoYOLO-SLAM sparse map\nelement vertex " +
+                             std::to_string(n) +
+                             "\nproperty float x\nproperty float y\nproperty float z\nproperty float moving_probability\n"
+                             "property uint observations\nend_header\n";
+  io::writeFileAtomically(path, header + body);
+  return n;
 }
 
 }  // namespace geoyolo::system

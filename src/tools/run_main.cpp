@@ -36,6 +36,7 @@ void usage(FILE* out) {
                "  trajectory.txt           every tracked frame, TUM format, camera-to-world\n"
                "  keyframe_trajectory.txt  keyframes after local BA\n"
                "  online_trajectory.txt    each frame's pose as estimated when it was tracked\n"
+               "  map_points.ply           sparse map: x, y, z, moving_probability, observations\n"
                "  timing.csv               ms per stage (median, p90, ...)\n"
                "  run.json                 frames, tracked, lost, keyframes, ATE when groundtruth exists\n"
                "  --mapping lockstep  local mapping after each keyframe, deterministic (default)\n"
@@ -296,6 +297,7 @@ int main(int argc, char** argv) {
     geoyolo::io::writeTumTrajectory((fs::path(out_dir) / "trajectory.txt").string(), traj);
     geoyolo::io::writeTumTrajectory((fs::path(out_dir) / "keyframe_trajectory.txt").string(), slam.keyframeTrajectory());
     geoyolo::io::writeTumTrajectory((fs::path(out_dir) / "online_trajectory.txt").string(), online);
+    slam.writeMapPoints((fs::path(out_dir) / "map_points.ply").string());
     size_t dense_points = 0;
     if (dense) {
       geoyolo::ScopedTimer t(&slam.timing(), "dense.final_fuse_and_save");

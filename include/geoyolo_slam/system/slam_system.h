@@ -43,6 +43,11 @@ class SlamSystem {
   /// Current camera-to-map pose of every keyframe ever made, culled ones
   /// included (through the spanning tree), by keyframe id.
   std::map<uint64_t, Eigen::Isometry3d> keyframePoses();
+  /// The sparse map as a binary PLY (x, y, z, moving_probability,
+  /// observations per point; excluded points included), written atomically.
+  /// Returns the number of points.
+  size_t writeMapPoints(const std::string& path);
+
   TimingLog& timing() { return timing_; }
   const tracking::Tracker& tracker() const { return *tracker_; }
   void setMotionCheckObserver(tracking::Tracker::MotionCheckObserver o) { tracker_->setMotionCheckObserver(std::move(o)); }

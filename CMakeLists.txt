@@ -104,14 +104,16 @@ add_library(geoyolo_slam_ros src/ros/slam_ros.cpp)
 target_link_libraries(geoyolo_slam_ros geoyolo_ros)
 add_library(geoyolo_dense_ros src/ros/dense_ros.cpp)
 target_link_libraries(geoyolo_dense_ros geoyolo_ros geoyolo_dense)
+add_library(geoyolo_detection_ros src/ros/detection_ros.cpp)
+target_link_libraries(geoyolo_detection_ros geoyolo_ros)
 add_library(geoyolo_nodelets src/ros/slam_nodelet.cpp)
-target_link_libraries(geoyolo_nodelets geoyolo_slam_ros geoyolo_dense_ros)
+target_link_libraries(geoyolo_nodelets geoyolo_slam_ros geoyolo_dense_ros geoyolo_detection_ros)
 add_executable(dense_mapping_node src/ros/dense_node_main.cpp)
 target_link_libraries(dense_mapping_node geoyolo_dense_ros)
 add_executable(slam_node src/ros/slam_node_main.cpp)
 target_link_libraries(slam_node geoyolo_slam_ros)
 add_executable(detection_node src/ros/detection_node.cpp)
-target_link_libraries(detection_node geoyolo_ros)
+target_link_libraries(detection_node geoyolo_detection_ros)
 add_executable(player_node src/ros/player_node.cpp)
 target_link_libraries(player_node geoyolo_ros)
 add_dependencies(player_node ${PROJECT_NAME}_generate_messages_cpp)
@@ -120,7 +122,7 @@ add_dependencies(player_node ${PROJECT_NAME}_generate_messages_cpp)
 add_executable(geoyolo_run src/tools/run_main.cpp)
 target_link_libraries(geoyolo_run geoyolo_ros geoyolo_dense)
 
-install(TARGETS geoyolo_core geoyolo_ros geoyolo_slam_ros geoyolo_dense_ros geoyolo_nodelets slam_node player_node detection_node
+install(TARGETS geoyolo_core geoyolo_ros geoyolo_slam_ros geoyolo_dense_ros geoyolo_detection_ros geoyolo_nodelets slam_node player_node detection_node
   dense_mapping_node
   geoyolo_evaluate geoyolo_synth geoyolo_run geoyolo_to_bag geoyolo_learn_orb_pattern geoyolo_bench_orb geoyolo_detect
   geoyolo_bench_dense geoyolo_convert_cloud geoyolo_dense

@@ -5,4 +5,7 @@
   <class name="geoyolo_slam/DenseNodelet" type="geoyolo::ros_io::DenseNodelet" base_class_type="nodelet::Nodelet">
     <description>GeoYOLO-SLAM dense mapping (keyframes and map updates in, static cloud and OctoMap out).</description>
   </class>
+  <class name="geoyolo_slam/DetectionNodelet" type="geoyolo::ros_io::DetectionNodelet" base_class_type="nodelet::Nodelet">
+    <description>GeoYOLO-SLAM detection: YOLOv8-seg instance masks (rgb or keyframe images in, ObjectMasks out).</description>
+  </class>
 </library>

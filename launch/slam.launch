@@ -7,7 +7,7 @@
   <arg name="output_dir" default="" doc="trajectories and timing.csv are written here on shutdown"/>
   <arg name="rate" default="1.0" doc="playback speed in real-time mode"/>
   <arg name="max_frames" default="-1"/>
-  <arg name="nodelet" default="false" doc="run the SLAM as a nodelet in a manager"/>
+  <arg name="nodelet" default="false" doc="run detection, SLAM and dense mapping as nodelets in one manager"/>
   <arg name="detection" default="false" doc="run the YOLOv8-seg detection node: dynamic objects handled"/>
   <arg name="model" default="$(optenv GEOYOLO_MODEL)" doc="YOLOv8-seg ONNX (e.g. ../shared/models/yolov8n-seg-320.onnx)"/>
   <arg name="model_size" default="320"/>
@@ -16,7 +16,8 @@
        doc="real-time mode: only keyframes are segmented, tracking never waits and applies their masks late"/>
   <arg name="masks" value="$(eval ('keyframes' if arg('keyframe_masks') else ('sync' if arg('lockstep') else 'latest')) if arg('detection') else 'none')"/>
 
-  <node if="$(arg detection)" pkg="geoyolo_slam" type="detection_node" name="geoyolo_detection" output="screen">
+  <node if="$(eval arg('detection') and not arg('nodelet'))" pkg="geoyolo_slam" type="detection_node"
+        name="geoyolo_detection" output="screen">
     <param name="model" value="$(arg model)"/>
     <param name="input_size" value="$(arg model_size)"/>
     <param name="classes" value="$(find geoyolo_slam)/config/classes.yaml"/>
@@ -36,6 +37,13 @@
       <param name="mapping_mode" value="$(eval 'lockstep' if arg('lockstep') else 'threaded')"/>
       <param name="output_dir" value="$(arg output_dir)"/>
       <param name="masks" value="$(arg masks)"/>
+    </node>
+    <node if="$(arg detection)" pkg="nodelet" type="nodelet" name="geoyolo_detection"
+          args="load geoyolo_slam/DetectionNodelet geoyolo_manager" output="screen">
+      <param name="model" value="$(arg model)"/>
+      <param name="input_size" value="$(arg model_size)"/>
+      <param name="classes" value="$(find geoyolo_slam)/config/classes.yaml"/>
+      <param name="keyframes_only" value="$(arg keyframe_masks)"/>
     </node>
     <node if="$(arg dense)" pkg="nodelet" type="nodelet" name="geoyolo_dense_mapping"
           args="load geoyolo_slam/DenseNodelet geoyolo_manager" output="screen">

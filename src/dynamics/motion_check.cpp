@@ -51,22 +51,14 @@ double outlierRatio(const std::vector<Correspondence>& matches, const Eigen::Iso
 namespace {
 
 /// Mutual-best descriptor matches (<= kDistLow bits, ratio 0.8) between the
-/// current features `mine` and the reference view's features of the object.
-/// With interior_only, features on either silhouette are left out.
-void matchObject(const map::FeatureSet& cur, const std::vector<size_t>& mine, const map::FeatureSet& rf,
-                 uint16_t ref_label, bool interior_only, const std::vector<float>& level_scale,
-                 const MotionCheckParams& params, std::vector<Correspondence>& matches) {
-  auto usable = [&](const map::FeatureSet& fs, size_t i) {
-    return !interior_only || fs.on_mask_border.empty() || !fs.on_mask_border[i];
-  };
+/// current features `own` and the reference view's features of the object.
+void matchObject(const map::FeatureSet& cur, const std::vector<size_t>& own, const map::FeatureSet& rf,
+                 uint16_t ref_label, const std::vector<float>& level_scale, const MotionCheckParams& params,
+                 std::vector<Correspondence>& matches) {
   matches.clear();
   std::vector<size_t> theirs;
   for (size_t j = 0; j < rf.size(); ++j) {
-    if (rf.instance[j] == ref_label && usable(rf, j)) theirs.push_back(j);
-  }
-  std::vector<size_t> own;
-  for (size_t i : mine) {
-    if (usable(cur, i)) own.push_back(i);
+    if (rf.instance[j] == ref_label) theirs.push_back(j);
   }
   // Mutual best matches only: on a textured object a one-way best match is
   // often a wrong one, and a wrong match looks like motion.
@@ -115,13 +107,7 @@ ObjectDecision checkObject(const map::FeatureSet& cur, const Eigen::Isometry3d& 
   for (size_t v = 0; v < views.size(); ++v) {
     const ReferenceView& view = views[v];
     if (!view.label || !view.features || view.features->instance.empty()) continue;
-    // Silhouette features first left out (params.skip_mask_border): their
-    // patches mix the object with what lies behind it, and under parallax
-    // they seem to move. A small object without enough others uses them.
-    matchObject(cur, mine, *view.features, view.label, params.skip_mask_border, level_scale, params, matches);
-    if (params.skip_mask_border && static_cast<int>(matches.size()) < params.min_matches) {
-      matchObject(cur, mine, *view.features, view.label, false, level_scale, params, matches);
-    }
+    matchObject(cur, mine, *view.features, view.label, level_scale, params, matches);
     const Eigen::Isometry3d T_21 = T_cw * view.T_cw.inverse();
     const double ratio = outlierRatio(matches, T_21, cam, params, keep_residuals ? &d.residuals : nullptr);
     if (ratio < 0) continue;  // too few matches here: the next view back

@@ -1,8 +1,6 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "geoyolo_slam/map/features.h"
 
-#include <algorithm>
-
 #include <cmath>
 
 namespace geoyolo::map {
@@ -36,21 +34,10 @@ void FeatureSet::assignDepthAndGrid(const cv::Mat& depth_m, const camera::Pinhol
 void FeatureSet::assignInstances(const cv::Mat& labels) {
   instance.assign(keypoints.size(), 0);
   excluded.assign(keypoints.size(), 0);
-  on_mask_border.assign(keypoints.size(), 0);
   if (labels.empty()) return;
-  const int r = kMaskBorderPx;
   for (size_t i = 0; i < keypoints.size(); ++i) {
     const int u = cvRound(keypoints[i].pt.x), v = cvRound(keypoints[i].pt.y);
-    if (u < 0 || v < 0 || u >= labels.cols || v >= labels.rows) continue;
-    const uint16_t l = labels.at<uint16_t>(v, u);
-    instance[i] = l;
-    if (!l) continue;
-    const auto other = [&](int x, int y) {
-      x = std::clamp(x, 0, labels.cols - 1), y = std::clamp(y, 0, labels.rows - 1);
-      return labels.at<uint16_t>(y, x) != l;
-    };
-    on_mask_border[i] = other(u - r, v) || other(u + r, v) || other(u, v - r) || other(u, v + r) ||
-                        other(u - r, v - r) || other(u + r, v + r) || other(u - r, v + r) || other(u + r, v - r);
+    if (u >= 0 && v >= 0 && u < labels.cols && v < labels.rows) instance[i] = labels.at<uint16_t>(v, u);
   }
 }
 

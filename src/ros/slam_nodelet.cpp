@@ -1,10 +1,11 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
-// SlamNodelet: the SLAM in a nodelet manager (zero-copy images from a driver
-// or the player in the same process).
+// SlamNodelet, DenseNodelet, DetectionNodelet: the nodes in a nodelet
+// manager (zero-copy images from a driver or the player in the same process).
 #include <nodelet/nodelet.h>
 #include <pluginlib/class_list_macros.hpp>
 
 #include "geoyolo_slam/ros/dense_ros.h"
+#include "geoyolo_slam/ros/detection_ros.h"
 #include "geoyolo_slam/ros/slam_ros.h"
 
 namespace geoyolo::ros_io {
@@ -35,7 +36,21 @@ class DenseNodelet : public nodelet::Nodelet {
   std::unique_ptr<DenseRos> dense_;  // saves the map when the nodelet is unloaded
 };
 
+class DetectionNodelet : public nodelet::Nodelet {
+ private:
+  void onInit() override {
+    try {
+      detection_ = std::make_unique<DetectionRos>(getNodeHandle(), getPrivateNodeHandle());
+    } catch (const std::exception& e) {
+      NODELET_FATAL("geoyolo detection: %s", e.what());
+      throw;
+    }
+  }
+  std::unique_ptr<DetectionRos> detection_;
+};
+
 }  // namespace geoyolo::ros_io
 
 PLUGINLIB_EXPORT_CLASS(geoyolo::ros_io::SlamNodelet, nodelet::Nodelet)
 PLUGINLIB_EXPORT_CLASS(geoyolo::ros_io::DenseNodelet, nodelet::Nodelet)
+PLUGINLIB_EXPORT_CLASS(geoyolo::ros_io::DetectionNodelet, nodelet::Nodelet)

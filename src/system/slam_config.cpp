@@ -56,7 +56,6 @@ SlamConfig loadSlamConfig(const std::string& path) {
   read(dy, "min_matches", d.min_matches, wd);
   read(dy, "mutual_matches", d.mutual_matches, wd);
   read(dy, "min_moving_outliers", d.min_moving_outliers, wd);
-  read(dy, "skip_mask_border", d.skip_mask_border, wd);
   read(dy, "alpha", d.alpha, wd);
   read(dy, "beta", d.beta, wd);
   read(dy, "moving_threshold", d.moving_threshold, wd);

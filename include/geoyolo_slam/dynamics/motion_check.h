@@ -21,7 +21,6 @@ struct MotionCheckParams {
   int min_matches = 4;                    ///< fewer: no decision from this pair
   bool mutual_matches = true;             ///< object matches must be each other's best
   int min_moving_outliers = 3;            ///< a moving verdict needs this many outliers
-  bool skip_mask_border = true;           ///< features on an object's silhouette are not used
   double alpha = 0.9;                     ///< p(z = d | m = d)
   double beta = 0.9;                      ///< p(z = s | m = s)
   double moving_threshold = 0.5;          ///< map points above are excluded
@@ -91,9 +90,12 @@ struct ObjectDecision {
 
 /// The following dynamic window (DESIGN.md 5.2): the object's features in
 /// the current view (label in `current`) are matched by descriptor (<= 50
-/// bits, ratio 0.8) to the same object's features in each reference view in
-/// turn; the first view with params.min_matches matches decides through the
-/// joint outlier ratio. level_scale: pyramid scale per octave.
+/// bits, ratio 0.8, mutual best when params.mutual_matches) to the same
+/// object's features in each reference view in turn; the first view with
+/// params.min_matches matches decides through the joint outlier ratio (a
+/// moving verdict also needs params.min_moving_outliers outliers; a view
+/// short of them decides nothing and marks the decision suspicious).
+/// level_scale: pyramid scale per octave.
 ObjectDecision checkObject(const map::FeatureSet& current, const Eigen::Isometry3d& T_cw, uint16_t label,
                            const std::vector<ReferenceView>& views, const camera::PinholeCamera& cam,
                            const std::vector<float>& level_scale, const MotionCheckParams& params,

@@ -27,10 +27,6 @@ struct FeatureSet {
   std::vector<float> depth;             ///< metres, 0 = no depth
   std::vector<float> u_right;           ///< u - bf / depth, -1 = no depth
   std::vector<uint16_t> instance;       ///< object label at the keypoint, 0 = none
-  /// 1: within kMaskBorderPx of another label: its patch straddles the
-  /// silhouette (occlusion junction, mixed depth), so the motion check skips it.
-  std::vector<uint8_t> on_mask_border;
-  static constexpr int kMaskBorderPx = 3;
   std::vector<uint8_t> excluded;        ///< 1: on an object judged moving (or not yet judged
                                         ///< and prior-dynamic): never matched to the map
 

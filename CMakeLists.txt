@@ -145,7 +145,8 @@ if(CATKIN_ENABLE_TESTING)
   endif()
   set(test_defs GEOYOLO_SHARED_DIR="${GEOYOLO_SHARED_DIR}"
                 GEOYOLO_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config"
-                GEOYOLO_SCRIPTS_DIR="${PROJECT_SOURCE_DIR}/scripts")
+                GEOYOLO_SCRIPTS_DIR="${PROJECT_SOURCE_DIR}/scripts"
+                GEOYOLO_BIN_DIR="${CATKIN_DEVEL_PREFIX}/lib/${PROJECT_NAME}")
   foreach(t test_io test_eval test_synth test_optimization test_features test_slam test_detection test_dynamics)
     catkin_add_gtest(${t} test/${t}.cpp test/test_support.cpp)
     target_link_libraries(${t} geoyolo_core ${OpenCV_LIBS} gtest_main)
@@ -154,6 +155,7 @@ if(CATKIN_ENABLE_TESTING)
   catkin_add_gtest(test_dense test/test_dense.cpp test/test_support.cpp)
   target_link_libraries(test_dense geoyolo_dense ${OpenCV_LIBS} gtest_main)
   target_compile_definitions(test_dense PRIVATE ${test_defs})
+  add_dependencies(test_dense geoyolo_run)  # the Ctrl-C test runs it
   find_package(rostest REQUIRED)
   add_rostest_gtest(test_ros_graph test/rostest/lockstep_synthetic.test test/test_ros_graph.cpp)
   target_link_libraries(test_ros_graph geoyolo_ros gtest)

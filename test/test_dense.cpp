@@ -3,6 +3,11 @@
 // files and bad input, on views rendered from the synthetic scene.
 #include <gtest/gtest.h>
 #include <octomap/OcTree.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <csignal>
+#include <cstring>
 
 #include <filesystem>
 #include <fstream>
@@ -13,6 +18,7 @@
 #include "geoyolo_slam/dense/dense_eval.h"
 #include "geoyolo_slam/dense/dense_mapper.h"
 #include "geoyolo_slam/detection/segmentation.h"
+#include "geoyolo_slam/synth/sequence.h"
 #include "test_support.h"
 
 namespace fs = std::filesystem;
@@ -388,4 +394,65 @@ TEST(DenseConfig, ReadsTheDenseSectionAndRejectsBadValues) {
   test::writeText(dir + "/type.yaml", "dense:\n  restore: maybe\n");
   EXPECT_THROW(dense::loadDenseParams(dir + "/type.yaml"), Error);
   EXPECT_NO_THROW(dense::loadDenseParams(test::configPath("bonn.yaml")));
+}
+
+TEST(Runner, CtrlCMidRunStillWritesEveryOutput) {
+  // geoyolo_run on a synthetic dynamic sequence with the dense map, stopped
+  // by SIGINT once 50 frames are done: it exits with 130 and every output is
+  // there and loads (trajectories, run.json, the sparse and dense maps).
+  const std::string dir = test::makeTempDir("sigint");
+  synth::SequenceOptions o;
+  o.scenario = "walking_xyz";
+  o.frames = 240;
+  o.out_dir = dir + "/seq";
+  synth::generateSequence(o);
+  const std::string out = dir + "/out", bin = std::string(GEOYOLO_BIN_DIR) + "/geoyolo_run";
+  const std::string config = test::configPath("synthetic.yaml");
+  int pipe_fd[2];
+  ASSERT_EQ(pipe(pipe_fd), 0);
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    dup2(pipe_fd[1], STDOUT_FILENO);
+    close(pipe_fd[0]);
+    execl(bin.c_str(), bin.c_str(), o.out_dir.c_str(), "--config", config.c_str(), "--out", out.c_str(), "--dense",
+          static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  close(pipe_fd[1]);
+  FILE* child_out = fdopen(pipe_fd[0], "r");
+  char line[512];
+  bool signalled = false;
+  while (std::fgets(line, sizeof(line), child_out)) {
+    if (!signalled && std::strncmp(line, "frame 50/", 9) == 0) {
+      kill(pid, SIGINT);
+      signalled = true;
+    }
+  }
+  std::fclose(child_out);
+  int status = 0;
+  ASSERT_EQ(waitpid(pid, &status, 0), pid);
+  ASSERT_TRUE(signalled) << "the run never reported frame 50";
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 130) << "interrupted runs exit with 128 + SIGINT";
+  std::ifstream run_json(out + "/run.json");
+  const std::string json((std::istreambuf_iterator<char>(run_json)), std::istreambuf_iterator<char>());
+  EXPECT_NE(json.find("\"interrupted\": true"), std::string::npos) << json;
+  std::ifstream traj(out + "/trajectory.txt");
+  size_t poses = 0;
+  for (std::string l; std::getline(traj, l);) poses += !l.empty() && l[0] != '#';
+  EXPECT_GE(poses, 50u);
+  EXPECT_LT(poses, 240u) << "the run was stopped early";
+  const auto cloud = dense::loadCloud(out + "/static_cloud.ply");
+  EXPECT_GT(cloud->size(), 1000u);
+  EXPECT_EQ(dense::loadCloud(out + "/static_cloud.pcd")->size(), cloud->size());
+  octomap::OcTree tree(0.05);
+  EXPECT_TRUE(tree.readBinary(out + "/static_map.bt"));
+  EXPECT_GT(tree.size(), 100u);
+  for (const char* f : {"keyframe_trajectory.txt", "online_trajectory.txt", "timing.csv", "map_points.ply"}) {
+    EXPECT_GT(std::filesystem::file_size(out + "/" + f), 0u) << f;
+  }
+  for (const auto& e : std::filesystem::directory_iterator(out)) {
+    EXPECT_EQ(e.path().string().find(".tmp"), std::string::npos) << "a temporary file was left: " << e.path();
+  }
 }

@@ -2,6 +2,7 @@
 // Pose-only optimization and local bundle adjustment on constructed problems.
 #include <gtest/gtest.h>
 
+#include <limits>
 #include <random>
 
 #include "geoyolo_slam/io/camera_config.h"
@@ -92,6 +93,26 @@ TEST(PoseOptimization, RecoversKnownPoseWithThirtyPercentOutliers) {
   for (size_t i = 0; i < f.size(); ++i) correct_flags += (f.outlier[i] != 0) == (is_outlier[i] != 0);
   EXPECT_GT(correct_flags, 0.97 * f.size());
   EXPECT_GT(inliers, 250);
+}
+
+TEST(PoseOptimization, NonFiniteInputNeverYieldsANaNPose) {
+  // Map points with NaN positions (a corrupted map) or a NaN initial pose:
+  // the optimizer must keep a finite pose and report no inliers.
+  const camera::PinholeCamera cam(testCamera());
+  const map::ScaleInfo scales = testScales();
+  std::mt19937 rng(6);
+  const Eigen::Isometry3d truth = pose(0.1, 0.0, 0.0, 0.1, 0.0, 0.0);
+  std::vector<char> is_outlier;
+  map::Frame f = makeFrame(cam, truth, 100, 0.5, 0.0, rng, is_outlier);
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  for (auto& mp : f.map_points) mp->setPosition(Eigen::Vector3d(nan, 0, 1));
+  const Eigen::Isometry3d before = f.T_cw;
+  EXPECT_EQ(optimization::optimizePose(f, cam, scales), 0);
+  EXPECT_TRUE(f.T_cw.matrix().allFinite());
+  EXPECT_TRUE(f.T_cw.isApprox(before));
+  map::Frame g = makeFrame(cam, truth, 100, 0.5, 0.0, rng, is_outlier);
+  g.T_cw.translation().x() = nan;
+  EXPECT_EQ(optimization::optimizePose(g, cam, scales), 0);
 }
 
 TEST(LocalBundleAdjustment, ReducesErrorOfAPerturbedProblem) {

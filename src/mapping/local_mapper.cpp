@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "geoyolo_slam/mapping/local_mapper.h"
 
+#include <cstdio>
+
 #include <Eigen/SVD>
 #include <cmath>
 #include <unordered_set>
@@ -119,7 +121,11 @@ void LocalMapper::processKeyFrame(const map::KeyFramePtr& kf) {
   }
   if (params_.bundle_adjustment && map_.numActiveKeyFrames() > 2) {
     ScopedTimer t(timing_, "mapping.local_ba");
-    optimization::localBundleAdjustment(kf, map_, cam_, scales_, params_.ba);
+    const auto stats = optimization::localBundleAdjustment(kf, map_, cam_, scales_, params_.ba);
+    if (stats.rejected && ++rejected_ba_ <= 5) {
+      std::fprintf(stderr, "geoyolo: local BA at keyframe %lu diverged (non-finite): its result was dropped\n",
+                   static_cast<unsigned long>(kf->id()));
+    }
   }
   std::lock_guard<std::mutex> lock(map_.mutex());
   {

@@ -137,6 +137,15 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
   ceres::Solve(options, &problem, &summary);
   stats.final_cost = summary.final_cost;
 
+  // A diverged solve (non-finite parameters) is dropped whole: the map keeps
+  // its poses and points rather than take NaNs.
+  bool finite = true;
+  for (const auto& p : pose_params) finite = finite && std::isfinite(p[0] + p[1] + p[2] + p[3] + p[4] + p[5]);
+  for (const auto& p : point_params) finite = finite && std::isfinite(p[0] + p[1] + p[2]);
+  if (!finite) {
+    stats.rejected = true;
+    return stats;
+  }
   // --- write back under the lock ---
   std::lock_guard<std::mutex> lock(map.mutex());
   for (size_t k = 0; k < observations.size(); ++k) {

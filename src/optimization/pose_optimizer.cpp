@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "geoyolo_slam/optimization/pose_optimizer.h"
 
+#include <algorithm>
+
 #include <ceres/ceres.h>
 
 #include <cmath>
@@ -111,7 +113,15 @@ int optimizePose(map::Frame& frame, const camera::PinholeCamera& cam, const map:
       inlier[k] = c <= (terms[k].stereo ? kChi2Stereo : kChi2Mono);
     }
   }
-  frame.T_cw = fromParameters(pose);
+  const Eigen::Isometry3d result = fromParameters(pose);
+  if (!result.matrix().allFinite()) {
+    // A degenerate problem (or a non-finite point) diverged: keep the prior
+    // pose and report no inliers, so tracking calls the frame lost instead
+    // of publishing a NaN pose.
+    std::fill(frame.outlier.begin(), frame.outlier.end(), 0);
+    return 0;
+  }
+  frame.T_cw = result;
   int inliers = 0;
   for (size_t k = 0; k < terms.size(); ++k) {
     frame.outlier[terms[k].index] = inlier[k] ? 0 : 1;

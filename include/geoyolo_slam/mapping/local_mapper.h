@@ -67,6 +67,7 @@ class LocalMapper {
   LocalMappingParams params_;
   TimingLog* timing_;
   std::list<map::MapPointPtr> recent_points_;
+  size_t rejected_ba_ = 0;  ///< local BA solves that diverged and were dropped
 
   mutable std::mutex queue_mutex_;
   std::condition_variable queue_cv_;

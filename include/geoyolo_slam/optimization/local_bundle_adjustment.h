@@ -15,6 +15,7 @@ struct LocalBaParams {
 struct LocalBaStats {
   int keyframes = 0, fixed_keyframes = 0, points = 0, observations = 0, outliers_removed = 0;
   double initial_cost = 0, final_cost = 0;
+  bool rejected = false;  ///< the solve diverged (non-finite): nothing was written back
 };
 
 /// Local bundle adjustment around `kf` (ORB-SLAM's LocalBundleAdjustment):

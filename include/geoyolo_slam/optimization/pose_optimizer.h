@@ -14,7 +14,8 @@ namespace geoyolo::optimization {
 /// matches whose chi-square exceeds 7.815 (3 dof, RGB-D) / 5.991 (2 dof) are
 /// marked outliers and left out of the next round (and re-admitted if they
 /// fit again). Map points are fixed.
-/// Updates frame.T_cw and frame.outlier; returns the number of inliers.
+/// Updates frame.T_cw and frame.outlier; returns the number of inliers. A
+/// solution that is not finite is rejected: T_cw stays, 0 is returned.
 int optimizePose(map::Frame& frame, const camera::PinholeCamera& cam, const map::ScaleInfo& scales);
 
 /// Angle-axis + translation <-> isometry, the parameterisation used with Ceres.

@@ -6,6 +6,7 @@
 #include <set>
 #include <vector>
 
+#include "geoyolo_slam/camera/intrinsics.h"
 #include "geoyolo_slam/map/tracked_object.h"
 
 namespace geoyolo::dense {
@@ -13,10 +14,7 @@ namespace geoyolo::dense {
 /// Pinhole intrinsics of the images the dense mapper receives. Images are
 /// used as delivered (no undistortion): the TUM/Bonn distortion moves points
 /// by well under a voxel inside the 4 m range the map keeps.
-struct Intrinsics {
-  int width = 640, height = 480;
-  double fx = 525.0, fy = 525.0, cx = 319.5, cy = 239.5;
-};
+using Intrinsics = camera::Intrinsics;
 
 /// Background restoration (DESIGN.md 8.1, 8.2).
 struct RestorationParams {

@@ -5,14 +5,12 @@
 #include <opencv2/core.hpp>
 #include <vector>
 
+#include "geoyolo_slam/camera/intrinsics.h"
 #include "geoyolo_slam/synth/scene.h"
 
 namespace geoyolo::synth {
 
-struct PinholeIntrinsics {
-  int width = 640, height = 480;
-  double fx = 525.0, fy = 525.0, cx = 319.5, cy = 239.5;
-};
+using PinholeIntrinsics = camera::Intrinsics;
 
 /// Noise-free render of one view.
 struct RenderedView {

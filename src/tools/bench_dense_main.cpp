@@ -15,6 +15,7 @@
 #include <fstream>
 #include <string>
 
+#include "geoyolo_slam/common/cli.h"
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/dense/dense_config.h"
 #include "geoyolo_slam/dense/dense_eval.h"
@@ -58,23 +59,19 @@ int main(int argc, char** argv) {
   try {
     std::string folder, config_path, poses = "slam", out_dir;
     long max_frames = -1;
-    for (int i = 1; i < argc; ++i) {
-      const std::string a = argv[i];
-      auto value = [&]() -> std::string {
-        if (i + 1 >= argc) throw Error(a + " needs a value");
-        return argv[++i];
-      };
-      if (a == "-h" || a == "--help") {
+    for (geoyolo::cli::Args args(argc, argv); args.next();) {
+      const std::string& a = args.current();
+      if (args.help()) {
         usage(stdout);
         return 0;
       } else if (a == "--config") {
-        config_path = value();
+        config_path = args.value();
       } else if (a == "--max-frames") {
-        max_frames = std::stol(value());
+        max_frames = std::stol(args.value());
       } else if (a == "--poses") {
-        poses = value();
+        poses = args.value();
       } else if (a == "--out") {
-        out_dir = value();
+        out_dir = args.value();
       } else if (!a.empty() && a[0] != '-' && folder.empty()) {
         folder = a;
       } else {

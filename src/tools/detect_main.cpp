@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "geoyolo_slam/common/cli.h"
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/common/json.h"
 #include "geoyolo_slam/common/timing.h"
@@ -61,31 +62,27 @@ int main(int argc, char** argv) {
   size_t max_frames = 0;
   bool quiet = false, row = false;
   try {
-    for (int i = 1; i < argc; ++i) {
-      const std::string a = argv[i];
-      auto value = [&]() -> std::string {
-        if (i + 1 >= argc) throw Error(a + " needs a value");
-        return argv[++i];
-      };
-      if (a == "-h" || a == "--help") {
+    for (geoyolo::cli::Args args(argc, argv); args.next();) {
+      const std::string& a = args.current();
+      if (args.help()) {
         usage(stdout);
         return 0;
       } else if (a == "--model") {
-        params.model_path = value();
+        params.model_path = args.value();
       } else if (a == "--size") {
-        params.input_size = std::stoi(value());
+        params.input_size = std::stoi(args.value());
       } else if (a == "--conf") {
-        params.confidence = std::stof(value());
+        params.confidence = std::stof(args.value());
       } else if (a == "--classes") {
-        classes_path = value();
+        classes_path = args.value();
       } else if (a == "--json") {
-        json_path = value();
+        json_path = args.value();
       } else if (a == "--overlay") {
-        overlay_dir = value();
+        overlay_dir = args.value();
       } else if (a == "--masks-out") {
-        masks_dir = value();
+        masks_dir = args.value();
       } else if (a == "--frames") {
-        max_frames = static_cast<size_t>(std::stoul(value()));
+        max_frames = static_cast<size_t>(std::stoul(args.value()));
       } else if (a == "--quiet") {
         quiet = true;
       } else if (a == "--row") {

@@ -4,6 +4,7 @@
 #include <cstdlib>
 #include <string>
 
+#include "geoyolo_slam/common/cli.h"
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/eval/trajectory_eval.h"
 #include "geoyolo_slam/io/atomic_file.h"
@@ -35,23 +36,19 @@ int main(int argc, char** argv) {
   bool bonn = false;
   geoyolo::eval::EvaluationOptions options;
   try {
-    for (int i = 1; i < argc; ++i) {
-      const std::string a = argv[i];
-      auto value = [&](const char* flag) -> std::string {
-        if (i + 1 >= argc) throw geoyolo::Error(std::string(flag) + " needs a value");
-        return argv[++i];
-      };
-      if (a == "-h" || a == "--help") {
+    for (geoyolo::cli::Args args(argc, argv); args.next();) {
+      const std::string& a = args.current();
+      if (args.help()) {
         usage(stdout);
         return 0;
       } else if (a == "--bonn-gt") {
         bonn = true;
       } else if (a == "--max-dt") {
-        options.max_dt_s = std::stod(value("--max-dt"));
+        options.max_dt_s = std::stod(args.value());
       } else if (a == "--rpe-delta") {
-        options.rpe_delta_s = std::stod(value("--rpe-delta"));
+        options.rpe_delta_s = std::stod(args.value());
       } else if (a == "--json") {
-        json_path = value("--json");
+        json_path = args.value();
       } else if (!a.empty() && a[0] == '-') {
         throw geoyolo::Error("unknown option " + a);
       } else if (gt_path.empty()) {

@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <string>
 
+#include "geoyolo_slam/common/cli.h"
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/dense/dense_config.h"
 #include "geoyolo_slam/detection/mask_source.h"
@@ -68,37 +69,33 @@ int main(int argc, char** argv) {
   bool quiet = false;
   bool dense_on = false;
   try {
-    for (int i = 1; i < argc; ++i) {
-      const std::string a = argv[i];
-      auto value = [&]() -> std::string {
-        if (i + 1 >= argc) throw geoyolo::Error(a + " needs a value");
-        return argv[++i];
-      };
-      if (a == "-h" || a == "--help") {
+    for (geoyolo::cli::Args args(argc, argv); args.next();) {
+      const std::string& a = args.current();
+      if (args.help()) {
         usage(stdout);
         return 0;
       } else if (a == "--config") {
-        config_path = value();
+        config_path = args.value();
       } else if (a == "--out") {
-        out_dir = value();
+        out_dir = args.value();
       } else if (a == "--max-frames") {
-        max_frames = std::stol(value());
+        max_frames = std::stol(args.value());
       } else if (a == "--mapping") {
-        mapping = value();
+        mapping = args.value();
       } else if (a == "--masks") {
-        masks_arg = value();
+        masks_arg = args.value();
       } else if (a == "--model") {
-        model_path = value();
+        model_path = args.value();
       } else if (a == "--model-size") {
-        model_size = std::stoi(value());
+        model_size = std::stoi(args.value());
       } else if (a == "--dynamics") {
-        dynamics_arg = value();
+        dynamics_arg = args.value();
       } else if (a == "--motion-log") {
-        motion_log_path = value();
+        motion_log_path = args.value();
       } else if (a == "--mode") {
-        timing_mode = value();
+        timing_mode = args.value();
       } else if (a == "--mask-delay") {
-        mask_delay = std::stoi(value());
+        mask_delay = std::stoi(args.value());
       } else if (a == "--dense") {
         dense_on = true;
       } else if (a == "--quiet") {

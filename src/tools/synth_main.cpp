@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <string>
 
+#include "geoyolo_slam/common/cli.h"
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/synth/sequence.h"
 
@@ -25,23 +26,19 @@ void usage(FILE* out) {
 int main(int argc, char** argv) {
   geoyolo::synth::SequenceOptions o;
   try {
-    for (int i = 1; i < argc; ++i) {
-      const std::string a = argv[i];
-      auto value = [&]() -> std::string {
-        if (i + 1 >= argc) throw geoyolo::Error(a + " needs a value");
-        return argv[++i];
-      };
-      if (a == "-h" || a == "--help") {
+    for (geoyolo::cli::Args args(argc, argv); args.next();) {
+      const std::string& a = args.current();
+      if (args.help()) {
         usage(stdout);
         return 0;
       } else if (a == "--out") {
-        o.out_dir = value();
+        o.out_dir = args.value();
       } else if (a == "--scenario") {
-        o.scenario = value();
+        o.scenario = args.value();
       } else if (a == "--frames") {
-        o.frames = std::stoi(value());
+        o.frames = std::stoi(args.value());
       } else if (a == "--seed") {
-        o.seed = static_cast<uint32_t>(std::stoul(value()));
+        o.seed = static_cast<uint32_t>(std::stoul(args.value()));
       } else {
         throw geoyolo::Error("unknown argument " + a);
       }

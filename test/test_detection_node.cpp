@@ -77,14 +77,16 @@ TEST(DetectionNode, CameraFasterThanInferenceDropsStaleFramesAndKeepsStamps) {
   ASSERT_GT(kf_images.getNumSubscribers(), 0u) << "keyframes-only detection node did not start";
   ros::WallDuration(0.5).sleep();
 
-  // A 30 Hz camera, 3 passes over the 20 frames: faster than a CPU YOLO call.
+  // A 100 Hz camera, 5 passes over the 20 frames: faster than any CPU YOLO
+  // call (38-57 ms here), so the node must drop frames.
+  const int sent_frames = 100;
   std::set<double> sent;
   const ros::Time t0 = ros::Time::now();
-  for (int k = 0; k < 60; ++k) {
+  for (int k = 0; k < sent_frames; ++k) {
     const ros::Time stamp = ros::Time::now();
     sent.insert(stamp.toSec());
     camera.publish(ros_io::toImageMsg(images[static_cast<size_t>(k) % images.size()], "bgr8", stamp, "camera"));
-    const ros::WallTime next = ros::WallTime::now() + ros::WallDuration(1.0 / 30);
+    const ros::WallTime next = ros::WallTime::now() + ros::WallDuration(1.0 / 100);
     waitFor([&] { return ros::WallTime::now() >= next; }, 1.0);
   }
   waitFor([&] { return false; }, 3.0);  // the last frames finish
@@ -92,10 +94,11 @@ TEST(DetectionNode, CameraFasterThanInferenceDropsStaleFramesAndKeepsStamps) {
   std::vector<float> lat = live.latency_ms;
   std::sort(lat.begin(), lat.end());
   const size_t with_two = static_cast<size_t>(std::count_if(live.persons.begin(), live.persons.end(), [](size_t p) { return p >= 2; }));
-  std::printf("live: %zu of 60 frames segmented in %.1f s, latency median %.0f ms, max %.0f ms; both persons in %zu\n",
-              live.stamps.size(), span, lat.empty() ? 0.0 : lat[lat.size() / 2], lat.empty() ? 0.0 : lat.back(), with_two);
+  std::printf("live: %zu of %d frames segmented in %.1f s, latency median %.0f ms, max %.0f ms; both persons in %zu\n",
+              live.stamps.size(), sent_frames, span, lat.empty() ? 0.0 : lat[lat.size() / 2], lat.empty() ? 0.0 : lat.back(), with_two);
   ASSERT_GE(live.stamps.size(), 5u);
-  EXPECT_LT(live.stamps.size(), 60u) << "a 30 Hz camera must outrun CPU inference: stale frames are dropped";
+  EXPECT_LT(live.stamps.size(), static_cast<size_t>(sent_frames) * 3 / 4)
+      << "a 100 Hz camera outruns CPU inference: stale frames are dropped";
   for (size_t i = 0; i < live.stamps.size(); ++i) {
     EXPECT_EQ(sent.count(live.stamps[i]), 1u) << "masks stamped with an image's stamp";
     if (i) EXPECT_GT(live.stamps[i], live.stamps[i - 1]) << "newest first, never an older frame after a newer one";

@@ -13,6 +13,8 @@
 #include "geoyolo_slam/eval/trajectory_eval.h"
 #include "geoyolo_slam/io/tum_dataset.h"
 #include "geoyolo_slam/matching/orb_matcher.h"
+#include "geoyolo_slam/synth/renderer.h"
+#include "geoyolo_slam/synth/scene.h"
 #include "geoyolo_slam/synth/sequence.h"
 #include "geoyolo_slam/system/slam_system.h"
 #include "test_support.h"
@@ -381,4 +383,33 @@ TEST(JointCheck, WrongMatchesOnASmallObjectNeitherPassNorDecide) {
   const auto one_way = dynamics::checkObject(cur, T_cur, 3, {{&ref, T_ref, 3}}, cam, scale, params);
   EXPECT_EQ(one_way.matches, 6u);
   EXPECT_NEAR(one_way.outlier_ratio, 1.0 / 6.0, 1e-9);
+}
+
+TEST(DynamicScenes, RealTimeModeDoesNotStackKeyframesWhileMasksAreDue) {
+  // Real time on a half-sphere camera path: while a keyframe's masks are due
+  // its points are provisional; making keyframes on top of them again and
+  // again once gave 93 keyframes in 150 frames (and a local BA each).
+  synth::SceneContent content;
+  synth::CameraMotion motion;
+  synth::parseScenario("walking_halfsphere", content, motion);
+  const synth::SyntheticScene scene(content, motion, 3);
+  system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
+  config.tracking.late_keyframe_masks = true;
+  system::SlamSystem slam(config, system::MappingMode::kLockstep);
+  size_t keyframes = 0, tracked = 0;
+  const int frames = 150;
+  for (int i = 0; i < frames; ++i) {
+    const double t = i / 30.0;
+    const synth::RenderedView v = synth::renderView(scene.boxesAt(t), scene.cameraPose(t), synth::PinholeIntrinsics{});
+    cv::Mat bgr, depth;
+    synth::applySensorModel(v, synth::SensorModel{}, 3, static_cast<uint32_t>(i), bgr, depth);
+    const auto r = slam.processFrame(bgr, depth, 10.0 + t);  // masks never come: released after 15 frames
+    keyframes += r.keyframe;
+    tracked += r.tracked;
+  }
+  slam.finish();
+  std::printf("real-time half-sphere, no masks: %zu keyframes in %d frames, %zu tracked\n", keyframes, frames, tracked);
+  EXPECT_EQ(tracked, static_cast<size_t>(frames));
+  EXPECT_LE(keyframes, 30u);
+  EXPECT_GE(keyframes, 3u);
 }

@@ -433,6 +433,11 @@ bool Tracker::relocalize(map::Frame& f) {
 
 bool Tracker::needNewKeyFrame(const map::Frame& f, int inliers) const {
   const size_t n_kfs = map_.numActiveKeyFrames();
+  // Real-time mode: while a keyframe's masks are due, its new points are
+  // provisional and cannot be tracked. Another keyframe now would only stack
+  // duplicates on them (and, frame after frame, keyframes on keyframes), so
+  // one is made only if tracking is weak.
+  if (!awaiting_masks_.empty() && inliers >= 3 * params_.min_inliers) return false;
   if (f.id < last_reloc_frame_ + static_cast<uint64_t>(params_.max_frames_between_keyframes) &&
       n_kfs > static_cast<size_t>(params_.max_frames_between_keyframes)) {
     return false;

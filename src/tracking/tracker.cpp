@@ -434,10 +434,11 @@ bool Tracker::relocalize(map::Frame& f) {
 bool Tracker::needNewKeyFrame(const map::Frame& f, int inliers) const {
   const size_t n_kfs = map_.numActiveKeyFrames();
   // Real-time mode: while a keyframe's masks are due, its new points are
-  // provisional and cannot be tracked. Another keyframe now would only stack
-  // duplicates on them (and, frame after frame, keyframes on keyframes), so
-  // one is made only if tracking is weak.
-  if (!awaiting_masks_.empty() && inliers >= 3 * params_.min_inliers) return false;
+  // provisional and cannot be tracked. They are not counted as the
+  // reference's points (KeyFrame::trackedMapPoints), and the features on
+  // them, unmatched for now, do not call for close points: else each frame
+  // would ask for a keyframe again, stacking duplicates on them.
+  const bool masks_due = !awaiting_masks_.empty();
   if (f.id < last_reloc_frame_ + static_cast<uint64_t>(params_.max_frames_between_keyframes) &&
       n_kfs > static_cast<size_t>(params_.max_frames_between_keyframes)) {
     return false;
@@ -452,7 +453,7 @@ bool Tracker::needNewKeyFrame(const map::Frame& f, int inliers) const {
     if (f.map_points[i] && !f.outlier[i]) ++tracked_close;
     else ++untracked_close;
   }
-  const bool need_close = tracked_close < 100 && untracked_close > 70;
+  const bool need_close = !masks_due && tracked_close < 100 && untracked_close > 70;
   const float ratio = n_kfs < 2 ? 0.4f : params_.keyframe_ref_ratio;
   const uint64_t since = f.id - last_keyframe_->frameId();
   const bool c1a = since >= static_cast<uint64_t>(params_.max_frames_between_keyframes);

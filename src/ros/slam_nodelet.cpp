@@ -10,43 +10,37 @@
 
 namespace geoyolo::ros_io {
 
-class SlamNodelet : public nodelet::Nodelet {
+/// A ROS wrapper (SlamRos, DenseRos, DetectionRos) hosted by a nodelet:
+/// built in onInit, destroyed (outputs written) when the nodelet unloads.
+template <typename Wrapper>
+class HostNodelet : public nodelet::Nodelet {
+ public:
+  explicit HostNodelet(const char* what) : what_(what) {}
+
  private:
   void onInit() override {
     try {
-      slam_ = std::make_unique<SlamRos>(getNodeHandle(), getPrivateNodeHandle());
+      wrapper_ = std::make_unique<Wrapper>(getNodeHandle(), getPrivateNodeHandle());
     } catch (const std::exception& e) {
-      NODELET_FATAL("geoyolo: %s", e.what());
+      NODELET_FATAL("geoyolo %s: %s", what_, e.what());
       throw;
     }
   }
-  std::unique_ptr<SlamRos> slam_;  // writes outputs when the nodelet is unloaded
+  const char* what_;
+  std::unique_ptr<Wrapper> wrapper_;
 };
 
-class DenseNodelet : public nodelet::Nodelet {
- private:
-  void onInit() override {
-    try {
-      dense_ = std::make_unique<DenseRos>(getNodeHandle(), getPrivateNodeHandle());
-    } catch (const std::exception& e) {
-      NODELET_FATAL("geoyolo dense: %s", e.what());
-      throw;
-    }
-  }
-  std::unique_ptr<DenseRos> dense_;  // saves the map when the nodelet is unloaded
+class SlamNodelet : public HostNodelet<SlamRos> {
+ public:
+  SlamNodelet() : HostNodelet("slam") {}
 };
-
-class DetectionNodelet : public nodelet::Nodelet {
- private:
-  void onInit() override {
-    try {
-      detection_ = std::make_unique<DetectionRos>(getNodeHandle(), getPrivateNodeHandle());
-    } catch (const std::exception& e) {
-      NODELET_FATAL("geoyolo detection: %s", e.what());
-      throw;
-    }
-  }
-  std::unique_ptr<DetectionRos> detection_;
+class DenseNodelet : public HostNodelet<DenseRos> {
+ public:
+  DenseNodelet() : HostNodelet("dense") {}
+};
+class DetectionNodelet : public HostNodelet<DetectionRos> {
+ public:
+  DetectionNodelet() : HostNodelet("detection") {}
 };
 
 }  // namespace geoyolo::ros_io

@@ -563,32 +563,16 @@ uint64_t Tracker::applyKeyFrameMasks(double stamp, const detection::Segmentation
   const std::vector<map::TrackedObject> previous =
       masked_keyframes_.empty() ? std::vector<map::TrackedObject>() : masked_keyframes_.back()->objects;
   std::vector<map::TrackedObject> objects = associateObjects(masks, previous);
-  const bool full = params_.dynamics_mode == DynamicsMode::kFull;
-  if (full) {
+  if (params_.dynamics_mode == DynamicsMode::kFull) {
     // Reference views: the earlier masked keyframes, newest first, at least
     // min_gap_frames older (their poses are the optimized ones by now).
-    std::vector<const map::KeyFrame*> ref_kfs;
-    std::vector<dynamics::ReferenceView> refs;
+    std::vector<ObjectView> views;
     for (auto it = masked_keyframes_.rbegin(); it != masked_keyframes_.rend(); ++it) {
       const map::KeyFrame* r = it->get();
       if (r->isBad() || kf->frameId() < r->frameId() + static_cast<uint64_t>(P.min_gap_frames)) continue;
-      ref_kfs.push_back(r);
-      refs.push_back({&r->features(), r->pose(), 0});
+      views.push_back({&r->features(), r->pose(), &r->objects});
     }
-    for (map::TrackedObject& o : objects) {
-      for (size_t v = 0; v < refs.size(); ++v) {
-        refs[v].label = 0;
-        for (const auto& r : ref_kfs[v]->objects) {
-          if (r.track_id == o.track_id) refs[v].label = r.label;
-        }
-      }
-      const dynamics::ObjectDecision d =
-          dynamics::checkObject(kf->features(), kf->pose(), o.label, refs, cam_, scales_.scale, P);
-      if (d.view < 0 && d.suspicious) o.state = map::MotionState::kUnknown;
-      if (d.view < 0) continue;
-      o.outlier_ratio = d.outlier_ratio;
-      o.state = d.moving ? map::MotionState::kMoving : map::MotionState::kStatic;
-    }
+    decideObjects(kf->features(), kf->pose(), views, objects, 0);  // late: not for the motion log
   }
   kf->objects = objects;
   // The keyframe's observation of its points, now with the masks: a point
@@ -648,17 +632,11 @@ void Tracker::applyExclusion(map::Frame& f) const {
 }
 
 void Tracker::decideMotionStates(map::Frame& f) {
-  const dynamics::MotionCheckParams& P = params_.dynamics;
   // Reference views, best first (DESIGN.md 5.2): the last keyframe, then the
   // window's frames, oldest first: a longer baseline shows slow motion
   // better; views closer than min_gap_frames in time are not used.
-  struct View {
-    const map::FeatureSet* features;
-    Eigen::Isometry3d T_cw;
-    const std::vector<map::TrackedObject>* objects;
-  };
-  std::vector<View> views;
-  const uint64_t gap = static_cast<uint64_t>(P.min_gap_frames);
+  std::vector<ObjectView> views;
+  const uint64_t gap = static_cast<uint64_t>(params_.dynamics.min_gap_frames);
   if (last_keyframe_ && f.id >= last_keyframe_->frameId() + gap) {
     views.push_back({&last_keyframe_->features(), last_keyframe_->pose(), &last_keyframe_->objects});
   }
@@ -667,8 +645,16 @@ void Tracker::decideMotionStates(map::Frame& f) {
       views.push_back({&w.features, w.T_cw, &w.objects});
     }
   }
+  decideObjects(f.features, f.T_cw, views, f.objects, f.id);
+}
+
+void Tracker::decideObjects(const map::FeatureSet& features, const Eigen::Isometry3d& T_cw,
+                            const std::vector<ObjectView>& views, std::vector<map::TrackedObject>& objects,
+                            uint64_t observed_frame) {
+  const dynamics::MotionCheckParams& P = params_.dynamics;
+  const bool observe = observer_ && observed_frame != 0;
   std::vector<dynamics::ReferenceView> refs(views.size());
-  for (map::TrackedObject& o : f.objects) {
+  for (map::TrackedObject& o : objects) {
     for (size_t v = 0; v < views.size(); ++v) {
       refs[v] = {views[v].features, views[v].T_cw, 0};
       for (const auto& r : *views[v].objects) {
@@ -676,8 +662,8 @@ void Tracker::decideMotionStates(map::Frame& f) {
       }
     }
     const dynamics::ObjectDecision d =
-        dynamics::checkObject(f.features, f.T_cw, o.label, refs, cam_, scales_.scale, P, observer_ != nullptr);
-    if (d.view >= 0 && observer_) observer_(f.id, o, d);
+        dynamics::checkObject(features, T_cw, o.label, refs, cam_, scales_.scale, P, observe);
+    if (d.view >= 0 && observe) observer_(observed_frame, o, d);
     if (d.view < 0 && d.suspicious) o.state = map::MotionState::kUnknown;
     if (d.view < 0) continue;  // no view had enough matches: the state stays
     o.outlier_ratio = d.outlier_ratio;

@@ -148,6 +148,18 @@ class Tracker {
                                                    const std::vector<map::TrackedObject>& previous);
   void applyExclusion(map::Frame& f) const;
   void decideMotionStates(map::Frame& f);
+  /// A view to check objects against: features, pose and its objects (for the labels by track id).
+  struct ObjectView {
+    const map::FeatureSet* features;
+    Eigen::Isometry3d T_cw;
+    const std::vector<map::TrackedObject>* objects;
+  };
+  /// Decides the motion state of each object seen in `features` at T_cw
+  /// against the views in order (the first with enough matches decides);
+  /// the observer, if any, hears of it as frame observed_frame (0: not told).
+  void decideObjects(const map::FeatureSet& features, const Eigen::Isometry3d& T_cw,
+                     const std::vector<ObjectView>& views, std::vector<map::TrackedObject>& objects,
+                     uint64_t observed_frame);
   void updateMovingBeliefs(map::Frame& f, const cv::Mat& labels, const cv::Mat& depth_m);
 
   map::Map& map_;

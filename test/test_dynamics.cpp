@@ -191,7 +191,10 @@ TEST(DynamicScenes, ScriptedObjectsGetTheirTrueMotionState) {
   ASSERT_GT(walker, 100u);
   EXPECT_GE(walker_moving, 0.9 * walker);
   ASSERT_GT(box_truly_moving, 20u);
-  EXPECT_GE(box_moving, 0.8 * box_truly_moving) << "a carried box (not a COCO dynamic class) is moving";
+  std::printf("decided object-frames: seated person static %zu/%zu, walker moving %zu/%zu, carried box moving %zu/%zu\n",
+              seated_static, seated_decided, walker_moving, walker, box_moving, box_truly_moving);
+  // The bar: moving in >= 95 % of the decided frames where it moves.
+  EXPECT_GE(box_moving, 0.95 * box_truly_moving) << "a carried box (not a COCO dynamic class) is moving";
   const double ate_full = eval::evaluateTrajectory(reader.groundtruth(), slam.frameTrajectory(), {}).ate.rmse;
   EXPECT_LT(ate_full, 0.015);
   // The same sequence as a static-world SLAM: the walking person drags it away.

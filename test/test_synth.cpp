@@ -204,6 +204,13 @@ TEST(Scene, MotionFlagsFollowTheScript) {
   EXPECT_FALSE(scene.isMoving(SyntheticScene::kCarriedBox, 1.0));
   EXPECT_TRUE(scene.isMoving(SyntheticScene::kCarriedBox, 4.5));
   EXPECT_FALSE(scene.isMoving(SyntheticScene::kCarriedBox, 7.5));
+  // Causal at the carry's ends: the frame at its start still shows the box at
+  // rest, the frame at its end shows where the last interval brought it.
+  EXPECT_FALSE(scene.isMoving(SyntheticScene::kCarriedBox, 3.0));
+  EXPECT_TRUE(scene.isMoving(SyntheticScene::kCarriedBox, 3.0 + 1.0 / 30));
+  EXPECT_TRUE(scene.isMoving(SyntheticScene::kCarriedBox, 6.0));
+  EXPECT_FALSE(scene.isMoving(SyntheticScene::kCarriedBox, 6.0 + 1.0 / 30));
+  EXPECT_FALSE(scene.isMoving(SyntheticScene::kCarriedBox, 9.0));
   EXPECT_GT(box_moving, box_frames / 3);
   EXPECT_LT(box_moving, box_frames * 2 / 3);
   // The walking person's torso really moves ~0.7 m/s; the seated one not at all.

@@ -279,8 +279,11 @@ bool SyntheticScene::isMoving(uint16_t id, double t) const {
   if (content_ != SceneContent::kWalking) return false;
   if (id == kWalkingPerson) return true;  // walks without pause, turns on the spot
   if (id == kCarriedBox) {
+    // Causal, as a camera can see it: moving at t when it moved during the
+    // last 10 ms. (A central difference would flag the frame at a carry's start
+    // moving while its image still shows the box exactly at rest.)
     const double dt = 0.01;
-    return (carriedBoxPosition(t + dt) - carriedBoxPosition(t - dt)).norm() / (2 * dt) > 0.05;
+    return (carriedBoxPosition(t) - carriedBoxPosition(t - dt)).norm() / dt > 0.05;
   }
   return false;
 }

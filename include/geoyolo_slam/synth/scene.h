@@ -63,7 +63,9 @@ class SyntheticScene {
   std::vector<Box> instanceBoxesAt(uint16_t id, double t) const;
   const std::vector<InstanceInfo>& instances() const { return instances_; }
 
-  /// Whether instance `id` is moving at t (its speed exceeds 0.05 m/s).
+  /// Whether instance `id` is moving at t: its speed over the 10 ms before t
+  /// exceeds 0.05 m/s (a backward difference: at rest in the frame where a
+  /// carry starts, moving in the frame where it ends).
   bool isMoving(uint16_t id, double t) const;
   /// Camera-to-world pose of the camera's optical frame (x right, y down,
   /// z forward) at time t.

@@ -51,6 +51,8 @@ add_library(geoyolo_core
   src/optimization/pose_optimizer.cpp
   src/optimization/local_bundle_adjustment.cpp
   src/mapping/local_mapper.cpp
+  src/mapping/map_sync.cpp
+  src/mapping/mapping_server.cpp
   src/tracking/tracker.cpp
   src/system/slam_config.cpp
   src/system/slam_system.cpp

@@ -3,8 +3,12 @@
 // point culling, and bad input.
 #include <gtest/gtest.h>
 
+#include <cmath>
+
+#include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/eval/trajectory_eval.h"
 #include "geoyolo_slam/mapping/local_mapper.h"
+#include "geoyolo_slam/mapping/mapping_server.h"
 #include "geoyolo_slam/system/slam_system.h"
 #include "geoyolo_slam/synth/renderer.h"
 #include "geoyolo_slam/synth/scene.h"
@@ -156,4 +160,119 @@ TEST(MapPointCulling, RecentPointRules) {
   lonely.addObservation(kf1.get(), 1);
   EXPECT_FALSE(mapping::shouldCullRecentPoint(lonely, 2));
   EXPECT_TRUE(mapping::shouldCullRecentPoint(lonely, 3));
+}
+
+namespace {
+
+/// Renders frame i of a scenario (30 fps) with the sensor model.
+void renderFrame(const synth::SyntheticScene& scene, int i, cv::Mat& bgr, cv::Mat& depth) {
+  const double t = i / 30.0;
+  const synth::RenderedView v = synth::renderView(scene.boxesAt(t), scene.cameraPose(t), synth::PinholeIntrinsics{});
+  synth::applySensorModel(v, synth::SensorModel{}, 1, static_cast<uint32_t>(i), bgr, depth);
+}
+
+}  // namespace
+
+// Tracking and local mapping as two replicas exchanging keyframe and
+// map-update packets (the tracking and local_mapping nodes) must give the
+// shared-map system's trajectory, and after every update the two maps must
+// agree on keyframes, associations, covisibility and points.
+TEST(Replication, TwoReplicasTrackLikeOneSharedMap) {
+  synth::SceneContent content;
+  synth::CameraMotion motion;
+  synth::parseScenario("sitting_xyz", content, motion);
+  const synth::SyntheticScene scene(content, motion, 1);
+  const system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
+  system::SlamSystem shared(config, system::MappingMode::kLockstep);
+  system::SlamSystem tracking(config, system::MappingMode::kRemote);
+  mapping::MappingServer server(tracking.camera(), config.orb, config.mapping);
+  size_t updates = 0, packet_points = 0, counter_mismatches = 0, compared_points = 0;
+  std::string first_difference;
+  tracking.setRemoteMapping(
+      [&](const mapping::KeyFramePacket& packet) {
+        packet_points += packet.new_points.size();
+        const mapping::MapUpdatePacket update = server.process(packet);
+        tracking.applyMapUpdate(update);
+        ++updates;
+        std::lock_guard<std::mutex> a(tracking.map().mutex()), b(server.map().mutex());
+        const std::string d = mapping::replicaDifference(tracking.map(), server.map(), packet.id, false);
+        if (first_difference.empty() && !d.empty()) first_difference = "after keyframe " + std::to_string(packet.id) + ": " + d;
+        for (const map::MapPointPtr& mp : server.map().mapPoints()) {
+          const map::MapPointPtr other = tracking.map().mapPointById(mp->id());
+          if (!other) continue;
+          ++compared_points;
+          counter_mismatches += other->visibleCount() != mp->visibleCount() || other->foundCount() != mp->foundCount();
+        }
+      },
+      true);
+  io::Trajectory gt;
+  for (int i = 0; i < 150; ++i) {
+    cv::Mat bgr, depth;
+    renderFrame(scene, i, bgr, depth);
+    const double stamp = 100.0 + i / 30.0;
+    shared.processFrame(bgr, depth, stamp);
+    const auto r = tracking.processFrame(bgr, depth, stamp);
+    EXPECT_TRUE(r.tracked) << "frame " << i;
+    gt.push_back({stamp, scene.cameraPose(i / 30.0)});
+  }
+  shared.finish();
+  ASSERT_GT(updates, 4u);
+  EXPECT_EQ(tracking.lastKeyFrameAnswered(), tracking.lastKeyFrameSent());
+  EXPECT_GT(packet_points, 1000u) << "keyframes carry the points tracking made";
+  EXPECT_EQ(first_difference, "");
+  // Tracking counters can differ where local mapping fuses chains of points
+  // made in one step; they must stay rare.
+  EXPECT_LT(counter_mismatches, compared_points / 100 + 1);
+  const io::Trajectory a = shared.frameTrajectory(), b = tracking.frameTrajectory();
+  ASSERT_EQ(a.size(), b.size());
+  double max_diff = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    max_diff = std::max(max_diff, (a[i].pose.translation() - b[i].pose.translation()).norm());
+  }
+  EXPECT_LT(max_diff, 1e-3) << "same trajectory as the shared map within numerical noise";
+  EXPECT_LT(eval::evaluateTrajectory(gt, b, {}).ate.rmse, 0.01);
+  std::printf("replicated: %zu updates, max pose difference to the shared map %.2e m, counters differ on %zu of %zu\n",
+              updates, max_diff, counter_mismatches, compared_points);
+}
+
+TEST(Replication, BadPacketsAreRefusedAndTheMapSurvives) {
+  synth::SceneContent content;
+  synth::CameraMotion motion;
+  synth::parseScenario("empty_xyz", content, motion);
+  const synth::SyntheticScene scene(content, motion, 1);
+  const system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
+  system::SlamSystem tracking(config, system::MappingMode::kRemote);
+  std::vector<mapping::KeyFramePacket> packets;
+  tracking.setRemoteMapping([&](const mapping::KeyFramePacket& p) { packets.push_back(p); }, false);
+  for (int i = 0; i < 60; ++i) {
+    cv::Mat bgr, depth;
+    renderFrame(scene, i, bgr, depth);
+    tracking.processFrame(bgr, depth, 100.0 + i / 30.0);
+  }
+  ASSERT_GE(packets.size(), 1u);
+  EXPECT_EQ(tracking.lastKeyFrameAnswered(), 0u) << "nothing answered yet";
+  mapping::MappingServer server(tracking.camera(), config.orb, config.mapping);
+  mapping::KeyFramePacket truncated = packets[0];
+  truncated.point_ids.pop_back();
+  EXPECT_THROW(server.process(truncated), Error);
+  mapping::KeyFramePacket nan_pose = packets[0];
+  nan_pose.T_cw.translation().x() = std::nan("");
+  EXPECT_THROW(server.process(nan_pose), Error);
+  mapping::KeyFramePacket bad_point = packets[0];
+  bad_point.new_points.at(0).feature = 1u << 30;
+  EXPECT_THROW(server.process(bad_point), Error);
+  EXPECT_EQ(server.map().allKeyFrames().size(), 0u) << "a refused packet leaves no keyframe behind";
+  const mapping::MapUpdatePacket u = server.process(packets[0]);
+  EXPECT_EQ(u.keyframe_id, packets[0].id);
+  EXPECT_THROW(server.process(packets[0]), Error) << "the same keyframe twice";
+  // An update naming keyframes and points the replica never had is applied
+  // to what it knows, without a crash.
+  mapping::MapUpdatePacket stray = u;
+  stray.keyframe_id = 999;
+  stray.keyframes.push_back({999, std::vector<int64_t>(10, 12345)});
+  stray.poses.emplace_back(999, Eigen::Isometry3d::Identity());
+  stray.culled_keyframes.push_back(998);
+  stray.erased_points.push_back({777777, 888888, 1, 1});
+  EXPECT_NO_THROW(tracking.applyMapUpdate(stray));
+  EXPECT_EQ(tracking.lastKeyFrameAnswered(), 999u);
 }

@@ -305,4 +305,15 @@ void OrbExtractor::extract(const cv::Mat& grey, std::vector<cv::KeyPoint>& keypo
   }
 }
 
+map::ScaleInfo OrbExtractor::scaleInfo() const {
+  map::ScaleInfo s;
+  s.levels = params_.n_levels;
+  s.scale_factor = static_cast<float>(params_.scale_factor);
+  s.log_scale_factor = static_cast<float>(std::log(params_.scale_factor));
+  s.scale = scale_;
+  s.sigma2 = sigma2_;
+  s.inv_sigma2 = inv_sigma2_;
+  return s;
+}
+
 }  // namespace geoyolo::features

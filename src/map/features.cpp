@@ -18,6 +18,20 @@ void FeatureSet::assignDepthAndGrid(const cv::Mat& depth_m, const camera::Pinhol
       u_right[i] = points[i].x - static_cast<float>(cam.bf()) / z;
     }
   }
+  buildGrid(cam);
+}
+
+void FeatureSet::restoreDerived(const camera::PinholeCamera& cam) {
+  const size_t n = keypoints.size();
+  u_right.assign(n, -1.0f);
+  for (size_t i = 0; i < n; ++i) {
+    if (depth[i] > 0) u_right[i] = points[i].x - static_cast<float>(cam.bf()) / depth[i];
+  }
+  buildGrid(cam);
+}
+
+void FeatureSet::buildGrid(const camera::PinholeCamera& cam) {
+  const size_t n = keypoints.size();
   min_x_ = static_cast<float>(cam.minX());
   min_y_ = static_cast<float>(cam.minY());
   inv_cell_w_ = kCols / static_cast<float>(cam.maxX() - cam.minX());

@@ -48,27 +48,28 @@ void KeyFrame::updateConnections() {
   constexpr int kMinWeight = 15;
   KeyFrame* best = nullptr;
   int best_w = 0;
-  std::vector<std::pair<int, KeyFrame*>> edges;
+  std::vector<std::pair<KeyFrame*, int>> edges;
   for (const auto& [kf, w] : counter) {
     if (w > best_w) best_w = w, best = kf;
-    if (w >= kMinWeight) {
-      edges.emplace_back(w, kf);
-      kf->weights_[this] = w;
-      kf->ordered_.clear();
-      for (const auto& [k2, w2] : kf->weights_) kf->ordered_.push_back(k2);
-      std::stable_sort(kf->ordered_.begin(), kf->ordered_.end(),
-                       [kf](KeyFrame* a, KeyFrame* b) { return kf->weights_[a] > kf->weights_[b]; });
-    }
+    if (w >= kMinWeight) edges.emplace_back(kf, w);
   }
-  if (edges.empty()) {
-    edges.emplace_back(best_w, best);
-    best->weights_[this] = best_w;
-    best->ordered_.push_back(this);
+  if (edges.empty()) edges.emplace_back(best, best_w);
+  setConnections(edges);
+}
+
+void KeyFrame::setConnections(std::vector<std::pair<KeyFrame*, int>> edges) {
+  if (edges.empty()) return;
+  for (const auto& [kf, w] : edges) {
+    kf->weights_[this] = w;
+    kf->ordered_.clear();
+    for (const auto& [k2, w2] : kf->weights_) kf->ordered_.push_back(k2);
+    std::stable_sort(kf->ordered_.begin(), kf->ordered_.end(),
+                     [kf](KeyFrame* a, KeyFrame* b) { return kf->weights_[a] > kf->weights_[b]; });
   }
-  std::stable_sort(edges.begin(), edges.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+  std::stable_sort(edges.begin(), edges.end(), [](const auto& a, const auto& b) { return a.second > b.second; });
   weights_.clear();
   ordered_.clear();
-  for (const auto& [w, kf] : edges) {
+  for (const auto& [kf, w] : edges) {
     weights_[kf] = w;
     ordered_.push_back(kf);
   }

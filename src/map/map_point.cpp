@@ -13,11 +13,11 @@ namespace geoyolo::map {
 MapPoint::MapPoint(uint64_t id, const Eigen::Vector3d& position_w, KeyFrame* reference)
     : id_(id), position_(position_w), first_kf_id_(reference ? reference->id() : 0), reference_(reference) {}
 
-void MapPoint::eraseObservation(KeyFrame* kf) {
+void MapPoint::eraseObservation(KeyFrame* kf, bool cull_lonely) {
   if (!observations_.erase(kf)) return;
   if (reference_ == kf) reference_ = observations_.empty() ? nullptr : observations_.begin()->first;
   // A point seen by fewer than two keyframes carries no geometric constraint.
-  if (observations_.size() <= 1) setBad();
+  if (cull_lonely && observations_.size() <= 1) setBad();
 }
 
 void MapPoint::setBad() {

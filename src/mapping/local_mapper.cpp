@@ -7,6 +7,7 @@
 #include <cmath>
 #include <unordered_set>
 
+#include "geoyolo_slam/mapping/map_sync.h"
 #include "geoyolo_slam/matching/orb_matcher.h"
 
 namespace geoyolo::mapping {
@@ -136,18 +137,7 @@ void LocalMapper::processKeyFrame(const map::KeyFramePtr& kf) {
 }
 
 void LocalMapper::insertKeyFrame(const map::KeyFramePtr& kf) {
-  for (size_t i = 0; i < kf->mapPoints().size(); ++i) {
-    const map::MapPointPtr& mp = kf->mapPoint(i);
-    if (!mp || mp->isBad()) continue;
-    if (!mp->isObservedBy(kf.get())) {
-      mp->addObservation(kf.get(), i);
-      mp->updateNormalAndDepth(scales_);
-      mp->computeDistinctiveDescriptor();
-    } else {
-      recent_points_.push_back(mp);  // created by tracking for this keyframe
-    }
-  }
-  kf->updateConnections();
+  for (map::MapPointPtr& mp : connectKeyFrame(kf, scales_)) recent_points_.push_back(std::move(mp));
 }
 
 void LocalMapper::cullRecentPoints(const map::KeyFramePtr& kf) {
@@ -279,7 +269,13 @@ void LocalMapper::eraseBadPoints() {
   for (const auto& mp : map_.mapPoints()) {
     if (mp->isBad()) bad.push_back(mp);
   }
-  for (const auto& mp : bad) map_.eraseMapPoint(mp);
+  for (const auto& mp : bad) {
+    if (erased_log_) {
+      erased_log_->push_back({mp->id(), mp->replacement() ? mp->replacement()->id() : 0, mp->visibleCount(),
+                              mp->foundCount()});
+    }
+    map_.eraseMapPoint(mp);
+  }
 }
 
 }  // namespace geoyolo::mapping

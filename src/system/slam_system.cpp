@@ -3,6 +3,7 @@
 
 #include <cstring>
 
+#include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/io/atomic_file.h"
 
 namespace geoyolo::system {
@@ -10,6 +11,17 @@ namespace geoyolo::system {
 SlamSystem::SlamSystem(const SlamConfig& config, MappingMode mode)
     : config_(config), mode_(mode), camera_(config.camera) {
   tracker_ = std::make_unique<tracking::Tracker>(map_, camera_, config_.orb, config_.tracking, &timing_);
+  if (mode_ == MappingMode::kRemote) {
+    map_.setMapPointIds(1, 2);  // local mapping's are even
+    tracker_->setKeyFrameSink([this](const map::KeyFramePtr& kf) { sendKeyFrame(kf); },
+                              [this] {
+                                if (last_answered_.load() < last_sent_.load()) return false;
+                                return !remote_lockstep_ ||
+                                       frames_ >= last_keyframe_frame_ +
+                                                      static_cast<size_t>(config_.tracking.lockstep_mapping_busy_frames);
+                              });
+    return;
+  }
   mapper_ = std::make_unique<mapping::LocalMapper>(map_, camera_, tracker_->scales(), config_.mapping, &timing_);
   if (mode_ == MappingMode::kThreaded) {
     mapper_->start();
@@ -37,6 +49,50 @@ tracking::TrackingResult SlamSystem::processFrame(const cv::Mat& bgr, const cv::
 
 void SlamSystem::finish() {
   if (mapper_) mapper_->stop();
+}
+
+uint64_t SlamSystem::addKeyFrameMasks(double stamp, const detection::Segmentation& masks,
+                                      std::vector<map::TrackedObject>* objects) {
+  const uint64_t id = tracker_->applyKeyFrameMasks(stamp, masks, objects);
+  if (id != 0 && mode_ == MappingMode::kRemote) {
+    std::lock_guard<std::mutex> lock(map_.mutex());
+    late_masks_.push_back(id);  // its points' beliefs go out with the next packet
+  }
+  return id;
+}
+
+void SlamSystem::setRemoteMapping(RemoteSink sink, bool lockstep) {
+  if (mode_ != MappingMode::kRemote) throw Error("setRemoteMapping needs MappingMode::kRemote");
+  remote_sink_ = std::move(sink);
+  remote_lockstep_ = lockstep;
+}
+
+void SlamSystem::sendKeyFrame(const map::KeyFramePtr& kf) {
+  last_keyframe_frame_ = frames_;
+  mapping::KeyFramePacket packet;
+  {
+    ScopedTimer t(&timing_, "tracking.keyframe_packet");
+    std::lock_guard<std::mutex> lock(map_.mutex());
+    // What local mapping's insertion does, done on the replica at once.
+    mapping::connectKeyFrame(kf, tracker_->scales());
+    packet = mapping::packKeyFrame(*kf, map_, last_packet_frame_, late_masks_);
+    late_masks_.clear();
+    last_packet_frame_ = kf->frameId();
+  }
+  last_sent_ = kf->id();
+  if (remote_sink_) remote_sink_(packet);
+}
+
+size_t SlamSystem::applyMapUpdate(const mapping::MapUpdatePacket& update) {
+  if (mode_ != MappingMode::kRemote) throw Error("applyMapUpdate needs MappingMode::kRemote");
+  size_t n = 0;
+  {
+    ScopedTimer t(&timing_, "tracking.apply_map_update");
+    std::lock_guard<std::mutex> lock(map_.mutex());
+    n = mapping::applyMapUpdate(update, map_);
+  }
+  if (update.keyframe_id > last_answered_.load()) last_answered_ = update.keyframe_id;
+  return n;
 }
 
 io::Trajectory SlamSystem::frameTrajectory() {

@@ -19,6 +19,7 @@
 #include "geoyolo_slam/io/atomic_file.h"
 #include "geoyolo_slam/io/frame_source.h"
 #include "geoyolo_slam/ros/bag_frame_source.h"
+#include "geoyolo_slam/mapping/mapping_server.h"
 #include "geoyolo_slam/system/slam_system.h"
 
 namespace {
@@ -29,7 +30,7 @@ void onSignal(int) { g_interrupted = true; }
 void usage(FILE* out) {
   std::fprintf(out,
                "usage: geoyolo_run <dataset-folder|bag> --config FILE [--out DIR] [--max-frames N]\n"
-               "                   [--mapping lockstep|threaded] [--masks none|oracle|yolo|DIR] [--model M.onnx]\n"
+               "                   [--mapping lockstep|threaded|replicated] [--masks none|oracle|yolo|DIR] [--model M.onnx]\n"
                "                   [--model-size 320|640] [--dynamics off|semantic|geometry|full] [--dense] [--quiet]\n"
                "                   [--mode lockstep|realtime] [--mask-delay FRAMES]\n"
                "\n"
@@ -42,6 +43,8 @@ void usage(FILE* out) {
                "  run.json                 frames, tracked, lost, keyframes, ATE when groundtruth exists\n"
                "  --mapping lockstep  local mapping after each keyframe, deterministic (default)\n"
                "  --mapping threaded  local mapping in its own thread (real-time behaviour)\n"
+               "  --mapping replicated  local mapping on its own map replica, exchanging keyframe and map-update\n"
+               "                      packets as the tracking and local_mapping nodes do (lockstep)\n"
                "  --masks     instance masks: none, oracle (synthetic ground truth), yolo (--model) or a folder\n"
                "              written by geoyolo_detect --masks-out; default: oracle for a synthetic sequence,\n"
                "              yolo when --model is given, else none\n"
@@ -112,7 +115,8 @@ int main(int argc, char** argv) {
       usage(stderr);
       return 2;
     }
-    if (mapping != "lockstep" && mapping != "threaded") throw geoyolo::Error("--mapping must be lockstep or threaded");
+    if (mapping != "lockstep" && mapping != "threaded" && mapping != "replicated")
+      throw geoyolo::Error("--mapping must be lockstep, threaded or replicated");
     if (timing_mode != "lockstep" && timing_mode != "realtime") throw geoyolo::Error("--mode must be lockstep or realtime");
     if (mask_delay < 0) throw geoyolo::Error("--mask-delay must be >= 0");
     const bool realtime = timing_mode == "realtime";
@@ -148,8 +152,16 @@ int main(int argc, char** argv) {
     std::signal(SIGINT, onSignal);
     std::signal(SIGTERM, onSignal);
 
-    geoyolo::system::SlamSystem slam(config, mapping == "lockstep" ? geoyolo::system::MappingMode::kLockstep
-                                                                    : geoyolo::system::MappingMode::kThreaded);
+    const auto mode = mapping == "lockstep"   ? geoyolo::system::MappingMode::kLockstep
+                      : mapping == "threaded" ? geoyolo::system::MappingMode::kThreaded
+                                              : geoyolo::system::MappingMode::kRemote;
+    geoyolo::system::SlamSystem slam(config, mode);
+    std::unique_ptr<geoyolo::mapping::MappingServer> server;
+    if (mode == geoyolo::system::MappingMode::kRemote) {
+      server = std::make_unique<geoyolo::mapping::MappingServer>(slam.camera(), config.orb, config.mapping, &slam.timing());
+      slam.setRemoteMapping([&](const geoyolo::mapping::KeyFramePacket& p) { slam.applyMapUpdate(server->process(p)); },
+                            true);
+    }
     std::unique_ptr<geoyolo::dense::DenseMapper> dense;
     if (dense_on) {
       dense = std::make_unique<geoyolo::dense::DenseMapper>(geoyolo::dense::intrinsicsOf(config.camera),

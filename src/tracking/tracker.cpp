@@ -54,12 +54,7 @@ map::MapPointPtr Tracker::newMapPoint(const map::KeyFramePtr& kf, size_t i, cons
 Tracker::Tracker(map::Map& map, const camera::PinholeCamera& cam, const features::OrbParams& orb,
                  const TrackingParams& params, TimingLog* timing)
     : map_(map), cam_(cam), params_(params), timing_(timing), extractor_(orb) {
-  scales_.levels = orb.n_levels;
-  scales_.scale_factor = static_cast<float>(orb.scale_factor);
-  scales_.log_scale_factor = static_cast<float>(std::log(orb.scale_factor));
-  scales_.scale = extractor_.scaleFactors();
-  scales_.sigma2 = extractor_.levelSigma2();
-  scales_.inv_sigma2 = extractor_.invLevelSigma2();
+  scales_ = extractor_.scaleInfo();
 }
 
 void Tracker::setKeyFrameSink(KeyFrameSink sink, IdleQuery mapping_idle) {

@@ -38,6 +38,10 @@ struct FeatureSet {
   /// keypoint positions (registered depth) and builds the search grid.
   void assignDepthAndGrid(const cv::Mat& depth_m, const camera::PinholeCamera& camera);
 
+  /// For features that arrive with their depths (a keyframe message): the
+  /// virtual right coordinates from `depth` and the search grid.
+  void restoreDerived(const camera::PinholeCamera& camera);
+
   /// Object labels at the raw keypoint positions (empty labels: all 0).
   void assignInstances(const cv::Mat& labels);
 
@@ -47,6 +51,7 @@ struct FeatureSet {
                       std::vector<size_t>& out) const;
 
  private:
+  void buildGrid(const camera::PinholeCamera& camera);
   static constexpr int kCols = 64, kRows = 48;
   std::vector<std::vector<uint32_t>> grid_;
   float min_x_ = 0, min_y_ = 0, inv_cell_w_ = 1, inv_cell_h_ = 1;

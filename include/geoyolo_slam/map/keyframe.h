@@ -45,6 +45,10 @@ class KeyFrame {
   /// Recomputes covisibility weights (shared map points, >= 15 or the best one)
   /// and, the first time, the spanning-tree parent.
   void updateConnections();
+  /// Sets the covisibility edges (keyframe, shared points) as updateConnections()
+  /// would have computed them, both directions (a map replica taking them
+  /// from local mapping).
+  void setConnections(std::vector<std::pair<KeyFrame*, int>> edges);
   std::vector<KeyFrame*> bestCovisible(size_t n) const;
   const std::vector<KeyFrame*>& covisibleOrdered() const { return ordered_; }
   int weight(KeyFrame* other) const;

@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <mutex>
 #include <set>
+#include <unordered_map>
 #include <vector>
 
 #include "geoyolo_slam/map/keyframe.h"
@@ -24,11 +25,33 @@ class Map {
   std::mutex& mutex() { return mutex_; }
 
   uint64_t newKeyFrameId() { return next_kf_id_++; }
-  uint64_t newMapPointId() { return next_mp_id_++; }
+  uint64_t newMapPointId() {
+    const uint64_t id = next_mp_id_;
+    next_mp_id_ += mp_id_stride_;
+    return id;
+  }
+  /// Map point ids first, first + stride, ... A tracking replica and the
+  /// local mapping node that both create points use disjoint sequences.
+  void setMapPointIds(uint64_t first, uint64_t stride) {
+    next_mp_id_ = first;
+    mp_id_stride_ = stride;
+  }
 
   void addKeyFrame(const KeyFramePtr& kf);
-  void addMapPoint(const MapPointPtr& mp) { points_.insert(mp); }
-  void eraseMapPoint(const MapPointPtr& mp) { points_.erase(mp); }
+  void addMapPoint(const MapPointPtr& mp) {
+    points_.insert(mp);
+    by_id_[mp->id()] = mp;
+  }
+  void eraseMapPoint(const MapPointPtr& mp) {
+    points_.erase(mp);
+    const auto it = by_id_.find(mp->id());
+    if (it != by_id_.end() && it->second == mp) by_id_.erase(it);
+  }
+  /// An active map point by id, or null.
+  MapPointPtr mapPointById(uint64_t id) const {
+    const auto it = by_id_.find(id);
+    return it == by_id_.end() ? nullptr : it->second;
+  }
 
   /// Active (not culled) keyframes in creation order.
   std::vector<KeyFramePtr> keyframes() const;
@@ -40,9 +63,10 @@ class Map {
 
  private:
   mutable std::mutex mutex_;
-  uint64_t next_kf_id_ = 1, next_mp_id_ = 1;
+  uint64_t next_kf_id_ = 1, next_mp_id_ = 1, mp_id_stride_ = 1;
   std::vector<KeyFramePtr> all_keyframes_;
   std::set<MapPointPtr> points_;
+  std::unordered_map<uint64_t, MapPointPtr> by_id_;
 };
 
 }  // namespace geoyolo::map

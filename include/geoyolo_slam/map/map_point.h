@@ -35,7 +35,9 @@ class MapPoint {
   const ObservationMap& observations() const { return observations_; }
   size_t numObservations() const { return observations_.size(); }
   void addObservation(KeyFrame* kf, size_t index) { observations_[kf] = index; }
-  void eraseObservation(KeyFrame* kf);
+  /// Drops kf's observation; a point left with one observation or none goes
+  /// bad unless cull_lonely is false (a replica rewriting associations).
+  void eraseObservation(KeyFrame* kf, bool cull_lonely = true);
   bool isObservedBy(KeyFrame* kf) const { return observations_.count(kf) > 0; }
 
   /// The observation descriptor with the least median distance to the others
@@ -79,6 +81,20 @@ class MapPoint {
   bool isProvisional() const { return provisional_; }
 
   KeyFrame* referenceKeyFrame() const { return reference_; }
+  void setReferenceKeyFrame(KeyFrame* kf) { reference_ = kf; }
+
+  // State that travels between a tracking replica and local mapping
+  // (map/map_sync.h): the raw distance range, tracking counters, belief.
+  float rawMinDistance() const { return min_distance_; }
+  float rawMaxDistance() const { return max_distance_; }
+  void setNormalAndRange(const Eigen::Vector3d& normal, float min_distance, float max_distance) {
+    normal_ = normal, min_distance_ = min_distance, max_distance_ = max_distance;
+  }
+  int visibleCount() const { return visible_; }
+  int foundCount() const { return found_; }
+  void setTrackingCounts(int visible, int found) { visible_ = visible, found_ = found; }
+  bool isExcludedByBelief() const { return excluded_; }
+  void setMovingBelief(double probability, bool excluded) { moving_probability_ = probability, excluded_ = excluded; }
   uint64_t firstKeyFrameId() const { return first_kf_id_; }
 
   // Per-pass markers that avoid repeated work without extra containers.

@@ -7,6 +7,8 @@
 #include <list>
 #include <mutex>
 #include <thread>
+#include <utility>
+#include <vector>
 
 #include "geoyolo_slam/camera/pinhole_camera.h"
 #include "geoyolo_slam/common/timing.h"
@@ -14,6 +16,13 @@
 #include "geoyolo_slam/optimization/local_bundle_adjustment.h"
 
 namespace geoyolo::mapping {
+
+/// A point local mapping erased: culled, or fused into `replacement`, which
+/// then also took its tracking counters.
+struct ErasedPoint {
+  uint64_t id = 0, replacement = 0;  ///< 0: none
+  int visible = 0, found = 0;
+};
 
 struct LocalMappingParams {
   int triangulation_neighbours = 10;
@@ -51,6 +60,9 @@ class LocalMapper {
   void enqueue(const map::KeyFramePtr& kf);
   bool idle() const { return idle_.load(); }
   size_t queued() const;
+  /// Where erased points are recorded, for a map replica elsewhere; null:
+  /// not recorded.
+  void setErasedLog(std::vector<ErasedPoint>* log) { erased_log_ = log; }
 
  private:
   void run();
@@ -68,6 +80,7 @@ class LocalMapper {
   TimingLog* timing_;
   std::list<map::MapPointPtr> recent_points_;
   size_t rejected_ba_ = 0;  ///< local BA solves that diverged and were dropped
+  std::vector<ErasedPoint>* erased_log_ = nullptr;
 
   mutable std::mutex queue_mutex_;
   std::condition_variable queue_cv_;

@@ -1,13 +1,17 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #pragma once
 
+#include <atomic>
+#include <functional>
 #include <map>
 #include <memory>
+#include <vector>
 
 #include "geoyolo_slam/camera/pinhole_camera.h"
 #include "geoyolo_slam/common/timing.h"
 #include "geoyolo_slam/map/map.h"
 #include "geoyolo_slam/mapping/local_mapper.h"
+#include "geoyolo_slam/mapping/map_sync.h"
 #include "geoyolo_slam/system/slam_config.h"
 #include "geoyolo_slam/tracking/tracker.h"
 
@@ -16,7 +20,9 @@ namespace geoyolo::system {
 /// How tracking and local mapping share time.
 enum class MappingMode {
   kLockstep,  ///< local mapping runs inline after each keyframe: deterministic (tests, ATE)
-  kThreaded   ///< local mapping in its own thread; tracking never waits (live camera)
+  kThreaded,  ///< local mapping in its own thread; tracking never waits (live camera)
+  kRemote     ///< local mapping elsewhere (the local_mapping node) on a map replica: keyframes leave
+              ///< as packets through setRemoteMapping(), updates come back through applyMapUpdate()
 };
 
 /// The ROS-free SLAM core as one object: tracker + local mapper over one map.
@@ -32,11 +38,23 @@ class SlamSystem {
   /// Real-time mode: masks of an earlier keyframe, by its stamp (see
   /// Tracker::applyKeyFrameMasks); returns the keyframe id or 0.
   uint64_t addKeyFrameMasks(double stamp, const detection::Segmentation& masks,
-                            std::vector<map::TrackedObject>* objects = nullptr) {
-    return tracker_->applyKeyFrameMasks(stamp, masks, objects);
-  }
+                            std::vector<map::TrackedObject>* objects = nullptr);
   /// Lets local mapping finish its queue (threaded mode) before results are read.
   void finish();
+
+  /// kRemote: where keyframe packets go (called from processFrame(), outside
+  /// the map lock). `lockstep`: local mapping is answered before the next
+  /// frame (the in-process replica, the lockstep ROS graph), and counts as
+  /// busy for tracking.lockstep_mapping_busy_frames after each keyframe, as
+  /// in kLockstep; otherwise it is idle when every keyframe sent is answered.
+  using RemoteSink = std::function<void(const mapping::KeyFramePacket&)>;
+  void setRemoteMapping(RemoteSink sink, bool lockstep);
+  /// kRemote: local mapping's answer, applied to the replica (any thread).
+  /// Returns the number of keyframes whose associations it replaced.
+  size_t applyMapUpdate(const mapping::MapUpdatePacket& update);
+  /// kRemote: the newest keyframe sent, and the newest one answered.
+  uint64_t lastKeyFrameSent() const { return last_sent_.load(); }
+  uint64_t lastKeyFrameAnswered() const { return last_answered_.load(); }
 
   io::Trajectory frameTrajectory();
   io::Trajectory keyframeTrajectory();
@@ -63,6 +81,13 @@ class SlamSystem {
   std::unique_ptr<tracking::Tracker> tracker_;
   std::unique_ptr<mapping::LocalMapper> mapper_;
   size_t frames_ = 0, last_keyframe_frame_ = 0;
+  // kRemote
+  void sendKeyFrame(const map::KeyFramePtr& kf);
+  RemoteSink remote_sink_;
+  bool remote_lockstep_ = true;
+  uint64_t last_packet_frame_ = 0;
+  std::vector<uint64_t> late_masks_;  ///< keyframes that got masks since the last packet (map lock)
+  std::atomic<uint64_t> last_sent_{0}, last_answered_{0};
 };
 
 }  // namespace geoyolo::system

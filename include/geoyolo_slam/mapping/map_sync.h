@@ -1,0 +1,135 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#pragma once
+
+#include <Eigen/Geometry>
+#include <array>
+#include <string>
+#include <cstdint>
+#include <unordered_map>
+#include <utility>
+#include <vector>
+
+#include "geoyolo_slam/camera/pinhole_camera.h"
+#include "geoyolo_slam/map/features.h"
+#include "geoyolo_slam/map/map.h"
+#include "geoyolo_slam/map/tracked_object.h"
+#include "geoyolo_slam/mapping/local_mapper.h"
+
+/// Tracking and local mapping as two map replicas (DESIGN.md 11): tracking
+/// sends each new keyframe as a KeyFramePacket, local mapping answers with a
+/// MapUpdatePacket of what it changed. ROS-free; the ROS messages
+/// geoyolo_slam/Keyframe and geoyolo_slam/MapUpdate carry the same fields
+/// (ros/keyframe_msg.h).
+///
+/// Who owns what:
+/// - tracking creates keyframes and the points made from their depth (odd
+///   point ids), and owns the tracking counters and the moving beliefs;
+/// - local mapping owns positions, descriptors, normals and distance ranges,
+///   keyframe poses, the keyframe-to-point associations of the keyframes it
+///   touched, the points it creates by triangulation (even ids), fusion and
+///   culling.
+/// A keyframe that local mapping has not answered yet keeps tracking's
+/// associations; an update names only keyframes it processed.
+namespace geoyolo::mapping {
+
+/// Tracking's view of one map point, sent with each keyframe.
+struct PointStatus {
+  uint64_t id = 0;
+  int visible = 0, found = 0;
+  double moving_probability = 0.5;
+  uint8_t flags = 0;  ///< kExcluded | kProvisional
+  static constexpr uint8_t kExcluded = 1, kProvisional = 2;
+};
+
+struct NewPoint {
+  uint64_t id = 0;
+  uint32_t feature = 0;  ///< the keyframe feature it was made from
+  Eigen::Vector3d position = Eigen::Vector3d::Zero();
+};
+
+struct KeyFramePacket {
+  uint64_t id = 0, frame_id = 0;
+  double stamp = 0;
+  Eigen::Isometry3d T_cw = Eigen::Isometry3d::Identity();
+  map::FeatureSet features;       ///< keypoints, points, descriptors, depth, instance, excluded
+  std::vector<int64_t> point_ids;  ///< per feature, -1 none
+  std::vector<NewPoint> new_points;
+  std::vector<PointStatus> statuses;
+  std::vector<map::TrackedObject> objects;
+};
+
+/// Local mapping's state of one map point.
+struct PointState {
+  uint64_t id = 0, reference_kf = 0;
+  Eigen::Vector3d position = Eigen::Vector3d::Zero(), normal = Eigen::Vector3d::Zero();
+  float min_distance = 0, max_distance = 0;  ///< raw range (MapPoint::rawMinDistance)
+  std::array<uint8_t, 32> descriptor{};
+};
+
+struct KeyFrameState {
+  uint64_t id = 0;
+  std::vector<int64_t> point_ids;  ///< per feature, -1 none
+};
+
+struct MapUpdatePacket {
+  uint64_t keyframe_id = 0;  ///< the keyframe whose processing this answers
+  /// Pose (world -> camera) of every keyframe, culled ones through the tree.
+  std::vector<std::pair<uint64_t, Eigen::Isometry3d>> poses;
+  std::vector<uint64_t> culled_keyframes;
+  std::vector<KeyFrameState> keyframes;  ///< complete associations of the touched keyframes
+  std::vector<PointState> points;        ///< every point those associations name
+  std::vector<ErasedPoint> erased_points;
+  /// Covisibility edges (keyframe id, shared points) of the processed keyframe.
+  std::vector<std::pair<uint64_t, int>> connections;
+};
+
+/// Adds `kf` as an observation to the points its features match (points it
+/// created itself excepted), refreshes their descriptor, normal and range,
+/// and links it into the covisibility graph. Returns the points the keyframe
+/// created (already observed by it). Local mapping's first step, and the
+/// tracking replica's own insertion. Under the map lock.
+std::vector<map::MapPointPtr> connectKeyFrame(const map::KeyFramePtr& kf, const map::ScaleInfo& scales);
+
+/// Tracking side: the packet for a keyframe just made. Statuses cover the
+/// keyframe's points and every point tracking looked for since frame
+/// `since_frame` (its local map) or in `also` (keyframes that got late
+/// masks). Under the map lock.
+KeyFramePacket packKeyFrame(const map::KeyFrame& kf, const map::Map& map, uint64_t since_frame,
+                            const std::vector<uint64_t>& also = {});
+
+/// Local-mapping side: applies the statuses and builds the keyframe in `map`
+/// (points it names that local mapping has erased are followed through
+/// `replaced`, erased id -> survivor id, or dropped). The caller then runs LocalMapper on it. Under the
+/// map lock. Throws geoyolo::Error on an inconsistent packet.
+map::KeyFramePtr unpackKeyFrame(const KeyFramePacket& packet, map::Map& map, const camera::PinholeCamera& cam,
+                                const map::ScaleInfo& scales,
+                                const std::unordered_map<uint64_t, uint64_t>& replaced);
+
+/// Local-mapping side, after processing `kf`: poses of all keyframes, the
+/// keyframes local mapping touched (the new one, its local BA window, fusion
+/// targets, culled ones) with their points, and the erased points.
+/// `reported_bad` remembers which culled keyframes were already sent.
+MapUpdatePacket collectMapUpdate(const map::Map& map, const map::KeyFrame& kf, std::vector<ErasedPoint> erased,
+                                 std::vector<uint64_t>& reported_bad);
+
+/// Tracking side: applies an update to the replica. Keyframes it does not
+/// know are skipped; points named in associations but absent are created.
+/// Under the map lock. Returns the number of keyframes whose associations
+/// were replaced.
+size_t applyMapUpdate(const MapUpdatePacket& update, map::Map& map);
+
+}  // namespace geoyolo::mapping
+
+namespace geoyolo::mapping {
+
+/// The first difference between two replicas of a map (keyframes: pose,
+/// culled flag, associations, spanning-tree parent, covisibility; points:
+/// position, descriptor, normal, range, tracking counters, belief,
+/// observations), or "" when they agree. Tracking's replica holds the
+/// keyframes local mapping has not answered yet: keyframes above
+/// `up_to_keyframe` and the points only they observe are not compared.
+/// `counters`: compare the tracking counters too. For tests and diagnostics;
+/// under both maps' locks.
+std::string replicaDifference(const map::Map& a, const map::Map& b, uint64_t up_to_keyframe, bool counters = true);
+
+}  // namespace geoyolo::mapping

@@ -1,0 +1,50 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#pragma once
+
+#include <memory>
+#include <unordered_map>
+#include <utility>
+#include <vector>
+
+#include "geoyolo_slam/camera/pinhole_camera.h"
+#include "geoyolo_slam/common/timing.h"
+#include "geoyolo_slam/features/orb_extractor.h"
+#include "geoyolo_slam/map/map.h"
+#include "geoyolo_slam/mapping/local_mapper.h"
+#include "geoyolo_slam/mapping/map_sync.h"
+
+namespace geoyolo::mapping {
+
+/// Local mapping with its own map replica: the core of the local_mapping
+/// node. Takes tracking's keyframe packets in order and answers each with
+/// the update tracking applies to its replica (map/map_sync.h). Points it
+/// creates get even ids, tracking's are odd.
+///
+/// Not thread-safe by itself: one caller (the node's callback) at a time;
+/// the map's lock guards readers such as a map-points publisher.
+class MappingServer {
+ public:
+  MappingServer(const camera::PinholeCamera& cam, const features::OrbParams& orb, const LocalMappingParams& params,
+                TimingLog* timing = nullptr);
+
+  /// Throws geoyolo::Error for a packet that does not fit (the map is left
+  /// as it was before it, the keyframe is not inserted).
+  MapUpdatePacket process(const KeyFramePacket& packet);
+
+  map::Map& map() { return map_; }
+  const map::ScaleInfo& scales() const { return scales_; }
+  size_t keyframes() const { return processed_; }
+
+ private:
+  camera::PinholeCamera cam_;
+  map::ScaleInfo scales_;
+  map::Map map_;
+  std::unique_ptr<LocalMapper> mapper_;
+  std::vector<ErasedPoint> erased_;
+  std::unordered_map<uint64_t, uint64_t> replaced_;  ///< fused point id -> survivor id
+  std::vector<uint64_t> reported_bad_;
+  uint64_t last_id_ = 0;
+  size_t processed_ = 0;
+};
+
+}  // namespace geoyolo::mapping

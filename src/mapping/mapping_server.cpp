@@ -1,0 +1,40 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "geoyolo_slam/mapping/mapping_server.h"
+
+#include <mutex>
+
+#include "geoyolo_slam/common/error.h"
+
+namespace geoyolo::mapping {
+
+MappingServer::MappingServer(const camera::PinholeCamera& cam, const features::OrbParams& orb,
+                             const LocalMappingParams& params, TimingLog* timing)
+    : cam_(cam), scales_(features::OrbExtractor(orb).scaleInfo()) {
+  map_.setMapPointIds(2, 2);
+  mapper_ = std::make_unique<LocalMapper>(map_, cam_, scales_, params, timing);
+  mapper_->setErasedLog(&erased_);
+}
+
+MapUpdatePacket MappingServer::process(const KeyFramePacket& packet) {
+  if (packet.id <= last_id_) {
+    throw Error("keyframe " + std::to_string(packet.id) + " is not newer than keyframe " + std::to_string(last_id_));
+  }
+  map::KeyFramePtr kf;
+  {
+    std::lock_guard<std::mutex> lock(map_.mutex());
+    kf = unpackKeyFrame(packet, map_, cam_, scales_, replaced_);
+  }
+  last_id_ = packet.id;
+  erased_.clear();
+  mapper_->processKeyFrame(kf);
+  ++processed_;
+  std::lock_guard<std::mutex> lock(map_.mutex());
+  // Remember fusions so that later keyframes naming a fused point find its
+  // survivor (tracking may have matched it before it heard of the fusion).
+  for (const ErasedPoint& e : erased_) {
+    if (e.replacement) replaced_[e.id] = e.replacement;
+  }
+  return collectMapUpdate(map_, *kf, erased_, reported_bad_);
+}
+
+}  // namespace geoyolo::mapping

@@ -13,6 +13,7 @@
   <arg name="model_size" default="320"/>
   <arg name="keyframe_masks" default="false" doc="real-time: segment keyframes only, masks applied late"/>
   <arg name="dense" default="true" doc="dense static map (geoyolo/static_cloud, static_cloud.ply in output_dir)"/>
+  <arg name="split_mapping" default="true" doc="tracking and local mapping as separate nodes (false: one SLAM node)"/>
   <include file="$(find geoyolo_slam)/launch/slam.launch">
     <arg name="source" value="$(eval arg('bag') if arg('bag') else arg('dataset'))"/>
     <arg name="config" value="$(arg config)"/>
@@ -26,5 +27,6 @@
     <arg name="model_size" value="$(arg model_size)"/>
     <arg name="keyframe_masks" value="$(arg keyframe_masks)"/>
     <arg name="dense" value="$(arg dense)"/>
+    <arg name="split_mapping" value="$(arg split_mapping)"/>
   </include>
 </launch>

@@ -20,13 +20,19 @@
     <param name="classes" value="$(find geoyolo_slam)/config/classes.yaml"/>
     <param name="keyframes_only" value="$(arg keyframe_masks)"/>
   </node>
-  <node pkg="geoyolo_slam" type="slam_node" name="geoyolo_slam" output="screen">
+  <arg name="split_mapping" default="true" doc="tracking and local mapping as separate nodes (false: one SLAM node)"/>
+  <node pkg="geoyolo_slam" type="slam_node" name="$(eval 'geoyolo_tracking' if arg('split_mapping') else 'geoyolo_slam')"
+        output="screen">
     <remap from="camera/rgb/image_color" to="$(arg rgb)"/>
     <param name="masks" value="$(eval ('keyframes' if arg('keyframe_masks') else 'latest') if arg('detection') else 'none')"/>
     <remap from="camera/depth/image" to="$(arg depth)"/>
     <param name="config" value="$(arg config)"/>
-    <param name="mapping_mode" value="threaded"/>
+    <param name="mapping_mode" value="$(eval 'remote' if arg('split_mapping') else 'threaded')"/>
     <param name="depth_factor_16uc1" value="$(arg depth_factor_16uc1)"/>
+    <param name="output_dir" value="$(arg output_dir)"/>
+  </node>
+  <node if="$(arg split_mapping)" pkg="geoyolo_slam" type="local_mapping_node" name="geoyolo_local_mapping" output="screen">
+    <param name="config" value="$(arg config)"/>
     <param name="output_dir" value="$(arg output_dir)"/>
   </node>
   <arg name="dense" default="true"/>

@@ -14,6 +14,10 @@
   <arg name="dense" default="true" doc="run the dense mapping node: static cloud and OctoMap, saved to output_dir"/>
   <arg name="keyframe_masks" default="false"
        doc="real-time mode: only keyframes are segmented, tracking never waits and applies their masks late"/>
+  <arg name="split_mapping" default="true"
+       doc="tracking and local mapping as two nodes on map replicas (geoyolo/tracking/keyframe, geoyolo/map_update); false: one SLAM node"/>
+  <arg name="mapping_mode" value="$(eval 'remote' if arg('split_mapping') else ('lockstep' if arg('lockstep') else 'threaded'))"/>
+  <arg name="slam_name" value="$(eval 'geoyolo_tracking' if arg('split_mapping') else 'geoyolo_slam')"/>
   <arg name="masks" value="$(eval ('keyframes' if arg('keyframe_masks') else ('sync' if arg('lockstep') else 'latest')) if arg('detection') else 'none')"/>
 
   <node if="$(eval arg('detection') and not arg('nodelet'))" pkg="geoyolo_slam" type="detection_node"
@@ -24,19 +28,31 @@
     <param name="keyframes_only" value="$(arg keyframe_masks)"/>
   </node>
 
-  <node unless="$(arg nodelet)" pkg="geoyolo_slam" type="slam_node" name="geoyolo_slam" output="screen">
+  <node unless="$(arg nodelet)" pkg="geoyolo_slam" type="slam_node" name="$(arg slam_name)" output="screen">
     <param name="config" value="$(arg config)"/>
-    <param name="mapping_mode" value="$(eval 'lockstep' if arg('lockstep') else 'threaded')"/>
+    <param name="mapping_mode" value="$(arg mapping_mode)"/>
+    <param name="remote_lockstep" value="$(arg lockstep)"/>
     <param name="output_dir" value="$(arg output_dir)"/>
     <param name="masks" value="$(arg masks)"/>
   </node>
+  <node if="$(eval arg('split_mapping') and not arg('nodelet'))" pkg="geoyolo_slam" type="local_mapping_node"
+        name="geoyolo_local_mapping" output="screen">
+    <param name="config" value="$(arg config)"/>
+    <param name="output_dir" value="$(arg output_dir)"/>
+  </node>
   <group if="$(arg nodelet)">
     <node pkg="nodelet" type="nodelet" name="geoyolo_manager" args="manager" output="screen"/>
-    <node pkg="nodelet" type="nodelet" name="geoyolo_slam" args="load geoyolo_slam/SlamNodelet geoyolo_manager" output="screen">
+    <node pkg="nodelet" type="nodelet" name="$(arg slam_name)" args="load geoyolo_slam/SlamNodelet geoyolo_manager" output="screen">
       <param name="config" value="$(arg config)"/>
-      <param name="mapping_mode" value="$(eval 'lockstep' if arg('lockstep') else 'threaded')"/>
+      <param name="mapping_mode" value="$(arg mapping_mode)"/>
+      <param name="remote_lockstep" value="$(arg lockstep)"/>
       <param name="output_dir" value="$(arg output_dir)"/>
       <param name="masks" value="$(arg masks)"/>
+    </node>
+    <node if="$(arg split_mapping)" pkg="nodelet" type="nodelet" name="geoyolo_local_mapping"
+          args="load geoyolo_slam/LocalMappingNodelet geoyolo_manager" output="screen">
+      <param name="config" value="$(arg config)"/>
+      <param name="output_dir" value="$(arg output_dir)"/>
     </node>
     <node if="$(arg detection)" pkg="nodelet" type="nodelet" name="geoyolo_detection"
           args="load geoyolo_slam/DetectionNodelet geoyolo_manager" output="screen">

@@ -73,6 +73,27 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
     EXPECT_EQ(u->moving_probabilities.size(), u->point_ids.size());
     ++updates;
   });
+  // With tracking and local mapping as two nodes: every keyframe tracking
+  // sends is answered by one map update naming it.
+  bool check_map_updates = false;
+  pnh.param("check_map_updates", check_map_updates, false);
+  std::set<uint64_t> sent_keyframes, answered_keyframes;
+  size_t replica_points = 0;
+  auto tracking_kf_sub = nh.subscribe<geoyolo_slam::Keyframe>(
+      "geoyolo/tracking/keyframe", 1000, [&](const geoyolo_slam::KeyframeConstPtr& k) {
+        sent_keyframes.insert(k->id);
+        EXPECT_EQ(k->rgb.data.size(), 0u) << "no images to local mapping";
+        EXPECT_EQ(k->map_point_ids.size(), k->depths.size());
+        EXPECT_EQ(k->new_point_positions.size(), 3 * k->new_point_ids.size());
+        EXPECT_EQ(k->status_flags.size(), k->status_point_ids.size());
+      });
+  auto replica_update_sub = nh.subscribe<geoyolo_slam::MapUpdate>(
+      "geoyolo/map_update", 1000, [&](const geoyolo_slam::MapUpdateConstPtr& u) {
+        if (u->processed_keyframe_id == 0) return;
+        answered_keyframes.insert(u->processed_keyframe_id);
+        EXPECT_EQ(u->sync_point_descriptors.size(), 32 * u->sync_point_ids.size());
+        replica_points += u->sync_point_ids.size();
+      });
   auto cloud_sub = nh.subscribe<sensor_msgs::PointCloud2>("geoyolo/static_cloud", 2, [&](const sensor_msgs::PointCloud2ConstPtr& c) {
     EXPECT_EQ(c->header.frame_id, "map");
     cloud_points = static_cast<size_t>(c->width) * c->height;
@@ -102,7 +123,8 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
   while ((rgb_pub.getNumSubscribers() == 0 || depth_pub.getNumSubscribers() == 0 || pose_sub.getNumPublishers() == 0 ||
           ack_sub.getNumPublishers() == 0 || ((publish_masks || keyframe_masks) && masks_pub.getNumSubscribers() == 0) ||
           (keyframe_masks && kf_image_sub.getNumPublishers() == 0) ||
-          (check_dense && (cloud_sub.getNumPublishers() == 0 || kf_sub.getNumPublishers() == 0))) &&
+          (check_dense && (cloud_sub.getNumPublishers() == 0 || kf_sub.getNumPublishers() == 0)) ||
+          (check_map_updates && (tracking_kf_sub.getNumPublishers() == 0 || replica_update_sub.getNumPublishers() == 0))) &&
          ros::WallTime::now() < wait_until) {
     ros::spinOnce();
     ros::WallDuration(0.05).sleep();
@@ -174,6 +196,13 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
   std::printf("ROS graph, lockstep, %s, %d frames: ATE RMSE %.4f m (bound %.3f)\n", scenario.c_str(), frames,
               result.ate.rmse, max_ate);
   EXPECT_LT(result.ate.rmse, max_ate);
+  if (check_map_updates) {
+    std::printf("tracking sent %zu keyframes, local mapping answered %zu (%zu point states)\n", sent_keyframes.size(),
+                answered_keyframes.size(), replica_points);
+    EXPECT_GE(sent_keyframes.size(), 4u);
+    EXPECT_EQ(answered_keyframes, sent_keyframes);
+    EXPECT_GT(replica_points, 1000u);
+  }
   if (!check_dense) return;
   ASSERT_GE(keyframe_stamps.size(), 3u);
   if (keyframe_masks) {

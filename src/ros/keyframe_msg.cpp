@@ -1,6 +1,9 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "geoyolo_slam/ros/keyframe_msg.h"
 
+#include <sensor_msgs/point_cloud2_iterator.h>
+
+#include <algorithm>
 #include <cmath>
 
 #include "geoyolo_slam/common/error.h"
@@ -115,6 +118,227 @@ std::map<uint64_t, Eigen::Isometry3d> posesFromMapUpdate(const geoyolo_slam::Map
   std::map<uint64_t, Eigen::Isometry3d> out;
   for (size_t i = 0; i < msg.keyframe_ids.size(); ++i) out[msg.keyframe_ids[i]] = fromPoseMsg(msg.keyframe_poses[i]);
   return out;
+}
+
+namespace {
+
+void requireLength(size_t got, size_t want, const char* field, const char* msg) {
+  if (got != want) {
+    throw Error(std::string(msg) + ": " + field + " has " + std::to_string(got) + " entries, expected " +
+                std::to_string(want));
+  }
+}
+
+}  // namespace
+
+geoyolo_slam::Keyframe toKeyframeMsg(const mapping::KeyFramePacket& p, const std_msgs::Header& header) {
+  geoyolo_slam::Keyframe m;
+  m.header = header;
+  m.id = p.id;
+  m.frame_index = p.frame_id;
+  m.pose = toPoseMsg(p.T_cw.inverse());
+  const map::FeatureSet& f = p.features;
+  const size_t n = f.size();
+  m.keypoints.resize(4 * n);
+  m.raw_keypoints.resize(2 * n);
+  m.depths = f.depth;
+  m.instances = f.instance;
+  m.excluded = f.excluded;
+  m.map_point_ids = p.point_ids;
+  for (size_t i = 0; i < n; ++i) {
+    m.keypoints[4 * i] = f.points[i].x;
+    m.keypoints[4 * i + 1] = f.points[i].y;
+    m.keypoints[4 * i + 2] = static_cast<float>(f.keypoints[i].octave);
+    m.keypoints[4 * i + 3] = f.keypoints[i].angle;
+    m.raw_keypoints[2 * i] = f.keypoints[i].pt.x;
+    m.raw_keypoints[2 * i + 1] = f.keypoints[i].pt.y;
+  }
+  m.descriptors.resize(32 * n);
+  for (size_t i = 0; i < n; ++i) std::copy(f.descriptor(i), f.descriptor(i) + 32, m.descriptors.begin() + 32 * i);
+  for (const mapping::NewPoint& np : p.new_points) {
+    m.new_point_ids.push_back(np.id);
+    m.new_point_features.push_back(np.feature);
+    m.new_point_positions.insert(m.new_point_positions.end(), {np.position.x(), np.position.y(), np.position.z()});
+  }
+  for (const mapping::PointStatus& st : p.statuses) {
+    m.status_point_ids.push_back(st.id);
+    m.status_visible.push_back(st.visible);
+    m.status_found.push_back(st.found);
+    m.status_moving_probabilities.push_back(st.moving_probability);
+    m.status_flags.push_back(st.flags);
+  }
+  for (const map::TrackedObject& o : p.objects) {
+    geoyolo_slam::ObjectState s;
+    s.label = o.label;
+    s.track_id = o.track_id;
+    s.class_name = o.class_name;
+    s.group = o.group;
+    s.state = static_cast<uint8_t>(o.state);
+    s.outlier_ratio = static_cast<float>(o.outlier_ratio);
+    s.box = {o.box.x, o.box.y, o.box.width, o.box.height};
+    m.objects.push_back(s);
+  }
+  return m;
+}
+
+mapping::KeyFramePacket packetFromMsg(const geoyolo_slam::Keyframe& m) {
+  const char* what = "keyframe message";
+  mapping::KeyFramePacket p;
+  p.id = m.id;
+  p.frame_id = m.frame_index;
+  p.stamp = m.header.stamp.toSec();
+  p.T_cw = fromPoseMsg(m.pose).inverse();
+  const size_t n = m.depths.size();
+  requireLength(m.keypoints.size(), 4 * n, "keypoints", what);
+  requireLength(m.descriptors.size(), 32 * n, "descriptors", what);
+  requireLength(m.map_point_ids.size(), n, "map_point_ids", what);
+  if (!m.raw_keypoints.empty()) requireLength(m.raw_keypoints.size(), 2 * n, "raw_keypoints", what);
+  if (!m.instances.empty()) requireLength(m.instances.size(), n, "instances", what);
+  if (!m.excluded.empty()) requireLength(m.excluded.size(), n, "excluded", what);
+  requireLength(m.new_point_features.size(), m.new_point_ids.size(), "new_point_features", what);
+  requireLength(m.new_point_positions.size(), 3 * m.new_point_ids.size(), "new_point_positions", what);
+  const size_t ns = m.status_point_ids.size();
+  requireLength(m.status_visible.size(), ns, "status_visible", what);
+  requireLength(m.status_found.size(), ns, "status_found", what);
+  requireLength(m.status_moving_probabilities.size(), ns, "status_moving_probabilities", what);
+  requireLength(m.status_flags.size(), ns, "status_flags", what);
+  map::FeatureSet& f = p.features;
+  f.keypoints.resize(n);
+  f.points.resize(n);
+  for (size_t i = 0; i < n; ++i) {
+    f.points[i] = {m.keypoints[4 * i], m.keypoints[4 * i + 1]};
+    cv::KeyPoint& k = f.keypoints[i];
+    k.pt = m.raw_keypoints.empty() ? f.points[i] : cv::Point2f(m.raw_keypoints[2 * i], m.raw_keypoints[2 * i + 1]);
+    k.octave = static_cast<int>(m.keypoints[4 * i + 2]);
+    k.angle = m.keypoints[4 * i + 3];
+    if (k.octave < 0 || k.octave > 31) throw Error(std::string(what) + ": keypoint " + std::to_string(i) + " has octave " + std::to_string(k.octave));
+  }
+  f.descriptors.create(static_cast<int>(n), 32, CV_8U);
+  if (n > 0) std::copy(m.descriptors.begin(), m.descriptors.end(), f.descriptors.ptr<uint8_t>());
+  f.depth = m.depths;
+  f.instance = m.instances.empty() ? std::vector<uint16_t>(n, 0) : m.instances;
+  f.excluded = m.excluded.empty() ? std::vector<uint8_t>(n, 0) : m.excluded;
+  p.point_ids = m.map_point_ids;
+  for (size_t k = 0; k < m.new_point_ids.size(); ++k) {
+    p.new_points.push_back({m.new_point_ids[k], m.new_point_features[k],
+                            Eigen::Vector3d(m.new_point_positions[3 * k], m.new_point_positions[3 * k + 1],
+                                            m.new_point_positions[3 * k + 2])});
+  }
+  for (size_t k = 0; k < ns; ++k) {
+    p.statuses.push_back({m.status_point_ids[k], m.status_visible[k], m.status_found[k],
+                          m.status_moving_probabilities[k], m.status_flags[k]});
+  }
+  p.objects = objectsFromMsg(m);
+  return p;
+}
+
+geoyolo_slam::MapUpdate toMapUpdateMsg(const mapping::MapUpdatePacket& u, const std_msgs::Header& header) {
+  geoyolo_slam::MapUpdate m;
+  m.header = header;
+  m.processed_keyframe_id = u.keyframe_id;
+  for (const auto& [id, T_cw] : u.poses) {
+    m.keyframe_ids.push_back(id);
+    m.keyframe_poses.push_back(toPoseMsg(T_cw.inverse()));
+  }
+  m.culled_keyframe_ids = u.culled_keyframes;
+  for (const mapping::KeyFrameState& k : u.keyframes) {
+    m.sync_keyframe_ids.push_back(k.id);
+    m.sync_feature_counts.push_back(static_cast<uint32_t>(k.point_ids.size()));
+    m.sync_associations.insert(m.sync_associations.end(), k.point_ids.begin(), k.point_ids.end());
+  }
+  for (const mapping::PointState& s : u.points) {
+    m.sync_point_ids.push_back(s.id);
+    m.sync_point_reference_ids.push_back(s.reference_kf);
+    m.sync_point_positions.insert(m.sync_point_positions.end(), {s.position.x(), s.position.y(), s.position.z()});
+    m.sync_point_normals.insert(m.sync_point_normals.end(), {s.normal.x(), s.normal.y(), s.normal.z()});
+    m.sync_point_distances.insert(m.sync_point_distances.end(), {s.min_distance, s.max_distance});
+    m.sync_point_descriptors.insert(m.sync_point_descriptors.end(), s.descriptor.begin(), s.descriptor.end());
+  }
+  for (const mapping::ErasedPoint& e : u.erased_points) {
+    m.erased_point_ids.push_back(e.id);
+    m.erased_point_replacements.push_back(e.replacement);
+    m.erased_point_visible.push_back(e.visible);
+    m.erased_point_found.push_back(e.found);
+  }
+  for (const auto& [id, w] : u.connections) {
+    m.connection_keyframe_ids.push_back(id);
+    m.connection_weights.push_back(w);
+  }
+  return m;
+}
+
+mapping::MapUpdatePacket updateFromMsg(const geoyolo_slam::MapUpdate& m) {
+  const char* what = "map update message";
+  mapping::MapUpdatePacket u;
+  u.keyframe_id = m.processed_keyframe_id;
+  for (const auto& [id, T_wc] : posesFromMapUpdate(m)) u.poses.emplace_back(id, T_wc.inverse());
+  u.culled_keyframes = m.culled_keyframe_ids;
+  requireLength(m.sync_feature_counts.size(), m.sync_keyframe_ids.size(), "sync_feature_counts", what);
+  size_t total = 0;
+  for (uint32_t c : m.sync_feature_counts) total += c;
+  requireLength(m.sync_associations.size(), total, "sync_associations", what);
+  size_t at = 0;
+  for (size_t k = 0; k < m.sync_keyframe_ids.size(); ++k) {
+    mapping::KeyFrameState s;
+    s.id = m.sync_keyframe_ids[k];
+    s.point_ids.assign(m.sync_associations.begin() + static_cast<long>(at),
+                       m.sync_associations.begin() + static_cast<long>(at + m.sync_feature_counts[k]));
+    at += m.sync_feature_counts[k];
+    u.keyframes.push_back(std::move(s));
+  }
+  const size_t np = m.sync_point_ids.size();
+  requireLength(m.sync_point_reference_ids.size(), np, "sync_point_reference_ids", what);
+  requireLength(m.sync_point_positions.size(), 3 * np, "sync_point_positions", what);
+  requireLength(m.sync_point_normals.size(), 3 * np, "sync_point_normals", what);
+  requireLength(m.sync_point_distances.size(), 2 * np, "sync_point_distances", what);
+  requireLength(m.sync_point_descriptors.size(), 32 * np, "sync_point_descriptors", what);
+  for (size_t k = 0; k < np; ++k) {
+    mapping::PointState s;
+    s.id = m.sync_point_ids[k];
+    s.reference_kf = m.sync_point_reference_ids[k];
+    s.position = {m.sync_point_positions[3 * k], m.sync_point_positions[3 * k + 1], m.sync_point_positions[3 * k + 2]};
+    s.normal = {m.sync_point_normals[3 * k], m.sync_point_normals[3 * k + 1], m.sync_point_normals[3 * k + 2]};
+    s.min_distance = m.sync_point_distances[2 * k];
+    s.max_distance = m.sync_point_distances[2 * k + 1];
+    std::copy(m.sync_point_descriptors.begin() + static_cast<long>(32 * k),
+              m.sync_point_descriptors.begin() + static_cast<long>(32 * k + 32), s.descriptor.begin());
+    u.points.push_back(s);
+  }
+  const size_t ne = m.erased_point_ids.size();
+  requireLength(m.erased_point_replacements.size(), ne, "erased_point_replacements", what);
+  requireLength(m.erased_point_visible.size(), ne, "erased_point_visible", what);
+  requireLength(m.erased_point_found.size(), ne, "erased_point_found", what);
+  for (size_t k = 0; k < ne; ++k) {
+    u.erased_points.push_back({m.erased_point_ids[k], m.erased_point_replacements[k], m.erased_point_visible[k],
+                               m.erased_point_found[k]});
+  }
+  requireLength(m.connection_weights.size(), m.connection_keyframe_ids.size(), "connection_weights", what);
+  for (size_t k = 0; k < m.connection_keyframe_ids.size(); ++k) {
+    u.connections.emplace_back(m.connection_keyframe_ids[k], m.connection_weights[k]);
+  }
+  return u;
+}
+
+sensor_msgs::PointCloud2 mapPointsCloud(const map::Map& map, const std_msgs::Header& header) {
+  sensor_msgs::PointCloud2 cloud;
+  cloud.header = header;
+  sensor_msgs::PointCloud2Modifier mod(cloud);
+  mod.setPointCloud2Fields(5, "x", 1, sensor_msgs::PointField::FLOAT32, "y", 1, sensor_msgs::PointField::FLOAT32, "z",
+                           1, sensor_msgs::PointField::FLOAT32, "observations", 1, sensor_msgs::PointField::FLOAT32,
+                           "moving_probability", 1, sensor_msgs::PointField::FLOAT32);
+  const auto& points = map.mapPoints();
+  mod.resize(points.size());
+  sensor_msgs::PointCloud2Iterator<float> x(cloud, "x"), y(cloud, "y"), z(cloud, "z"), obs(cloud, "observations"),
+      prob(cloud, "moving_probability");
+  for (const auto& mp : points) {
+    *x = static_cast<float>(mp->position().x());
+    *y = static_cast<float>(mp->position().y());
+    *z = static_cast<float>(mp->position().z());
+    *obs = static_cast<float>(mp->numObservations());
+    *prob = static_cast<float>(mp->movingProbability());
+    ++x, ++y, ++z, ++obs, ++prob;
+  }
+  return cloud;
 }
 
 }  // namespace geoyolo::ros_io

@@ -1,11 +1,12 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
-// SlamNodelet, DenseNodelet, DetectionNodelet: the nodes in a nodelet
+// SlamNodelet, LocalMappingNodelet, DenseNodelet, DetectionNodelet: the nodes in a nodelet
 // manager (zero-copy images from a driver or the player in the same process).
 #include <nodelet/nodelet.h>
 #include <pluginlib/class_list_macros.hpp>
 
 #include "geoyolo_slam/ros/dense_ros.h"
 #include "geoyolo_slam/ros/detection_ros.h"
+#include "geoyolo_slam/ros/mapping_ros.h"
 #include "geoyolo_slam/ros/slam_ros.h"
 
 namespace geoyolo::ros_io {
@@ -42,9 +43,14 @@ class DetectionNodelet : public HostNodelet<DetectionRos> {
  public:
   DetectionNodelet() : HostNodelet("detection") {}
 };
+class LocalMappingNodelet : public HostNodelet<MappingRos> {
+ public:
+  LocalMappingNodelet() : HostNodelet("local mapping") {}
+};
 
 }  // namespace geoyolo::ros_io
 
 PLUGINLIB_EXPORT_CLASS(geoyolo::ros_io::SlamNodelet, nodelet::Nodelet)
 PLUGINLIB_EXPORT_CLASS(geoyolo::ros_io::DenseNodelet, nodelet::Nodelet)
 PLUGINLIB_EXPORT_CLASS(geoyolo::ros_io::DetectionNodelet, nodelet::Nodelet)
+PLUGINLIB_EXPORT_CLASS(geoyolo::ros_io::LocalMappingNodelet, nodelet::Nodelet)

@@ -26,7 +26,11 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
   if (!pnh_.getParam("config", config_path)) throw Error("parameter ~config (camera/SLAM YAML) is not set");
   config_ = system::loadSlamConfig(config_path);
   pnh_.param<std::string>("mapping_mode", mode, "threaded");
-  if (mode != "threaded" && mode != "lockstep") throw Error("~mapping_mode must be threaded or lockstep, not " + mode);
+  if (mode != "threaded" && mode != "lockstep" && mode != "remote") {
+    throw Error("~mapping_mode must be threaded, lockstep or remote, not " + mode);
+  }
+  remote_ = mode == "remote";
+  pnh_.param("remote_lockstep", remote_lockstep_, false);
   pnh_.param<std::string>("map_frame", map_frame_, "map");
   pnh_.param<std::string>("camera_frame", camera_frame_, "camera");
   pnh_.param<std::string>("output_dir", output_dir_, "");
@@ -42,17 +46,33 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
   }
   pnh_.param("keyframe_masks_timeout_frames", keyframe_masks_timeout_frames_, 30);
   config_.tracking.late_keyframe_masks = mask_mode_ == "keyframes";
-  slam_ = std::make_unique<system::SlamSystem>(
-      config_, mode == "lockstep" ? system::MappingMode::kLockstep : system::MappingMode::kThreaded);
+  slam_ = std::make_unique<system::SlamSystem>(config_, mode == "lockstep" ? system::MappingMode::kLockstep
+                                                        : remote_           ? system::MappingMode::kRemote
+                                                                            : system::MappingMode::kThreaded);
   pose_pub_ = nh_.advertise<geometry_msgs::PoseStamped>("geoyolo/pose", 10);
   path_pub_ = nh_.advertise<nav_msgs::Path>("geoyolo/path", 1);
   state_pub_ = nh_.advertise<std_msgs::String>("geoyolo/tracking_state", 10, true);
   image_pub_ = nh_.advertise<sensor_msgs::Image>("geoyolo/tracking_image", 1);
-  points_pub_ = nh_.advertise<sensor_msgs::PointCloud2>("geoyolo/map_points", 1, true);
   ack_pub_ = nh_.advertise<std_msgs::Header>("geoyolo/tracked", 10);
   // Keyframes carry their images: a deep queue so that lockstep runs lose none.
   keyframe_pub_ = nh_.advertise<geoyolo_slam::Keyframe>("geoyolo/keyframe", 100);
-  map_update_pub_ = nh_.advertise<geoyolo_slam::MapUpdate>("geoyolo/map_update", 20);
+  if (remote_) {
+    // The local_mapping node owns geoyolo/map_update and geoyolo/map_points.
+    remote_keyframe_pub_ = nh_.advertise<geoyolo_slam::Keyframe>("geoyolo/tracking/keyframe", 1000);
+    map_update_sub_ = nh_.subscribe("geoyolo/map_update", 100, &SlamRos::onMapUpdate, this,
+                                    ros::TransportHints().tcpNoDelay());
+    slam_->setRemoteMapping(
+        [this](const mapping::KeyFramePacket& p) {
+          std_msgs::Header header;
+          header.stamp.fromSec(p.stamp);
+          header.frame_id = map_frame_;
+          remote_keyframe_pub_.publish(toKeyframeMsg(p, header));
+        },
+        remote_lockstep_);
+  } else {
+    points_pub_ = nh_.advertise<sensor_msgs::PointCloud2>("geoyolo/map_points", 1, true);
+    map_update_pub_ = nh_.advertise<geoyolo_slam::MapUpdate>("geoyolo/map_update", 20);
+  }
   path_.header.frame_id = map_frame_;
 
   // Small queues: frames that arrive while tracking is busy are dropped, as a
@@ -70,7 +90,8 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
   sync_ = std::make_unique<message_filters::Synchronizer<SyncPolicy>>(SyncPolicy(10), rgb_sub_, depth_sub_);
   sync_->getPolicy()->setMaxIntervalDuration(ros::Duration(config_.camera.max_association_dt_s));
   sync_->registerCallback(boost::bind(&SlamRos::onFrame, this, _1, _2));
-  ROS_INFO("geoyolo: SLAM ready (%s, %s mapping), listening on %s and %s", config_path.c_str(), mode.c_str(),
+  ROS_INFO("geoyolo: %s ready (%s, %s mapping), listening on %s and %s", remote_ ? "tracking" : "SLAM",
+           config_path.c_str(), mode.c_str(),
            rgb_sub_.getTopic().c_str(), depth_sub_.getTopic().c_str());
 }
 
@@ -258,12 +279,38 @@ void SlamRos::onFrameWithMasks(const sensor_msgs::ImageConstPtr& rgb, const sens
   ack.stamp = rgb->header.stamp;
   ack.seq = static_cast<uint32_t>(frames_);
   ack.frame_id = state.data;
+  if (remote_ && remote_lockstep_ && r.keyframe) {
+    // Lockstep with a local_mapping node: the next frame waits for its answer.
+    std::lock_guard<std::mutex> lock(remote_mutex_);
+    if (slam_->lastKeyFrameAnswered() < r.keyframe_id) {
+      held_ack_ = ack;
+      held_ack_keyframe_ = r.keyframe_id;
+      return;
+    }
+  }
   ack_pub_.publish(ack);
+}
+
+void SlamRos::onMapUpdate(const geoyolo_slam::MapUpdateConstPtr& msg) {
+  if (msg->processed_keyframe_id == 0) return;  // not from a local_mapping node
+  try {
+    slam_->applyMapUpdate(updateFromMsg(*msg));
+  } catch (const std::exception& e) {
+    ROS_ERROR_THROTTLE(5.0, "geoyolo: map update for keyframe %lu ignored: %s",
+                       static_cast<unsigned long>(msg->processed_keyframe_id), e.what());
+    return;
+  }
+  std::lock_guard<std::mutex> lock(remote_mutex_);
+  if (held_ack_keyframe_ != 0 && slam_->lastKeyFrameAnswered() >= held_ack_keyframe_) {
+    ack_pub_.publish(held_ack_);
+    held_ack_keyframe_ = 0;
+  }
 }
 
 void SlamRos::publishKeyframe(const tracking::TrackingResult& r, const ros::Time& stamp, const cv::Mat& bgr,
                               const cv::Mat& depth_m, const cv::Mat& labels) {
-  const bool want_kf = keyframe_pub_.getNumSubscribers() > 0, want_update = map_update_pub_.getNumSubscribers() > 0;
+  const bool want_kf = keyframe_pub_.getNumSubscribers() > 0;
+  const bool want_update = map_update_pub_ && map_update_pub_.getNumSubscribers() > 0;
   if (!want_kf && !want_update) return;
   std_msgs::Header header;
   header.stamp = stamp;
@@ -282,28 +329,14 @@ void SlamRos::publishKeyframe(const tracking::TrackingResult& r, const ros::Time
 }
 
 void SlamRos::publishMapPoints(const ros::Time& stamp) {
-  if (points_pub_.getNumSubscribers() == 0) return;
+  if (!points_pub_ || points_pub_.getNumSubscribers() == 0) return;
+  std_msgs::Header header;
+  header.stamp = stamp;
+  header.frame_id = map_frame_;
   sensor_msgs::PointCloud2 cloud;
-  cloud.header.stamp = stamp;
-  cloud.header.frame_id = map_frame_;
-  sensor_msgs::PointCloud2Modifier mod(cloud);
-  mod.setPointCloud2Fields(5, "x", 1, sensor_msgs::PointField::FLOAT32, "y", 1, sensor_msgs::PointField::FLOAT32, "z",
-                           1, sensor_msgs::PointField::FLOAT32, "observations", 1, sensor_msgs::PointField::FLOAT32,
-                           "moving_probability", 1, sensor_msgs::PointField::FLOAT32);
   {
     std::lock_guard<std::mutex> lock(slam_->map().mutex());
-    const auto& points = slam_->map().mapPoints();
-    mod.resize(points.size());
-    sensor_msgs::PointCloud2Iterator<float> x(cloud, "x"), y(cloud, "y"), z(cloud, "z"), obs(cloud, "observations"),
-        prob(cloud, "moving_probability");
-    for (const auto& mp : points) {
-      *x = static_cast<float>(mp->position().x());
-      *y = static_cast<float>(mp->position().y());
-      *z = static_cast<float>(mp->position().z());
-      *obs = static_cast<float>(mp->numObservations());
-      *prob = static_cast<float>(mp->movingProbability());
-      ++x, ++y, ++z, ++obs, ++prob;
-    }
+    cloud = mapPointsCloud(slam_->map(), header);
   }
   points_pub_.publish(cloud);
 }

@@ -9,8 +9,11 @@
 #include <map>
 #include <vector>
 
+#include <sensor_msgs/PointCloud2.h>
+
 #include "geoyolo_slam/map/map.h"
 #include "geoyolo_slam/map/tracked_object.h"
+#include "geoyolo_slam/mapping/map_sync.h"
 
 namespace geoyolo::ros_io {
 
@@ -30,5 +33,23 @@ std::vector<map::TrackedObject> objectsFromMsg(const geoyolo_slam::Keyframe& msg
 geoyolo_slam::MapUpdate toMapUpdateMsg(const map::Map& map, const map::KeyFrame* newest, const std_msgs::Header& header);
 /// Poses by keyframe id; throws geoyolo::Error when the arrays disagree in length.
 std::map<uint64_t, Eigen::Isometry3d> posesFromMapUpdate(const geoyolo_slam::MapUpdate& msg);
+
+/// Tracking node -> local_mapping node (geoyolo/tracking/keyframe): the
+/// packet's fields, no images.
+geoyolo_slam::Keyframe toKeyframeMsg(const mapping::KeyFramePacket& packet, const std_msgs::Header& header);
+/// Throws geoyolo::Error naming the field when the arrays disagree in length
+/// or a pose is not finite.
+mapping::KeyFramePacket packetFromMsg(const geoyolo_slam::Keyframe& msg);
+
+/// local_mapping node -> tracking node and dense mapping: the update's
+/// replica fields, every keyframe's pose and the culled ones. The caller adds
+/// the newest keyframe's points (point_ids, ...) and removed_keyframe_ids.
+geoyolo_slam::MapUpdate toMapUpdateMsg(const mapping::MapUpdatePacket& update, const std_msgs::Header& header);
+/// Throws geoyolo::Error naming the field when the arrays disagree in length.
+mapping::MapUpdatePacket updateFromMsg(const geoyolo_slam::MapUpdate& msg);
+
+/// The sparse map as geoyolo/map_points (x, y, z, observations,
+/// moving_probability). The caller holds the map mutex.
+sensor_msgs::PointCloud2 mapPointsCloud(const map::Map& map, const std_msgs::Header& header);
 
 }  // namespace geoyolo::ros_io

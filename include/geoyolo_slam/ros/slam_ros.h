@@ -9,7 +9,9 @@
 #include <ros/ros.h>
 #include <sensor_msgs/Image.h>
 #include <tf2_ros/transform_broadcaster.h>
+#include <geoyolo_slam/MapUpdate.h>
 #include <geoyolo_slam/ObjectMasks.h>
+#include <std_msgs/Header.h>
 
 #include <deque>
 #include <mutex>
@@ -21,7 +23,8 @@
 
 namespace geoyolo::ros_io {
 
-/// The ROS face of the SLAM core (tracking + local mapping in one process):
+/// The ROS face of the SLAM core (tracking + local mapping in one process,
+/// or tracking alone with ~mapping_mode:=remote beside a local_mapping node):
 /// subscribes rgb + depth through an approximate-time synchronizer and
 /// publishes the pose (stamped with the image stamp), tf map -> camera, the
 /// path, the tracking state and image, the sparse map and a per-frame
@@ -49,6 +52,19 @@ class SlamRos {
   void publishKeyframe(const tracking::TrackingResult& r, const ros::Time& stamp, const cv::Mat& bgr,
                        const cv::Mat& depth_m, const cv::Mat& labels);
   void publishTrackingImage(const sensor_msgs::ImageConstPtr& rgb, const cv::Mat& bgr, const std::string& state);
+  void onMapUpdate(const geoyolo_slam::MapUpdateConstPtr& msg);
+
+  // ~mapping_mode:=remote: this node is the tracking node. Keyframes go to
+  // the local_mapping node on geoyolo/tracking/keyframe, its answers come
+  // back on geoyolo/map_update and update the map replica. With
+  // ~remote_lockstep the acknowledgement of a keyframe's frame waits for the
+  // answer (the lockstep player then waits too).
+  bool remote_ = false, remote_lockstep_ = false;
+  ros::Publisher remote_keyframe_pub_;
+  ros::Subscriber map_update_sub_;
+  std::mutex remote_mutex_;
+  std_msgs::Header held_ack_;
+  uint64_t held_ack_keyframe_ = 0;
 
   ros::NodeHandle nh_, pnh_;
   std::unique_ptr<system::SlamSystem> slam_;

@@ -1,0 +1,52 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#pragma once
+
+#include <geoyolo_slam/Keyframe.h>
+#include <ros/ros.h>
+
+#include <memory>
+#include <mutex>
+#include <string>
+
+#include "geoyolo_slam/common/timing.h"
+#include "geoyolo_slam/mapping/mapping_server.h"
+#include "geoyolo_slam/system/slam_config.h"
+
+namespace geoyolo::ros_io {
+
+/// The ROS face of local mapping on its own map replica (DESIGN.md 11): the
+/// local_mapping node / LocalMappingNodelet. Takes the tracking node's
+/// keyframes on geoyolo/tracking/keyframe (in order, none dropped), runs
+/// point creation, fusion, culling and local BA, and publishes what changed
+/// on geoyolo/map_update (tracking's replica and the dense mapper read it)
+/// and the sparse map on geoyolo/map_points. Writes mapping_timing.csv to
+/// ~output_dir on shutdown.
+///
+/// Threading: one keyframe at a time (a mutex around the server, so a
+/// multi-threaded nodelet manager cannot interleave two).
+class MappingRos {
+ public:
+  /// Throws geoyolo::Error (with the parameter named) on a bad configuration.
+  MappingRos(ros::NodeHandle nh, ros::NodeHandle pnh);
+  ~MappingRos();
+  void writeOutputs();
+
+ private:
+  void onKeyframe(const geoyolo_slam::KeyframeConstPtr& msg);
+
+  ros::NodeHandle nh_, pnh_;
+  system::SlamConfig config_;
+  TimingLog timing_;
+  std::unique_ptr<camera::PinholeCamera> camera_;
+  std::unique_ptr<mapping::MappingServer> server_;
+  std::mutex mutex_;
+  std::string map_frame_, output_dir_;
+  double map_points_period_s_ = 1.0;
+  ros::Time last_points_pub_;
+  ros::Subscriber keyframe_sub_;
+  ros::Publisher update_pub_, points_pub_;
+  size_t refused_ = 0;
+  bool outputs_written_ = false;
+};
+
+}  // namespace geoyolo::ros_io

@@ -1,0 +1,96 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "geoyolo_slam/ros/mapping_ros.h"
+
+#include <geoyolo_slam/MapUpdate.h>
+#include <sensor_msgs/PointCloud2.h>
+
+#include <filesystem>
+
+#include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/io/atomic_file.h"
+#include "geoyolo_slam/ros/keyframe_msg.h"
+
+namespace geoyolo::ros_io {
+
+MappingRos::MappingRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
+  std::string config_path;
+  if (!pnh_.getParam("config", config_path)) throw Error("parameter ~config (camera/SLAM YAML) is not set");
+  config_ = system::loadSlamConfig(config_path);
+  pnh_.param<std::string>("map_frame", map_frame_, "map");
+  pnh_.param<std::string>("output_dir", output_dir_, "");
+  pnh_.param("map_points_period_s", map_points_period_s_, 1.0);
+  camera_ = std::make_unique<camera::PinholeCamera>(config_.camera);
+  server_ = std::make_unique<mapping::MappingServer>(*camera_, config_.orb, config_.mapping, &timing_);
+  update_pub_ = nh_.advertise<geoyolo_slam::MapUpdate>("geoyolo/map_update", 100);
+  points_pub_ = nh_.advertise<sensor_msgs::PointCloud2>("geoyolo/map_points", 1, true);
+  // Keyframes are never dropped: a lost one would leave the replicas apart.
+  keyframe_sub_ = nh_.subscribe("geoyolo/tracking/keyframe", 1000, &MappingRos::onKeyframe, this,
+                                ros::TransportHints().tcpNoDelay());
+  ROS_INFO("geoyolo: local mapping ready (%s), keyframes from %s", config_path.c_str(),
+           keyframe_sub_.getTopic().c_str());
+}
+
+MappingRos::~MappingRos() {
+  try {
+    writeOutputs();
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "geoyolo local mapping: could not write outputs: %s\n", e.what());
+  }
+}
+
+void MappingRos::onKeyframe(const geoyolo_slam::KeyframeConstPtr& msg) {
+  std::lock_guard<std::mutex> guard(mutex_);
+  mapping::MapUpdatePacket update;
+  try {
+    const mapping::KeyFramePacket packet = packetFromMsg(*msg);
+    ScopedTimer t(&timing_, "mapping.keyframe_message");
+    update = server_->process(packet);
+  } catch (const std::exception& e) {
+    if (++refused_ <= 5) ROS_ERROR("geoyolo local mapping: keyframe %lu refused: %s", static_cast<unsigned long>(msg->id), e.what());
+    return;
+  }
+  std_msgs::Header header;
+  header.stamp = msg->header.stamp;
+  header.frame_id = map_frame_;
+  geoyolo_slam::MapUpdate out = toMapUpdateMsg(update, header);
+  {
+    map::Map& map = server_->map();
+    std::lock_guard<std::mutex> lock(map.mutex());
+    for (const map::KeyFramePtr& kf : map.allKeyFrames()) {
+      if (kf->isBad()) out.removed_keyframe_ids.push_back(kf->id());
+    }
+    if (const map::KeyFramePtr kf = map.keyframeById(update.keyframe_id)) {
+      for (const map::MapPointPtr& mp : kf->mapPoints()) {
+        if (!mp || mp->isBad()) continue;
+        out.point_ids.push_back(mp->id());
+        const Eigen::Vector3d& p = mp->position();
+        out.point_positions.insert(out.point_positions.end(), {float(p.x()), float(p.y()), float(p.z())});
+        out.moving_probabilities.push_back(static_cast<float>(mp->movingProbability()));
+      }
+    }
+  }
+  update_pub_.publish(out);
+  if (points_pub_.getNumSubscribers() > 0 && (header.stamp - last_points_pub_).toSec() >= map_points_period_s_) {
+    sensor_msgs::PointCloud2 cloud;
+    {
+      std::lock_guard<std::mutex> lock(server_->map().mutex());
+      cloud = mapPointsCloud(server_->map(), header);
+    }
+    points_pub_.publish(cloud);
+    last_points_pub_ = header.stamp;
+  }
+}
+
+void MappingRos::writeOutputs() {
+  if (outputs_written_) return;
+  outputs_written_ = true;
+  if (output_dir_.empty()) return;
+  std::lock_guard<std::mutex> guard(mutex_);
+  io::ensureDirectory(output_dir_);
+  const std::string path = (std::filesystem::path(output_dir_) / "mapping_timing.csv").string();
+  io::writeFileAtomically(path, timing_.csv());
+  std::fprintf(stderr, "geoyolo local mapping: %zu keyframes processed (%zu refused); %s written\n",
+               server_->keyframes(), refused_, path.c_str());
+}
+
+}  // namespace geoyolo::ros_io

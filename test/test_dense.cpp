@@ -87,6 +87,9 @@ dense::DenseKeyFrameInput input(const View& v, uint64_t id) {
 struct InpaintError {
   double colour = 0, depth = 0;
   size_t pixels = 0;
+  // The same over the interpolated pixels only.
+  double interp_colour = 0, interp_depth = 0;
+  size_t interp_pixels = 0;
 };
 
 /// Mean absolute colour (grey levels, over channels) and depth error of the
@@ -101,11 +104,15 @@ InpaintError inpaintError(const dense::RestoredImage& r, const View& v) {
       if (!(zt > 0.4f && zt < 4.0f)) continue;
       const cv::Vec3b a = r.bgr.at<cv::Vec3b>(y, x), b = v.truth_bgr.at<cv::Vec3b>(y, x);
       e.colour += (std::abs(a[0] - b[0]) + std::abs(a[1] - b[1]) + std::abs(a[2] - b[2])) / 3.0;
-      e.depth += std::abs(r.depth_m.at<float>(y, x) - zt);
+      const double ec = (std::abs(a[0] - b[0]) + std::abs(a[1] - b[1]) + std::abs(a[2] - b[2])) / 3.0;
+      const double ed = std::abs(r.depth_m.at<float>(y, x) - zt);
+      e.depth += ed;
       ++e.pixels;
+      if (f == dense::kInterpolated) e.interp_colour += ec, e.interp_depth += ed, ++e.interp_pixels;
     }
   }
   if (e.pixels) e.colour /= e.pixels, e.depth /= e.pixels;
+  if (e.interp_pixels) e.interp_colour /= e.interp_pixels, e.interp_depth /= e.interp_pixels;
   return e;
 }
 
@@ -204,6 +211,8 @@ TEST(Restoration, MultiViewFillBeatsInterpolationAlone) {
       const dense::RestoredImage r = dense::restoreKeyFrame(target.bgr, target.depth, removed, target.T_wc, src, K, *variants[v]);
       const InpaintError e = inpaintError(r, target);
       sum[v].colour += e.colour / 4, sum[v].depth += e.depth / 4, sum[v].pixels += e.pixels;
+      sum[v].interp_colour += e.interp_colour / 4, sum[v].interp_depth += e.interp_depth / 4;
+      sum[v].interp_pixels += e.interp_pixels;
       if (v == 3) {
         EXPECT_LT(r.unfilled, r.removed / 20) << "t=" << t_target;
       }
@@ -211,7 +220,9 @@ TEST(Restoration, MultiViewFillBeatsInterpolationAlone) {
   }
   const char* names[4] = {"plain bilinear", "edge-aware bilinear", "multi-view + plain", "multi-view + edge-aware"};
   for (int v = 0; v < 4; ++v)
-    std::printf("%-24s colour %6.2f  depth %.4f m  (%zu px)\n", names[v], sum[v].colour, sum[v].depth, sum[v].pixels);
+    std::printf("%-24s colour %6.2f  depth %.4f m  (%zu px); interpolated only: colour %6.2f depth %.4f m (%zu px)\n",
+                names[v], sum[v].colour, sum[v].depth, sum[v].pixels, sum[v].interp_colour, sum[v].interp_depth,
+                sum[v].interp_pixels);
   // The multi-view fill recovers the true background; interpolation alone cannot.
   EXPECT_LT(sum[3].colour, 0.6 * sum[0].colour);
   EXPECT_LT(sum[3].depth, 0.5 * sum[0].depth);

@@ -11,6 +11,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <random>
 #include <opencv2/imgproc.hpp>
 
 #include "geoyolo_slam/common/error.h"
@@ -18,6 +19,7 @@
 #include "geoyolo_slam/dense/dense_eval.h"
 #include "geoyolo_slam/dense/dense_mapper.h"
 #include "geoyolo_slam/detection/segmentation.h"
+#include "geoyolo_slam/io/tum_dataset.h"
 #include "geoyolo_slam/synth/sequence.h"
 #include "test_support.h"
 
@@ -232,6 +234,54 @@ TEST(Restoration, MultiViewFillBeatsInterpolationAlone) {
   EXPECT_LT(sum[3].colour, sum[2].colour * 1.02);
   EXPECT_LT(sum[3].depth, sum[2].depth * 1.02);
   EXPECT_LT(sum[1].depth, sum[0].depth * 1.02);
+}
+
+// Real frames, holes of a few tens of pixels whose hidden pixels are known:
+// the first 200 Bonn crowd frames show no person (YOLO finds none), so any
+// region of them is static background. This is the hole size the edge-aware
+// weight is meant for (what the multi-view fill leaves); on whole-person
+// holes it ties (docs/dense_mapping.md, scripts/geoyolo bench inpaint).
+TEST(Interpolation, EdgeAwareBeatsPlainBilinearOnSmallHolesInRealFrames) {
+  GEOYOLO_REQUIRE_SHARED("data/rgbd_bonn_crowd_300/rgb.txt");
+  const io::TumDatasetReader reader(test::sharedDir() + "/data/rgbd_bonn_crowd_300", io::TumDatasetReader::Options{});
+  ASSERT_GT(reader.size(), 200u);
+  const dense::RestorationParams defaults;
+  ASSERT_GT(defaults.lambda_colour, 0.0);
+  std::mt19937 rng(7);
+  double colour[2] = {0, 0}, depth[2] = {0, 0};
+  size_t pixels = 0, depth_pixels = 0;
+  for (size_t i = 0; i < 200; i += 15) {
+    const io::RgbdFrame f = reader.load(i);
+    for (int k = 0; k < 4; ++k) {
+      cv::Mat hole = cv::Mat::zeros(f.bgr.size(), CV_8U);
+      std::uniform_int_distribution<int> w(20, 90), h(60, 220), cx(60, f.bgr.cols - 60), cy(60, f.bgr.rows - 60);
+      cv::ellipse(hole, {cx(rng), cy(rng)}, {w(rng) / 2, h(rng) / 2}, std::uniform_real_distribution<double>(0, 30)(rng),
+                  0, 360, cv::Scalar(255), -1);
+      for (int v = 0; v < 2; ++v) {
+        cv::Mat bgr = f.bgr.clone(), d = f.depth_m.clone();
+        bgr.setTo(cv::Scalar(0, 0, 0), hole);
+        d.setTo(0, hole);
+        dense::interpolateHoles(bgr, d, hole, v ? defaults.lambda_colour : 0.0, v ? defaults.lambda_depth : 0.0,
+                                defaults.max_search_px);
+        for (int y = 0; y < hole.rows; ++y) {
+          for (int x = 0; x < hole.cols; ++x) {
+            if (!hole.at<uint8_t>(y, x)) continue;
+            const cv::Vec3b a = bgr.at<cv::Vec3b>(y, x), t = f.bgr.at<cv::Vec3b>(y, x);
+            colour[v] += (std::abs(a[0] - t[0]) + std::abs(a[1] - t[1]) + std::abs(a[2] - t[2])) / 3.0;
+            pixels += v == 0;
+            const float zt = f.depth_m.at<float>(y, x), ze = d.at<float>(y, x);
+            if (zt > 0 && ze > 0) depth[v] += std::abs(zt - ze), depth_pixels += v == 0;
+          }
+        }
+      }
+    }
+  }
+  ASSERT_GT(pixels, 100000u);
+  for (int v = 0; v < 2; ++v) colour[v] /= static_cast<double>(pixels), depth[v] /= static_cast<double>(depth_pixels);
+  std::printf("real frames, 56 holes: plain colour %.3f depth %.4f m; edge-aware colour %.3f depth %.4f m\n", colour[0],
+              depth[0], colour[1], depth[1]);
+  EXPECT_LT(colour[1], 0.995 * colour[0]);
+  EXPECT_LT(depth[1], 0.99 * depth[0]);
 }
 
 namespace {

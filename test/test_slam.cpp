@@ -176,7 +176,8 @@ void renderFrame(const synth::SyntheticScene& scene, int i, cv::Mat& bgr, cv::Ma
 // Tracking and local mapping as two replicas exchanging keyframe and
 // map-update packets (the tracking and local_mapping nodes) must give the
 // shared-map system's trajectory, and after every update the two maps must
-// agree on keyframes, associations, covisibility and points.
+// agree on keyframes, associations, covisibility and points (tracking
+// counters included: local mapping's fusions add them up).
 TEST(Replication, TwoReplicasTrackLikeOneSharedMap) {
   synth::SceneContent content;
   synth::CameraMotion motion;
@@ -195,7 +196,7 @@ TEST(Replication, TwoReplicasTrackLikeOneSharedMap) {
         tracking.applyMapUpdate(update);
         ++updates;
         std::lock_guard<std::mutex> a(tracking.map().mutex()), b(server.map().mutex());
-        const std::string d = mapping::replicaDifference(tracking.map(), server.map(), packet.id, false);
+        const std::string d = mapping::replicaDifference(tracking.map(), server.map(), packet.id, true);
         if (first_difference.empty() && !d.empty()) first_difference = "after keyframe " + std::to_string(packet.id) + ": " + d;
         for (const map::MapPointPtr& mp : server.map().mapPoints()) {
           const map::MapPointPtr other = tracking.map().mapPointById(mp->id());
@@ -220,9 +221,7 @@ TEST(Replication, TwoReplicasTrackLikeOneSharedMap) {
   EXPECT_EQ(tracking.lastKeyFrameAnswered(), tracking.lastKeyFrameSent());
   EXPECT_GT(packet_points, 1000u) << "keyframes carry the points tracking made";
   EXPECT_EQ(first_difference, "");
-  // Tracking counters can differ where local mapping fuses chains of points
-  // made in one step; they must stay rare.
-  EXPECT_LT(counter_mismatches, compared_points / 100 + 1);
+  EXPECT_EQ(counter_mismatches, 0u) << "tracking counters, fusions included";
   const io::Trajectory a = shared.frameTrajectory(), b = tracking.frameTrajectory();
   ASSERT_EQ(a.size(), b.size());
   double max_diff = 0;

@@ -236,18 +236,26 @@ size_t applyMapUpdate(const MapUpdatePacket& update, map::Map& map) {
     }
     return nullptr;
   };
-  std::unordered_set<uint64_t> never_seen;  // made and erased within one step of local mapping
+  // A point erased here recorded its counters when it was erased, those of
+  // the points fused into it before included. Known points are fused
+  // straight into the final survivor below (with their own counters), so a
+  // point never seen here passes on only its own share.
+  std::unordered_map<uint64_t, std::pair<int, int>> absorbed;
   for (const ErasedPoint& e : update.erased_points) {
-    if (!map.mapPointById(e.id)) never_seen.insert(e.id);
+    if (!e.replacement) continue;
+    auto& a = absorbed[e.replacement];
+    a.first += e.visible, a.second += e.found;
   }
   for (const ErasedPoint& e : update.erased_points) {
     const map::MapPointPtr mp = map.mapPointById(e.id);
     const map::MapPointPtr rep = e.replacement ? survivor(e.replacement) : nullptr;
     if (!mp) {
-      // Its counters go to the survivor, unless the point it went into was
-      // never seen here either: that one's counters already hold them.
-      if (rep && !never_seen.count(e.replacement)) {
-        rep->setTrackingCounts(rep->visibleCount() + e.visible, rep->foundCount() + e.found);
+      // Made and erased within one step of local mapping: never seen here.
+      if (rep) {
+        const auto it = absorbed.find(e.id);
+        const int v = e.visible - (it == absorbed.end() ? 0 : it->second.first);
+        const int f = e.found - (it == absorbed.end() ? 0 : it->second.second);
+        rep->setTrackingCounts(rep->visibleCount() + std::max(v, 0), rep->foundCount() + std::max(f, 0));
       }
       continue;
     }

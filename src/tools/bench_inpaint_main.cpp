@@ -43,17 +43,18 @@ int main(int argc, char** argv) {
   std::string folder, model = "../shared/models/yolov8n-seg-320.onnx";
   double lambda_colour = geoyolo::dense::RestorationParams{}.lambda_colour;
   double lambda_depth = geoyolo::dense::RestorationParams{}.lambda_depth;
-  int step = 15, ellipses = 4, seed = 7;
+  int step = 15, ellipses = 4, seed = 7, reach = 400;
   try {
     for (geoyolo::cli::Args args(argc, argv); args.next();) {
       const std::string& a = args.current();
       if (args.help()) {
         std::printf(
             "usage: geoyolo_bench_inpaint <dataset-folder> [--model M.onnx] [--lambda-colour L] [--lambda-depth L]\n"
-            "                             [--step N] [--ellipses N] [--seed S]\n"
+            "                             [--step N] [--ellipses N] [--seed S] [--reach PX]\n"
             "  every N-th frame is segmented; frames without a person get the holes (N random ellipses\n"
             "  each, and every person mask of the other frames), filled by plain and edge-aware bilinear\n"
-            "  interpolation and compared with the hidden pixels\n");
+            "  interpolation and compared with the hidden pixels. --reach: how far the interpolation looks\n"
+            "  for valid pixels (default 400, so that whole-person holes fill; the mapper's is 60)\n");
         return 0;
       } else if (a == "--model") {
         model = args.value();
@@ -67,6 +68,8 @@ int main(int argc, char** argv) {
         ellipses = std::stoi(args.value());
       } else if (a == "--seed") {
         seed = std::stoi(args.value());
+      } else if (a == "--reach") {
+        reach = std::max(1, std::stoi(args.value()));
       } else if (!a.empty() && a[0] == '-') {
         throw geoyolo::Error("unknown option " + a);
       } else {
@@ -111,7 +114,7 @@ int main(int argc, char** argv) {
           cv::Mat bgr = f.bgr.clone(), depth = f.depth_m.clone();
           bgr.setTo(cv::Scalar(0, 0, 0), hole);
           depth.setTo(0, hole);
-          geoyolo::dense::interpolateHoles(bgr, depth, hole, v ? lambda_colour : 0.0, v ? lambda_depth : 0.0, 400);
+          geoyolo::dense::interpolateHoles(bgr, depth, hole, v ? lambda_colour : 0.0, v ? lambda_depth : 0.0, reach);
           accumulate(hole, bgr, depth, f, err[kind][v]);
         }
       }

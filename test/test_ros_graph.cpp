@@ -130,6 +130,23 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
     ros::WallDuration(0.05).sleep();
   }
   ASSERT_GT(rgb_pub.getNumSubscribers(), 0u) << "SLAM node did not subscribe";
+  if (check_map_updates) {
+    // Bad input first: a keyframe whose arrays disagree must be refused with
+    // an error while local mapping goes on serving tracking's keyframes.
+    auto bad_pub = nh.advertise<geoyolo_slam::Keyframe>("geoyolo/tracking/keyframe", 1);
+    const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(10.0);
+    while (bad_pub.getNumSubscribers() < 2 && ros::WallTime::now() < until) ros::WallDuration(0.05).sleep();
+    geoyolo_slam::Keyframe bad;
+    bad.id = 1;
+    bad.pose.orientation.w = 1.0;
+    bad.depths.assign(10, 1.0f);
+    bad.keypoints.assign(40, 1.0f);
+    bad.map_point_ids.assign(10, -1);
+    bad.descriptors.assign(7, 0);  // 7 bytes for 10 keypoints
+    bad_pub.publish(bad);
+    ros::WallDuration(0.5).sleep();
+    sent_keyframes.clear();  // the test's own message is no keyframe of tracking's
+  }
 
   synth::SceneContent content;
   synth::CameraMotion motion;

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "geoyolo_slam/mapping/mapping_server.h"
 
+#include <cstdio>
 #include <mutex>
 
 #include "geoyolo_slam/common/error.h"
@@ -35,6 +36,54 @@ MapUpdatePacket MappingServer::process(const KeyFramePacket& packet) {
     if (e.replacement) replaced_[e.id] = e.replacement;
   }
   return collectMapUpdate(map_, *kf, erased_, reported_bad_);
+}
+
+MappingWorker::MappingWorker(MappingServer& server, UpdateSink sink)
+    : server_(server), sink_(std::move(sink)), thread_(&MappingWorker::run, this) {}
+
+MappingWorker::~MappingWorker() {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stopping_ = true;
+  }
+  cv_.notify_all();
+  thread_.join();
+}
+
+void MappingWorker::submit(KeyFramePacket packet) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    queue_.push_back(std::move(packet));
+  }
+  cv_.notify_one();
+}
+
+void MappingWorker::drain() {
+  std::unique_lock<std::mutex> lock(mutex_);
+  drained_cv_.wait(lock, [this] { return queue_.empty() && !busy_; });
+}
+
+void MappingWorker::run() {
+  for (;;) {
+    KeyFramePacket packet;
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      cv_.wait(lock, [this] { return stopping_ || !queue_.empty(); });
+      if (queue_.empty()) return;  // stopping, all answered
+      packet = std::move(queue_.front());
+      queue_.pop_front();
+      busy_ = true;
+    }
+    try {
+      sink_(server_.process(packet));
+    } catch (const std::exception& e) {
+      if (++refused_ <= 5) std::fprintf(stderr, "geoyolo: local mapping refused keyframe %lu: %s\n",
+                                        static_cast<unsigned long>(packet.id), e.what());
+    }
+    std::lock_guard<std::mutex> lock(mutex_);
+    busy_ = false;
+    if (queue_.empty()) drained_cv_.notify_all();
+  }
 }
 
 }  // namespace geoyolo::mapping

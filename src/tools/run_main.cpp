@@ -30,7 +30,7 @@ void onSignal(int) { g_interrupted = true; }
 void usage(FILE* out) {
   std::fprintf(out,
                "usage: geoyolo_run <dataset-folder|bag> --config FILE [--out DIR] [--max-frames N]\n"
-               "                   [--mapping lockstep|threaded|replicated] [--masks none|oracle|yolo|DIR] [--model M.onnx]\n"
+               "                   [--mapping lockstep|threaded|replicated|replicated-threaded] [--masks none|oracle|yolo|DIR] [--model M.onnx]\n"
                "                   [--model-size 320|640] [--dynamics off|semantic|geometry|full] [--dense] [--quiet]\n"
                "                   [--mode lockstep|realtime] [--mask-delay FRAMES]\n"
                "\n"
@@ -45,6 +45,7 @@ void usage(FILE* out) {
                "  --mapping threaded  local mapping in its own thread (real-time behaviour)\n"
                "  --mapping replicated  local mapping on its own map replica, exchanging keyframe and map-update\n"
                "                      packets as the tracking and local_mapping nodes do (lockstep)\n"
+               "  --mapping replicated-threaded  the same with local mapping answering from its own thread\n"
                "  --masks     instance masks: none, oracle (synthetic ground truth), yolo (--model) or a folder\n"
                "              written by geoyolo_detect --masks-out; default: oracle for a synthetic sequence,\n"
                "              yolo when --model is given, else none\n"
@@ -115,8 +116,8 @@ int main(int argc, char** argv) {
       usage(stderr);
       return 2;
     }
-    if (mapping != "lockstep" && mapping != "threaded" && mapping != "replicated")
-      throw geoyolo::Error("--mapping must be lockstep, threaded or replicated");
+    if (mapping != "lockstep" && mapping != "threaded" && mapping != "replicated" && mapping != "replicated-threaded")
+      throw geoyolo::Error("--mapping must be lockstep, threaded, replicated or replicated-threaded");
     if (timing_mode != "lockstep" && timing_mode != "realtime") throw geoyolo::Error("--mode must be lockstep or realtime");
     if (mask_delay < 0) throw geoyolo::Error("--mask-delay must be >= 0");
     const bool realtime = timing_mode == "realtime";
@@ -157,10 +158,17 @@ int main(int argc, char** argv) {
                                               : geoyolo::system::MappingMode::kRemote;
     geoyolo::system::SlamSystem slam(config, mode);
     std::unique_ptr<geoyolo::mapping::MappingServer> server;
+    std::unique_ptr<geoyolo::mapping::MappingWorker> worker;
     if (mode == geoyolo::system::MappingMode::kRemote) {
       server = std::make_unique<geoyolo::mapping::MappingServer>(slam.camera(), config.orb, config.mapping, &slam.timing());
-      slam.setRemoteMapping([&](const geoyolo::mapping::KeyFramePacket& p) { slam.applyMapUpdate(server->process(p)); },
-                            true);
+      if (mapping == "replicated") {
+        slam.setRemoteMapping([&](const geoyolo::mapping::KeyFramePacket& p) { slam.applyMapUpdate(server->process(p)); },
+                              true);
+      } else {  // replicated-threaded: answers come from another thread, late
+        worker = std::make_unique<geoyolo::mapping::MappingWorker>(
+            *server, [&slam](const geoyolo::mapping::MapUpdatePacket& u) { slam.applyMapUpdate(u); });
+        slam.setRemoteMapping([&](const geoyolo::mapping::KeyFramePacket& p) { worker->submit(p); }, false);
+      }
     }
     std::unique_ptr<geoyolo::dense::DenseMapper> dense;
     if (dense_on) {
@@ -300,6 +308,7 @@ int main(int argc, char** argv) {
     deliver(static_cast<size_t>(-1));  // masks still in flight at the end
     if (g_interrupted) std::fprintf(stderr, "geoyolo_run: interrupted: writing outputs of %zu frames\n", processed);
     slam.finish();
+    if (worker) worker->drain();
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
     const auto traj = slam.frameTrajectory();

@@ -1,7 +1,13 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #pragma once
 
+#include <atomic>
+#include <condition_variable>
+#include <deque>
+#include <functional>
 #include <memory>
+#include <mutex>
+#include <thread>
 #include <unordered_map>
 #include <utility>
 #include <vector>
@@ -45,6 +51,32 @@ class MappingServer {
   std::vector<uint64_t> reported_bad_;
   uint64_t last_id_ = 0;
   size_t processed_ = 0;
+};
+
+/// A MappingServer on its own thread: keyframe packets queue up and are
+/// answered in order through `sink` (from the worker thread), as the
+/// local_mapping node does beside the tracking node. For the runner and the
+/// benchmarks; a refused packet is counted and skipped.
+class MappingWorker {
+ public:
+  using UpdateSink = std::function<void(const MapUpdatePacket&)>;
+  MappingWorker(MappingServer& server, UpdateSink sink);
+  ~MappingWorker();  ///< answers what is queued, then joins
+  void submit(KeyFramePacket packet);
+  /// Blocks until every packet submitted so far is answered.
+  void drain();
+  size_t refused() const { return refused_.load(); }
+
+ private:
+  void run();
+  MappingServer& server_;
+  UpdateSink sink_;
+  std::mutex mutex_;
+  std::condition_variable cv_, drained_cv_;
+  std::deque<KeyFramePacket> queue_;
+  bool busy_ = false, stopping_ = false;
+  std::atomic<size_t> refused_{0};
+  std::thread thread_;
 };
 
 }  // namespace geoyolo::mapping

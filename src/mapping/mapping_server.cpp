@@ -33,7 +33,13 @@ MapUpdatePacket MappingServer::process(const KeyFramePacket& packet) {
   // Remember fusions so that later keyframes naming a fused point find its
   // survivor (tracking may have matched it before it heard of the fusion).
   for (const ErasedPoint& e : erased_) {
-    if (e.replacement) replaced_[e.id] = e.replacement;
+    if (!e.replacement) continue;
+    replaced_[e.id] = e.replacement;
+    fusion_order_.emplace_back(packet.id, e.id);
+  }
+  while (!fusion_order_.empty() && fusion_order_.front().first + kForgetFusionsAfter < packet.id) {
+    replaced_.erase(fusion_order_.front().second);
+    fusion_order_.pop_front();
   }
   return collectMapUpdate(map_, *kf, erased_, reported_bad_);
 }

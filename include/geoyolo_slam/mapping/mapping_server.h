@@ -48,6 +48,11 @@ class MappingServer {
   std::unique_ptr<LocalMapper> mapper_;
   std::vector<ErasedPoint> erased_;
   std::unordered_map<uint64_t, uint64_t> replaced_;  ///< fused point id -> survivor id
+  /// (keyframe, fused point id) in the order they were recorded: a fusion is
+  /// forgotten kForgetFusionsAfter keyframes later, when tracking has long
+  /// applied it, so that the record stays bounded on long runs.
+  std::deque<std::pair<uint64_t, uint64_t>> fusion_order_;
+  static constexpr uint64_t kForgetFusionsAfter = 100;
   std::vector<uint64_t> reported_bad_;
   uint64_t last_id_ = 0;
   size_t processed_ = 0;

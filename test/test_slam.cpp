@@ -23,6 +23,14 @@ using namespace geoyolo;
 
 namespace {
 
+/// A scenario of the generator by name (seed 1).
+synth::SyntheticScene sceneNamed(const std::string& scenario) {
+  synth::SceneContent content;
+  synth::CameraMotion motion;
+  synth::parseScenario(scenario, content, motion);
+  return synth::SyntheticScene(content, motion, 1);
+}
+
 struct RunOutcome {
   size_t frames = 0, tracked = 0;
   double ate = -1;
@@ -30,10 +38,7 @@ struct RunOutcome {
 };
 
 RunOutcome runSynthetic(const std::string& scenario, int frames, system::MappingMode mode) {
-  synth::SceneContent content;
-  synth::CameraMotion motion;
-  synth::parseScenario(scenario, content, motion);
-  const synth::SyntheticScene scene(content, motion, 1);
+  const synth::SyntheticScene scene = sceneNamed(scenario);
   const system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
   system::SlamSystem slam(config, mode);
   io::Trajectory gt;
@@ -94,10 +99,7 @@ TEST(Slam, LostTrackingRelocalizesByPnPAgainstTheKeyframes) {
   // Map a static room for 90 frames, lose tracking on 5 blank frames, then
   // come back 0.7 s later (the motion model and the last frame are useless
   // there): relocalization must find the pose against the keyframes.
-  synth::SceneContent content;
-  synth::CameraMotion motion;
-  synth::parseScenario("empty_xyz", content, motion);
-  const synth::SyntheticScene scene(content, motion, 1);
+  const synth::SyntheticScene scene = sceneNamed("empty_xyz");
   const system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
   system::SlamSystem slam(config, system::MappingMode::kLockstep);
   const Eigen::Isometry3d first = scene.cameraPose(0.0);
@@ -184,10 +186,7 @@ void renderFrame(const synth::SyntheticScene& scene, int i, cv::Mat& bgr, cv::Ma
 // agree on keyframes, associations, covisibility and points (tracking
 // counters included: local mapping's fusions add them up).
 TEST(Replication, TwoReplicasTrackLikeOneSharedMap) {
-  synth::SceneContent content;
-  synth::CameraMotion motion;
-  synth::parseScenario("sitting_xyz", content, motion);
-  const synth::SyntheticScene scene(content, motion, 1);
+  const synth::SyntheticScene scene = sceneNamed("sitting_xyz");
   const system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
   system::SlamSystem shared(config, system::MappingMode::kLockstep);
   system::SlamSystem tracking(config, system::MappingMode::kRemote);
@@ -240,10 +239,7 @@ TEST(Replication, TwoReplicasTrackLikeOneSharedMap) {
 }
 
 TEST(Replication, BadPacketsAreRefusedAndTheMapSurvives) {
-  synth::SceneContent content;
-  synth::CameraMotion motion;
-  synth::parseScenario("empty_xyz", content, motion);
-  const synth::SyntheticScene scene(content, motion, 1);
+  const synth::SyntheticScene scene = sceneNamed("empty_xyz");
   const system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
   system::SlamSystem tracking(config, system::MappingMode::kRemote);
   std::vector<mapping::KeyFramePacket> packets;
@@ -288,10 +284,7 @@ TEST(Replication, BadPacketsAreRefusedAndTheMapSurvives) {
 // on track, every keyframe must be answered, and once the queue is drained
 // the replicas must agree on nearly every association.
 TEST(Replication, LateAnswersKeepTrackingOnTrack) {
-  synth::SceneContent content;
-  synth::CameraMotion motion;
-  synth::parseScenario("sitting_rpy", content, motion);
-  const synth::SyntheticScene scene(content, motion, 1);
+  const synth::SyntheticScene scene = sceneNamed("sitting_rpy");
   const system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
   system::SlamSystem tracking(config, system::MappingMode::kRemote);
   mapping::MappingServer server(tracking.camera(), config.orb, config.mapping);

@@ -36,6 +36,27 @@ Eigen::Isometry3d fromPoseMsg(const geometry_msgs::Pose& p) {
   return T;
 }
 
+namespace {
+
+std::vector<geoyolo_slam::ObjectState> objectStates(const std::vector<map::TrackedObject>& objects) {
+  std::vector<geoyolo_slam::ObjectState> out;
+  out.reserve(objects.size());
+  for (const map::TrackedObject& o : objects) {
+    geoyolo_slam::ObjectState s;
+    s.label = o.label;
+    s.track_id = o.track_id;
+    s.class_name = o.class_name;
+    s.group = o.group;
+    s.state = static_cast<uint8_t>(o.state);
+    s.outlier_ratio = static_cast<float>(o.outlier_ratio);
+    s.box = {o.box.x, o.box.y, o.box.width, o.box.height};
+    out.push_back(s);
+  }
+  return out;
+}
+
+}  // namespace
+
 geoyolo_slam::Keyframe toKeyframeMsg(const map::KeyFrame& kf, const Eigen::Isometry3d& T_wc, const cv::Mat& bgr,
                                      const cv::Mat& depth_m, const cv::Mat& labels,
                                      const std::vector<map::TrackedObject>& objects, const std_msgs::Header& header) {
@@ -46,17 +67,7 @@ geoyolo_slam::Keyframe toKeyframeMsg(const map::KeyFrame& kf, const Eigen::Isome
   m.rgb = toImageMsg(bgr, "bgr8", header.stamp, header.frame_id);
   m.depth = toImageMsg(depth_m, "32FC1", header.stamp, header.frame_id);
   if (!labels.empty()) m.labels = toImageMsg(labels, "16UC1", header.stamp, header.frame_id);
-  for (const map::TrackedObject& o : objects) {
-    geoyolo_slam::ObjectState s;
-    s.label = o.label;
-    s.track_id = o.track_id;
-    s.class_name = o.class_name;
-    s.group = o.group;
-    s.state = static_cast<uint8_t>(o.state);
-    s.outlier_ratio = static_cast<float>(o.outlier_ratio);
-    s.box = {o.box.x, o.box.y, o.box.width, o.box.height};
-    m.objects.push_back(s);
-  }
+  m.objects = objectStates(objects);
   const map::FeatureSet& f = kf.features();
   const size_t n = f.size();
   m.keypoints.resize(4 * n);
@@ -167,17 +178,7 @@ geoyolo_slam::Keyframe toKeyframeMsg(const mapping::KeyFramePacket& p, const std
     m.status_moving_probabilities.push_back(st.moving_probability);
     m.status_flags.push_back(st.flags);
   }
-  for (const map::TrackedObject& o : p.objects) {
-    geoyolo_slam::ObjectState s;
-    s.label = o.label;
-    s.track_id = o.track_id;
-    s.class_name = o.class_name;
-    s.group = o.group;
-    s.state = static_cast<uint8_t>(o.state);
-    s.outlier_ratio = static_cast<float>(o.outlier_ratio);
-    s.box = {o.box.x, o.box.y, o.box.width, o.box.height};
-    m.objects.push_back(s);
-  }
+  m.objects = objectStates(p.objects);
   return m;
 }
 

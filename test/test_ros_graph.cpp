@@ -8,7 +8,14 @@
 #include <sensor_msgs/Image.h>
 #include <std_msgs/Header.h>
 
+#include <sys/wait.h>
+
+#include <cstdio>
+#include <cstdlib>
 #include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <opencv2/imgproc.hpp>
 #include <limits>
 #include <array>
@@ -239,6 +246,27 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
   EXPECT_GE(seated[1], 2);
   EXPECT_GE(seated[1], (keyframe_masks ? 3 : 4) * seated[2]);
   EXPECT_GT(cloud_points, 10000u);
+}
+
+// Bad input at start: a node without its configuration ends with exit code
+// 1 and says which parameter is missing.
+TEST(RosGraph, NodesWithoutConfigurationSayWhyAndExit) {
+  ros::NodeHandle pnh("~");
+  bool check = false;
+  pnh.param("check_bad_config", check, false);
+  if (!check) GTEST_SKIP() << "only in the lockstep_split graph";
+  const std::string dir = std::filesystem::canonical("/proc/self/exe").parent_path().string();
+  for (const char* node : {"local_mapping_node", "slam_node", "dense_mapping_node"}) {
+    const std::string log = "/tmp/geoyolo_bad_config_" + std::string(node) + ".log";
+    const std::string cmd = "timeout 30 " + dir + "/" + node + " __name:=bad_" + node + " > " + log + " 2>&1";
+    const int status = std::system(cmd.c_str());
+    ASSERT_TRUE(WIFEXITED(status)) << node;
+    EXPECT_EQ(WEXITSTATUS(status), 1) << node;
+    std::ifstream in(log);
+    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    EXPECT_NE(text.find("parameter ~config"), std::string::npos) << node << " printed: " << text;
+    std::remove(log.c_str());
+  }
 }
 
 int main(int argc, char** argv) {

@@ -108,18 +108,23 @@ geoyolo_slam::MapUpdate toMapUpdateMsg(const map::Map& map, const map::KeyFrame*
   for (const map::KeyFramePtr& kf : map.allKeyFrames()) {
     m.keyframe_ids.push_back(kf->id());
     m.keyframe_poses.push_back(toPoseMsg(kf->poseThroughTree().inverse()));
+  }
+  addRemovedAndNewestPoints(map, newest, m);
+  return m;
+}
+
+void addRemovedAndNewestPoints(const map::Map& map, const map::KeyFrame* newest, geoyolo_slam::MapUpdate& m) {
+  for (const map::KeyFramePtr& kf : map.allKeyFrames()) {
     if (kf->isBad()) m.removed_keyframe_ids.push_back(kf->id());
   }
-  if (newest) {
-    for (const map::MapPointPtr& mp : newest->mapPoints()) {
-      if (!mp || mp->isBad()) continue;
-      m.point_ids.push_back(mp->id());
-      const Eigen::Vector3d& p = mp->position();
-      m.point_positions.insert(m.point_positions.end(), {float(p.x()), float(p.y()), float(p.z())});
-      m.moving_probabilities.push_back(static_cast<float>(mp->movingProbability()));
-    }
+  if (!newest) return;
+  for (const map::MapPointPtr& mp : newest->mapPoints()) {
+    if (!mp || mp->isBad()) continue;
+    m.point_ids.push_back(mp->id());
+    const Eigen::Vector3d& p = mp->position();
+    m.point_positions.insert(m.point_positions.end(), {float(p.x()), float(p.y()), float(p.z())});
+    m.moving_probabilities.push_back(static_cast<float>(mp->movingProbability()));
   }
-  return m;
 }
 
 std::map<uint64_t, Eigen::Isometry3d> posesFromMapUpdate(const geoyolo_slam::MapUpdate& msg) {

@@ -56,18 +56,7 @@ void MappingRos::onKeyframe(const geoyolo_slam::KeyframeConstPtr& msg) {
   {
     map::Map& map = server_->map();
     std::lock_guard<std::mutex> lock(map.mutex());
-    for (const map::KeyFramePtr& kf : map.allKeyFrames()) {
-      if (kf->isBad()) out.removed_keyframe_ids.push_back(kf->id());
-    }
-    if (const map::KeyFramePtr kf = map.keyframeById(update.keyframe_id)) {
-      for (const map::MapPointPtr& mp : kf->mapPoints()) {
-        if (!mp || mp->isBad()) continue;
-        out.point_ids.push_back(mp->id());
-        const Eigen::Vector3d& p = mp->position();
-        out.point_positions.insert(out.point_positions.end(), {float(p.x()), float(p.y()), float(p.z())});
-        out.moving_probabilities.push_back(static_cast<float>(mp->movingProbability()));
-      }
-    }
+    addRemovedAndNewestPoints(map, map.keyframeById(update.keyframe_id).get(), out);
   }
   update_pub_.publish(out);
   if (points_pub_.getNumSubscribers() > 0 && (header.stamp - last_points_pub_).toSec() >= map_points_period_s_) {

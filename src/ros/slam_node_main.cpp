@@ -1,18 +1,9 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
-// slam_node: the SLAM as a plain ROS node (the nodelet is SlamNodelet).
-#include <ros/ros.h>
-
+// slam_node: the SLAM as a plain ROS node (the nodelet is SlamNodelet);
+// with ~mapping_mode:=remote, the tracking node beside local_mapping_node.
+#include "geoyolo_slam/ros/node_main.h"
 #include "geoyolo_slam/ros/slam_ros.h"
 
 int main(int argc, char** argv) {
-  ros::init(argc, argv, "geoyolo_slam");
-  try {
-    geoyolo::ros_io::SlamRos slam(ros::NodeHandle(), ros::NodeHandle("~"));
-    ros::spin();
-    slam.writeOutputs();  // after Ctrl-C: roscpp has stopped the callbacks
-  } catch (const std::exception& e) {
-    ROS_FATAL("geoyolo: %s", e.what());
-    return 1;
-  }
-  return 0;
+  return geoyolo::ros_io::runNode<geoyolo::ros_io::SlamRos>(argc, argv, "geoyolo_slam", "SLAM");
 }

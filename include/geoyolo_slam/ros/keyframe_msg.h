@@ -31,6 +31,10 @@ std::vector<map::TrackedObject> objectsFromMsg(const geoyolo_slam::Keyframe& msg
 /// Every keyframe's current pose (culled ones through the spanning tree) and
 /// the newest keyframe's map points. The caller holds the map mutex.
 geoyolo_slam::MapUpdate toMapUpdateMsg(const map::Map& map, const map::KeyFrame* newest, const std_msgs::Header& header);
+/// Fills removed_keyframe_ids (every culled keyframe) and the newest
+/// keyframe's points (point_ids, point_positions, moving_probabilities; none
+/// when newest is null). The caller holds the map mutex.
+void addRemovedAndNewestPoints(const map::Map& map, const map::KeyFrame* newest, geoyolo_slam::MapUpdate& m);
 /// Poses by keyframe id; throws geoyolo::Error when the arrays disagree in length.
 std::map<uint64_t, Eigen::Isometry3d> posesFromMapUpdate(const geoyolo_slam::MapUpdate& msg);
 
@@ -43,7 +47,7 @@ mapping::KeyFramePacket packetFromMsg(const geoyolo_slam::Keyframe& msg);
 
 /// local_mapping node -> tracking node and dense mapping: the update's
 /// replica fields, every keyframe's pose and the culled ones. The caller adds
-/// the newest keyframe's points (point_ids, ...) and removed_keyframe_ids.
+/// the rest with addRemovedAndNewestPoints().
 geoyolo_slam::MapUpdate toMapUpdateMsg(const mapping::MapUpdatePacket& update, const std_msgs::Header& header);
 /// Throws geoyolo::Error naming the field when the arrays disagree in length.
 mapping::MapUpdatePacket updateFromMsg(const geoyolo_slam::MapUpdate& msg);

@@ -251,10 +251,6 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
 // Bad input at start: a node without its configuration ends with exit code
 // 1 and says which parameter is missing.
 TEST(RosGraph, NodesWithoutConfigurationSayWhyAndExit) {
-  ros::NodeHandle pnh("~");
-  bool check = false;
-  pnh.param("check_bad_config", check, false);
-  if (!check) GTEST_SKIP() << "only in the lockstep_split graph";
   const std::string dir = std::filesystem::canonical("/proc/self/exe").parent_path().string();
   for (const char* node : {"local_mapping_node", "slam_node", "dense_mapping_node"}) {
     const std::string log = "/tmp/geoyolo_bad_config_" + std::string(node) + ".log";

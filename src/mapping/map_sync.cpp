@@ -149,7 +149,7 @@ map::KeyFramePtr unpackKeyFrame(const KeyFramePacket& packet, map::Map& map, con
 }
 
 MapUpdatePacket collectMapUpdate(const map::Map& map, const map::KeyFrame& kf, std::vector<ErasedPoint> erased,
-                                 std::vector<uint64_t>& reported_bad) {
+                                 std::unordered_set<uint64_t>& reported_bad) {
   MapUpdatePacket u;
   u.keyframe_id = kf.id();
   u.erased_points = std::move(erased);
@@ -160,10 +160,7 @@ MapUpdatePacket collectMapUpdate(const map::Map& map, const map::KeyFrame& kf, s
   for (const map::KeyFramePtr& k : map.allKeyFrames()) {
     u.poses.emplace_back(k->id(), k->isBad() ? k->poseThroughTree() : k->pose());
     if (k->isBad()) {
-      if (std::find(reported_bad.begin(), reported_bad.end(), k->id()) == reported_bad.end()) {
-        reported_bad.push_back(k->id());
-        u.culled_keyframes.push_back(k->id());
-      }
+      if (reported_bad.insert(k->id()).second) u.culled_keyframes.push_back(k->id());
       continue;
     }
     const bool touched = k.get() == &kf || covisible.count(k.get()) || k->ba_local_kf == tag ||
@@ -197,31 +194,25 @@ size_t applyMapUpdate(const MapUpdatePacket& update, map::Map& map) {
     const map::KeyFramePtr kf = map.keyframeById(id);
     if (kf && !kf->isBad() && T_cw.matrix().allFinite()) kf->setPose(T_cw);
   }
-  // Points named by the touched keyframes: created when new here, state from
-  // local mapping. Applied before the erased points, whose survivors may be
-  // new, and again after them: a fusion recomputes the survivor's
-  // descriptor, and local mapping's is the one to keep.
-  auto applyStates = [&] {
-    for (const PointState& s : update.points) {
-      if (!s.position.allFinite()) continue;
-      map::MapPointPtr mp = map.mapPointById(s.id);
-      map::KeyFrame* ref = nullptr;
-      if (const map::KeyFramePtr r = map.keyframeById(s.reference_kf)) ref = r->isBad() ? nullptr : r.get();
-      if (mp && mp->isBad()) {
-        map.eraseMapPoint(mp);  // lost here, alive in local mapping: take its state afresh
-        mp.reset();
-      }
-      if (!mp) {
-        mp = std::make_shared<map::MapPoint>(s.id, s.position, ref);
-        map.addMapPoint(mp);
-      }
-      mp->setPosition(s.position);
-      mp->setDescriptor(s.descriptor.data());
-      mp->setNormalAndRange(s.normal, s.min_distance, s.max_distance);
-      if (ref) mp->setReferenceKeyFrame(ref);
+  // Points named by the touched keyframes: created when new here (before
+  // the erased points, whose survivors may be new), geometry from local
+  // mapping. Descriptors and reference keyframes are set last: fusions and
+  // rewired associations below recompute or move them.
+  for (const PointState& s : update.points) {
+    if (!s.position.allFinite()) continue;
+    map::MapPointPtr mp = map.mapPointById(s.id);
+    if (mp && mp->isBad()) {
+      map.eraseMapPoint(mp);  // lost here, alive in local mapping: take its state afresh
+      mp.reset();
     }
-  };
-  applyStates();
+    if (!mp) {
+      const map::KeyFramePtr ref = map.keyframeById(s.reference_kf);
+      mp = std::make_shared<map::MapPoint>(s.id, s.position, ref && !ref->isBad() ? ref.get() : nullptr);
+      map.addMapPoint(mp);
+    }
+    mp->setPosition(s.position);
+    mp->setNormalAndRange(s.normal, s.min_distance, s.max_distance);
+  }
   // Chains (p into q, q into r, in one step) end at the survivor.
   std::unordered_map<uint64_t, uint64_t> into;
   for (const ErasedPoint& e : update.erased_points) into[e.id] = e.replacement;
@@ -266,7 +257,6 @@ size_t applyMapUpdate(const MapUpdatePacket& update, map::Map& map) {
     }
     map.eraseMapPoint(mp);
   }
-  applyStates();
   std::vector<map::KeyFramePtr> touched;
   for (const KeyFrameState& s : update.keyframes) {
     const map::KeyFramePtr kf = map.keyframeById(s.id);
@@ -290,12 +280,14 @@ size_t applyMapUpdate(const MapUpdatePacket& update, map::Map& map) {
     }
     touched.push_back(kf);
   }
-  // Rewiring the associations can move a point's reference keyframe: local
-  // mapping's holds.
+  // Local mapping's descriptor and reference keyframe hold: a fusion above
+  // recomputed the survivor's descriptor, rewiring may have moved a reference.
   for (const PointState& s : update.points) {
     const map::MapPointPtr mp = map.mapPointById(s.id);
+    if (!mp || mp->isBad()) continue;
+    mp->setDescriptor(s.descriptor.data());
     const map::KeyFramePtr ref = map.keyframeById(s.reference_kf);
-    if (mp && ref && !ref->isBad()) mp->setReferenceKeyFrame(ref.get());
+    if (ref && !ref->isBad()) mp->setReferenceKeyFrame(ref.get());
   }
   // Local mapping re-weighs the covisibility of the keyframe it processed
   // only (its insertion and fusion; culling drops edges): the same here, so

@@ -55,6 +55,24 @@ std::vector<geoyolo_slam::ObjectState> objectStates(const std::vector<map::Track
   return out;
 }
 
+// Keypoints (undistorted u, v, octave, angle; raw x, y), depths, descriptors.
+void fillFeatures(const map::FeatureSet& f, geoyolo_slam::Keyframe& m) {
+  const size_t n = f.size();
+  m.keypoints.resize(4 * n);
+  m.raw_keypoints.resize(2 * n);
+  m.depths = f.depth;
+  m.descriptors.resize(32 * n);
+  for (size_t i = 0; i < n; ++i) {
+    m.keypoints[4 * i] = f.points[i].x;
+    m.keypoints[4 * i + 1] = f.points[i].y;
+    m.keypoints[4 * i + 2] = static_cast<float>(f.keypoints[i].octave);
+    m.keypoints[4 * i + 3] = f.keypoints[i].angle;
+    m.raw_keypoints[2 * i] = f.keypoints[i].pt.x;
+    m.raw_keypoints[2 * i + 1] = f.keypoints[i].pt.y;
+    std::copy(f.descriptor(i), f.descriptor(i) + 32, m.descriptors.begin() + static_cast<long>(32 * i));
+  }
+}
+
 }  // namespace
 
 geoyolo_slam::Keyframe toKeyframeMsg(const map::KeyFrame& kf, const Eigen::Isometry3d& T_wc, const cv::Mat& bgr,
@@ -68,21 +86,12 @@ geoyolo_slam::Keyframe toKeyframeMsg(const map::KeyFrame& kf, const Eigen::Isome
   m.depth = toImageMsg(depth_m, "32FC1", header.stamp, header.frame_id);
   if (!labels.empty()) m.labels = toImageMsg(labels, "16UC1", header.stamp, header.frame_id);
   m.objects = objectStates(objects);
-  const map::FeatureSet& f = kf.features();
-  const size_t n = f.size();
-  m.keypoints.resize(4 * n);
-  m.depths.resize(n);
-  m.map_point_ids.resize(n);
-  for (size_t i = 0; i < n; ++i) {
-    m.keypoints[4 * i] = f.points[i].x;
-    m.keypoints[4 * i + 1] = f.points[i].y;
-    m.keypoints[4 * i + 2] = static_cast<float>(f.keypoints[i].octave);
-    m.keypoints[4 * i + 3] = f.keypoints[i].angle;
-    m.depths[i] = f.depth[i];
+  fillFeatures(kf.features(), m);
+  m.map_point_ids.resize(kf.mapPoints().size());
+  for (size_t i = 0; i < m.map_point_ids.size(); ++i) {
     const map::MapPointPtr& mp = kf.mapPoint(i);
     m.map_point_ids[i] = mp ? static_cast<int64_t>(mp->id()) : -1;
   }
-  if (n > 0 && f.descriptors.isContinuous()) m.descriptors.assign(f.descriptors.data, f.descriptors.data + 32 * n);
   return m;
 }
 
@@ -153,24 +162,10 @@ geoyolo_slam::Keyframe toKeyframeMsg(const mapping::KeyFramePacket& p, const std
   m.id = p.id;
   m.frame_index = p.frame_id;
   m.pose = toPoseMsg(p.T_cw.inverse());
-  const map::FeatureSet& f = p.features;
-  const size_t n = f.size();
-  m.keypoints.resize(4 * n);
-  m.raw_keypoints.resize(2 * n);
-  m.depths = f.depth;
-  m.instances = f.instance;
-  m.excluded = f.excluded;
+  fillFeatures(p.features, m);
+  m.instances = p.features.instance;
+  m.excluded = p.features.excluded;
   m.map_point_ids = p.point_ids;
-  for (size_t i = 0; i < n; ++i) {
-    m.keypoints[4 * i] = f.points[i].x;
-    m.keypoints[4 * i + 1] = f.points[i].y;
-    m.keypoints[4 * i + 2] = static_cast<float>(f.keypoints[i].octave);
-    m.keypoints[4 * i + 3] = f.keypoints[i].angle;
-    m.raw_keypoints[2 * i] = f.keypoints[i].pt.x;
-    m.raw_keypoints[2 * i + 1] = f.keypoints[i].pt.y;
-  }
-  m.descriptors.resize(32 * n);
-  for (size_t i = 0; i < n; ++i) std::copy(f.descriptor(i), f.descriptor(i) + 32, m.descriptors.begin() + 32 * i);
   for (const mapping::NewPoint& np : p.new_points) {
     m.new_point_ids.push_back(np.id);
     m.new_point_features.push_back(np.feature);

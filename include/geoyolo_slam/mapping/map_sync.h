@@ -6,6 +6,7 @@
 #include <string>
 #include <cstdint>
 #include <unordered_map>
+#include <unordered_set>
 #include <utility>
 #include <vector>
 
@@ -110,7 +111,7 @@ map::KeyFramePtr unpackKeyFrame(const KeyFramePacket& packet, map::Map& map, con
 /// targets, culled ones) with their points, and the erased points.
 /// `reported_bad` remembers which culled keyframes were already sent.
 MapUpdatePacket collectMapUpdate(const map::Map& map, const map::KeyFrame& kf, std::vector<ErasedPoint> erased,
-                                 std::vector<uint64_t>& reported_bad);
+                                 std::unordered_set<uint64_t>& reported_bad);
 
 /// Tracking side: applies an update to the replica. Keyframes it does not
 /// know are skipped; points named in associations but absent are created.

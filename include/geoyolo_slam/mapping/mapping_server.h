@@ -9,6 +9,7 @@
 #include <mutex>
 #include <thread>
 #include <unordered_map>
+#include <unordered_set>
 #include <utility>
 #include <vector>
 
@@ -53,7 +54,7 @@ class MappingServer {
   /// applied it, so that the record stays bounded on long runs.
   std::deque<std::pair<uint64_t, uint64_t>> fusion_order_;
   static constexpr uint64_t kForgetFusionsAfter = 100;
-  std::vector<uint64_t> reported_bad_;
+  std::unordered_set<uint64_t> reported_bad_;
   uint64_t last_id_ = 0;
   size_t processed_ = 0;
 };

@@ -55,7 +55,7 @@ dense:                         # dense static map (DESIGN.md 8)
   source_keyframes: 6          # earlier keyframes warped into a keyframe's holes
   max_image_keyframes: 12      # keyframes whose images stay in memory
   lambda_colour: 0.02          # W = 1 / (1 + lambda G), G = Sobel of grey (0..255)
-  lambda_depth: 2.0            # the same with G of depth (m per pixel)
+  lambda_depth: 20.0           # the same with G of inverse depth (1/m per pixel)
   voxel_m: 0.02
   sor_k: 16
   sor_std: 2.0

@@ -11,7 +11,9 @@
 
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <random>
+#include <set>
 #include <opencv2/imgproc.hpp>
 
 #include "geoyolo_slam/common/error.h"
@@ -132,9 +134,11 @@ TEST(Interpolation, ReproducesLinearRampsExactly) {
   hole(cv::Rect(20, 15, 30, 25)).setTo(255);
   bgr.setTo(cv::Scalar(0, 0, 0), hole);
   depth.setTo(0, hole);
-  for (double lambda : {0.0, 0.05}) {
+  // Plain weights reproduce both ramps; the edge-aware colour weight reads
+  // the same gradient everywhere on a colour ramp, so it changes nothing.
+  for (double lambda_colour : {0.0, 0.05}) {
     cv::Mat b = bgr.clone(), d = depth.clone();
-    EXPECT_EQ(dense::interpolateHoles(b, d, hole, lambda, lambda * 100, 40), 30u * 25u);
+    EXPECT_EQ(dense::interpolateHoles(b, d, hole, lambda_colour, 0.0, 40), 30u * 25u);
     double max_c = 0, max_d = 0;
     for (int y = 15; y < 40; ++y)
       for (int x = 20; x < 50; ++x) {
@@ -142,9 +146,53 @@ TEST(Interpolation, ReproducesLinearRampsExactly) {
           max_c = std::max(max_c, std::abs(double(b.at<cv::Vec3b>(y, x)[c]) - truth_bgr.at<cv::Vec3b>(y, x)[c]));
         max_d = std::max(max_d, double(std::abs(d.at<float>(y, x) - truth_depth.at<float>(y, x))));
       }
-    EXPECT_LE(max_c, 1.0) << "lambda " << lambda;
-    EXPECT_LT(max_d, 1e-4) << "lambda " << lambda;
+    EXPECT_LE(max_c, 1.0) << "lambda " << lambda_colour;
+    EXPECT_LT(max_d, 1e-4) << "lambda " << lambda_colour;
   }
+}
+
+// The depth weight reads the gradient of inverse depth, which is the same at
+// every pixel of a plane: on one slanted plane it weighs the neighbours alike
+// (a gradient of depth would grow with z^2 and take the plane's far side for
+// an edge). A neighbour beside an occlusion edge weighs less.
+TEST(Interpolation, DepthWeightIsFlatOnAPlaneAndAvoidsOcclusionEdges) {
+  const int w = 120, h = 90;
+  const double lambda_depth = dense::RestorationParams{}.lambda_depth;
+  ASSERT_GT(lambda_depth, 0.0);
+  cv::Mat bgr(h, w, CV_8UC3, cv::Scalar(90, 90, 90)), plane(h, w, CV_32FC1);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) plane.at<float>(y, x) = 1.0f / (0.25f + 0.004f * x + 0.006f * y);  // 4 m .. 1 m
+  cv::Mat hole(h, w, CV_8UC1, cv::Scalar(0));
+  const cv::Rect box(40, 30, 30, 25);
+  hole(box).setTo(255);
+  auto fill = [&](const cv::Mat& depth, double lambda) {
+    cv::Mat b = bgr.clone(), d = depth.clone();
+    d.setTo(0, hole);
+    dense::interpolateHoles(b, d, hole, 0.0, lambda, 60);
+    return d;
+  };
+  const cv::Mat d_plain = fill(plane, 0.0), d_edge = fill(plane, lambda_depth);
+  double mean_diff = 0, mean_err = 0;
+  for (int y = box.y; y < box.br().y; ++y)
+    for (int x = box.x; x < box.br().x; ++x) {
+      mean_diff += std::abs(d_edge.at<float>(y, x) - d_plain.at<float>(y, x)) / box.area();
+      mean_err += std::abs(d_plain.at<float>(y, x) - plane.at<float>(y, x)) / box.area();
+    }
+  // (Measured: 8e-9 m; a weight from the gradient of depth gave 1.9e-4 m.)
+  EXPECT_LT(mean_diff, 1e-5) << "weights differ on one plane (plain bilinear's own error " << mean_err << " m)";
+
+  // A 2 px pole at 1 m in front of a wall at 3 m ends at the top of the
+  // hole: the hole, all wall, should not be pulled towards the pole.
+  cv::Mat wall(h, w, CV_32FC1, cv::Scalar(3.0f));
+  wall(cv::Rect(50, 0, 2, box.y)).setTo(1.0f);
+  double err[2] = {0, 0};
+  for (int v = 0; v < 2; ++v) {
+    const cv::Mat d = fill(wall, v ? lambda_depth : 0.0);
+    for (int y = box.y; y < box.br().y; ++y)
+      for (int x = 50; x < 52; ++x) err[v] += std::abs(d.at<float>(y, x) - 3.0f);
+  }
+  EXPECT_GT(err[0], 1.0) << "plain bilinear should feel the pole";
+  EXPECT_LT(err[1], 0.8 * err[0]) << "plain " << err[0] << " m, edge-aware " << err[1] << " m";
 }
 
 TEST(Interpolation, LeavesPixelsOutOfReachUnfilled) {
@@ -179,11 +227,75 @@ TEST(RemovedMask, DropsMovingAndUndecidedPersonsOnly) {
   EXPECT_EQ(dense::removedMask(labels, objects, true, 3).at<uint8_t>(5, 12), 255);  // dilated
 }
 
+namespace {
+
+/// Restores the moving objects' region of the keyframes at `targets` (s) of
+/// `scene` with each of `variants`, from the six keyframes 0.5 s apart before
+/// each, and returns every variant's error against the true background,
+/// averaged over the keyframes (views are rendered once and shared). A target
+/// with fewer than 5000 removed pixels is skipped; `used` counts the others.
+/// Frames where the last variant leaves 5 % or more of the removed pixels
+/// unfilled go to `unfilled_over_removed_x20`.
+std::vector<InpaintError> restorationErrors(const SyntheticScene& scene, const std::vector<double>& targets,
+                                            const std::vector<const dense::RestorationParams*>& variants,
+                                            int& used, std::vector<size_t>* unfilled_over_removed_x20 = nullptr) {
+  std::map<uint32_t, View> views;
+  auto view = [&](uint32_t frame) -> const View& {
+    auto it = views.find(frame);
+    if (it == views.end()) it = views.emplace(frame, renderView(scene, frame / 30.0, frame)).first;
+    return it->second;
+  };
+  std::vector<InpaintError> sum(variants.size());
+  used = 0;
+  for (double t_target : targets) {
+    const uint32_t frame = static_cast<uint32_t>(std::lround(t_target * 30));
+    const View target = view(frame);
+    const cv::Mat removed = dense::removedMask(target.labels, target.objects, true, 4);
+    if (cv::countNonZero(removed) < 5000) continue;
+    ++used;
+    std::set<int> moving_now;  // as the mapper does: what moves now never was background
+    for (const auto& o : target.objects)
+      if (o.state == map::MotionState::kMoving) moving_now.insert(o.track_id);
+    std::vector<const View*> sources;
+    std::vector<cv::Mat> source_removed;
+    for (int k = 1; k <= 6; ++k) {
+      sources.push_back(&view(frame - 15 * k));
+      source_removed.push_back(dense::removedMask(sources.back()->labels, sources.back()->objects, true, 4, &moving_now));
+    }
+    std::vector<dense::RestorationSource> src;
+    for (size_t i = 0; i < sources.size(); ++i)
+      src.push_back({&sources[i]->bgr, &sources[i]->depth, &source_removed[i], sources[i]->T_wc});
+    for (size_t v = 0; v < variants.size(); ++v) {
+      const dense::RestoredImage r =
+          dense::restoreKeyFrame(target.bgr, target.depth, removed, target.T_wc, src, denseK(), *variants[v]);
+      const InpaintError e = inpaintError(r, target);
+      sum[v].colour += e.colour, sum[v].depth += e.depth, sum[v].pixels += e.pixels;
+      sum[v].interp_colour += e.interp_colour, sum[v].interp_depth += e.interp_depth;
+      sum[v].interp_pixels += e.interp_pixels;
+      if (unfilled_over_removed_x20 && v + 1 == variants.size() && r.unfilled * 20 >= r.removed)
+        unfilled_over_removed_x20->push_back(frame);
+    }
+  }
+  for (InpaintError& e : sum) {
+    if (used == 0) break;
+    e.colour /= used, e.depth /= used, e.interp_colour /= used, e.interp_depth /= used;
+  }
+  return sum;
+}
+
+void printErrors(const std::vector<InpaintError>& e, const std::vector<const char*>& names) {
+  for (size_t v = 0; v < e.size(); ++v)
+    std::printf("%-24s colour %6.2f  depth %.4f m  (%zu px); interpolated only: colour %6.2f depth %.4f m (%zu px)\n",
+                names[v], e[v].colour, e[v].depth, e[v].pixels, e[v].interp_colour, e[v].interp_depth,
+                e[v].interp_pixels);
+}
+
+}  // namespace
+
 // The inpainting check: the moving objects' region of four keyframes
 // is restored and compared with the true background behind it.
 TEST(Restoration, MultiViewFillBeatsInterpolationAlone) {
   const SyntheticScene scene(synth::SceneContent::kWalking, synth::CameraMotion::kXyz, 1);
-  const dense::Intrinsics K = denseK();
   dense::RestorationParams plain;
   plain.multi_view = false;
   plain.lambda_colour = plain.lambda_depth = 0.0;
@@ -192,48 +304,44 @@ TEST(Restoration, MultiViewFillBeatsInterpolationAlone) {
   edge.lambda_depth = dense::RestorationParams{}.lambda_depth;
   dense::RestorationParams full_plain = plain, full_edge = edge;
   full_plain.multi_view = full_edge.multi_view = true;
-  InpaintError sum[4];
-  for (double t_target : {3.0, 4.0, 5.0, 6.0}) {
-    const uint32_t frame = static_cast<uint32_t>(t_target * 30);
-    const View target = renderView(scene, t_target, frame);
-    std::vector<View> sources;
-    for (int k = 1; k <= 6; ++k) sources.push_back(renderView(scene, t_target - 0.5 * k, frame - 15 * k));
-    const cv::Mat removed = dense::removedMask(target.labels, target.objects, true, 4);
-    ASSERT_GT(cv::countNonZero(removed), 5000) << "a moving object must be in view at t=" << t_target;
-    std::vector<cv::Mat> source_removed;
-    std::set<int> moving_now;  // as the mapper does: what moves now never was background
-    for (const auto& o : target.objects)
-      if (o.state == map::MotionState::kMoving) moving_now.insert(o.track_id);
-    for (const View& s : sources) source_removed.push_back(dense::removedMask(s.labels, s.objects, true, 4, &moving_now));
-    std::vector<dense::RestorationSource> src;
-    for (size_t i = 0; i < sources.size(); ++i)
-      src.push_back({&sources[i].bgr, &sources[i].depth, &source_removed[i], sources[i].T_wc});
-    const dense::RestorationParams* variants[4] = {&plain, &edge, &full_plain, &full_edge};
-    for (int v = 0; v < 4; ++v) {
-      const dense::RestoredImage r = dense::restoreKeyFrame(target.bgr, target.depth, removed, target.T_wc, src, K, *variants[v]);
-      const InpaintError e = inpaintError(r, target);
-      sum[v].colour += e.colour / 4, sum[v].depth += e.depth / 4, sum[v].pixels += e.pixels;
-      sum[v].interp_colour += e.interp_colour / 4, sum[v].interp_depth += e.interp_depth / 4;
-      sum[v].interp_pixels += e.interp_pixels;
-      if (v == 3) {
-        EXPECT_LT(r.unfilled, r.removed / 20) << "t=" << t_target;
-      }
-    }
-  }
-  const char* names[4] = {"plain bilinear", "edge-aware bilinear", "multi-view + plain", "multi-view + edge-aware"};
-  for (int v = 0; v < 4; ++v)
-    std::printf("%-24s colour %6.2f  depth %.4f m  (%zu px); interpolated only: colour %6.2f depth %.4f m (%zu px)\n",
-                names[v], sum[v].colour, sum[v].depth, sum[v].pixels, sum[v].interp_colour, sum[v].interp_depth,
-                sum[v].interp_pixels);
+  int used = 0;
+  std::vector<size_t> poorly_filled;
+  const std::vector<InpaintError> e =
+      restorationErrors(scene, {3.0, 4.0, 5.0, 6.0}, {&plain, &edge, &full_plain, &full_edge}, used, &poorly_filled);
+  ASSERT_EQ(used, 4) << "a moving object must be in view at t = 3, 4, 5, 6 s";
+  printErrors(e, {"plain bilinear", "edge-aware bilinear", "multi-view + plain", "multi-view + edge-aware"});
   // The multi-view fill recovers the true background; interpolation alone cannot.
-  EXPECT_LT(sum[3].colour, 0.6 * sum[0].colour);
-  EXPECT_LT(sum[3].depth, 0.5 * sum[0].depth);
-  EXPECT_LT(sum[3].depth, 0.05);
-  // The edge-aware weight must not make the restoration worse (measured: it
-  // changes these errors by about 1 %, see docs/dense_mapping.md).
-  EXPECT_LT(sum[3].colour, sum[2].colour * 1.02);
-  EXPECT_LT(sum[3].depth, sum[2].depth * 1.02);
-  EXPECT_LT(sum[1].depth, sum[0].depth * 1.02);
+  EXPECT_LT(e[3].colour, 0.6 * e[0].colour);
+  EXPECT_LT(e[3].depth, 0.5 * e[0].depth);
+  EXPECT_LT(e[3].depth, 0.05);
+  // With it, under 5 % of the removed pixels stay unfilled.
+  for (size_t frame : poorly_filled) ADD_FAILURE() << "frame " << frame << ": 5 % or more of the removed pixels unfilled";
+}
+
+// 8.2 after the multi-view fill, on the interpolated pixels: taken over
+// every keyframe 0.25 s apart from 3 to 12 s in which a moving object is in
+// view (36), since the effect is a few percent and its sign varies from
+// keyframe to keyframe. Measured (docs/dense_mapping.md): colour 9.91 against
+// 10.08 grey levels, better in 26 of 36 keyframes; depth 0.0747 against
+// 0.0749 m, better in 15 of 36, a tie. On real frames, where the edges of the
+// hole continue through it, the depth weight wins (next test).
+TEST(Restoration, EdgeAwareInterpolationAfterTheMultiViewFill) {
+  const SyntheticScene scene(synth::SceneContent::kWalking, synth::CameraMotion::kXyz, 1);
+  const dense::RestorationParams edge;
+  ASSERT_GT(edge.lambda_colour, 0.0);
+  ASSERT_GT(edge.lambda_depth, 0.0);
+  dense::RestorationParams plain = edge;
+  plain.lambda_colour = plain.lambda_depth = 0.0;
+  std::vector<double> targets;
+  for (double t = 3.0; t < 12.0; t += 0.25) targets.push_back(t);
+  int used = 0;
+  const std::vector<InpaintError> e = restorationErrors(scene, targets, {&plain, &edge}, used);
+  ASSERT_GE(used, 30);
+  std::printf("%d keyframes\n", used);
+  printErrors(e, {"multi-view + plain", "multi-view + edge-aware"});
+  ASSERT_GT(e[1].interp_pixels, 20000u);
+  EXPECT_LT(e[1].interp_colour, 0.99 * e[0].interp_colour);
+  EXPECT_LT(e[1].interp_depth, 1.005 * e[0].interp_depth);
 }
 
 // Real frames, holes of a few tens of pixels whose hidden pixels are known:
@@ -517,3 +625,5 @@ TEST(Runner, CtrlCMidRunStillWritesEveryOutput) {
     EXPECT_EQ(e.path().string().find(".tmp"), std::string::npos) << "a temporary file was left: " << e.path();
   }
 }
+
+

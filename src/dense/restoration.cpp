@@ -164,17 +164,28 @@ size_t interpolateHoles(cv::Mat& bgr, cv::Mat& depth_m, const cv::Mat& hole, dou
   const NearestValid n = nearestValid(valid, max_search_px);
   const bool edge_aware = lambda_colour > 0 || lambda_depth > 0;
   if (!edge_aware) return interpolationPass(bgr, depth_m, hole, n, nullptr, nullptr, 0, 0, bgr, depth_m);
+  // Depth edges are read from inverse depth: 1/z is linear in the image on
+  // any plane, and so is its plain fill (bilinear weights reproduce linear
+  // functions), so its Sobel magnitude is the same at every pixel of one plane
+  // and jumps at occlusions. (The gradient of depth grows with z^2 on a
+  // slanted floor and would take its far side for an edge.)
+  cv::Mat inv_depth(depth_m.size(), CV_32FC1);
+  for (int y = 0; y < depth_m.rows; ++y) {
+    const float* z = depth_m.ptr<float>(y);
+    float* iz = inv_depth.ptr<float>(y);
+    for (int x = 0; x < depth_m.cols; ++x) iz[x] = z[x] > 0 ? 1.0f / z[x] : 0.0f;  // 0: no depth
+  }
   // Provisional plain fill: its gradients see the background's edges, not the
   // border of the hole.
-  cv::Mat pre_bgr = bgr.clone(), pre_depth = depth_m.clone();
-  interpolationPass(bgr, depth_m, hole, n, nullptr, nullptr, 0, 0, pre_bgr, pre_depth);
+  cv::Mat pre_bgr = bgr.clone(), pre_inv = inv_depth.clone();
+  interpolationPass(bgr, inv_depth, hole, n, nullptr, nullptr, 0, 0, pre_bgr, pre_inv);
   cv::Mat grey, grey32;
   cv::cvtColor(pre_bgr, grey, cv::COLOR_BGR2GRAY);
   grey.convertTo(grey32, CV_32F);
   const cv::Mat g_colour = sobelMagnitude(grey32);
-  cv::Mat g_depth = sobelMagnitude(pre_depth) / 8.0;  // metres per pixel
+  cv::Mat g_depth = sobelMagnitude(pre_inv) / 8.0;  // 1/m per pixel
   // Invalid depth reads as 0: its jump is not an edge of the surface.
-  g_depth.setTo(0, pre_depth <= 0);
+  g_depth.setTo(0, pre_inv <= 0);
   return interpolationPass(bgr, depth_m, hole, n, &g_colour, &g_depth, lambda_colour, lambda_depth, bgr,
                            depth_m);
 }

@@ -21,7 +21,7 @@ struct RestorationParams {
   bool multi_view = true;        ///< 8.1: warp static pixels of earlier keyframes into the holes
   bool interpolate = true;       ///< 8.2: fill what remains from the four nearest valid pixels
   double lambda_colour = 0.02;   ///< W = 1 / (1 + lambda G), G = Sobel magnitude of the grey image (0..255 scale)
-  double lambda_depth = 2.0;     ///< the same for depth, G in metres per pixel (Sobel / 8)
+  double lambda_depth = 20.0;    ///< the same for depth, G of inverse depth (Sobel / 8, 1/m per pixel)
   int max_search_px = 60;        ///< farthest valid pixel the interpolation looks for, per direction
   double bleed_through_ratio = 0.05;  ///< warped pixel this much deeper than a warped neighbour (5x5): a crack
   int cloud_interpolation_reach_px = 4;  ///< interpolated pixels farther from known depth stay out of the cloud
@@ -71,7 +71,9 @@ RestoredImage restoreKeyFrame(const cv::Mat& bgr, const cv::Mat& depth_m, const 
 /// vertical pair likewise, and every weight is multiplied by the edge-aware
 /// W = 1 / (1 + lambda G) of that valid pixel, I = sum W I / sum W. G is the
 /// Sobel magnitude of a provisional plain fill (so the hole's own border is
-/// not an edge); lambda = 0 gives plain bilinear interpolation. A pixel is
+/// not an edge): of grey for colour, of inverse depth for depth (constant on
+/// any plane, so one surface's pixels weigh alike); lambda = 0 gives plain
+/// bilinear interpolation. A pixel is
 /// valid when it is outside the hole and has depth. Returns how many hole
 /// pixels were filled; the others keep depth 0.
 size_t interpolateHoles(cv::Mat& bgr, cv::Mat& depth_m, const cv::Mat& hole, double lambda_colour,

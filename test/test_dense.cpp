@@ -94,12 +94,18 @@ struct InpaintError {
   // The same over the interpolated pixels only.
   double interp_colour = 0, interp_depth = 0;
   size_t interp_pixels = 0;
+  // The interpolated pixels the map keeps (within 4 px of known depth).
+  double kept_colour = 0, kept_depth = 0;
+  size_t kept_pixels = 0;
 };
 
 /// Mean absolute colour (grey levels, over channels) and depth error of the
 /// restored pixels against the true background.
 InpaintError inpaintError(const dense::RestoredImage& r, const View& v) {
   InpaintError e;
+  cv::Mat known = (r.fill != dense::kInterpolated) & (r.depth_m > 0), dist;
+  cv::distanceTransform(~known, dist, cv::DIST_L2, 3);
+  const float reach = static_cast<float>(dense::RestorationParams{}.cloud_interpolation_reach_px);
   for (int y = 0; y < r.fill.rows; ++y) {
     for (int x = 0; x < r.fill.cols; ++x) {
       const uint8_t f = r.fill.at<uint8_t>(y, x);
@@ -113,10 +119,12 @@ InpaintError inpaintError(const dense::RestoredImage& r, const View& v) {
       e.depth += ed;
       ++e.pixels;
       if (f == dense::kInterpolated) e.interp_colour += ec, e.interp_depth += ed, ++e.interp_pixels;
+      if (f == dense::kInterpolated && dist.at<float>(y, x) <= reach) e.kept_colour += ec, e.kept_depth += ed, ++e.kept_pixels;
     }
   }
   if (e.pixels) e.colour /= e.pixels, e.depth /= e.pixels;
   if (e.interp_pixels) e.interp_colour /= e.interp_pixels, e.interp_depth /= e.interp_pixels;
+  if (e.kept_pixels) e.kept_colour /= e.kept_pixels, e.kept_depth /= e.kept_pixels;
   return e;
 }
 
@@ -272,6 +280,7 @@ std::vector<InpaintError> restorationErrors(const SyntheticScene& scene, const s
       sum[v].colour += e.colour, sum[v].depth += e.depth, sum[v].pixels += e.pixels;
       sum[v].interp_colour += e.interp_colour, sum[v].interp_depth += e.interp_depth;
       sum[v].interp_pixels += e.interp_pixels;
+      sum[v].kept_colour += e.kept_colour, sum[v].kept_depth += e.kept_depth, sum[v].kept_pixels += e.kept_pixels;
       if (unfilled_over_removed_x20 && v + 1 == variants.size() && r.unfilled * 20 >= r.removed)
         unfilled_over_removed_x20->push_back(frame);
     }
@@ -279,6 +288,7 @@ std::vector<InpaintError> restorationErrors(const SyntheticScene& scene, const s
   for (InpaintError& e : sum) {
     if (used == 0) break;
     e.colour /= used, e.depth /= used, e.interp_colour /= used, e.interp_depth /= used;
+    e.kept_colour /= used, e.kept_depth /= used;
   }
   return sum;
 }
@@ -288,6 +298,9 @@ void printErrors(const std::vector<InpaintError>& e, const std::vector<const cha
     std::printf("%-24s colour %6.2f  depth %.4f m  (%zu px); interpolated only: colour %6.2f depth %.4f m (%zu px)\n",
                 names[v], e[v].colour, e[v].depth, e[v].pixels, e[v].interp_colour, e[v].interp_depth,
                 e[v].interp_pixels);
+  for (size_t v = 0; v < e.size(); ++v)
+    std::printf("%-24s interpolated and kept in the map: colour %6.2f depth %.4f m (%zu px)\n", names[v],
+                e[v].kept_colour, e[v].kept_depth, e[v].kept_pixels);
 }
 
 }  // namespace

@@ -73,9 +73,9 @@ RestoredImage restoreKeyFrame(const cv::Mat& bgr, const cv::Mat& depth_m, const 
 /// Sobel magnitude of a provisional plain fill (so the hole's own border is
 /// not an edge): of grey for colour, of inverse depth for depth (constant on
 /// any plane, so one surface's pixels weigh alike); lambda = 0 gives plain
-/// bilinear interpolation. A pixel is
-/// valid when it is outside the hole and has depth. Returns how many hole
-/// pixels were filled; the others keep depth 0.
+/// bilinear interpolation. A pixel is valid when it is outside the hole and
+/// has depth. Returns how many hole pixels were filled; the others keep
+/// depth 0.
 size_t interpolateHoles(cv::Mat& bgr, cv::Mat& depth_m, const cv::Mat& hole, double lambda_colour,
                         double lambda_depth, int max_search_px);
 

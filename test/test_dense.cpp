@@ -143,7 +143,9 @@ TEST(Interpolation, ReproducesLinearRampsExactly) {
   bgr.setTo(cv::Scalar(0, 0, 0), hole);
   depth.setTo(0, hole);
   // Plain weights reproduce both ramps; the edge-aware colour weight reads
-  // the same gradient everywhere on a colour ramp, so it changes nothing.
+  // the same gradient everywhere on a colour ramp, so it changes nothing. A
+  // depth ramp linear in the image is no plane in space (on a plane 1/z is
+  // linear), so the depth weight is checked on a true plane in the next test.
   for (double lambda_colour : {0.0, 0.05}) {
     cv::Mat b = bgr.clone(), d = depth.clone();
     EXPECT_EQ(dense::interpolateHoles(b, d, hole, lambda_colour, 0.0, 40), 30u * 25u);

@@ -10,7 +10,7 @@ add_compile_options(-Wall -Wextra)
 
 find_package(catkin REQUIRED COMPONENTS
   roscpp rosbag std_msgs sensor_msgs geometry_msgs nav_msgs tf2_msgs tf2_ros message_filters nodelet pluginlib
-  visualization_msgs message_generation)
+  visualization_msgs std_srvs message_generation)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d dnn)
 find_package(yaml-cpp REQUIRED)
@@ -70,6 +70,7 @@ add_library(geoyolo_dense
   src/dense/dense_mapper.cpp
   src/dense/dense_config.cpp
   src/dense/dense_eval.cpp
+  src/dense/point_picker.cpp
 )
 target_include_directories(geoyolo_dense PUBLIC include ${PCL_INCLUDE_DIRS} ${OCTOMAP_INCLUDE_DIRS})
 target_compile_definitions(geoyolo_dense PUBLIC ${PCL_DEFINITIONS})
@@ -122,6 +123,8 @@ add_executable(slam_node src/ros/slam_node_main.cpp)
 target_link_libraries(slam_node geoyolo_slam_ros)
 add_executable(detection_node src/ros/detection_node.cpp)
 target_link_libraries(detection_node geoyolo_detection_ros)
+add_executable(measure_node src/ros/measure_node.cpp src/ros/measure_ros.cpp)
+target_link_libraries(measure_node geoyolo_ros geoyolo_dense)
 add_executable(player_node src/ros/player_node.cpp)
 target_link_libraries(player_node geoyolo_ros)
 add_dependencies(player_node ${PROJECT_NAME}_generate_messages_cpp)
@@ -131,7 +134,7 @@ add_executable(geoyolo_run src/tools/run_main.cpp)
 target_link_libraries(geoyolo_run geoyolo_ros geoyolo_dense)
 
 install(TARGETS geoyolo_core geoyolo_ros geoyolo_slam_ros geoyolo_mapping_ros geoyolo_dense_ros geoyolo_detection_ros geoyolo_nodelets slam_node local_mapping_node player_node detection_node
-  dense_mapping_node
+  dense_mapping_node measure_node
   geoyolo_evaluate geoyolo_synth geoyolo_run geoyolo_to_bag geoyolo_learn_orb_pattern geoyolo_bench_orb geoyolo_detect
   geoyolo_bench_dense geoyolo_bench_inpaint geoyolo_convert_cloud geoyolo_dense
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
@@ -175,6 +178,10 @@ if(CATKIN_ENABLE_TESTING)
   target_link_libraries(test_detection_node geoyolo_ros gtest)
   target_compile_definitions(test_detection_node PRIVATE ${test_defs})
   add_dependencies(tests test_detection_node)
+  add_rostest_gtest(test_measure_node test/rostest/measure_node.test test/test_measure_node.cpp)
+  target_link_libraries(test_measure_node geoyolo_ros gtest)
+  add_dependencies(test_measure_node measure_node)
+  add_dependencies(tests test_measure_node)
   catkin_add_gtest(test_to_bag test/test_to_bag.cpp test/test_support.cpp)
   target_link_libraries(test_to_bag geoyolo_ros gtest_main)
   target_compile_definitions(test_to_bag PRIVATE ${test_defs})

@@ -26,6 +26,8 @@
   <depend>octomap</depend>
   <depend>tf2_msgs</depend>
   <depend>tf2_ros</depend>
+  <depend>tf2_eigen</depend>
+  <depend>std_srvs</depend>
   <depend>message_filters</depend>
   <depend>nodelet</depend>
   <depend>pluginlib</depend>

@@ -4,6 +4,7 @@
   <arg name="dataset" default=""/>
   <arg name="config" default="$(find geoyolo_slam)/config/bonn.yaml"/>
   <arg name="rviz" default="true"/>
+  <arg name="measure" default="$(arg rviz)" doc="point picking and measurement on the static cloud (rviz Publish Point)"/>
   <arg name="lockstep" default="false"/>
   <arg name="output_dir" default="$(env HOME)/.ros/geoyolo"/>
   <arg name="rate" default="1.0"/>
@@ -18,6 +19,7 @@
     <arg name="source" value="$(eval arg('bag') if arg('bag') else arg('dataset'))"/>
     <arg name="config" value="$(arg config)"/>
     <arg name="rviz" value="$(arg rviz)"/>
+    <arg name="measure" value="$(arg measure)"/>
     <arg name="lockstep" value="$(arg lockstep)"/>
     <arg name="output_dir" value="$(arg output_dir)"/>
     <arg name="rate" value="$(arg rate)"/>

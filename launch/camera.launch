@@ -7,6 +7,7 @@
   <arg name="depth" default="/camera/depth_registered/image_raw"/>
   <arg name="depth_factor_16uc1" default="1000.0" doc="raw units per metre of a 16UC1 depth topic (REP 118: mm)"/>
   <arg name="rviz" default="true"/>
+  <arg name="measure" default="$(arg rviz)" doc="measure node: clicked points snap to the static cloud, distances logged and drawn"/>
   <arg name="output_dir" default="$(env HOME)/.ros/geoyolo"/>
   <arg name="model" default="$(optenv GEOYOLO_MODEL)" doc="YOLOv8-seg ONNX; empty: no detection (static-world SLAM)"/>
   <arg name="model_size" default="320"/>
@@ -39,6 +40,10 @@
   <node if="$(arg dense)" pkg="geoyolo_slam" type="dense_mapping_node" name="geoyolo_dense_mapping" output="screen">
     <param name="config" value="$(arg config)"/>
     <param name="output_dir" value="$(arg output_dir)"/>
+  </node>
+  <!-- Point picking and measurement: rviz's Publish Point tool on the static cloud. -->
+  <node if="$(arg measure)" pkg="geoyolo_slam" type="measure_node" name="geoyolo_measure" output="screen">
+    <param name="output_file" value="$(eval arg('output_dir') + '/measurements.csv' if arg('output_dir') else '')"/>
   </node>
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find geoyolo_slam)/rviz/geoyolo.rviz"/>
 </launch>

@@ -4,6 +4,7 @@
   <arg name="config" doc="camera + SLAM YAML"/>
   <arg name="lockstep" default="true" doc="true: player waits for each frame, mapping inline (deterministic ATE); false: real time"/>
   <arg name="rviz" default="false"/>
+  <arg name="measure" default="$(arg rviz)" doc="measure node: clicked points snap to the static cloud, distances logged and drawn"/>
   <arg name="output_dir" default="" doc="trajectories and timing.csv are written here on shutdown"/>
   <arg name="rate" default="1.0" doc="playback speed in real-time mode"/>
   <arg name="max_frames" default="-1"/>
@@ -82,5 +83,9 @@
     <param name="wait_for_detection" value="$(arg detection)"/>
   </node>
 
+  <!-- Point picking and measurement: rviz's Publish Point tool on the static cloud. -->
+  <node if="$(arg measure)" pkg="geoyolo_slam" type="measure_node" name="geoyolo_measure" output="screen">
+    <param name="output_file" value="$(eval arg('output_dir') + '/measurements.csv' if arg('output_dir') else '')"/>
+  </node>
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find geoyolo_slam)/rviz/geoyolo.rviz"/>
 </launch>

@@ -8,6 +8,7 @@
 
 #include <csignal>
 #include <cstring>
+#include <limits>
 
 #include <filesystem>
 #include <fstream>
@@ -20,6 +21,7 @@
 #include "geoyolo_slam/dense/dense_config.h"
 #include "geoyolo_slam/dense/dense_eval.h"
 #include "geoyolo_slam/dense/dense_mapper.h"
+#include "geoyolo_slam/dense/point_picker.h"
 #include "geoyolo_slam/detection/segmentation.h"
 #include "geoyolo_slam/io/tum_dataset.h"
 #include "geoyolo_slam/synth/sequence.h"
@@ -641,4 +643,118 @@ TEST(Runner, CtrlCMidRunStillWritesEveryOutput) {
   }
 }
 
+// Point picking (DESIGN.md 9): a click snaps to the nearest map point within
+// the radius, and the distances are those between the snapped points.
+TEST(PointPicking, SnapsToTheNearestCloudPointAndMeasuresBetweenPicks) {
+  dense::PointPicker::Cloud grid;  // a 1 x 1 m plane at z = 1, 2 cm spacing
+  for (int i = 0; i <= 50; ++i) {
+    for (int j = 0; j <= 50; ++j) {
+      pcl::PointXYZRGB p;
+      p.x = 0.02f * i, p.y = 0.02f * j, p.z = 1.0f;
+      p.r = static_cast<uint8_t>(i), p.g = static_cast<uint8_t>(j), p.b = 7;
+      grid.push_back(p);
+    }
+  }
+  pcl::PointXYZRGB nan_point;
+  nan_point.x = nan_point.y = nan_point.z = std::numeric_limits<float>::quiet_NaN();
+  grid.push_back(nan_point);
+  dense::PointPicker picker(0.05);
+  picker.setCloud(grid);
+  EXPECT_EQ(picker.cloudSize(), 51u * 51u) << "non-finite points are not pickable";
 
+  // 1.4 cm from (0.02, 0, 1), 1.8 cm from (0, 0, 1).
+  const dense::Pick a = picker.pick({0.013, 0.007, 1.01});
+  EXPECT_TRUE(a.snapped);
+  EXPECT_NEAR((a.point - Eigen::Vector3d(0.02, 0.0, 1.0)).norm(), 0.0, 1e-6);
+  EXPECT_NEAR(a.snap_distance_m, std::sqrt(0.007 * 0.007 * 2 + 0.01 * 0.01), 1e-6);
+  EXPECT_EQ(a.r, 1);
+  EXPECT_EQ(a.g, 0);
+  EXPECT_EQ(a.index, 1);
+  EXPECT_EQ(a.to_previous_m, 0.0);
+
+  const dense::Pick b = picker.pick({0.62, 0.401, 1.003});  // snaps to (0.62, 0.40, 1)
+  EXPECT_TRUE(b.snapped);
+  EXPECT_NEAR(b.to_previous_m, std::hypot(0.6, 0.4), 1e-6);
+  // A click 0.3 m off the plane is not on the map: it stays where it is.
+  const dense::Pick c = picker.pick({0.62, 0.40, 1.3});
+  EXPECT_FALSE(c.snapped);
+  EXPECT_EQ(c.point, Eigen::Vector3d(0.62, 0.40, 1.3));
+  EXPECT_NEAR(c.to_previous_m, 0.3, 1e-6);
+  EXPECT_NEAR(c.path_length_m, std::hypot(0.6, 0.4) + 0.3, 1e-6);
+  EXPECT_NEAR(c.to_first_m, std::sqrt(0.6 * 0.6 + 0.4 * 0.4 + 0.3 * 0.3), 1e-6);
+
+  EXPECT_THROW(picker.pick({0.1, std::numeric_limits<double>::quiet_NaN(), 1.0}), Error);
+  ASSERT_EQ(picker.picks().size(), 3u) << "a refused click leaves the picks alone";
+  const std::string csv = picker.csv();
+  EXPECT_EQ(csv.rfind("index,x_m,y_m,z_m,snapped", 0), 0u) << csv;
+  EXPECT_NE(csv.find("\n2,0.6200,0.4000,1.0000,1,"), std::string::npos) << csv;
+  EXPECT_NE(csv.find("\n3,0.6200,0.4000,1.3000,0,"), std::string::npos) << csv;
+
+  picker.reset();
+  EXPECT_TRUE(picker.picks().empty());
+  EXPECT_EQ(picker.pick({0.5, 0.5, 1.0}).index, 1);
+
+  dense::PointPicker no_cloud(0.05);
+  const dense::Pick d = no_cloud.pick({1, 2, 3});
+  EXPECT_FALSE(d.snapped);
+  EXPECT_EQ(d.point, Eigen::Vector3d(1, 2, 3));
+  no_cloud.setCloud(dense::PointPicker::Cloud{});
+  EXPECT_FALSE(no_cloud.pick({1, 2, 3}).snapped);
+  EXPECT_THROW(dense::PointPicker(-0.01), Error);
+  EXPECT_THROW(dense::PointPicker(std::numeric_limits<double>::infinity()), Error);
+}
+
+// On a real fused static map of the synthetic room, clicks that land 3 cm in
+// front of a surface (as on a rendered splat) snap onto the surface, and the
+// distances between picks are the true ones.
+TEST(PointPicking, MeasuresTrueDistancesOnAFusedStaticMap) {
+  const SyntheticScene scene(synth::SceneContent::kWalking, synth::CameraMotion::kXyz, 1);
+  dense::DenseMapper mapper(denseK(), dense::DenseParams{});
+  std::vector<View> views;
+  for (int k = 0; k < 6; ++k) {
+    views.push_back(renderView(scene, 3.0 + 0.5 * k, static_cast<uint32_t>(90 + 15 * k)));
+    ASSERT_TRUE(mapper.addKeyFrame(input(views.back(), static_cast<uint64_t>(k + 1))).accepted);
+  }
+  dense::PointPicker picker(0.05);
+  picker.setCloud(*mapper.cloud());
+  ASSERT_GT(picker.cloudSize(), 10000u);
+  std::vector<synth::Box> still;
+  for (const auto& b : scene.boxesAt(3.0))
+    if (b.instance != SyntheticScene::kWalkingPerson && b.instance != SyntheticScene::kCarriedBox) still.push_back(b);
+  auto offSurface = [&](const Eigen::Vector3d& p) {
+    double d = std::numeric_limits<double>::infinity();
+    for (const auto& b : still) d = std::min(d, dense::distanceToBoxSurface(b, p));
+    return d;
+  };
+  // True surface points: the background render of the first view at pixels
+  // spread over the image (walls, floor, furniture), within the map's 4 m.
+  const View& v = views.front();
+  std::vector<Eigen::Vector3d> truth;
+  double click_off = 0, pick_off = 0, worst_pick_off = 0, worst_distance_error = 0;
+  for (int y = 30; y < v.truth_depth.rows; y += 60) {
+    for (int x = 40; x < v.truth_depth.cols; x += 80) {
+      const float z = v.truth_depth.at<float>(y, x);
+      if (!(z > 0.5f && z < 3.8f)) continue;
+      const Eigen::Vector3d ray((x - kK.cx) / kK.fx, (y - kK.cy) / kK.fy, 1.0);
+      const Eigen::Vector3d on_surface = v.T_wc * (ray * z);
+      const Eigen::Vector3d clicked = v.T_wc * (ray * z - ray.normalized() * 0.03);
+      const dense::Pick p = picker.pick(clicked);
+      ASSERT_TRUE(p.snapped) << "pixel " << x << "," << y << " at " << z << " m";
+      click_off += offSurface(clicked);
+      pick_off += offSurface(p.point);
+      worst_pick_off = std::max(worst_pick_off, offSurface(p.point));
+      if (!truth.empty())
+        worst_distance_error =
+            std::max(worst_distance_error, std::abs(p.to_previous_m - (on_surface - truth.back()).norm()));
+      truth.push_back(on_surface);
+    }
+  }
+  ASSERT_GE(truth.size(), 20u);
+  const double n = static_cast<double>(truth.size());
+  std::printf("%zu picks: off the true surface: clicks %.4f m, picks %.4f m mean (worst %.4f); worst error of a "
+              "measured distance %.4f m\n",
+              truth.size(), click_off / n, pick_off / n, worst_pick_off, worst_distance_error);
+  EXPECT_LT(pick_off / n, 0.5 * click_off / n);
+  EXPECT_LT(worst_pick_off, 0.03);  // 2 cm voxel centroids, sensor noise up to 3.8 m, edges
+  EXPECT_LT(worst_distance_error, 0.04);
+}

@@ -1,0 +1,66 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#pragma once
+
+#include <pcl/kdtree/kdtree_flann.h>
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+namespace geoyolo::dense {
+
+/// One picked point of a measurement (DESIGN.md 9: point picking and
+/// measurement). Distances are in metres in the map frame.
+struct Pick {
+  int index = 0;                   ///< 1-based, in the order of the clicks
+  Eigen::Vector3d clicked{0, 0, 0};  ///< where the click landed
+  Eigen::Vector3d point{0, 0, 0};    ///< the map point it snapped to, or the click
+  bool snapped = false;            ///< point is a point of the static cloud
+  double snap_distance_m = 0;      ///< |point - clicked| when snapped
+  uint8_t r = 0, g = 0, b = 0;     ///< the cloud point's colour when snapped
+  double to_previous_m = 0;        ///< straight distance to the previous pick (0 for the first)
+  double path_length_m = 0;        ///< sum of the distances from the first pick to this one
+  double to_first_m = 0;           ///< straight distance to the first pick
+};
+
+/// Picks points of the static cloud and measures between them.
+///
+/// A click in rviz lands on the rendered splat of a point, a few millimetres
+/// to a point size away from the point itself. The pick therefore snaps to
+/// the nearest point of the cloud when one lies within `snap_radius_m`, so
+/// the coordinates shown are those of the map; a click farther from the
+/// cloud is kept as it is (and says so). Not thread-safe: one caller (the
+/// node's callbacks) owns it.
+class PointPicker {
+ public:
+  using Cloud = pcl::PointCloud<pcl::PointXYZRGB>;
+
+  /// Throws geoyolo::Error when `snap_radius_m` is negative or not finite.
+  explicit PointPicker(double snap_radius_m);
+
+  /// Replaces the cloud picks snap to (the static map as last published).
+  /// Non-finite points are skipped. Earlier picks keep their coordinates.
+  void setCloud(const Cloud& cloud);
+  size_t cloudSize() const { return cloud_->size(); }
+
+  /// Adds a pick at `clicked` (map frame). Throws geoyolo::Error for a
+  /// non-finite point; the picks so far are unchanged then.
+  const Pick& pick(const Eigen::Vector3d& clicked);
+
+  /// Forgets the picks (the cloud stays).
+  void reset() { picks_.clear(); }
+  const std::vector<Pick>& picks() const { return picks_; }
+
+  /// The picks as CSV with a header line, one row per pick.
+  std::string csv() const;
+
+ private:
+  double snap_radius_m_;
+  Cloud::Ptr cloud_;
+  pcl::KdTreeFLANN<pcl::PointXYZRGB> tree_;
+  std::vector<Pick> picks_;
+};
+
+}  // namespace geoyolo::dense

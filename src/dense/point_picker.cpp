@@ -1,0 +1,64 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "geoyolo_slam/dense/point_picker.h"
+
+#include <cmath>
+#include <cstdio>
+
+#include "geoyolo_slam/common/error.h"
+
+namespace geoyolo::dense {
+
+PointPicker::PointPicker(double snap_radius_m) : snap_radius_m_(snap_radius_m), cloud_(new Cloud) {
+  if (!(snap_radius_m >= 0) || !std::isfinite(snap_radius_m))
+    throw Error("point picking: snap radius must be a finite distance >= 0 m, not " + std::to_string(snap_radius_m));
+}
+
+void PointPicker::setCloud(const Cloud& cloud) {
+  Cloud::Ptr finite(new Cloud);
+  finite->reserve(cloud.size());
+  for (const auto& p : cloud.points)
+    if (std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z)) finite->push_back(p);
+  cloud_ = finite;
+  // FLANN refuses an empty input; an empty cloud simply snaps nothing.
+  if (!cloud_->empty()) tree_.setInputCloud(cloud_);
+}
+
+const Pick& PointPicker::pick(const Eigen::Vector3d& clicked) {
+  if (!clicked.allFinite()) throw Error("point picking: the clicked point is not finite");
+  Pick p;
+  p.index = static_cast<int>(picks_.size()) + 1;
+  p.clicked = p.point = clicked;
+  if (!cloud_->empty()) {
+    pcl::PointXYZRGB q;
+    q.x = static_cast<float>(clicked.x()), q.y = static_cast<float>(clicked.y()), q.z = static_cast<float>(clicked.z());
+    std::vector<int> idx(1);
+    std::vector<float> sq(1);
+    if (tree_.nearestKSearch(q, 1, idx, sq) == 1 && std::sqrt(sq[0]) <= snap_radius_m_) {
+      const pcl::PointXYZRGB& c = (*cloud_)[idx[0]];
+      p.point = Eigen::Vector3d(c.x, c.y, c.z);
+      p.snapped = true;
+      p.snap_distance_m = (p.point - clicked).norm();
+      p.r = c.r, p.g = c.g, p.b = c.b;
+    }
+  }
+  if (!picks_.empty()) {
+    p.to_previous_m = (p.point - picks_.back().point).norm();
+    p.path_length_m = picks_.back().path_length_m + p.to_previous_m;
+    p.to_first_m = (p.point - picks_.front().point).norm();
+  }
+  picks_.push_back(p);
+  return picks_.back();
+}
+
+std::string PointPicker::csv() const {
+  std::string out = "index,x_m,y_m,z_m,snapped,snap_distance_m,to_previous_m,path_length_m,to_first_m\n";
+  char line[256];
+  for (const Pick& p : picks_) {
+    std::snprintf(line, sizeof(line), "%d,%.4f,%.4f,%.4f,%d,%.4f,%.4f,%.4f,%.4f\n", p.index, p.point.x(), p.point.y(),
+                  p.point.z(), p.snapped ? 1 : 0, p.snap_distance_m, p.to_previous_m, p.path_length_m, p.to_first_m);
+    out += line;
+  }
+  return out;
+}
+
+}  // namespace geoyolo::dense

@@ -686,13 +686,19 @@ TEST(PointPicking, SnapsToTheNearestCloudPointAndMeasuresBetweenPicks) {
   EXPECT_THROW(picker.pick({0.1, std::numeric_limits<double>::quiet_NaN(), 1.0}), Error);
   ASSERT_EQ(picker.picks().size(), 3u) << "a refused click leaves the picks alone";
   const std::string csv = picker.csv();
-  EXPECT_EQ(csv.rfind("index,x_m,y_m,z_m,snapped", 0), 0u) << csv;
-  EXPECT_NE(csv.find("\n2,0.6200,0.4000,1.0000,1,"), std::string::npos) << csv;
-  EXPECT_NE(csv.find("\n3,0.6200,0.4000,1.3000,0,"), std::string::npos) << csv;
+  EXPECT_EQ(csv.rfind("measurement,index,x_m,y_m,z_m,snapped", 0), 0u) << csv;
+  EXPECT_NE(csv.find("\n1,2,0.6200,0.4000,1.0000,1,"), std::string::npos) << csv;
+  EXPECT_NE(csv.find("\n1,3,0.6200,0.4000,1.3000,0,"), std::string::npos) << csv;
 
-  picker.reset();
+  picker.reset();  // a new measurement; the first one stays in the CSV
   EXPECT_TRUE(picker.picks().empty());
-  EXPECT_EQ(picker.pick({0.5, 0.5, 1.0}).index, 1);
+  EXPECT_EQ(picker.measurement(), 2);
+  const dense::Pick e = picker.pick({0.5, 0.5, 1.0});
+  EXPECT_EQ(e.index, 1);
+  EXPECT_EQ(e.to_previous_m, 0.0);
+  const std::string csv2 = picker.csv();
+  EXPECT_NE(csv2.find("\n1,3,0.6200,0.4000,1.3000,0,"), std::string::npos) << csv2;
+  EXPECT_NE(csv2.find("\n2,1,0.5000,0.5000,1.0000,1,"), std::string::npos) << csv2;
 
   dense::PointPicker no_cloud(0.05);
   const dense::Pick d = no_cloud.pick({1, 2, 3});

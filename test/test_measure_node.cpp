@@ -122,8 +122,8 @@ TEST(MeasureNode, ClicksSnapToTheCloudInTheMapFrameAndAreMeasured) {
   std::vector<std::string> rows;
   for (std::string l; std::getline(csv, l);) rows.push_back(l);
   ASSERT_EQ(rows.size(), 3u);
-  EXPECT_EQ(rows[1].rfind("1,0.0200,0.0000,1.0000,1,", 0), 0u) << rows[1];
-  EXPECT_EQ(rows[2].rfind("2,0.6200,0.4000,1.0000,1,", 0), 0u) << rows[2];
+  EXPECT_EQ(rows[1].rfind("1,1,0.0200,0.0000,1.0000,1,", 0), 0u) << rows[1];
+  EXPECT_EQ(rows[2].rfind("1,2,0.6200,0.4000,1.0000,1,", 0), 0u) << rows[2];
 
   std_srvs::Trigger reset;
   ASSERT_TRUE(ros::service::waitForService("geoyolo/measurement/reset", ros::Duration(5.0)));
@@ -139,6 +139,12 @@ TEST(MeasureNode, ClicksSnapToTheCloudInTheMapFrameAndAreMeasured) {
   waitFor([&] { return picked.size() >= 3; }, 5.0);
   ASSERT_EQ(picked.size(), 3u);
   EXPECT_NEAR(picked[2].point.z, 1.3, 1e-6);
+  waitFor([] { return false; }, 0.3);  // the node rewrites the CSV after publishing
+  std::ifstream csv2("/tmp/geoyolo_measure_rostest/measurements.csv");
+  rows.clear();
+  for (std::string l; std::getline(csv2, l);) rows.push_back(l);
+  ASSERT_EQ(rows.size(), 4u) << "the reset measurement stays in the file";
+  EXPECT_EQ(rows[3].rfind("2,1,0.5000,0.5000,1.3000,0,", 0), 0u) << rows[3];
 }
 
 int main(int argc, char** argv) {

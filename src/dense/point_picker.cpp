@@ -50,14 +50,25 @@ const Pick& PointPicker::pick(const Eigen::Vector3d& clicked) {
   return picks_.back();
 }
 
+void PointPicker::reset() {
+  if (picks_.empty()) return;
+  finished_.push_back(std::move(picks_));
+  picks_.clear();
+}
+
 std::string PointPicker::csv() const {
-  std::string out = "index,x_m,y_m,z_m,snapped,snap_distance_m,to_previous_m,path_length_m,to_first_m\n";
+  std::string out = "measurement,index,x_m,y_m,z_m,snapped,snap_distance_m,to_previous_m,path_length_m,to_first_m\n";
   char line[256];
-  for (const Pick& p : picks_) {
-    std::snprintf(line, sizeof(line), "%d,%.4f,%.4f,%.4f,%d,%.4f,%.4f,%.4f,%.4f\n", p.index, p.point.x(), p.point.y(),
-                  p.point.z(), p.snapped ? 1 : 0, p.snap_distance_m, p.to_previous_m, p.path_length_m, p.to_first_m);
-    out += line;
-  }
+  auto rows = [&](int measurement, const std::vector<Pick>& picks) {
+    for (const Pick& p : picks) {
+      std::snprintf(line, sizeof(line), "%d,%d,%.4f,%.4f,%.4f,%d,%.4f,%.4f,%.4f,%.4f\n", measurement, p.index,
+                    p.point.x(), p.point.y(), p.point.z(), p.snapped ? 1 : 0, p.snap_distance_m, p.to_previous_m,
+                    p.path_length_m, p.to_first_m);
+      out += line;
+    }
+  };
+  for (size_t m = 0; m < finished_.size(); ++m) rows(static_cast<int>(m) + 1, finished_[m]);
+  rows(measurement(), picks_);
   return out;
 }
 

@@ -40,6 +40,8 @@ MeasureRos::MeasureRos(ros::NodeHandle nh, ros::NodeHandle pnh)
   pnh_.param<std::string>("map_frame", map_frame_, "map");
   pnh_.param<std::string>("output_file", output_file_, "");
   pnh_.param("tf_timeout_s", tf_timeout_s_, 0.2);
+  pnh_.param("marker_size_m", marker_size_m_, 0.06);
+  if (!(marker_size_m_ > 0)) throw Error("~marker_size_m must be positive");
   if (!(tf_timeout_s_ >= 0)) throw Error("~tf_timeout_s must be >= 0");
   if (!output_file_.empty()) {  // fails now, not at the first pick
     const std::filesystem::path dir = std::filesystem::path(output_file_).parent_path();
@@ -148,10 +150,13 @@ void MeasureRos::onClick(const geometry_msgs::PointStampedConstPtr& msg) {
 
 bool MeasureRos::onReset(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res) {
   const size_t n = picker_.picks().size();
+  const int finished = picker_.measurement();
   picker_.reset();
   publishMarkers();
   res.success = true;
-  res.message = "measurement reset (" + std::to_string(n) + " picks dropped)";
+  res.message = n ? "measurement " + std::to_string(finished) + " (" + std::to_string(n) +
+                        " picks) finished; the next click starts measurement " + std::to_string(picker_.measurement())
+                  : "no picks yet: nothing to reset";
   ROS_INFO("geoyolo measure: %s", res.message.c_str());
   return true;
 }
@@ -175,7 +180,7 @@ void MeasureRos::publishMarkers() {
   };
   if (!picks.empty()) {
     visualization_msgs::Marker spheres = base(0, visualization_msgs::Marker::SPHERE_LIST);
-    spheres.scale.x = spheres.scale.y = spheres.scale.z = 0.04;
+    spheres.scale.x = spheres.scale.y = spheres.scale.z = marker_size_m_;
     for (const dense::Pick& p : picks) {
       spheres.points.push_back(pointMsg(p.point));
       std_msgs::ColorRGBA c;  // green: on the map; orange: a click off the cloud
@@ -186,21 +191,21 @@ void MeasureRos::publishMarkers() {
   }
   if (picks.size() >= 2) {
     visualization_msgs::Marker line = base(1, visualization_msgs::Marker::LINE_STRIP);
-    line.scale.x = 0.01;
+    line.scale.x = 0.25 * marker_size_m_;
     line.color.r = line.color.g = 1.0f, line.color.b = 0.2f, line.color.a = 1.0f;
     for (const dense::Pick& p : picks) line.points.push_back(pointMsg(p.point));
     arr.markers.push_back(line);
   }
   for (size_t i = 0; i < picks.size(); ++i) {
     visualization_msgs::Marker text = base(static_cast<int>(2 + i), visualization_msgs::Marker::TEXT_VIEW_FACING);
-    text.scale.z = 0.06;
+    text.scale.z = 2.0 * marker_size_m_;  // letter height
     text.color.r = text.color.g = text.color.b = text.color.a = 1.0f;
     char s[96];
     if (i == 0) {
-      text.pose.position = pointMsg(picks[i].point + Eigen::Vector3d(0, 0, 0.06));
+      text.pose.position = pointMsg(picks[i].point + Eigen::Vector3d(0, 0, 2.0 * marker_size_m_));
       std::snprintf(s, sizeof(s), "P1 (%.2f, %.2f, %.2f)", picks[i].point.x(), picks[i].point.y(), picks[i].point.z());
     } else {
-      text.pose.position = pointMsg(0.5 * (picks[i].point + picks[i - 1].point) + Eigen::Vector3d(0, 0, 0.06));
+      text.pose.position = pointMsg(0.5 * (picks[i].point + picks[i - 1].point) + Eigen::Vector3d(0, 0, 2.0 * marker_size_m_));
       std::snprintf(s, sizeof(s), "%.3f m", picks[i].to_previous_m);
     }
     text.text = s;

@@ -49,11 +49,16 @@ class PointPicker {
   /// non-finite point; the picks so far are unchanged then.
   const Pick& pick(const Eigen::Vector3d& clicked);
 
-  /// Forgets the picks (the cloud stays).
-  void reset() { picks_.clear(); }
+  /// Starts a new measurement: the picks so far move to the finished ones
+  /// (still in csv()), the next pick is P1 again. The cloud stays.
+  void reset();
+  /// The picks of the current measurement.
   const std::vector<Pick>& picks() const { return picks_; }
+  /// 1-based number of the current measurement.
+  int measurement() const { return static_cast<int>(finished_.size()) + 1; }
 
-  /// The picks as CSV with a header line, one row per pick.
+  /// Every pick of every measurement as CSV, a header line then one row per
+  /// pick; the first column is the measurement's number.
   std::string csv() const;
 
  private:
@@ -61,6 +66,7 @@ class PointPicker {
   Cloud::Ptr cloud_;
   pcl::KdTreeFLANN<pcl::PointXYZRGB> tree_;
   std::vector<Pick> picks_;
+  std::vector<std::vector<Pick>> finished_;
 };
 
 }  // namespace geoyolo::dense

@@ -25,7 +25,8 @@ namespace geoyolo::ros_io {
 /// after every pick and on shutdown.
 ///
 /// Params: ~map_frame ("map"), ~snap_radius_m (0.05), ~output_file (""),
-/// ~tf_timeout_s (0.2).
+/// ~tf_timeout_s (0.2), ~marker_size_m (0.06: sphere diameter; labels are twice
+/// as tall).
 class MeasureRos {
  public:
   MeasureRos(ros::NodeHandle nh, ros::NodeHandle pnh);
@@ -43,7 +44,7 @@ class MeasureRos {
   ros::NodeHandle nh_, pnh_;
   dense::PointPicker picker_;
   std::string map_frame_, output_file_;
-  double tf_timeout_s_ = 0.2;
+  double tf_timeout_s_ = 0.2, marker_size_m_ = 0.06;
   tf2_ros::Buffer tf_buffer_;
   tf2_ros::TransformListener tf_listener_;
   ros::Subscriber click_sub_, cloud_sub_;

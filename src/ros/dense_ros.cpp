@@ -3,7 +3,6 @@
 
 #include <octomap/OcTree.h>
 #include <sensor_msgs/PointCloud2.h>
-#include <sensor_msgs/point_cloud2_iterator.h>
 #include <visualization_msgs/Marker.h>
 
 #include "geoyolo_slam/common/error.h"
@@ -11,6 +10,7 @@
 #include "geoyolo_slam/io/camera_config.h"
 #include "geoyolo_slam/ros/bag_frame_source.h"
 #include "geoyolo_slam/ros/keyframe_msg.h"
+#include "geoyolo_slam/ros/map_msgs.h"
 
 namespace geoyolo::ros_io {
 
@@ -93,41 +93,10 @@ void DenseRos::onMapUpdate(const geoyolo_slam::MapUpdateConstPtr& msg) {
 void DenseRos::onTimer(const ros::TimerEvent&) {
   if (!dirty_) return;
   dirty_ = false;
-  if (cloud_pub_.getNumSubscribers() > 0) {
-    const dense::Cloud::Ptr c = mapper_->cloud();
-    sensor_msgs::PointCloud2 msg;
-    msg.header.stamp = ros::Time::now();
-    msg.header.frame_id = map_frame_;
-    sensor_msgs::PointCloud2Modifier mod(msg);
-    mod.setPointCloud2FieldsByString(2, "xyz", "rgb");
-    mod.resize(c->size());
-    sensor_msgs::PointCloud2Iterator<float> x(msg, "x"), y(msg, "y"), z(msg, "z");
-    sensor_msgs::PointCloud2Iterator<uint8_t> rgb(msg, "rgb");
-    for (const auto& p : c->points) {
-      *x = p.x, *y = p.y, *z = p.z;
-      rgb[0] = p.b, rgb[1] = p.g, rgb[2] = p.r;
-      ++x, ++y, ++z, ++rgb;
-    }
-    cloud_pub_.publish(msg);
-  }
+  if (cloud_pub_.getNumSubscribers() > 0) cloud_pub_.publish(cloudToMsg(*mapper_->cloud(), map_frame_, ros::Time::now()));
   if (voxels_pub_.getNumSubscribers() > 0) {
     const octomap::OcTree* tree = mapper_->octree();
-    if (!tree) return;
-    visualization_msgs::Marker m;
-    m.header.stamp = ros::Time::now();
-    m.header.frame_id = map_frame_;
-    m.ns = "occupied";
-    m.type = visualization_msgs::Marker::CUBE_LIST;
-    m.pose.orientation.w = 1.0;
-    m.scale.x = m.scale.y = m.scale.z = tree->getResolution();
-    m.color.r = 0.2f, m.color.g = 0.6f, m.color.b = 1.0f, m.color.a = 0.8f;
-    for (auto it = tree->begin_leafs(), end = tree->end_leafs(); it != end; ++it) {
-      if (!tree->isNodeOccupied(*it)) continue;
-      geometry_msgs::Point p;
-      p.x = it.getX(), p.y = it.getY(), p.z = it.getZ();
-      m.points.push_back(p);
-    }
-    voxels_pub_.publish(m);
+    if (tree) voxels_pub_.publish(occupiedVoxelsMarker(*tree, map_frame_, ros::Time::now()));
   }
 }
 

@@ -1,7 +1,6 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "geoyolo_slam/ros/measure_ros.h"
 
-#include <sensor_msgs/point_cloud2_iterator.h>
 #include <tf2_eigen/tf2_eigen.h>
 #include <visualization_msgs/MarkerArray.h>
 
@@ -11,6 +10,7 @@
 
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/io/atomic_file.h"
+#include "geoyolo_slam/ros/map_msgs.h"
 
 namespace geoyolo::ros_io {
 namespace {
@@ -19,12 +19,6 @@ double snapRadiusParam(const ros::NodeHandle& pnh) {
   double r = 0.05;
   pnh.param("snap_radius_m", r, 0.05);
   return r;  // PointPicker refuses a bad value with a message naming it
-}
-
-bool hasField(const sensor_msgs::PointCloud2& msg, const std::string& name) {
-  for (const auto& f : msg.fields)
-    if (f.name == name) return f.datatype == sensor_msgs::PointField::FLOAT32;
-  return false;
 }
 
 geometry_msgs::Point pointMsg(const Eigen::Vector3d& p) {
@@ -76,33 +70,20 @@ bool MeasureRos::toMap(const std::string& frame, const ros::Time& stamp, Eigen::
 }
 
 void MeasureRos::onCloud(const sensor_msgs::PointCloud2ConstPtr& msg) {
-  if (!hasField(*msg, "x") || !hasField(*msg, "y") || !hasField(*msg, "z")) {
-    ROS_WARN("geoyolo measure: %s has no float32 x, y, z fields: ignored", cloud_sub_.getTopic().c_str());
-    return;
-  }
   Eigen::Isometry3d T;
   if (!toMap(msg->header.frame_id, msg->header.stamp, T, "cloud")) return;
-  const size_t n = static_cast<size_t>(msg->width) * msg->height;
-  if (msg->data.size() < n * msg->point_step) {
-    ROS_WARN("geoyolo measure: %s holds %zu bytes for %zu points of %u: ignored", cloud_sub_.getTopic().c_str(),
-             msg->data.size(), n, msg->point_step);
+  dense::Cloud cloud;
+  try {
+    cloud = cloudFromMsg(*msg, cloud_sub_.getTopic());
+  } catch (const std::exception& e) {
+    ROS_WARN("geoyolo measure: cloud ignored: %s", e.what());
     return;
   }
-  dense::PointPicker::Cloud cloud;
-  cloud.reserve(n);
-  sensor_msgs::PointCloud2ConstIterator<float> x(*msg, "x"), y(*msg, "y"), z(*msg, "z");
-  int rgb_offset = -1;  // rgb is packed as 0x00RRGGBB in a float's bytes (little endian: b, g, r)
-  for (const auto& f : msg->fields)
-    if (f.name == "rgb" && f.offset + 3 <= msg->point_step) rgb_offset = static_cast<int>(f.offset);
-  for (size_t i = 0; i < n; ++i, ++x, ++y, ++z) {
-    pcl::PointXYZRGB p;
-    const Eigen::Vector3d q = T * Eigen::Vector3d(*x, *y, *z);
-    p.x = static_cast<float>(q.x()), p.y = static_cast<float>(q.y()), p.z = static_cast<float>(q.z());
-    if (rgb_offset >= 0) {
-      const uint8_t* c = &msg->data[i * msg->point_step + rgb_offset];
-      p.b = c[0], p.g = c[1], p.r = c[2];
+  if (!T.matrix().isIdentity()) {
+    for (auto& p : cloud.points) {
+      const Eigen::Vector3d q = T * Eigen::Vector3d(p.x, p.y, p.z);
+      p.x = static_cast<float>(q.x()), p.y = static_cast<float>(q.y()), p.z = static_cast<float>(q.z());
     }
-    cloud.push_back(p);
   }
   picker_.setCloud(cloud);
   ROS_DEBUG("geoyolo measure: picking on %zu points", picker_.cloudSize());

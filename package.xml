@@ -34,11 +34,13 @@
   <depend>eigen</depend>
   <depend>yaml-cpp</depend>
 
-  <exec_depend>rviz</exec_depend>
+  <depend>roslib</depend>
+  <depend>rviz</depend>
   <test_depend>rostest</test_depend>
   <test_depend>gtest</test_depend>
 
   <export>
     <nodelet plugin="${prefix}/nodelet_plugins.xml"/>
+    <rviz plugin="${prefix}/rviz_plugins.xml"/>
   </export>
 </package>

@@ -1,0 +1,264 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "run_panel.h"
+
+#include <ros/package.h>
+#include <std_srvs/Trigger.h>
+
+#include <QCheckBox>
+#include <QComboBox>
+#include <QDir>
+#include <QDoubleSpinBox>
+#include <QFileDialog>
+#include <QFormLayout>
+#include <QHBoxLayout>
+#include <QLabel>
+#include <QLineEdit>
+#include <QProgressBar>
+#include <QPushButton>
+#include <QVBoxLayout>
+#include <csignal>
+#include <cmath>
+#include <pluginlib/class_list_macros.hpp>
+
+#include "geoyolo_slam/rviz/run_request.h"
+
+namespace geoyolo::rviz_panel {
+
+namespace {
+
+QString configDir() { return QString::fromStdString(ros::package::getPath("geoyolo_slam") + "/config"); }
+
+}  // namespace
+
+RunPanel::RunPanel(QWidget* parent) : rviz::Panel(parent) {
+  auto* form = new QFormLayout;
+  dataset_ = new QLineEdit;
+  dataset_->setPlaceholderText("TUM/Bonn folder or .bag");
+  auto* browse = new QPushButton("...");
+  browse->setToolTip("choose a dataset folder (Cancel: choose a .bag file)");
+  auto* row = new QHBoxLayout;
+  row->addWidget(dataset_);
+  row->addWidget(browse);
+  form->addRow("Dataset", row);
+  config_ = new QComboBox;
+  config_->addItem("auto (from the dataset's name)", QString());
+  for (const QString& f : QDir(configDir()).entryList({"*.yaml"}, QDir::Files, QDir::Name))
+    if (f != "classes.yaml") config_->addItem(f, configDir() + "/" + f);
+  form->addRow("Config", config_);
+  model_ = new QLineEdit;
+  model_->setPlaceholderText("YOLOv8-seg .onnx (empty: no dynamic-object masks)");
+  model_->setText(QString::fromLocal8Bit(qgetenv("GEOYOLO_MODEL")));
+  form->addRow("Model", model_);
+  output_ = new QLineEdit;
+  output_->setPlaceholderText("~/.ros/geoyolo/<dataset>");
+  form->addRow("Output", output_);
+  lockstep_ = new QCheckBox("every frame (lockstep, deterministic)");
+  rate_ = new QDoubleSpinBox;
+  rate_->setRange(0.05, 10.0);
+  rate_->setSingleStep(0.1);
+  rate_->setValue(1.0);
+  rate_->setSuffix(" x");
+  auto* mode = new QHBoxLayout;
+  mode->addWidget(lockstep_);
+  mode->addWidget(new QLabel("rate"));
+  mode->addWidget(rate_);
+  form->addRow("Mode", mode);
+
+  start_ = new QPushButton("Start");
+  stop_ = new QPushButton("Stop");
+  stop_->setEnabled(false);
+  auto* buttons = new QHBoxLayout;
+  buttons->addWidget(start_);
+  buttons->addWidget(stop_);
+  progress_ = new QProgressBar;
+  progress_->setRange(0, 1);
+  progress_->setValue(0);
+  progress_->setFormat("%v / %m frames");
+  status_ = new QLabel("idle");
+  status_->setWordWrap(true);
+  tracking_ = new QLabel("tracking: -");
+  pick_ = new QLabel("pick: click the cloud with Publish Point");
+  pick_->setWordWrap(true);
+  auto* reset = new QPushButton("Reset measurement");
+
+  auto* layout = new QVBoxLayout;
+  layout->addLayout(form);
+  layout->addLayout(buttons);
+  layout->addWidget(progress_);
+  layout->addWidget(status_);
+  layout->addWidget(tracking_);
+  layout->addWidget(pick_);
+  layout->addWidget(reset);
+  layout->addStretch();
+  setLayout(layout);
+
+  connect(browse, &QPushButton::clicked, this, &RunPanel::browseDataset);
+  connect(start_, &QPushButton::clicked, this, &RunPanel::start);
+  connect(stop_, &QPushButton::clicked, this, &RunPanel::stop);
+  connect(reset, &QPushButton::clicked, this, &RunPanel::resetMeasurement);
+  connect(lockstep_, &QCheckBox::toggled, rate_, &QWidget::setDisabled);
+  for (QLineEdit* e : {dataset_, model_, output_}) connect(e, &QLineEdit::textChanged, this, [this] { Q_EMIT configChanged(); });
+
+  run_state_sub_ = nh_.subscribe("geoyolo/run_state", 10, &RunPanel::onRunState, this);
+  tracking_sub_ = nh_.subscribe("geoyolo/tracking_state", 10, &RunPanel::onTracking, this);
+  picked_sub_ = nh_.subscribe("geoyolo/measurement/picked", 10, &RunPanel::onPicked, this);
+}
+
+RunPanel::~RunPanel() {
+  if (running()) {
+    ::kill(static_cast<pid_t>(process_->processId()), SIGINT);
+    if (!process_->waitForFinished(20000)) process_->kill();
+  }
+}
+
+void RunPanel::setDataset(const QString& path) { dataset_->setText(path); }
+void RunPanel::setModel(const QString& path) { model_->setText(path); }
+void RunPanel::setLockstep(bool lockstep) { lockstep_->setChecked(lockstep); }
+void RunPanel::setOutputDir(const QString& dir) { output_->setText(dir); }
+int RunPanel::progressValue() const { return progress_->value(); }
+int RunPanel::progressMaximum() const { return progress_->maximum(); }
+QString RunPanel::statusText() const { return status_->text(); }
+QString RunPanel::trackingText() const { return tracking_->text(); }
+QString RunPanel::pickText() const { return pick_->text(); }
+
+void RunPanel::setStatus(const QString& text, const char* colour) {
+  status_->setText(text);
+  status_->setStyleSheet(QString("color: %1").arg(colour));
+}
+
+void RunPanel::browseDataset() {
+  QString path = QFileDialog::getExistingDirectory(this, "TUM/Bonn dataset folder", dataset_->text());
+  if (path.isEmpty())
+    path = QFileDialog::getOpenFileName(this, "TUM-layout rosbag", dataset_->text(), "rosbag (*.bag)");
+  if (!path.isEmpty()) dataset_->setText(path);
+}
+
+void RunPanel::start() {
+  if (running()) return;
+  if (external_run_ && (ros::WallTime::now() - last_run_state_).toSec() < 5.0) {
+    setStatus("a run from another launch is playing: wait for it to end", "#e0a030");
+    return;
+  }
+  RunRequest r;
+  r.dataset = dataset_->text().trimmed().toStdString();
+  r.config = config_->currentData().toString().toStdString();
+  r.model = model_->text().trimmed().toStdString();
+  r.output_dir = output_->text().trimmed().toStdString();
+  r.lockstep = lockstep_->isChecked();
+  r.rate = rate_->value();
+  std::vector<std::string> args;
+  try {
+    args = roslaunchArguments(r, configDir().toStdString(), QDir::homePath().toStdString());
+  } catch (const std::exception& e) {
+    setStatus(QString("cannot start: ") + e.what(), "#d04040");
+    return;
+  }
+  QStringList qargs;
+  for (const auto& a : args) qargs << QString::fromStdString(a);
+  output_dir_ = QString::fromStdString(outputDirOf(r, QDir::homePath().toStdString()));
+  process_ = std::make_unique<QProcess>();
+  process_->setProcessChannelMode(QProcess::ForwardedChannels);  // the nodes' log goes to rviz's terminal
+  connect(process_.get(), qOverload<int, QProcess::ExitStatus>(&QProcess::finished), this,
+          &RunPanel::onProcessFinished);
+  completed_ = false;
+  progress_->setRange(0, 1);
+  progress_->setValue(0);
+  process_->start("roslaunch", qargs);
+  if (!process_->waitForStarted(5000)) {
+    setStatus("cannot start roslaunch: " + process_->errorString(), "#d04040");
+    process_.reset();
+    return;
+  }
+  start_->setEnabled(false);
+  stop_->setEnabled(true);
+  setStatus("starting: roslaunch " + qargs.join(' '), "#c0c0c0");
+}
+
+void RunPanel::stop() {
+  if (!running()) return;
+  ::kill(static_cast<pid_t>(process_->processId()), SIGINT);  // roslaunch stops its nodes; they write outputs
+  setStatus("stopping: the nodes write their outputs to " + output_dir_, "#e0a030");
+}
+
+void RunPanel::onProcessFinished(int exit_code, QProcess::ExitStatus status) {
+  start_->setEnabled(true);
+  stop_->setEnabled(false);
+  const QStringList files = QDir(output_dir_).entryList(QDir::Files, QDir::Name);
+  const QString where = output_dir_ + (files.isEmpty() ? QString(" (nothing written)") : ": " + files.join(", "));
+  if (completed_)
+    setStatus("completed. Outputs in " + where, "#40c040");
+  else if (status == QProcess::NormalExit && exit_code == 0)
+    setStatus("stopped. Outputs in " + where, "#e0a030");
+  else
+    setStatus(QString("the run ended with exit code %1 (see the terminal). Outputs in ").arg(exit_code) + where,
+              "#d04040");
+}
+
+void RunPanel::onRunState(const geoyolo_slam::RunStateConstPtr& msg) {
+  progress_->setRange(0, std::max<int>(1, static_cast<int>(msg->frames_total)));
+  progress_->setValue(static_cast<int>(msg->frames_done));
+  const std::string line =
+      describeRunState(msg->state, msg->frames_done, msg->frames_total, msg->message, msg->output_paths);
+  const char* colour = msg->state == geoyolo_slam::RunState::FAILED      ? "#d04040"
+                       : msg->state == geoyolo_slam::RunState::COMPLETED ? "#40c040"
+                                                                         : "#c0c0c0";
+  completed_ |= msg->state == geoyolo_slam::RunState::COMPLETED;
+  last_run_state_ = ros::WallTime::now();
+  external_run_ = !running() && (msg->state == geoyolo_slam::RunState::STARTED ||
+                                 msg->state == geoyolo_slam::RunState::PROGRESS);
+  setStatus(QString::fromStdString(line), colour);
+}
+
+void RunPanel::onTracking(const std_msgs::StringConstPtr& msg) {
+  tracking_->setText(QString::fromStdString("tracking: " + msg->data));
+}
+
+void RunPanel::onPicked(const geometry_msgs::PointStampedConstPtr& msg) {
+  const double p[3] = {msg->point.x, msg->point.y, msg->point.z};
+  QString text = QString("P%1 = (%2, %3, %4) m").arg(++picks_).arg(p[0], 0, 'f', 3).arg(p[1], 0, 'f', 3).arg(p[2], 0, 'f', 3);
+  if (picks_ > 1)
+    text += QString(", %1 m from P%2")
+                .arg(std::sqrt((p[0] - last_pick_[0]) * (p[0] - last_pick_[0]) + (p[1] - last_pick_[1]) * (p[1] - last_pick_[1]) +
+                               (p[2] - last_pick_[2]) * (p[2] - last_pick_[2])),
+                     0, 'f', 3)
+                .arg(picks_ - 1);
+  std::copy(p, p + 3, last_pick_);
+  pick_->setText(text);
+}
+
+void RunPanel::resetMeasurement() {
+  std_srvs::Trigger t;
+  if (ros::service::call("geoyolo/measurement/reset", t)) {
+    picks_ = 0;
+    pick_->setText(QString::fromStdString(t.response.message));
+  } else {
+    pick_->setText("no measure node (geoyolo/measurement/reset) is running");
+  }
+}
+
+void RunPanel::load(const rviz::Config& config) {
+  rviz::Panel::load(config);
+  QString s;
+  if (config.mapGetString("Dataset", &s)) dataset_->setText(s);
+  if (config.mapGetString("Model", &s) && !s.isEmpty()) model_->setText(s);
+  if (config.mapGetString("Output", &s)) output_->setText(s);
+  if (config.mapGetString("Config", &s)) {
+    const int i = config_->findText(s);
+    if (i >= 0) config_->setCurrentIndex(i);
+  }
+  bool b = false;
+  if (config.mapGetBool("Lockstep", &b)) lockstep_->setChecked(b);
+}
+
+void RunPanel::save(rviz::Config config) const {
+  rviz::Panel::save(config);
+  config.mapSetValue("Dataset", dataset_->text());
+  config.mapSetValue("Model", model_->text());
+  config.mapSetValue("Output", output_->text());
+  config.mapSetValue("Config", config_->currentText());
+  config.mapSetValue("Lockstep", lockstep_->isChecked());
+}
+
+}  // namespace geoyolo::rviz_panel
+
+PLUGINLIB_EXPORT_CLASS(geoyolo::rviz_panel::RunPanel, rviz::Panel)

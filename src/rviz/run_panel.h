@@ -1,0 +1,89 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#pragma once
+
+#ifndef Q_MOC_RUN
+#include <geometry_msgs/PointStamped.h>
+#include <geoyolo_slam/RunState.h>
+#include <ros/ros.h>
+#include <rviz/panel.h>
+#include <std_msgs/String.h>
+#endif
+
+#include <QProcess>
+#include <memory>
+
+class QCheckBox;
+class QComboBox;
+class QDoubleSpinBox;
+class QLabel;
+class QLineEdit;
+class QProgressBar;
+class QPushButton;
+
+namespace geoyolo::rviz_panel {
+
+/// rviz panel "GeoYOLO run" (DESIGN.md 9, run control): choose a dataset
+/// folder or bag, a camera config and optionally the YOLO model, start a run
+/// (roslaunch slam.launch as a child process, rviz stays open when it ends),
+/// see its progress (geoyolo/run_state, geoyolo/tracking_state), stop it
+/// (SIGINT: the nodes write their outputs), and see where the outputs went.
+/// It also shows the last pick of the measure node and resets the
+/// measurement. All callbacks run in rviz's GUI thread (rviz spins the global
+/// callback queue there), so no locks.
+class RunPanel : public rviz::Panel {
+  Q_OBJECT
+
+ public:
+  explicit RunPanel(QWidget* parent = nullptr);
+  ~RunPanel() override;
+  void load(const rviz::Config& config) override;
+  void save(rviz::Config config) const override;
+
+  // For the test: the widgets' state.
+  int progressValue() const;
+  int progressMaximum() const;
+  QString statusText() const;
+  QString trackingText() const;
+  QString pickText() const;
+  bool running() const { return process_ && process_->state() != QProcess::NotRunning; }
+
+ public Q_SLOTS:
+  void setDataset(const QString& path);
+  void setModel(const QString& path);
+  void setLockstep(bool lockstep);
+  void setOutputDir(const QString& dir);
+  /// Starts the run; a bad request is shown in the status line instead.
+  void start();
+  /// Stops the running launch with SIGINT (outputs are written).
+  void stop();
+
+ private Q_SLOTS:
+  void browseDataset();
+  void resetMeasurement();
+  void onProcessFinished(int exit_code, QProcess::ExitStatus status);
+
+ private:
+  void onRunState(const geoyolo_slam::RunStateConstPtr& msg);
+  void onTracking(const std_msgs::StringConstPtr& msg);
+  void onPicked(const geometry_msgs::PointStampedConstPtr& msg);
+  void setStatus(const QString& text, const char* colour);
+
+  ros::NodeHandle nh_;
+  ros::Subscriber run_state_sub_, tracking_sub_, picked_sub_;
+  QLineEdit *dataset_ = nullptr, *model_ = nullptr, *output_ = nullptr;
+  QComboBox* config_ = nullptr;
+  QCheckBox* lockstep_ = nullptr;
+  QDoubleSpinBox* rate_ = nullptr;
+  QPushButton *start_ = nullptr, *stop_ = nullptr;
+  QProgressBar* progress_ = nullptr;
+  QLabel *status_ = nullptr, *tracking_ = nullptr, *pick_ = nullptr;
+  std::unique_ptr<QProcess> process_;
+  QString output_dir_;
+  bool completed_ = false;
+  bool external_run_ = false;  ///< run states arrive from a launch this panel did not start
+  ros::WallTime last_run_state_;
+  int picks_ = 0;
+  double last_pick_[3] = {0, 0, 0};
+};
+
+}  // namespace geoyolo::rviz_panel

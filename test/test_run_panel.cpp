@@ -1,0 +1,127 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// rostest of the rviz run panel (DESIGN.md 9, run control), offscreen: it
+// follows a run's progress and the measure node's picks, refuses bad
+// requests with a message, and starts, follows and ends a real run.
+#include <geometry_msgs/PointStamped.h>
+#include <geoyolo_slam/RunState.h>
+#include <gtest/gtest.h>
+#include <ros/ros.h>
+#include <std_msgs/String.h>
+
+#include <QApplication>
+#include <filesystem>
+#include <functional>
+
+#include "geoyolo_slam/synth/sequence.h"
+#include "run_panel.h"
+#include "test_support.h"
+
+using namespace geoyolo;
+using rviz_panel::RunPanel;
+
+namespace {
+
+/// Spins ROS and Qt (rviz does both in its GUI thread) until `done` or timeout.
+void pump(const std::function<bool()>& done, double seconds) {
+  const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(seconds);
+  while (!done() && ros::WallTime::now() < until) {
+    ros::spinOnce();
+    QApplication::processEvents();
+    ros::WallDuration(0.01).sleep();
+  }
+}
+
+geoyolo_slam::RunState state(uint8_t s, uint32_t done, uint32_t total) {
+  geoyolo_slam::RunState m;
+  m.state = s, m.frames_done = done, m.frames_total = total;
+  return m;
+}
+
+}  // namespace
+
+TEST(RunPanel, FollowsARunAndTheMeasureNode) {
+  ros::NodeHandle nh;
+  RunPanel panel;
+  auto run_pub = nh.advertise<geoyolo_slam::RunState>("geoyolo/run_state", 10);
+  auto tracking_pub = nh.advertise<std_msgs::String>("geoyolo/tracking_state", 10);
+  auto picked_pub = nh.advertise<geometry_msgs::PointStamped>("geoyolo/measurement/picked", 10);
+  pump([&] { return run_pub.getNumSubscribers() && tracking_pub.getNumSubscribers() && picked_pub.getNumSubscribers(); },
+       10.0);
+  run_pub.publish(state(geoyolo_slam::RunState::STARTED, 0, 300));
+  run_pub.publish(state(geoyolo_slam::RunState::PROGRESS, 120, 300));
+  std_msgs::String ok;
+  ok.data = "ok";
+  tracking_pub.publish(ok);
+  pump([&] { return panel.progressValue() == 120 && panel.trackingText() == "tracking: ok"; }, 5.0);
+  EXPECT_EQ(panel.progressMaximum(), 300);
+  EXPECT_EQ(panel.progressValue(), 120);
+  EXPECT_EQ(panel.statusText().toStdString(), "running: 120 / 300 frames");
+  EXPECT_EQ(panel.trackingText().toStdString(), "tracking: ok");
+
+  // Another launch's run is playing: the panel does not start a second one.
+  panel.start();
+  EXPECT_FALSE(panel.running());
+  EXPECT_NE(panel.statusText().indexOf("another launch"), -1) << panel.statusText().toStdString();
+
+  geometry_msgs::PointStamped p;
+  p.header.frame_id = "map";
+  p.point.x = 0.02, p.point.y = 0.0, p.point.z = 1.0;
+  picked_pub.publish(p);
+  p.point.x = 0.62, p.point.y = 0.4;
+  picked_pub.publish(p);
+  pump([&] { return panel.pickText().startsWith("P2"); }, 5.0);
+  EXPECT_EQ(panel.pickText().toStdString(), "P2 = (0.620, 0.400, 1.000) m, 0.721 m from P1");
+
+  run_pub.publish(state(geoyolo_slam::RunState::COMPLETED, 300, 300));
+  pump([&] { return panel.statusText().startsWith("completed"); }, 5.0);
+  EXPECT_EQ(panel.statusText().toStdString(), "completed: 300 / 300 frames");
+}
+
+TEST(RunPanel, RefusesABadRequestWithAMessage) {
+  RunPanel panel;
+  panel.start();
+  EXPECT_FALSE(panel.running());
+  EXPECT_NE(panel.statusText().indexOf("cannot start: choose a dataset"), -1) << panel.statusText().toStdString();
+  panel.setDataset("/no/such/folder");
+  panel.start();
+  EXPECT_FALSE(panel.running());
+  EXPECT_NE(panel.statusText().indexOf("no such dataset"), -1) << panel.statusText().toStdString();
+}
+
+TEST(RunPanel, StartsARunFollowsItAndListsItsOutputs) {
+  const std::string dir = test::makeTempDir("panel_run");
+  synth::SequenceOptions o;
+  o.scenario = "walking_xyz";
+  o.frames = 45;
+  o.out_dir = dir + "/seq";
+  synth::generateSequence(o);
+  RunPanel panel;
+  panel.setDataset(QString::fromStdString(o.out_dir));
+  panel.setLockstep(true);
+  panel.setOutputDir(QString::fromStdString(dir + "/out"));
+  panel.start();
+  ASSERT_TRUE(panel.running()) << panel.statusText().toStdString();
+  int most = 0;
+  pump(
+      [&] {
+        most = std::max(most, panel.progressValue());
+        return !panel.running();
+      },
+      180.0);
+  ASSERT_FALSE(panel.running()) << "the run did not end in 180 s";
+  EXPECT_EQ(most, 45) << "the progress bar followed the player";
+  EXPECT_TRUE(panel.statusText().startsWith("completed. Outputs in " + QString::fromStdString(dir + "/out")))
+      << panel.statusText().toStdString();
+  EXPECT_NE(panel.statusText().indexOf("trajectory.txt"), -1) << panel.statusText().toStdString();
+  EXPECT_NE(panel.statusText().indexOf("static_cloud.ply"), -1) << panel.statusText().toStdString();
+  EXPECT_TRUE(std::filesystem::is_regular_file(dir + "/out/trajectory.txt"));
+}
+
+int main(int argc, char** argv) {
+  testing::InitGoogleTest(&argc, argv);
+  ros::init(argc, argv, "test_run_panel");
+  qputenv("QT_QPA_PLATFORM", "offscreen");
+  QApplication app(argc, argv);
+  ros::NodeHandle nh;
+  return RUN_ALL_TESTS();
+}

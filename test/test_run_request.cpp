@@ -1,0 +1,111 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// The run panel's request logic: config guessing, roslaunch arguments and
+// the refusals a user sees, the status line from RunState.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/rviz/run_request.h"
+#include "test_support.h"
+
+using namespace geoyolo;
+using rviz_panel::RunRequest;
+
+namespace {
+
+bool has(const std::vector<std::string>& v, const std::string& s) { return std::find(v.begin(), v.end(), s) != v.end(); }
+
+std::string errorOf(const RunRequest& r, const std::string& config_dir) {
+  try {
+    rviz_panel::roslaunchArguments(r, config_dir, "/home/u");
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+}  // namespace
+
+TEST(RunRequest, GuessesTheConfigLikeTheRunCommand) {
+  const std::string dir = test::makeTempDir("guess");
+  const std::string cfg = GEOYOLO_CONFIG_DIR;
+  EXPECT_EQ(rviz_panel::guessConfig("/data/rgbd_bonn_crowd", cfg), cfg + "/bonn.yaml");
+  EXPECT_EQ(rviz_panel::guessConfig("/data/rgbd_dataset_freiburg1_xyz", cfg), cfg + "/tum_fr1.yaml");
+  EXPECT_EQ(rviz_panel::guessConfig("/data/fr2_desk.bag", cfg), cfg + "/tum_fr2.yaml");
+  EXPECT_EQ(rviz_panel::guessConfig("/data/rgbd_dataset_freiburg3_walking_xyz", cfg), cfg + "/tum_fr3.yaml");
+  test::writeText(dir + "/info.json", "{\"generator\": \"geoyolo_synth\"}");
+  EXPECT_EQ(rviz_panel::guessConfig(dir, cfg), cfg + "/synthetic.yaml");
+}
+
+TEST(RunRequest, BuildsRoslaunchArgumentsAndRefusesBadRequests) {
+  const std::string cfg = GEOYOLO_CONFIG_DIR;
+  const std::string dir = test::makeTempDir("request");
+  const std::string folder = dir + "/rgbd_bonn_x";
+  std::filesystem::create_directories(folder);
+  test::writeText(folder + "/rgb.txt", "");
+  test::writeText(folder + "/depth.txt", "");
+  RunRequest r;
+  r.dataset = folder;
+  r.rate = 0.5;
+  const std::vector<std::string> a = rviz_panel::roslaunchArguments(r, cfg, "/home/u");
+  ASSERT_GE(a.size(), 2u);
+  EXPECT_EQ(a[0], "geoyolo_slam");
+  EXPECT_EQ(a[1], "slam.launch");
+  EXPECT_TRUE(has(a, "source:=" + folder));
+  EXPECT_TRUE(has(a, "config:=" + cfg + "/bonn.yaml"));
+  EXPECT_TRUE(has(a, "output_dir:=/home/u/.ros/geoyolo/rgbd_bonn_x"));
+  EXPECT_TRUE(has(a, "lockstep:=false"));
+  EXPECT_TRUE(has(a, "rviz:=false")) << "the panel lives in the rviz that is already open";
+  EXPECT_TRUE(has(a, "measure:=false"));
+  EXPECT_TRUE(has(a, "rate:=0.500000"));
+  EXPECT_FALSE(has(a, "detection:=true"));
+
+  test::writeText(dir + "/m.onnx", "x");
+  r.model = dir + "/m.onnx";
+  r.output_dir = dir + "/out";
+  r.lockstep = true;
+  const std::vector<std::string> b = rviz_panel::roslaunchArguments(r, cfg, "/home/u");
+  EXPECT_TRUE(has(b, "detection:=true"));
+  EXPECT_TRUE(has(b, "model:=" + dir + "/m.onnx"));
+  EXPECT_TRUE(has(b, "lockstep:=true"));
+  EXPECT_TRUE(has(b, "output_dir:=" + dir + "/out"));
+  EXPECT_FALSE(has(b, "keyframe_masks:=true")) << "lockstep waits for every frame's masks";
+  EXPECT_EQ(std::count_if(b.begin(), b.end(), [](const std::string& s) { return s.rfind("rate:=", 0) == 0; }), 0);
+
+  test::writeText(dir + "/walk.bag", "");
+  RunRequest bag;
+  bag.dataset = dir + "/walk.bag";
+  EXPECT_EQ(rviz_panel::outputDirOf(bag, "/home/u"), "/home/u/.ros/geoyolo/walk");
+  EXPECT_EQ(errorOf(bag, cfg), "");
+
+  RunRequest bad;
+  EXPECT_NE(errorOf(bad, cfg).find("choose a dataset"), std::string::npos);
+  bad.dataset = dir + "/nothing";
+  EXPECT_NE(errorOf(bad, cfg).find("no such dataset"), std::string::npos);
+  bad.dataset = dir;  // a folder without rgb.txt / depth.txt
+  EXPECT_NE(errorOf(bad, cfg).find("not a TUM/Bonn dataset folder"), std::string::npos);
+  bad.dataset = dir + "/m.onnx";
+  EXPECT_NE(errorOf(bad, cfg).find("neither a folder nor a .bag"), std::string::npos);
+  bad.dataset = folder;
+  bad.config = dir + "/no.yaml";
+  EXPECT_NE(errorOf(bad, cfg).find("no such config"), std::string::npos);
+  bad.config.clear();
+  bad.model = dir + "/no.onnx";
+  EXPECT_NE(errorOf(bad, cfg).find("no such model"), std::string::npos);
+  bad.model.clear();
+  bad.rate = 0;
+  EXPECT_NE(errorOf(bad, cfg).find("rate must be positive"), std::string::npos);
+}
+
+TEST(RunRequest, DescribesRunStates) {
+  EXPECT_EQ(rviz_panel::describeRunState(0, 0, 300, "", {}), "started: 300 frames");
+  EXPECT_EQ(rviz_panel::describeRunState(1, 120, 300, "", {}), "running: 120 / 300 frames");
+  EXPECT_EQ(rviz_panel::describeRunState(2, 300, 300, "", {"/o/trajectory.txt"}),
+            "completed: 300 / 300 frames; outputs in /o");
+  EXPECT_EQ(rviz_panel::describeRunState(3, 10, 300, "corrupt bag", {}), "failed: corrupt bag");
+  EXPECT_EQ(rviz_panel::describeRunState(9, 0, 0, "", {}), "unknown run state 9");
+}

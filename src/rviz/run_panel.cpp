@@ -73,7 +73,7 @@ RunPanel::RunPanel(QWidget* parent) : rviz::Panel(parent) {
   progress_ = new QProgressBar;
   progress_->setRange(0, 1);
   progress_->setValue(0);
-  progress_->setFormat("%v / %m frames");
+  progress_->setFormat("no run");
   status_ = new QLabel("idle");
   status_->setWordWrap(true);
   tracking_ = new QLabel("tracking: -");
@@ -195,6 +195,7 @@ void RunPanel::onProcessFinished(int exit_code, QProcess::ExitStatus status) {
 }
 
 void RunPanel::onRunState(const geoyolo_slam::RunStateConstPtr& msg) {
+  progress_->setFormat("%v / %m frames");
   progress_->setRange(0, std::max<int>(1, static_cast<int>(msg->frames_total)));
   progress_->setValue(static_cast<int>(msg->frames_done));
   const std::string line =

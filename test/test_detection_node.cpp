@@ -17,6 +17,7 @@
 
 #include "geoyolo_slam/ros/bag_frame_source.h"
 #include "test_support.h"
+#include "ros_test_support.h"
 
 namespace fs = std::filesystem;
 using namespace geoyolo;
@@ -39,14 +40,6 @@ struct Received {
   std::vector<float> latency_ms;
   std::vector<size_t> persons;
 };
-
-void waitFor(const std::function<bool()>& done, double seconds) {
-  const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(seconds);
-  while (!done() && ros::WallTime::now() < until) {
-    ros::spinOnce();
-    ros::WallDuration(0.005).sleep();
-  }
-}
 
 void record(Received& r, const geoyolo_slam::ObjectMasksConstPtr& m) {
   r.stamps.push_back(m->header.stamp.toSec());
@@ -71,7 +64,7 @@ TEST(DetectionNode, CameraFasterThanInferenceDropsStaleFramesAndKeepsStamps) {
   auto camera = nh.advertise<sensor_msgs::Image>("camera/rgb/image_color", 1);
   auto kf_images = nh.advertise<sensor_msgs::Image>("geoyolo/keyframe_image", 10);
   // The model loads and is checked at start-up: wait for both nodes.
-  waitFor([&] { return camera.getNumSubscribers() > 0 && kf_images.getNumSubscribers() > 0 &&
+  test::waitFor([&] { return camera.getNumSubscribers() > 0 && kf_images.getNumSubscribers() > 0 &&
                        live_sub.getNumPublishers() > 0 && kf_sub.getNumPublishers() > 0; }, 60.0);
   ASSERT_GT(camera.getNumSubscribers(), 0u) << "detection node did not start (model path?)";
   ASSERT_GT(kf_images.getNumSubscribers(), 0u) << "keyframes-only detection node did not start";
@@ -87,9 +80,9 @@ TEST(DetectionNode, CameraFasterThanInferenceDropsStaleFramesAndKeepsStamps) {
     sent.insert(stamp.toSec());
     camera.publish(ros_io::toImageMsg(images[static_cast<size_t>(k) % images.size()], "bgr8", stamp, "camera"));
     const ros::WallTime next = ros::WallTime::now() + ros::WallDuration(1.0 / 100);
-    waitFor([&] { return ros::WallTime::now() >= next; }, 1.0);
+    test::waitFor([&] { return ros::WallTime::now() >= next; }, 1.0);
   }
-  waitFor([&] { return false; }, 3.0);  // the last frames finish
+  test::waitFor([&] { return false; }, 3.0);  // the last frames finish
   const double span = (ros::Time::now() - t0).toSec();
   std::vector<float> lat = live.latency_ms;
   std::sort(lat.begin(), lat.end());
@@ -101,7 +94,9 @@ TEST(DetectionNode, CameraFasterThanInferenceDropsStaleFramesAndKeepsStamps) {
       << "a 100 Hz camera outruns CPU inference: stale frames are dropped";
   for (size_t i = 0; i < live.stamps.size(); ++i) {
     EXPECT_EQ(sent.count(live.stamps[i]), 1u) << "masks stamped with an image's stamp";
-    if (i) EXPECT_GT(live.stamps[i], live.stamps[i - 1]) << "newest first, never an older frame after a newer one";
+    if (i) {
+      EXPECT_GT(live.stamps[i], live.stamps[i - 1]) << "newest first, never an older frame after a newer one";
+    }
   }
   // No queue: each image waits at most for the call in progress.
   EXPECT_LT(lat.back(), 1000.0f);
@@ -115,7 +110,7 @@ TEST(DetectionNode, CameraFasterThanInferenceDropsStaleFramesAndKeepsStamps) {
     kf_images.publish(ros_io::toImageMsg(images[static_cast<size_t>(4 * k)], "bgr8", stamp, "camera"));
     ros::WallDuration(0.005).sleep();
   }
-  waitFor([&] { return keyframes.stamps.size() >= 5; }, 20.0);
+  test::waitFor([&] { return keyframes.stamps.size() >= 5; }, 20.0);
   ASSERT_EQ(keyframes.stamps.size(), 5u);
   for (double s : keyframes.stamps) EXPECT_EQ(kf_sent.count(s), 1u);
   EXPECT_EQ(static_cast<size_t>(std::count_if(keyframes.persons.begin(), keyframes.persons.end(),

@@ -22,18 +22,11 @@
 #include "geoyolo_slam/dense/dense_mapper.h"
 #include "geoyolo_slam/io/trajectory_io.h"
 #include "test_support.h"
+#include "ros_test_support.h"
 
 using namespace geoyolo;
 
 namespace {
-
-void waitFor(const std::function<bool()>& done, double seconds) {
-  const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(seconds);
-  while (!done() && ros::WallTime::now() < until) {
-    ros::spinOnce();
-    ros::WallDuration(0.005).sleep();
-  }
-}
 
 /// Starts map_viewer_node with `args` (rosrun style), its output into `log`.
 pid_t startViewer(const std::vector<std::string>& args, const std::string& log) {
@@ -114,7 +107,7 @@ TEST(MapViewer, ShowsARunsOutputsAndTheMeasureNodePicksOnThem) {
       "geoyolo/measurement/picked", 10, [&](const geometry_msgs::PointStampedConstPtr& m) { picked.push_back(*m); });
 
   const pid_t viewer = startViewer({"__name:=viewer_good", "_dir:=" + dir}, dir + "/viewer.log");
-  waitFor([&] { return cloud_points > 0 && voxels > 0 && poses > 0; }, 20.0);
+  test::waitFor([&] { return cloud_points > 0 && voxels > 0 && poses > 0; }, 20.0);
   EXPECT_EQ(cloud_points, cloud.size());
   EXPECT_EQ(cloud_frame, "map");
   EXPECT_EQ(voxels, 20u);
@@ -123,13 +116,13 @@ TEST(MapViewer, ShowsARunsOutputsAndTheMeasureNodePicksOnThem) {
   // The measure node has the latched cloud too: a click 3 cm in front of
   // the wall snaps onto it.
   auto click_pub = nh.advertise<geometry_msgs::PointStamped>("clicked_point", 10);
-  waitFor([&] { return click_pub.getNumSubscribers() > 0; }, 10.0);
+  test::waitFor([&] { return click_pub.getNumSubscribers() > 0; }, 10.0);
   ros::WallDuration(0.5).sleep();
   geometry_msgs::PointStamped c;
   c.header.frame_id = "map";
   c.point.x = 0.5, c.point.y = 2.97, c.point.z = 0.5;
   click_pub.publish(c);
-  waitFor([&] { return !picked.empty(); }, 5.0);
+  test::waitFor([&] { return !picked.empty(); }, 5.0);
   ASSERT_EQ(picked.size(), 1u);
   EXPECT_NEAR(picked[0].point.y, 3.0, 1e-6);
   EXPECT_NEAR(picked[0].point.x, 0.5, 1e-6);

@@ -17,16 +17,11 @@
 #include <limits>
 #include <string>
 #include <vector>
+#include "ros_test_support.h"
+
+using geoyolo::test::waitFor;
 
 namespace {
-
-void waitFor(const std::function<bool()>& done, double seconds) {
-  const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(seconds);
-  while (!done() && ros::WallTime::now() < until) {
-    ros::spinOnce();
-    ros::WallDuration(0.005).sleep();
-  }
-}
 
 /// A 1 x 1 m plane at z = 1 m in the map frame, 2 cm spacing, grey.
 sensor_msgs::PointCloud2 planeCloud() {

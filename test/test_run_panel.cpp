@@ -14,6 +14,7 @@
 
 #include "geoyolo_slam/synth/sequence.h"
 #include "run_panel.h"
+#include "ros_test_support.h"
 #include "test_support.h"
 
 using namespace geoyolo;
@@ -23,12 +24,12 @@ namespace {
 
 /// Spins ROS and Qt (rviz does both in its GUI thread) until `done` or timeout.
 void pump(const std::function<bool()>& done, double seconds) {
-  const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(seconds);
-  while (!done() && ros::WallTime::now() < until) {
-    ros::spinOnce();
-    QApplication::processEvents();
-    ros::WallDuration(0.01).sleep();
-  }
+  test::waitFor(
+      [&] {
+        QApplication::processEvents();
+        return done();
+      },
+      seconds);
 }
 
 geoyolo_slam::RunState state(uint8_t s, uint32_t done, uint32_t total) {

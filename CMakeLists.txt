@@ -89,6 +89,8 @@ add_executable(geoyolo_bench_dense src/tools/bench_dense_main.cpp)
 target_link_libraries(geoyolo_bench_dense geoyolo_dense)
 add_executable(geoyolo_bench_inpaint src/tools/bench_inpaint_main.cpp)
 target_link_libraries(geoyolo_bench_inpaint geoyolo_dense)
+add_executable(geoyolo_bench_pick src/tools/bench_pick_main.cpp)
+target_link_libraries(geoyolo_bench_pick geoyolo_dense)
 add_executable(geoyolo_convert_cloud src/tools/convert_cloud_main.cpp)
 target_link_libraries(geoyolo_convert_cloud geoyolo_dense)
 add_executable(geoyolo_learn_orb_pattern src/tools/learn_orb_pattern_main.cpp)
@@ -156,7 +158,7 @@ target_link_libraries(geoyolo_run geoyolo_ros geoyolo_dense)
 install(TARGETS geoyolo_core geoyolo_ros geoyolo_slam_ros geoyolo_mapping_ros geoyolo_dense_ros geoyolo_detection_ros geoyolo_nodelets slam_node local_mapping_node player_node detection_node
   dense_mapping_node measure_node map_viewer_node
   geoyolo_evaluate geoyolo_synth geoyolo_run geoyolo_to_bag geoyolo_learn_orb_pattern geoyolo_bench_orb geoyolo_detect
-  geoyolo_bench_dense geoyolo_bench_inpaint geoyolo_convert_cloud geoyolo_dense
+  geoyolo_bench_dense geoyolo_bench_inpaint geoyolo_bench_pick geoyolo_convert_cloud geoyolo_dense
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <nav_msgs/Path.h>
 #include <ros/ros.h>
+#include <std_srvs/Trigger.h>
 #include <sensor_msgs/Image.h>
 #include <std_msgs/Header.h>
 
@@ -246,6 +247,24 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
   EXPECT_GE(seated[1], 2);
   EXPECT_GE(seated[1], (keyframe_masks ? 3 : 4) * seated[2]);
   EXPECT_GT(cloud_points, 10000u);
+
+  // Saving mid-run (the operator's "save now"): the same files as at
+  // shutdown, with the cloud the node publishes.
+  std::string save_dir;
+  if (!pnh.getParam("dense_output_dir", save_dir) || save_dir.empty()) return;
+  std::filesystem::remove_all(save_dir);
+  std_srvs::Trigger save;
+  ASSERT_TRUE(ros::service::waitForService("geoyolo/dense_mapping/save", ros::Duration(5.0)));
+  ASSERT_TRUE(ros::service::call("geoyolo/dense_mapping/save", save));
+  EXPECT_TRUE(save.response.success) << save.response.message;
+  std::printf("save: %s\n", save.response.message.c_str());
+  for (const char* f : {"static_cloud.ply", "static_cloud.pcd", "static_map.bt"})
+    EXPECT_GT(std::filesystem::file_size(save_dir + "/" + f), 1000u) << f;
+  std::ifstream ply(save_dir + "/static_cloud.ply");
+  size_t vertices = 0;
+  for (std::string l; std::getline(ply, l) && l != "end_header";)
+    if (l.rfind("element vertex ", 0) == 0) vertices = std::stoul(l.substr(15));
+  EXPECT_EQ(vertices, cloud_points) << "the saved cloud is the published one";
 }
 
 // Bad input at start: a node without its configuration ends with exit code

@@ -73,6 +73,9 @@ TEST(RunPanel, FollowsARunAndTheMeasureNode) {
   pump([&] { return panel.pickText().startsWith("P2"); }, 5.0);
   EXPECT_EQ(panel.pickText().toStdString(), "P2 = (0.620, 0.400, 1.000) m, 0.721 m from P1");
 
+  panel.saveMap();
+  EXPECT_EQ(panel.saveText().toStdString(), "no dense mapping node (geoyolo/dense_mapping/save) is running");
+
   run_pub.publish(state(geoyolo_slam::RunState::COMPLETED, 300, 300));
   pump([&] { return panel.statusText().startsWith("completed"); }, 5.0);
   EXPECT_EQ(panel.statusText().toStdString(), "completed: 300 / 300 frames");
@@ -103,12 +106,21 @@ TEST(RunPanel, StartsARunFollowsItAndListsItsOutputs) {
   panel.start();
   ASSERT_TRUE(panel.running()) << panel.statusText().toStdString();
   int most = 0;
+  bool saved = false;
   pump(
       [&] {
         most = std::max(most, panel.progressValue());
+        if (!saved && most >= 20 && ros::service::exists("geoyolo/dense_mapping/save", false)) {
+          panel.saveMap();  // mid-run
+          saved = true;
+          EXPECT_NE(panel.saveText().indexOf("saved to " + QString::fromStdString(dir + "/out")), -1)
+              << panel.saveText().toStdString();
+          EXPECT_TRUE(std::filesystem::is_regular_file(dir + "/out/static_cloud.ply"));
+        }
         return !panel.running();
       },
       180.0);
+  EXPECT_TRUE(saved) << "the dense mapping node's save service never appeared";
   ASSERT_FALSE(panel.running()) << "the run did not end in 180 s";
   EXPECT_EQ(most, 45) << "the progress bar followed the player";
   EXPECT_TRUE(panel.statusText().startsWith("completed. Outputs in " + QString::fromStdString(dir + "/out")))

@@ -29,6 +29,27 @@ DenseRos::DenseRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh)
   keyframe_sub_ = nh_.subscribe("geoyolo/keyframe", 100, &DenseRos::onKeyframe, this);
   update_sub_ = nh_.subscribe("geoyolo/map_update", 20, &DenseRos::onMapUpdate, this);
   timer_ = nh_.createTimer(ros::Duration(period), &DenseRos::onTimer, this);
+  save_srv_ = nh_.advertiseService("geoyolo/dense_mapping/save", &DenseRos::onSave, this);
+}
+
+bool DenseRos::onSave(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res) {
+  if (output_dir_.empty()) {
+    res.success = false;
+    res.message = "~output_dir is not set: nowhere to save";
+    return true;
+  }
+  try {
+    mapper_->save(output_dir_);
+    res.success = true;
+    res.message = std::to_string(mapper_->cloud()->size()) + " points of " + std::to_string(mapper_->keyframes()) +
+                  " keyframes saved to " + output_dir_ + " (static_cloud.ply, static_cloud.pcd, static_map.bt)";
+    ROS_INFO("geoyolo dense: %s", res.message.c_str());
+  } catch (const std::exception& e) {
+    res.success = false;  // the map in memory is untouched
+    res.message = e.what();
+    ROS_WARN("geoyolo dense: save failed: %s", e.what());
+  }
+  return true;
 }
 
 DenseRos::~DenseRos() {

@@ -80,6 +80,10 @@ RunPanel::RunPanel(QWidget* parent) : rviz::Panel(parent) {
   pick_ = new QLabel("pick: click the cloud with Publish Point");
   pick_->setWordWrap(true);
   auto* reset = new QPushButton("Reset measurement");
+  auto* save = new QPushButton("Save map now");
+  save->setToolTip("the dense mapping node writes static_cloud.ply / .pcd and static_map.bt to its output folder");
+  save_ = new QLabel;
+  save_->setWordWrap(true);
 
   auto* layout = new QVBoxLayout;
   layout->addLayout(form);
@@ -88,7 +92,11 @@ RunPanel::RunPanel(QWidget* parent) : rviz::Panel(parent) {
   layout->addWidget(status_);
   layout->addWidget(tracking_);
   layout->addWidget(pick_);
-  layout->addWidget(reset);
+  auto* tools = new QHBoxLayout;
+  tools->addWidget(reset);
+  tools->addWidget(save);
+  layout->addLayout(tools);
+  layout->addWidget(save_);
   layout->addStretch();
   setLayout(layout);
 
@@ -96,6 +104,7 @@ RunPanel::RunPanel(QWidget* parent) : rviz::Panel(parent) {
   connect(start_, &QPushButton::clicked, this, &RunPanel::start);
   connect(stop_, &QPushButton::clicked, this, &RunPanel::stop);
   connect(reset, &QPushButton::clicked, this, &RunPanel::resetMeasurement);
+  connect(save, &QPushButton::clicked, this, &RunPanel::saveMap);
   connect(lockstep_, &QCheckBox::toggled, rate_, &QWidget::setDisabled);
   for (QLineEdit* e : {dataset_, model_, output_}) connect(e, &QLineEdit::textChanged, this, [this] { Q_EMIT configChanged(); });
 
@@ -120,6 +129,7 @@ int RunPanel::progressMaximum() const { return progress_->maximum(); }
 QString RunPanel::statusText() const { return status_->text(); }
 QString RunPanel::trackingText() const { return tracking_->text(); }
 QString RunPanel::pickText() const { return pick_->text(); }
+QString RunPanel::saveText() const { return save_->text(); }
 
 void RunPanel::setStatus(const QString& text, const char* colour) {
   status_->setText(text);
@@ -235,6 +245,14 @@ void RunPanel::resetMeasurement() {
   } else {
     pick_->setText("no measure node (geoyolo/measurement/reset) is running");
   }
+}
+
+void RunPanel::saveMap() {
+  std_srvs::Trigger t;
+  if (!ros::service::call("geoyolo/dense_mapping/save", t))
+    save_->setText("no dense mapping node (geoyolo/dense_mapping/save) is running");
+  else
+    save_->setText(QString::fromStdString((t.response.success ? "" : "not saved: ") + t.response.message));
 }
 
 void RunPanel::load(const rviz::Config& config) {

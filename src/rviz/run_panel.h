@@ -45,6 +45,7 @@ class RunPanel : public rviz::Panel {
   QString statusText() const;
   QString trackingText() const;
   QString pickText() const;
+  QString saveText() const;
   bool running() const { return process_ && process_->state() != QProcess::NotRunning; }
 
  public Q_SLOTS:
@@ -56,6 +57,8 @@ class RunPanel : public rviz::Panel {
   void start();
   /// Stops the running launch with SIGINT (outputs are written).
   void stop();
+  /// Asks the dense mapping node to write the map now (mid-run).
+  void saveMap();
 
  private Q_SLOTS:
   void browseDataset();
@@ -76,7 +79,7 @@ class RunPanel : public rviz::Panel {
   QDoubleSpinBox* rate_ = nullptr;
   QPushButton *start_ = nullptr, *stop_ = nullptr;
   QProgressBar* progress_ = nullptr;
-  QLabel *status_ = nullptr, *tracking_ = nullptr, *pick_ = nullptr;
+  QLabel *status_ = nullptr, *tracking_ = nullptr, *pick_ = nullptr, *save_ = nullptr;
   std::unique_ptr<QProcess> process_;
   QString output_dir_;
   bool completed_ = false;

@@ -4,6 +4,7 @@
 #include <geoyolo_slam/Keyframe.h>
 #include <geoyolo_slam/MapUpdate.h>
 #include <ros/ros.h>
+#include <std_srvs/Trigger.h>
 
 #include <memory>
 #include <string>
@@ -18,6 +19,9 @@ namespace geoyolo::ros_io {
 /// out; static_cloud.ply/.pcd and static_map.bt written to ~output_dir on
 /// shutdown (Ctrl-C included).
 ///
+/// geoyolo/dense_mapping/save (std_srvs/Trigger) writes the same files now,
+/// mid-run, and answers what it wrote or why it could not.
+///
 /// Params: ~config (YAML with camera: and an optional dense: section),
 /// ~output_dir, ~publish_period_s (2.0), ~map_frame ("map").
 class DenseRos {
@@ -30,6 +34,7 @@ class DenseRos {
   void onKeyframe(const geoyolo_slam::KeyframeConstPtr& msg);
   void onMapUpdate(const geoyolo_slam::MapUpdateConstPtr& msg);
   void onTimer(const ros::TimerEvent&);
+  bool onSave(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res);
 
   ros::NodeHandle nh_, pnh_;
   std::unique_ptr<dense::DenseMapper> mapper_;
@@ -37,6 +42,7 @@ class DenseRos {
   ros::Subscriber keyframe_sub_, update_sub_;
   ros::Publisher cloud_pub_, voxels_pub_;
   ros::Timer timer_;
+  ros::ServiceServer save_srv_;
   bool dirty_ = false, outputs_written_ = false;
   size_t received_ = 0, rejected_ = 0;
 };

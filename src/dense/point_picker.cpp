@@ -19,8 +19,7 @@ void PointPicker::setCloud(const Cloud& cloud) {
   for (const auto& p : cloud.points)
     if (std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z)) finite->push_back(p);
   cloud_ = finite;
-  // FLANN refuses an empty input; an empty cloud simply snaps nothing.
-  if (!cloud_->empty()) tree_.setInputCloud(cloud_);
+  index_stale_ = true;  // built at the next pick: a live map changes far more often than it is clicked
 }
 
 const Pick& PointPicker::pick(const Eigen::Vector3d& clicked) {
@@ -29,6 +28,10 @@ const Pick& PointPicker::pick(const Eigen::Vector3d& clicked) {
   p.index = static_cast<int>(picks_.size()) + 1;
   p.clicked = p.point = clicked;
   if (!cloud_->empty()) {
+    if (index_stale_) {
+      tree_.setInputCloud(cloud_);  // FLANN refuses an empty input: an empty cloud snaps nothing
+      index_stale_ = false;
+    }
     pcl::PointXYZRGB q;
     q.x = static_cast<float>(clicked.x()), q.y = static_cast<float>(clicked.y()), q.z = static_cast<float>(clicked.z());
     std::vector<int> idx(1);

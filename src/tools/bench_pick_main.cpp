@@ -50,7 +50,9 @@ void benchOne(const std::string& name, const std::string& path, int picks, std::
   geoyolo::dense::PointPicker picker(0.05);
   t0 = Clock::now();
   picker.setCloud(*cloud);
+  picker.pick(Eigen::Vector3d(cloud->front().x, cloud->front().y, cloud->front().z));  // builds the index
   const double index_ms = msSince(t0);
+  picker.reset();
   std::vector<double> us;
   std::uniform_int_distribution<size_t> any(0, cloud->size() - 1);
   std::normal_distribution<double> off(0.0, 0.02);

@@ -42,6 +42,8 @@ class PointPicker {
 
   /// Replaces the cloud picks snap to (the static map as last published).
   /// Non-finite points are skipped. Earlier picks keep their coordinates.
+  /// The search index is built at the next pick, not here: a live map is
+  /// republished every few seconds and clicked far less often.
   void setCloud(const Cloud& cloud);
   size_t cloudSize() const { return cloud_->size(); }
 
@@ -65,6 +67,7 @@ class PointPicker {
   double snap_radius_m_;
   Cloud::Ptr cloud_;
   pcl::KdTreeFLANN<pcl::PointXYZRGB> tree_;
+  bool index_stale_ = false;
   std::vector<Pick> picks_;
   std::vector<std::vector<Pick>> finished_;
 };

@@ -8,7 +8,12 @@
 #include <ros/ros.h>
 #include <std_msgs/String.h>
 
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <QApplication>
+#include <algorithm>
 #include <filesystem>
 #include <functional>
 
@@ -83,6 +88,27 @@ TEST(RunPanel, FollowsARunAndTheMeasureNode) {
 
 TEST(RunPanel, RefusesABadRequestWithAMessage) {
   RunPanel panel;
+  {
+    // Another launch's player, still waiting for subscribers (no run state yet).
+    const std::string bin = std::string(GEOYOLO_BIN_DIR) + "/measure_node";
+    const pid_t player = fork();
+    if (player == 0) {
+      execl(bin.c_str(), bin.c_str(), "__name:=geoyolo_player", static_cast<char*>(nullptr));
+      _exit(127);
+    }
+    pump([] {
+      ros::V_string nodes;
+      return ros::master::getNodes(nodes) && std::count(nodes.begin(), nodes.end(), "/geoyolo_player") > 0;
+    }, 10.0);
+    const std::string dir = test::makeTempDir("panel_busy");
+    panel.setDataset(QString::fromStdString(dir));
+    panel.start();
+    EXPECT_FALSE(panel.running());
+    EXPECT_NE(panel.statusText().indexOf("already active"), -1) << panel.statusText().toStdString();
+    kill(player, SIGINT);
+    waitpid(player, nullptr, 0);
+    panel.setDataset("");
+  }
   panel.start();
   EXPECT_FALSE(panel.running());
   EXPECT_NE(panel.statusText().indexOf("cannot start: choose a dataset"), -1) << panel.statusText().toStdString();

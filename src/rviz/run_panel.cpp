@@ -16,6 +16,7 @@
 #include <QProgressBar>
 #include <QPushButton>
 #include <QVBoxLayout>
+#include <algorithm>
 #include <csignal>
 #include <cmath>
 #include <pluginlib/class_list_macros.hpp>
@@ -147,6 +148,14 @@ void RunPanel::start() {
   if (running()) return;
   if (external_run_ && (ros::WallTime::now() - last_run_state_).toSec() < 5.0) {
     setStatus("a run from another launch is playing: wait for it to end", "#e0a030");
+    return;
+  }
+  // A launch that is still waiting for its subscribers sends no run state yet;
+  // its player node is there already (slam.launch names it).
+  ros::V_string nodes;
+  if (ros::master::getNodes(nodes) && std::find(nodes.begin(), nodes.end(), "/geoyolo_player") != nodes.end()) {
+    setStatus("a run is already active (node /geoyolo_player): stop it first, or run rosnode cleanup if it died",
+              "#e0a030");
     return;
   }
   RunRequest r;

@@ -9,6 +9,7 @@
 #include <ros/ros.h>
 #include <sensor_msgs/PointCloud2.h>
 #include <signal.h>
+#include <std_srvs/Trigger.h>
 #include <sys/wait.h>
 #include <unistd.h>
 #include <visualization_msgs/Marker.h>
@@ -163,6 +164,24 @@ TEST(MapViewer, MissingOrCorruptFilesEndTheNodeWithAMessage) {
     EXPECT_EQ(code, 1) << c.message << ":\n" << out;
     EXPECT_NE(out.find(c.message), std::string::npos) << out;
   }
+}
+
+// dense_save.test: a dense mapping node whose output folder cannot be
+// created, and one without ~output_dir. Saving says why it cannot, and the
+// node goes on answering.
+TEST(DenseSave, AnUnwritableOrMissingOutputFolderIsReportedAndTheNodeSurvives) {
+  for (int k = 0; k < 2; ++k) {
+    std_srvs::Trigger t;
+    ASSERT_TRUE(ros::service::waitForService("geoyolo/dense_mapping/save", ros::Duration(10.0)));
+    ASSERT_TRUE(ros::service::call("geoyolo/dense_mapping/save", t)) << "the node must still answer (call " << k << ")";
+    EXPECT_FALSE(t.response.success);
+    EXPECT_NE(t.response.message.find("/dev/null/geoyolo"), std::string::npos) << t.response.message;
+  }
+  std_srvs::Trigger t;
+  ASSERT_TRUE(ros::service::waitForService("no_output/geoyolo/dense_mapping/save", ros::Duration(10.0)));
+  ASSERT_TRUE(ros::service::call("no_output/geoyolo/dense_mapping/save", t));
+  EXPECT_FALSE(t.response.success);
+  EXPECT_EQ(t.response.message, "~output_dir is not set: nowhere to save");
 }
 
 int main(int argc, char** argv) {

@@ -700,6 +700,20 @@ TEST(PointPicking, SnapsToTheNearestCloudPointAndMeasuresBetweenPicks) {
   EXPECT_NE(csv2.find("\n1,3,0.6200,0.4000,1.3000,0,"), std::string::npos) << csv2;
   EXPECT_NE(csv2.find("\n2,1,0.5000,0.5000,1.0000,1,"), std::string::npos) << csv2;
 
+  // A later session keeps this file's measurements and numbers on after them.
+  dense::PointPicker later(0.05);
+  later.setCloud(grid);
+  later.keepEarlier(csv2);
+  EXPECT_EQ(later.measurement(), 3);
+  later.pick({0.02, 0.0, 1.0});
+  const std::string csv3 = later.csv();
+  EXPECT_EQ(csv3.rfind(csv2, 0), 0u) << "the earlier rows come first, unchanged:\n" << csv3;
+  EXPECT_NE(csv3.find("\n3,1,0.0200,0.0000,1.0000,1,"), std::string::npos) << csv3;
+  EXPECT_THROW(later.keepEarlier("x,y,z\n1,2,3\n"), Error) << "a file of another kind is not taken over";
+  dense::PointPicker empty_file(0.05);
+  empty_file.keepEarlier(dense::PointPicker(0.05).csv());  // a header and no rows
+  EXPECT_EQ(empty_file.measurement(), 1);
+
   dense::PointPicker no_cloud(0.05);
   const dense::Pick d = no_cloud.pick({1, 2, 3});
   EXPECT_FALSE(d.snapped);

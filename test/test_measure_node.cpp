@@ -112,7 +112,9 @@ TEST(MeasureNode, ClicksSnapToTheCloudInTheMapFrameAndAreMeasured) {
   waitFor([&] { return picked.size() > 2; }, 1.5);
   EXPECT_EQ(picked.size(), 2u);
 
-  std::ifstream csv("/tmp/geoyolo_measure_rostest/measurements.csv");
+  std::string csv_path;
+  ASSERT_TRUE(ros::param::get("/geoyolo_measure/output_file", csv_path));
+  std::ifstream csv(csv_path);
   ASSERT_TRUE(csv.good()) << "~output_file was not written";
   std::vector<std::string> rows;
   for (std::string l; std::getline(csv, l);) rows.push_back(l);
@@ -135,7 +137,7 @@ TEST(MeasureNode, ClicksSnapToTheCloudInTheMapFrameAndAreMeasured) {
   ASSERT_EQ(picked.size(), 3u);
   EXPECT_NEAR(picked[2].point.z, 1.3, 1e-6);
   waitFor([] { return false; }, 0.3);  // the node rewrites the CSV after publishing
-  std::ifstream csv2("/tmp/geoyolo_measure_rostest/measurements.csv");
+  std::ifstream csv2(csv_path);
   rows.clear();
   for (std::string l; std::getline(csv2, l);) rows.push_back(l);
   ASSERT_EQ(rows.size(), 4u) << "the reset measurement stays in the file";

@@ -2,7 +2,9 @@
 #include "geoyolo_slam/dense/point_picker.h"
 
 #include <cmath>
+#include <algorithm>
 #include <cstdio>
+#include <cstdlib>
 
 #include "geoyolo_slam/common/error.h"
 
@@ -59,8 +61,30 @@ void PointPicker::reset() {
   picks_.clear();
 }
 
+namespace {
+const char* const kCsvHeader =
+    "measurement,index,x_m,y_m,z_m,snapped,snap_distance_m,to_previous_m,path_length_m,to_first_m\n";
+}  // namespace
+
+void PointPicker::keepEarlier(const std::string& csv_text) {
+  const std::string header = kCsvHeader;
+  if (csv_text.compare(0, header.size(), header) != 0)
+    throw Error("point picking: not a measurements file (its first line is not \"" +
+                header.substr(0, header.size() - 1) + "\")");
+  std::string rows = csv_text.substr(header.size());
+  if (!rows.empty() && rows.back() != '\n') rows += '\n';
+  int last = 0;
+  for (size_t at = 0; at < rows.size();) {
+    const size_t end = rows.find('\n', at);
+    last = std::max(last, std::atoi(rows.c_str() + at));
+    at = end + 1;
+  }
+  earlier_rows_ = rows;
+  first_measurement_ = last + 1;
+}
+
 std::string PointPicker::csv() const {
-  std::string out = "measurement,index,x_m,y_m,z_m,snapped,snap_distance_m,to_previous_m,path_length_m,to_first_m\n";
+  std::string out = kCsvHeader + earlier_rows_;
   char line[256];
   auto rows = [&](int measurement, const std::vector<Pick>& picks) {
     for (const Pick& p : picks) {
@@ -70,7 +94,7 @@ std::string PointPicker::csv() const {
       out += line;
     }
   };
-  for (size_t m = 0; m < finished_.size(); ++m) rows(static_cast<int>(m) + 1, finished_[m]);
+  for (size_t m = 0; m < finished_.size(); ++m) rows(first_measurement_ + static_cast<int>(m), finished_[m]);
   rows(measurement(), picks_);
   return out;
 }

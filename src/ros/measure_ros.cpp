@@ -7,6 +7,8 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/io/atomic_file.h"
@@ -40,6 +42,16 @@ MeasureRos::MeasureRos(ros::NodeHandle nh, ros::NodeHandle pnh)
   if (!output_file_.empty()) {  // fails now, not at the first pick
     const std::filesystem::path dir = std::filesystem::path(output_file_).parent_path();
     if (!dir.empty()) io::ensureDirectory(dir.string());
+    if (std::filesystem::exists(output_file_)) {  // an earlier session's measurements stay
+      std::ifstream in(output_file_);
+      const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+      try {
+        picker_.keepEarlier(text);
+      } catch (const std::exception& e) {
+        throw Error("~output_file " + output_file_ + " exists and is not kept: " + e.what() +
+                    "; move it away or choose another file");
+      }
+    }
     io::writeFileAtomically(output_file_, picker_.csv());
   }
   picked_pub_ = nh_.advertise<geometry_msgs::PointStamped>("geoyolo/measurement/picked", 10);

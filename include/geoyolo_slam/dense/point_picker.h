@@ -57,7 +57,14 @@ class PointPicker {
   /// The picks of the current measurement.
   const std::vector<Pick>& picks() const { return picks_; }
   /// 1-based number of the current measurement.
-  int measurement() const { return static_cast<int>(finished_.size()) + 1; }
+  int measurement() const { return first_measurement_ + static_cast<int>(finished_.size()); }
+
+  /// Keeps the measurements of an earlier session: `csv_text` is a file
+  /// csv() wrote. Its rows stay at the top of csv() and numbering goes on
+  /// after its last measurement. Throws geoyolo::Error, keeping nothing, when
+  /// the text is not such a file (its first line is not csv()'s header).
+  /// Call it before the first pick.
+  void keepEarlier(const std::string& csv_text);
 
   /// Every pick of every measurement as CSV, a header line then one row per
   /// pick; the first column is the measurement's number.
@@ -70,6 +77,8 @@ class PointPicker {
   bool index_stale_ = false;
   std::vector<Pick> picks_;
   std::vector<std::vector<Pick>> finished_;
+  std::string earlier_rows_;   ///< rows of an earlier session's file
+  int first_measurement_ = 1;  ///< number of this session's first measurement
 };
 
 }  // namespace geoyolo::dense

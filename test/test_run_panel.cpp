@@ -51,8 +51,8 @@ TEST(RunPanel, FollowsARunAndTheMeasureNode) {
   auto run_pub = nh.advertise<geoyolo_slam::RunState>("geoyolo/run_state", 10);
   auto tracking_pub = nh.advertise<std_msgs::String>("geoyolo/tracking_state", 10);
   auto picked_pub = nh.advertise<geometry_msgs::PointStamped>("geoyolo/measurement/picked", 10);
-  pump([&] { return run_pub.getNumSubscribers() && tracking_pub.getNumSubscribers() && picked_pub.getNumSubscribers(); },
-       10.0);
+  pump([&] { return run_pub.getNumSubscribers() && tracking_pub.getNumSubscribers() &&
+                    picked_pub.getNumSubscribers(); }, 10.0);
   run_pub.publish(state(geoyolo_slam::RunState::STARTED, 0, 300));
   run_pub.publish(state(geoyolo_slam::RunState::PROGRESS, 120, 300));
   std_msgs::String ok;

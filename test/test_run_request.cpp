@@ -17,7 +17,9 @@ using rviz_panel::RunRequest;
 
 namespace {
 
-bool has(const std::vector<std::string>& v, const std::string& s) { return std::find(v.begin(), v.end(), s) != v.end(); }
+bool has(const std::vector<std::string>& v, const std::string& s) {
+  return std::find(v.begin(), v.end(), s) != v.end();
+}
 
 std::string errorOf(const RunRequest& r, const std::string& config_dir) {
   try {

@@ -198,7 +198,8 @@ void MeasureRos::publishMarkers() {
       text.pose.position = pointMsg(picks[i].point + Eigen::Vector3d(0, 0, 2.0 * marker_size_m_));
       std::snprintf(s, sizeof(s), "P1 (%.2f, %.2f, %.2f)", picks[i].point.x(), picks[i].point.y(), picks[i].point.z());
     } else {
-      text.pose.position = pointMsg(0.5 * (picks[i].point + picks[i - 1].point) + Eigen::Vector3d(0, 0, 2.0 * marker_size_m_));
+      const Eigen::Vector3d middle = 0.5 * (picks[i].point + picks[i - 1].point);
+      text.pose.position = pointMsg(middle + Eigen::Vector3d(0, 0, 2.0 * marker_size_m_));
       std::snprintf(s, sizeof(s), "%.3f m", picks[i].to_previous_m);
     }
     text.text = s;

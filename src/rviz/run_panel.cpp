@@ -107,7 +107,8 @@ RunPanel::RunPanel(QWidget* parent) : rviz::Panel(parent) {
   connect(reset, &QPushButton::clicked, this, &RunPanel::resetMeasurement);
   connect(save, &QPushButton::clicked, this, &RunPanel::saveMap);
   connect(lockstep_, &QCheckBox::toggled, rate_, &QWidget::setDisabled);
-  for (QLineEdit* e : {dataset_, model_, output_}) connect(e, &QLineEdit::textChanged, this, [this] { Q_EMIT configChanged(); });
+  for (QLineEdit* e : {dataset_, model_, output_})
+    connect(e, &QLineEdit::textChanged, this, [this] { Q_EMIT configChanged(); });
 
   run_state_sub_ = nh_.subscribe("geoyolo/run_state", 10, &RunPanel::onRunState, this);
   tracking_sub_ = nh_.subscribe("geoyolo/tracking_state", 10, &RunPanel::onTracking, this);
@@ -235,13 +236,15 @@ void RunPanel::onTracking(const std_msgs::StringConstPtr& msg) {
 
 void RunPanel::onPicked(const geometry_msgs::PointStampedConstPtr& msg) {
   const double p[3] = {msg->point.x, msg->point.y, msg->point.z};
-  QString text = QString("P%1 = (%2, %3, %4) m").arg(++picks_).arg(p[0], 0, 'f', 3).arg(p[1], 0, 'f', 3).arg(p[2], 0, 'f', 3);
-  if (picks_ > 1)
-    text += QString(", %1 m from P%2")
-                .arg(std::sqrt((p[0] - last_pick_[0]) * (p[0] - last_pick_[0]) + (p[1] - last_pick_[1]) * (p[1] - last_pick_[1]) +
-                               (p[2] - last_pick_[2]) * (p[2] - last_pick_[2])),
-                     0, 'f', 3)
-                .arg(picks_ - 1);
+  QString text = QString("P%1 = (%2, %3, %4) m")
+                     .arg(++picks_)
+                     .arg(p[0], 0, 'f', 3)
+                     .arg(p[1], 0, 'f', 3)
+                     .arg(p[2], 0, 'f', 3);
+  if (picks_ > 1) {
+    const double d = std::hypot(p[0] - last_pick_[0], p[1] - last_pick_[1], p[2] - last_pick_[2]);
+    text += QString(", %1 m from P%2").arg(d, 0, 'f', 3).arg(picks_ - 1);
+  }
   std::copy(p, p + 3, last_pick_);
   pick_->setText(text);
 }

@@ -55,7 +55,8 @@ std::vector<std::string> roslaunchArguments(const RunRequest& r, const std::stri
                                             const std::string& home) {
   if (r.dataset.empty()) throw Error("choose a dataset: a TUM/Bonn folder or a .bag file");
   if (fs::is_directory(r.dataset)) {
-    if (!fs::is_regular_file(fs::path(r.dataset) / "rgb.txt") || !fs::is_regular_file(fs::path(r.dataset) / "depth.txt"))
+    const fs::path dir(r.dataset);
+    if (!fs::is_regular_file(dir / "rgb.txt") || !fs::is_regular_file(dir / "depth.txt"))
       throw Error(r.dataset + " is not a TUM/Bonn dataset folder (no rgb.txt and depth.txt)");
   } else if (fs::is_regular_file(r.dataset)) {
     if (fs::path(r.dataset).extension() != ".bag") throw Error(r.dataset + " is neither a folder nor a .bag file");

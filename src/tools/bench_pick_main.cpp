@@ -97,7 +97,8 @@ int main(int argc, char** argv) {
     }
     if (files.empty() && sizes.empty()) throw geoyolo::Error("no cloud file and no --points given (--help)");
     std::mt19937 rng(7);
-    std::printf("| cloud | points | file (MiB) | load (ms) | picking index (ms) | one pick (us, median / p90) | snapped |\n");
+    std::printf("| cloud | points | file (MiB) | load (ms) | picking index (ms) | one pick (us, median / p90) "
+                "| snapped |\n");
     std::printf("|---|---|---|---|---|---|---|\n");
     for (const std::string& f : files) benchOne(fs::path(f).filename().string(), f, picks, rng);
     const fs::path tmp = fs::temp_directory_path() / ("geoyolo_bench_pick_" + std::to_string(::getpid()));

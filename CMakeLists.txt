@@ -190,6 +190,9 @@ if(CATKIN_ENABLE_TESTING)
   target_compile_definitions(test_dense PRIVATE ${test_defs})
   add_dependencies(test_dense geoyolo_run)  # the Ctrl-C test runs it
   find_package(rostest REQUIRED)
+  # Every launch file parses and names existing packages, nodes and args.
+  find_package(roslaunch REQUIRED)
+  roslaunch_add_file_check(launch IGNORE_UNSET_ARGS)
   add_rostest_gtest(test_ros_graph test/rostest/lockstep_synthetic.test test/test_ros_graph.cpp)
   target_link_libraries(test_ros_graph geoyolo_ros gtest)
   add_dependencies(tests test_ros_graph)

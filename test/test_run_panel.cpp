@@ -6,6 +6,7 @@
 #include <geoyolo_slam/RunState.h>
 #include <gtest/gtest.h>
 #include <ros/ros.h>
+#include <sensor_msgs/PointCloud2.h>
 #include <std_msgs/String.h>
 
 #include <signal.h>
@@ -154,6 +155,20 @@ TEST(RunPanel, StartsARunFollowsItAndListsItsOutputs) {
   EXPECT_NE(panel.statusText().indexOf("trajectory.txt"), -1) << panel.statusText().toStdString();
   EXPECT_NE(panel.statusText().indexOf("static_cloud.ply"), -1) << panel.statusText().toStdString();
   EXPECT_TRUE(std::filesystem::is_regular_file(dir + "/out/trajectory.txt"));
+
+  // The finished run shown again: its cloud comes back on geoyolo/static_cloud.
+  ros::NodeHandle nh;
+  size_t points = 0;
+  auto cloud_sub = nh.subscribe<sensor_msgs::PointCloud2>(
+      "geoyolo/static_cloud", 1, [&](const sensor_msgs::PointCloud2ConstPtr& c) { points = c->width * c->height; });
+  panel.openRun(QString::fromStdString(dir + "/nothing"));
+  EXPECT_FALSE(panel.showingRun());
+  EXPECT_NE(panel.statusText().indexOf("no static_cloud.ply"), -1) << panel.statusText().toStdString();
+  panel.openRun(QString::fromStdString(dir + "/out"));
+  EXPECT_TRUE(panel.showingRun()) << panel.statusText().toStdString();
+  pump([&] { return points > 0; }, 20.0);
+  EXPECT_GT(points, 1000u) << "the map viewer published the run's cloud";
+  EXPECT_TRUE(panel.statusText().startsWith("showing ")) << panel.statusText().toStdString();
 }
 
 int main(int argc, char** argv) {

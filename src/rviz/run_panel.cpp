@@ -81,6 +81,8 @@ RunPanel::RunPanel(QWidget* parent) : rviz::Panel(parent) {
   pick_ = new QLabel("pick: click the cloud with Publish Point");
   pick_->setWordWrap(true);
   auto* reset = new QPushButton("Reset measurement");
+  auto* open = new QPushButton("Open a finished run...");
+  open->setToolTip("show a run's output folder (static cloud, OctoMap, trajectory) to pick and measure on it");
   auto* save = new QPushButton("Save map now");
   save->setToolTip("the dense mapping node writes static_cloud.ply / .pcd and static_map.bt to its output folder");
   save_ = new QLabel;
@@ -93,6 +95,7 @@ RunPanel::RunPanel(QWidget* parent) : rviz::Panel(parent) {
   layout->addWidget(status_);
   layout->addWidget(tracking_);
   layout->addWidget(pick_);
+  layout->addWidget(open);
   auto* tools = new QHBoxLayout;
   tools->addWidget(reset);
   tools->addWidget(save);
@@ -106,6 +109,7 @@ RunPanel::RunPanel(QWidget* parent) : rviz::Panel(parent) {
   connect(stop_, &QPushButton::clicked, this, &RunPanel::stop);
   connect(reset, &QPushButton::clicked, this, &RunPanel::resetMeasurement);
   connect(save, &QPushButton::clicked, this, &RunPanel::saveMap);
+  connect(open, &QPushButton::clicked, this, &RunPanel::browseRun);
   connect(lockstep_, &QCheckBox::toggled, rate_, &QWidget::setDisabled);
   for (QLineEdit* e : {dataset_, model_, output_})
     connect(e, &QLineEdit::textChanged, this, [this] { Q_EMIT configChanged(); });
@@ -116,6 +120,7 @@ RunPanel::RunPanel(QWidget* parent) : rviz::Panel(parent) {
 }
 
 RunPanel::~RunPanel() {
+  stopViewer();
   if (running()) {
     ::kill(static_cast<pid_t>(process_->processId()), SIGINT);
     if (!process_->waitForFinished(20000)) process_->kill();
@@ -145,6 +150,46 @@ void RunPanel::browseDataset() {
   if (!path.isEmpty()) dataset_->setText(path);
 }
 
+void RunPanel::browseRun() {
+  const QString dir = QFileDialog::getExistingDirectory(this, "a run's output folder", output_dir_);
+  if (!dir.isEmpty()) openRun(dir);
+}
+
+void RunPanel::stopViewer() {
+  if (!showingRun()) return;
+  ::kill(static_cast<pid_t>(viewer_->processId()), SIGINT);
+  if (!viewer_->waitForFinished(5000)) viewer_->kill();
+}
+
+void RunPanel::openRun(const QString& dir) {
+  if (running()) {
+    setStatus("stop the run first: it publishes the map that is shown", "#e0a030");
+    return;
+  }
+  const QDir d(dir);
+  if (!d.exists() || (!d.exists("static_cloud.ply") && !d.exists("static_cloud.pcd"))) {
+    setStatus("cannot open " + dir + ": no static_cloud.ply or static_cloud.pcd in it", "#d04040");
+    return;
+  }
+  stopViewer();
+  viewer_ = std::make_unique<QProcess>();
+  viewer_->setProcessChannelMode(QProcess::ForwardedChannels);
+  viewer_->start("rosrun",
+                 {"geoyolo_slam", "map_viewer_node", "__name:=geoyolo_map_viewer", "_dir:=" + d.absolutePath()});
+  if (!viewer_->waitForStarted(5000)) {
+    setStatus("cannot start map_viewer_node: " + viewer_->errorString(), "#d04040");
+    viewer_.reset();
+    return;
+  }
+  connect(viewer_.get(), qOverload<int, QProcess::ExitStatus>(&QProcess::finished), this,
+          [this, dir](int code, QProcess::ExitStatus) {
+            if (code != 0)
+              setStatus(QString("map viewer for %1 ended with exit code %2 (see the terminal)").arg(dir).arg(code),
+                        "#d04040");
+          });
+  setStatus("showing " + d.absolutePath() + " (static cloud, OctoMap, trajectory)", "#40c040");
+}
+
 void RunPanel::start() {
   if (running()) return;
   if (external_run_ && (ros::WallTime::now() - last_run_state_).toSec() < 5.0) {
@@ -167,6 +212,7 @@ void RunPanel::start() {
   r.lockstep = lockstep_->isChecked();
   r.rate = rate_->value();
   std::vector<std::string> args;
+  stopViewer();  // the run publishes its own map
   try {
     args = roslaunchArguments(r, configDir().toStdString(), QDir::homePath().toStdString());
   } catch (const std::exception& e) {

@@ -47,6 +47,7 @@ class RunPanel : public rviz::Panel {
   QString pickText() const;
   QString saveText() const;
   bool running() const { return process_ && process_->state() != QProcess::NotRunning; }
+  bool showingRun() const { return viewer_ && viewer_->state() != QProcess::NotRunning; }
 
  public Q_SLOTS:
   void setDataset(const QString& path);
@@ -59,9 +60,13 @@ class RunPanel : public rviz::Panel {
   void stop();
   /// Asks the dense mapping node to write the map now (mid-run).
   void saveMap();
+  /// Shows a finished run's folder (map_viewer_node as a child process:
+  /// static cloud, OctoMap, trajectory), for picking and measuring on it.
+  void openRun(const QString& dir);
 
  private Q_SLOTS:
   void browseDataset();
+  void browseRun();
   void resetMeasurement();
   void onProcessFinished(int exit_code, QProcess::ExitStatus status);
 
@@ -80,7 +85,8 @@ class RunPanel : public rviz::Panel {
   QPushButton *start_ = nullptr, *stop_ = nullptr;
   QProgressBar* progress_ = nullptr;
   QLabel *status_ = nullptr, *tracking_ = nullptr, *pick_ = nullptr, *save_ = nullptr;
-  std::unique_ptr<QProcess> process_;
+  std::unique_ptr<QProcess> process_, viewer_;
+  void stopViewer();
   QString output_dir_;
   bool completed_ = false;
   bool external_run_ = false;  ///< run states arrive from a launch this panel did not start

@@ -212,13 +212,13 @@ void RunPanel::start() {
   r.lockstep = lockstep_->isChecked();
   r.rate = rate_->value();
   std::vector<std::string> args;
-  stopViewer();  // the run publishes its own map
   try {
     args = roslaunchArguments(r, configDir().toStdString(), QDir::homePath().toStdString());
   } catch (const std::exception& e) {
     setStatus(QString("cannot start: ") + e.what(), "#d04040");
     return;
   }
+  stopViewer();  // the run publishes its own map
   QStringList qargs;
   for (const auto& a : args) qargs << QString::fromStdString(a);
   output_dir_ = QString::fromStdString(outputDirOf(r, QDir::homePath().toStdString()));

@@ -15,7 +15,7 @@ find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d dnn)
 find_package(yaml-cpp REQUIRED)
 find_package(Ceres REQUIRED)
-find_package(PCL 1.10 REQUIRED COMPONENTS common io filters kdtree search)
+find_package(PCL 1.10 REQUIRED COMPONENTS common io filters kdtree search octree)
 find_package(octomap REQUIRED)
 
 add_message_files(FILES ObjectInstance.msg ObjectMasks.msg RunState.msg ObjectState.msg Keyframe.msg MapUpdate.msg)

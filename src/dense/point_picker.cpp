@@ -31,14 +31,19 @@ const Pick& PointPicker::pick(const Eigen::Vector3d& clicked) {
   p.clicked = p.point = clicked;
   if (!cloud_->empty()) {
     if (index_stale_) {
-      tree_.setInputCloud(cloud_);  // FLANN refuses an empty input: an empty cloud snaps nothing
+      // An octree with leaves of the snap radius builds 2-4x faster than a
+      // kd-tree on large maps (scripts/geoyolo bench pick); its search is exact.
+      const double leaf_m = snap_radius_m_ > 0 ? snap_radius_m_ : 0.05;
+      tree_ = std::make_unique<pcl::octree::OctreePointCloudSearch<pcl::PointXYZRGB>>(leaf_m);
+      tree_->setInputCloud(cloud_);
+      tree_->addPointsFromInputCloud();
       index_stale_ = false;
     }
     pcl::PointXYZRGB q;
     q.x = static_cast<float>(clicked.x()), q.y = static_cast<float>(clicked.y()), q.z = static_cast<float>(clicked.z());
     std::vector<int> idx(1);
     std::vector<float> sq(1);
-    if (tree_.nearestKSearch(q, 1, idx, sq) == 1 && std::sqrt(sq[0]) <= snap_radius_m_) {
+    if (tree_->nearestKSearch(q, 1, idx, sq) == 1 && std::sqrt(sq[0]) <= snap_radius_m_) {
       const pcl::PointXYZRGB& c = (*cloud_)[idx[0]];
       p.point = Eigen::Vector3d(c.x, c.y, c.z);
       p.snapped = true;

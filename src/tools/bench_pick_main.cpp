@@ -82,7 +82,7 @@ int main(int argc, char** argv) {
       if (args.help()) {
         std::printf(
             "usage: geoyolo_bench_pick [cloud.ply|cloud.pcd ...] [--points N ...] [--picks N]\n"
-            "  per cloud: file size, load, picking index (kd-tree) and one pick (click 2 cm off a point);\n"
+            "  per cloud: file size, load, picking index (octree) and one pick (click 2 cm off a point);\n"
             "  --points N generates an N-point room cloud, saves it as binary PCD and benchmarks that\n");
         return 0;
       } else if (a == "--points") {

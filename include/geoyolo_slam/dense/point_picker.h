@@ -1,11 +1,12 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #pragma once
 
-#include <pcl/kdtree/kdtree_flann.h>
+#include <pcl/octree/octree_search.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
 
 #include <Eigen/Core>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -73,7 +74,7 @@ class PointPicker {
  private:
   double snap_radius_m_;
   Cloud::Ptr cloud_;
-  pcl::KdTreeFLANN<pcl::PointXYZRGB> tree_;
+  std::unique_ptr<pcl::octree::OctreePointCloudSearch<pcl::PointXYZRGB>> tree_;
   bool index_stale_ = false;
   std::vector<Pick> picks_;
   std::vector<std::vector<Pick>> finished_;

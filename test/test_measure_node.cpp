@@ -23,6 +23,13 @@ using geoyolo::test::waitFor;
 
 namespace {
 
+std::vector<std::string> csvRows(const std::string& path) {
+  std::ifstream f(path);
+  std::vector<std::string> rows;
+  for (std::string l; std::getline(f, l);) rows.push_back(l);
+  return rows;
+}
+
 /// A 1 x 1 m plane at z = 1 m in the map frame, 2 cm spacing, grey.
 sensor_msgs::PointCloud2 planeCloud() {
   sensor_msgs::PointCloud2 msg;
@@ -114,11 +121,8 @@ TEST(MeasureNode, ClicksSnapToTheCloudInTheMapFrameAndAreMeasured) {
 
   std::string csv_path;
   ASSERT_TRUE(ros::param::get("/geoyolo_measure/output_file", csv_path));
-  std::ifstream csv(csv_path);
-  ASSERT_TRUE(csv.good()) << "~output_file was not written";
-  std::vector<std::string> rows;
-  for (std::string l; std::getline(csv, l);) rows.push_back(l);
-  ASSERT_EQ(rows.size(), 3u);
+  std::vector<std::string> rows = csvRows(csv_path);
+  ASSERT_EQ(rows.size(), 3u) << "~output_file holds the header and the two picks";
   EXPECT_EQ(rows[1].rfind("1,1,0.0200,0.0000,1.0000,1,", 0), 0u) << rows[1];
   EXPECT_EQ(rows[2].rfind("1,2,0.6200,0.4000,1.0000,1,", 0), 0u) << rows[2];
 
@@ -136,10 +140,8 @@ TEST(MeasureNode, ClicksSnapToTheCloudInTheMapFrameAndAreMeasured) {
   waitFor([&] { return picked.size() >= 3; }, 5.0);
   ASSERT_EQ(picked.size(), 3u);
   EXPECT_NEAR(picked[2].point.z, 1.3, 1e-6);
-  waitFor([] { return false; }, 0.3);  // the node rewrites the CSV after publishing
-  std::ifstream csv2(csv_path);
-  rows.clear();
-  for (std::string l; std::getline(csv2, l);) rows.push_back(l);
+  waitFor([&] { return csvRows(csv_path).size() >= 4; }, 2.0);  // rewritten just after publishing
+  rows = csvRows(csv_path);
   ASSERT_EQ(rows.size(), 4u) << "the reset measurement stays in the file";
   EXPECT_EQ(rows[3].rfind("2,1,0.5000,0.5000,1.3000,0,", 0), 0u) << rows[3];
 }

@@ -31,6 +31,7 @@ std::string datasetName(const std::string& dataset) {
 
 }  // namespace
 
+// The same rule as guess_config in scripts/geoyolo; keep the two together.
 std::string guessConfig(const std::string& dataset, const std::string& config_dir) {
   const fs::path info = fs::path(dataset) / "info.json";
   if (fs::is_regular_file(info)) {

@@ -56,6 +56,7 @@ add_library(geoyolo_core
   src/tracking/tracker.cpp
   src/system/slam_config.cpp
   src/system/slam_system.cpp
+  src/system/frame_pipeline.cpp
   src/detection/segmentation.cpp
   src/detection/yolo_segmenter.cpp
   src/detection/mask_source.cpp

@@ -13,7 +13,7 @@
   <arg name="model_size" default="320"/>
   <arg name="detection" default="$(eval arg('model') != '')"/>
   <arg name="keyframe_masks" default="true"
-       doc="true: keyframes only, masks applied late (never waits); false: every frame, newest masks used"/>
+       doc="true: keyframes only, masks applied late (never waits); false: every frame waits for its masks (frames dropped)"/>
   <node if="$(arg detection)" pkg="geoyolo_slam" type="detection_node" name="geoyolo_detection" output="screen">
     <remap from="camera/rgb/image_color" to="$(arg rgb)"/>
     <param name="model" value="$(arg model)"/>
@@ -25,7 +25,7 @@
   <node pkg="geoyolo_slam" type="slam_node" name="$(eval 'geoyolo_tracking' if arg('split_mapping') else 'geoyolo_slam')"
         output="screen">
     <remap from="camera/rgb/image_color" to="$(arg rgb)"/>
-    <param name="masks" value="$(eval ('keyframes' if arg('keyframe_masks') else 'latest') if arg('detection') else 'none')"/>
+    <param name="masks" value="$(eval ('keyframes' if arg('keyframe_masks') else 'sync') if arg('detection') else 'none')"/>
     <remap from="camera/depth/image" to="$(arg depth)"/>
     <param name="config" value="$(arg config)"/>
     <param name="mapping_mode" value="$(eval 'remote' if arg('split_mapping') else 'threaded')"/>

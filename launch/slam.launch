@@ -13,13 +13,14 @@
   <arg name="model" default="$(optenv GEOYOLO_MODEL)" doc="YOLOv8-seg ONNX (e.g. ../shared/models/yolov8n-seg-320.onnx)"/>
   <arg name="model_size" default="320"/>
   <arg name="dense" default="true" doc="run the dense mapping node: static cloud and OctoMap, saved to output_dir"/>
-  <arg name="keyframe_masks" default="false"
-       doc="real-time mode: only keyframes are segmented, tracking never waits and applies their masks late"/>
+  <arg name="keyframe_masks" default="true"
+       doc="true: keyframes are segmented, tracking never waits and applies their masks late (lockstep: the same, with the
+            player waiting for tracking only); false: every frame waits for its own masks (~masks:=sync)"/>
   <arg name="split_mapping" default="true"
        doc="tracking and local mapping as two nodes on map replicas (geoyolo/tracking/keyframe, geoyolo/map_update); false: one SLAM node"/>
   <arg name="mapping_mode" value="$(eval 'remote' if arg('split_mapping') else ('lockstep' if arg('lockstep') else 'threaded'))"/>
   <arg name="slam_name" value="$(eval 'geoyolo_tracking' if arg('split_mapping') else 'geoyolo_slam')"/>
-  <arg name="masks" value="$(eval ('keyframes' if arg('keyframe_masks') else ('sync' if arg('lockstep') else 'latest')) if arg('detection') else 'none')"/>
+  <arg name="masks" value="$(eval ('keyframes' if arg('keyframe_masks') else 'sync') if arg('detection') else 'none')"/>
 
   <node if="$(eval arg('detection') and not arg('nodelet'))" pkg="geoyolo_slam" type="detection_node"
         name="geoyolo_detection" output="screen">

@@ -12,7 +12,8 @@
   <arg name="detection" default="true" doc="dynamic objects: YOLOv8-seg masks (needs model:=)"/>
   <arg name="model" default="$(optenv GEOYOLO_MODEL)"/>
   <arg name="model_size" default="320"/>
-  <arg name="keyframe_masks" default="false" doc="real-time: segment keyframes only, masks applied late"/>
+  <arg name="keyframe_masks" default="true"
+       doc="true: keyframes are segmented, tracking never waits and applies their masks late; false: every frame waits for its own masks (~masks:=sync)"/>
   <arg name="dense" default="true" doc="dense static map (geoyolo/static_cloud, static_cloud.ply in output_dir)"/>
   <arg name="split_mapping" default="true" doc="tracking and local mapping as separate nodes (false: one SLAM node)"/>
   <include file="$(find geoyolo_slam)/launch/slam.launch">

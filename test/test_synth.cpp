@@ -42,7 +42,7 @@ TEST(Scenario, ParsesNamesAndRejectsUnknown) {
   EXPECT_EQ(c, synth::SceneContent::kEmpty);
   EXPECT_THROW(synth::parseScenario("walking_sideways", c, m), Error);
   EXPECT_THROW(synth::parseScenario("dancing_xyz", c, m), Error);
-  EXPECT_EQ(synth::scenarioNames().size(), 12u);
+  EXPECT_EQ(synth::scenarioNames().size(), 16u);
 }
 
 TEST(Renderer, DepthLiesOnTheFloorAndBackWallPlanes) {

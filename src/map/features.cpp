@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "geoyolo_slam/map/features.h"
 
+#include <algorithm>
 #include <cmath>
 
 namespace geoyolo::map {
@@ -45,13 +46,20 @@ void FeatureSet::buildGrid(const camera::PinholeCamera& cam) {
   }
 }
 
-void FeatureSet::assignInstances(const cv::Mat& labels) {
+void FeatureSet::assignInstances(const cv::Mat& labels, int margin_px) {
   instance.assign(keypoints.size(), 0);
   excluded.assign(keypoints.size(), 0);
   if (labels.empty()) return;
+  const int m = std::max(0, margin_px), d = (m * 7 + 5) / 10;  // d: the diagonal step, m / sqrt(2)
+  const int du[8] = {m, -m, 0, 0, d, d, -d, -d}, dv[8] = {0, 0, m, -m, d, -d, d, -d};
+  auto at = [&](int u, int v) -> uint16_t {
+    return (u >= 0 && v >= 0 && u < labels.cols && v < labels.rows) ? labels.at<uint16_t>(v, u) : 0;
+  };
   for (size_t i = 0; i < keypoints.size(); ++i) {
     const int u = cvRound(keypoints[i].pt.x), v = cvRound(keypoints[i].pt.y);
-    if (u >= 0 && v >= 0 && u < labels.cols && v < labels.rows) instance[i] = labels.at<uint16_t>(v, u);
+    uint16_t l = at(u, v);
+    for (int k = 0; k < 8 && l == 0 && m > 0; ++k) l = at(u + du[k], v + dv[k]);
+    instance[i] = l;
   }
 }
 

@@ -3,7 +3,9 @@
 
 #include <ceres/ceres.h>
 
+#include <algorithm>
 #include <array>
+#include <limits>
 #include <cmath>
 #include <unordered_map>
 
@@ -55,7 +57,10 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
     };
     kf->ba_local_kf = tag;
     addKeyFrame(kf.get(), false);
-    for (map::KeyFrame* k : kf->covisibleOrdered()) {
+    const size_t max_local = params.max_local_keyframes > 0 ? static_cast<size_t>(params.max_local_keyframes)
+                                                             : std::numeric_limits<size_t>::max();
+    for (map::KeyFrame* k : kf->covisibleOrdered()) {  // strongest covisibility first
+      if (keyframes.size() >= max_local) break;
       if (k->isBad() || k->ba_local_kf == tag) continue;
       k->ba_local_kf = tag;
       addKeyFrame(k, false);
@@ -68,12 +73,26 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
         points.push_back(mp);
       }
     }
+    // Fixed keyframes: those seeing the window's points, most observations
+    // first (ties by id: the same problem in every run).
+    std::unordered_map<map::KeyFrame*, int> outside;
     for (const map::MapPointPtr& mp : points) {
       for (const auto& [k, idx] : mp->observations()) {
-        if (k->isBad() || k->ba_local_kf == tag || k->ba_fixed_kf == tag) continue;
-        k->ba_fixed_kf = tag;
-        addKeyFrame(k, true);
+        if (!k->isBad() && k->ba_local_kf != tag) ++outside[k];
       }
+    }
+    std::vector<std::pair<int, map::KeyFrame*>> by_count;
+    by_count.reserve(outside.size());
+    for (const auto& [k, n] : outside) by_count.emplace_back(n, k);
+    std::sort(by_count.begin(), by_count.end(), [](const auto& a, const auto& b) {
+      return a.first != b.first ? a.first > b.first : a.second->id() < b.second->id();
+    });
+    if (params.max_fixed_keyframes > 0 && by_count.size() > static_cast<size_t>(params.max_fixed_keyframes)) {
+      by_count.resize(static_cast<size_t>(params.max_fixed_keyframes));
+    }
+    for (const auto& [n, k] : by_count) {
+      k->ba_fixed_kf = tag;
+      addKeyFrame(k, true);
     }
     point_params.resize(points.size());
     for (size_t p = 0; p < points.size(); ++p) {

@@ -41,14 +41,31 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
   pnh_.param("queue_size", queue, 2);
 
   pnh_.param<std::string>("masks", mask_mode_, "none");
-  if (mask_mode_ != "none" && mask_mode_ != "sync" && mask_mode_ != "latest" && mask_mode_ != "keyframes") {
-    throw Error("~masks must be none, sync, latest or keyframes, not " + mask_mode_);
+  if (mask_mode_ == "latest") {
+    // It tracked a frame only with masks that had come before it, and the
+    // detector always answers after: every mask was thrown away.
+    throw Error("~masks:=latest was removed (masks always came too late and went unused): use keyframes");
   }
-  pnh_.param("keyframe_masks_timeout_frames", keyframe_masks_timeout_frames_, 30);
-  config_.tracking.late_keyframe_masks = mask_mode_ == "keyframes";
+  if (mask_mode_ != "none" && mask_mode_ != "sync" && mask_mode_ != "keyframes") {
+    throw Error("~masks must be none, sync or keyframes, not " + mask_mode_);
+  }
+  system::FramePipeline::Params pipeline;
+  pipeline.timing = mask_mode_ == "keyframes" ? system::MaskTiming::kKeyframesLate
+                    : mask_mode_ == "sync"    ? system::MaskTiming::kEveryFrame
+                                              : system::MaskTiming::kNone;
+  pnh_.param("keyframe_masks_timeout_frames", pipeline.masks_timeout_frames, 30);
+  keyframe_masks_timeout_frames_ = pipeline.masks_timeout_frames;
+  system::FramePipeline::configure(config_, pipeline.timing);
   slam_ = std::make_unique<system::SlamSystem>(config_, mode == "lockstep" ? system::MappingMode::kLockstep
                                                         : remote_           ? system::MappingMode::kRemote
                                                                             : system::MappingMode::kThreaded);
+  pipeline_ = std::make_unique<system::FramePipeline>(*slam_, pipeline);
+  pipeline_->setKeyframeSink([this](const system::KeyframeOutput& k) {
+    if (k.masks_missing) ROS_WARN_THROTTLE(5.0, "geoyolo: no masks for keyframe %.6f: published without them", k.stamp);
+    ros::Time stamp;
+    stamp.fromSec(k.stamp);
+    publishKeyframe(k.result, stamp, k.bgr, k.depth_m, k.labels);
+  });
   pose_pub_ = nh_.advertise<geometry_msgs::PoseStamped>("geoyolo/pose", 10);
   path_pub_ = nh_.advertise<nav_msgs::Path>("geoyolo/path", 1);
   state_pub_ = nh_.advertise<std_msgs::String>("geoyolo/tracking_state", 10, true);
@@ -84,6 +101,10 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
   if (mask_mode_ == "keyframes") {
     keyframe_image_pub_ = nh_.advertise<sensor_msgs::Image>("geoyolo/keyframe_image", 10);
     masks_sub_ = nh_.subscribe("geoyolo/masks", 30, &SlamRos::onKeyframeMasks, this);
+    // The keyframe's own image message goes to the detection node (same stamp and frame id).
+    pipeline_->setSegmentRequest([this](double, const cv::Mat&) {
+      if (current_rgb_) keyframe_image_pub_.publish(current_rgb_);
+    });
   } else if (mask_mode_ != "none") {
     masks_sub_ = nh_.subscribe("geoyolo/masks", 30, &SlamRos::onMasks, this);
   }
@@ -142,32 +163,19 @@ void SlamRos::onKeyframeMasks(const geoyolo_slam::ObjectMasksConstPtr& masks) {
     ROS_WARN_THROTTLE(5.0, "geoyolo: keyframe masks %.6f ignored: %s", masks->header.stamp.toSec(), e.what());
     return;
   }
-  std::vector<map::TrackedObject> objects;
-  const uint64_t id = slam_->addKeyFrameMasks(masks->header.stamp.toSec(), seg, &objects);
-  if (id == 0) {
-    ROS_DEBUG("geoyolo: masks %.6f match no recent keyframe", masks->header.stamp.toSec());
-    return;
+  if (pipeline_->addKeyframeMasks(masks->header.stamp.toSec(), seg) == 0) {
+    ROS_WARN_THROTTLE(5.0, "geoyolo: masks %.6f match no keyframe waiting for masks (later than %d frames?)",
+                      masks->header.stamp.toSec(), keyframe_masks_timeout_frames_);
   }
-  AwaitingKeyframe kf;
-  {
-    std::lock_guard<std::mutex> lock(cache_mutex_);
-    const auto it = std::find_if(awaiting_.begin(), awaiting_.end(),
-                                 [id](const AwaitingKeyframe& a) { return a.result.keyframe_id == id; });
-    if (it == awaiting_.end()) return;
-    kf = std::move(*it);
-    awaiting_.erase(it);
-  }
-  kf.result.objects = objects;
-  publishKeyframe(kf.result, kf.stamp, kf.bgr, kf.depth_m, seg.labels.size() == kf.bgr.size() ? seg.labels : cv::Mat());
 }
 
 void SlamRos::onFrame(const sensor_msgs::ImageConstPtr& rgb, const sensor_msgs::ImageConstPtr& depth) {
   geoyolo_slam::ObjectMasksConstPtr masks;
   std::pair<sensor_msgs::ImageConstPtr, sensor_msgs::ImageConstPtr> overdue;
-  if (mask_mode_ == "sync" || mask_mode_ == "latest") {
+  if (mask_mode_ == "sync") {
     std::lock_guard<std::mutex> lock(cache_mutex_);
     masks = takeMasks(masks_cache_, rgb->header.stamp);
-    if (!masks && mask_mode_ == "sync") {
+    if (!masks) {
       pending_.emplace_back(rgb, depth);  // processed when its masks arrive
       if (pending_.size() <= 5) return;
       overdue = pending_.front();  // the detection node lost it: track it without masks
@@ -216,14 +224,15 @@ void SlamRos::onFrameWithMasks(const sensor_msgs::ImageConstPtr& rgb, const sens
     try {
       seg = fromMasksMsg(*masks_msg);
       have_masks = seg.labels.size() == bgr.size();
-      if (have_masks) detection::completeDepthInMasks(depth_m, seg.labels);
     } catch (const std::exception& e) {
       ROS_WARN_THROTTLE(5.0, "geoyolo: masks of frame %.6f ignored: %s", stamp, e.what());
     }
   }
   last_stamp_ = stamp;
   ++frames_;
-  const tracking::TrackingResult r = slam_->processFrame(bgr, depth_m, stamp, have_masks ? &seg : nullptr);
+  current_rgb_ = rgb;
+  const tracking::TrackingResult r = pipeline_->processFrame(bgr, depth_m, stamp, have_masks ? &seg : nullptr);
+  current_rgb_.reset();
 
   std_msgs::String state;
   state.data = tracking::toString(r.state);
@@ -245,30 +254,6 @@ void SlamRos::onFrameWithMasks(const sensor_msgs::ImageConstPtr& rgb, const sens
     path_.header.stamp = rgb->header.stamp;
     path_.poses.push_back(pose);
     path_pub_.publish(path_);
-  }
-  if (r.keyframe && mask_mode_ == "keyframes") {
-    {
-      std::lock_guard<std::mutex> lock(cache_mutex_);
-      awaiting_.push_back({r, rgb->header.stamp, bgr, depth_m, frames_});
-    }
-    keyframe_image_pub_.publish(rgb);  // to the detection node; the keyframe message waits for the masks
-  } else if (r.keyframe) {
-    publishKeyframe(r, rgb->header.stamp, bgr, depth_m, have_masks ? seg.labels : cv::Mat());
-  }
-  if (mask_mode_ == "keyframes") {
-    std::vector<AwaitingKeyframe> overdue;
-    {
-      std::lock_guard<std::mutex> lock(cache_mutex_);
-      while (!awaiting_.empty() &&
-             frames_ > awaiting_.front().frame + static_cast<size_t>(keyframe_masks_timeout_frames_)) {
-        overdue.push_back(std::move(awaiting_.front()));
-        awaiting_.pop_front();
-      }
-    }
-    for (const AwaitingKeyframe& a : overdue) {
-      ROS_WARN_THROTTLE(5.0, "geoyolo: no masks for keyframe %.6f: published without them", a.stamp.toSec());
-      publishKeyframe(a.result, a.stamp, a.bgr, a.depth_m, cv::Mat());
-    }
   }
   if (publish_image_ && image_pub_.getNumSubscribers() > 0) publishTrackingImage(rgb, bgr, state.data);
   if ((rgb->header.stamp - last_points_pub_).toSec() >= map_points_period_s_) {
@@ -360,7 +345,13 @@ void SlamRos::publishTrackingImage(const sensor_msgs::ImageConstPtr& rgb, const 
 void SlamRos::writeOutputs() {
   if (outputs_written_ || !slam_) return;
   outputs_written_ = true;
+  pipeline_->flush();
   slam_->finish();
+  const auto st = pipeline_->stats();
+  if (mask_mode_ == "keyframes") {
+    std::fprintf(stderr, "geoyolo: %zu keyframes: %zu got their masks, %zu none; %zu masks matched no keyframe\n",
+                 st.keyframes, st.masks_applied, st.keyframes_without_masks, st.masks_unmatched);
+  }
   if (output_dir_.empty()) return;
   namespace fs = std::filesystem;
   io::ensureDirectory(output_dir_);

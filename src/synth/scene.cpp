@@ -139,6 +139,15 @@ Eigen::Isometry3d lookAt(const Eigen::Vector3d& eye, const Eigen::Vector3d& targ
 
 // Walking person: back and forth along x at y = 1.75 m, 0.7 m/s.
 constexpr double kWalkSpeed = 0.7, kWalkX0 = -1.0, kWalkX1 = 1.3, kWalkY = 0.8;
+// Crowd: three walkers cross the view at 0.9, 1.3 and 1.9 m from the camera's
+// base (y = -1.4), each on its own speed and phase, turning outside the view.
+struct CrowdWalker {
+  uint16_t id;
+  double y, x0, x1, speed, phase_s;
+};
+constexpr CrowdWalker kCrowdWalkers[] = {{1, -0.5, -2.2, 2.2, 0.8, 0.0},
+                                         {5, -0.1, -2.3, 2.3, 0.6, 4.0},
+                                         {6, 0.5, -2.4, 2.4, 0.9, 1.5}};
 // Carried box: rests 3 s on the floor, is carried 3 s to the cabinet, rests
 // 3 s, is carried back (period 12 s).
 constexpr double kBoxPeriod = 12.0;
@@ -147,7 +156,7 @@ constexpr double kBoxPeriod = 12.0;
 
 std::vector<std::string> scenarioNames() {
   std::vector<std::string> names;
-  for (const char* c : {"walking", "sitting", "empty"}) {
+  for (const char* c : {"walking", "sitting", "empty", "crowd"}) {
     for (const char* m : {"static", "xyz", "rpy", "halfsphere"}) {
       names.push_back(std::string(c) + "_" + m);
     }
@@ -163,6 +172,7 @@ void parseScenario(const std::string& name, SceneContent& content, CameraMotion&
   if (c == "walking") content = SceneContent::kWalking;
   else if (c == "sitting") content = SceneContent::kSitting;
   else if (c == "empty") content = SceneContent::kEmpty;
+  else if (c == "crowd") content = SceneContent::kCrowd;
   else ok = false;
   if (m == "static") motion = CameraMotion::kStatic;
   else if (m == "xyz") motion = CameraMotion::kXyz;
@@ -223,6 +233,9 @@ SyntheticScene::SyntheticScene(SceneContent content, CameraMotion motion, uint32
     instances_.insert(instances_.begin(), {kWalkingPerson, "person", 0, "prior_dynamic", "walking"});
     instances_.insert(instances_.begin() + 1, {kCarriedBox, "box", -1, "static", "carried"});
   }
+  if (content_ == SceneContent::kCrowd) {
+    for (const CrowdWalker& w : kCrowdWalkers) instances_.push_back({w.id, "person", 0, "prior_dynamic", "walking"});
+  }
 }
 
 Eigen::Vector3d SyntheticScene::carriedBoxPosition(double t) const {
@@ -240,7 +253,26 @@ Eigen::Vector3d SyntheticScene::carriedBoxPosition(double t) const {
   return carry(cabinet, floor, (u - 9) / 3);
 }
 
+void SyntheticScene::appendCrowd(double t, std::vector<Box>& boxes) const {
+  uint32_t s = seed_ * 1000u + 700u;
+  for (const CrowdWalker& w : kCrowdWalkers) {
+    const double span = w.x1 - w.x0, period = 2 * span / w.speed, u = t + w.phase_s;
+    const double x = w.x0 + span * triangle(u, period);
+    const bool forward = std::fmod(u / period, 1.0) < 0.5;
+    const float phase = static_cast<float>(2 * kPi * w.speed * u / 1.3);
+    const float tint = 0.15f * static_cast<float>(w.id % 3);
+    PersonLook look{material(0.3f + tint, 0.45f, 0.6f - tint, 0.05f, 0.75f, ++s),
+                    material(0.25f, 0.22f + tint, 0.3f, 0.05f, 0.6f, ++s),
+                    material(0.88f, 0.7f, 0.58f, 0.04f, 0.35f, ++s),
+                    material(0.2f + tint, 0.15f, 0.1f, 0.03f, 0.5f, ++s)};
+    appendPerson(boxes, walkingPosture(phase), look,
+                 Eigen::Vector3f(static_cast<float>(x), static_cast<float>(w.y), 0.0f),
+                 forward ? 0.0f : static_cast<float>(kPi), w.id);
+  }
+}
+
 void SyntheticScene::appendDynamic(double t, std::vector<Box>& boxes) const {
+  if (content_ == SceneContent::kCrowd) return appendCrowd(t, boxes);
   if (content_ != SceneContent::kWalking) return;
   const double span = kWalkX1 - kWalkX0;
   const double period = 2 * span / kWalkSpeed;
@@ -276,6 +308,7 @@ std::vector<Box> SyntheticScene::instanceBoxesAt(uint16_t id, double t) const {
 }
 
 bool SyntheticScene::isMoving(uint16_t id, double t) const {
+  if (content_ == SceneContent::kCrowd) return id == kWalkingPerson || id == kCrowdPerson2 || id == kCrowdPerson3;
   if (content_ != SceneContent::kWalking) return false;
   if (id == kWalkingPerson) return true;  // walks without pause, turns on the spot
   if (id == kCarriedBox) {

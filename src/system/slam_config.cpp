@@ -62,6 +62,8 @@ SlamConfig loadSlamConfig(const std::string& path) {
   read(dy, "window_frames", d.window_frames, wd);
   read(dy, "check_interval_frames", d.check_interval_frames, wd);
   read(dy, "min_gap_frames", d.min_gap_frames, wd);
+  read(dy, "prior_dynamic_static_verdicts", d.prior_dynamic_static_verdicts, wd);
+  read(dy, "mask_margin_px", d.mask_margin_px, wd);
   if (!(d.alpha > 0.5 && d.alpha < 1 && d.beta > 0.5 && d.beta < 1)) throw Error(wd + ": alpha and beta must be in (0.5, 1)");
 
   const std::string wm = path + " mapping";
@@ -71,6 +73,8 @@ SlamConfig loadSlamConfig(const std::string& path) {
   read(mp, "redundancy_ratio", c.mapping.redundancy_ratio, wm);
   read(mp, "bundle_adjustment", c.mapping.bundle_adjustment, wm);
   read(mp, "ba_threads", c.mapping.ba.threads, wm);
+  read(mp, "ba_max_local_keyframes", c.mapping.ba.max_local_keyframes, wm);
+  read(mp, "ba_max_fixed_keyframes", c.mapping.ba.max_fixed_keyframes, wm);
   c.mapping.close_depth_m = c.tracking.close_depth_m;
   return c;
 }

@@ -20,6 +20,7 @@
 #include "geoyolo_slam/io/frame_source.h"
 #include "geoyolo_slam/ros/bag_frame_source.h"
 #include "geoyolo_slam/mapping/mapping_server.h"
+#include "geoyolo_slam/system/frame_pipeline.h"
 #include "geoyolo_slam/system/slam_system.h"
 
 namespace {
@@ -123,7 +124,6 @@ int main(int argc, char** argv) {
     const bool realtime = timing_mode == "realtime";
     geoyolo::system::SlamConfig config = geoyolo::system::loadSlamConfig(config_path);
     if (!dynamics_arg.empty()) config.tracking.dynamics_mode = geoyolo::tracking::parseDynamicsMode(dynamics_arg);
-    config.tracking.late_keyframe_masks = realtime;
     namespace fs = std::filesystem;
     if (masks_arg.empty()) {
       masks_arg = fs::exists(fs::path(folder) / "masks.txt") ? "oracle" : (!model_path.empty() ? "yolo" : "none");
@@ -143,6 +143,10 @@ int main(int argc, char** argv) {
     } else if (masks_arg != "none") {
       mask_source = std::make_unique<geoyolo::detection::FolderMaskSource>(masks_arg);
     }
+    const geoyolo::system::MaskTiming timing = !mask_source ? geoyolo::system::MaskTiming::kNone
+                                               : realtime   ? geoyolo::system::MaskTiming::kKeyframesLate
+                                                            : geoyolo::system::MaskTiming::kEveryFrame;
+    geoyolo::system::FramePipeline::configure(config, timing);
     const auto source = geoyolo::ros_io::openFrameSource(folder, config.camera);
     const geoyolo::io::FrameSource& reader = *source;
     geoyolo::io::ensureDirectory(out_dir);
@@ -215,39 +219,50 @@ int main(int argc, char** argv) {
         else ++c[(o.state == geoyolo::map::MotionState::kMoving ? 0 : 2) + (it->second ? 0 : 1)];
       }
     };
-    auto addDense = [&](const geoyolo::tracking::TrackingResult& r, const geoyolo::io::RgbdFrame& f, const cv::Mat& labels) {
-      geoyolo::ScopedTimer t(&slam.timing(), "dense.keyframe");
-      const auto rep = dense->addKeyFrame(geoyolo::dense::keyFrameInput(r, f.stamp, f.bgr, f.depth_m, labels));
-      if (!rep.accepted && ++dense_skipped <= 5) std::fprintf(stderr, "geoyolo_run: warning: dense map: %s\n", rep.message.c_str());
-      slam.timing().add("dense.restore", rep.restore_ms);
-      slam.timing().add("dense.fuse", rep.fuse_ms);
-      dense->updatePoses(slam.keyframePoses());
-    };
-    // Real-time mode: keyframe masks in flight, delivered mask_delay frames later.
+    // The per-frame chain (masks, depth completion, tracking, keyframe
+    // masks, dense feed) is the pipeline's; the runner only delivers masks.
+    geoyolo::system::FramePipeline pipeline(slam, geoyolo::system::FramePipeline::Params{timing});
+    if (dense) {
+      pipeline.setKeyframeSink([&](const geoyolo::system::KeyframeOutput& k) {
+        geoyolo::ScopedTimer t(&slam.timing(), "dense.keyframe");
+        const auto rep = dense->addKeyFrame(geoyolo::dense::keyFrameInput(k.result, k.stamp, k.bgr, k.depth_m, k.labels));
+        if (!rep.accepted && ++dense_skipped <= 5) std::fprintf(stderr, "geoyolo_run: warning: dense map: %s\n", rep.message.c_str());
+        slam.timing().add("dense.restore", rep.restore_ms);
+        slam.timing().add("dense.fuse", rep.fuse_ms);
+        dense->updatePoses(slam.keyframePoses());
+      });
+    }
+    // Real-time mode: the detector's answer for a keyframe reaches tracking
+    // mask_delay frames later (the ROS graph: when the detection node answers).
     struct InFlight {
       size_t deliver_at;
-      geoyolo::tracking::TrackingResult result;
-      geoyolo::io::RgbdFrame frame;
+      double stamp;
+      std::string rgb_path;
       geoyolo::detection::Segmentation seg;
     };
     std::deque<InFlight> in_flight;
-    size_t late_applied = 0;
+    size_t frame_index = 0;
+    std::string frame_rgb_path;
+    pipeline.setSegmentRequest([&](double stamp, const cv::Mat& bgr) {
+      InFlight m{frame_index + static_cast<size_t>(mask_delay), stamp, frame_rgb_path, {}};
+      {
+        // Timed apart: the detector runs beside tracking in the real system.
+        geoyolo::ScopedTimer t(&slam.timing(), "detection.masks (async)");
+        m.seg = mask_source->masksFor(bgr, frame_rgb_path);
+      }
+      in_flight.push_back(std::move(m));
+    });
     auto deliver = [&](size_t now) {
       while (!in_flight.empty() && in_flight.front().deliver_at <= now) {
         InFlight& m = in_flight.front();
         std::vector<geoyolo::map::TrackedObject> objects;
-        if (slam.addKeyFrameMasks(m.frame.stamp, m.seg, &objects) != 0) {
-          ++late_applied;
-          score(objects, m.frame.rgb_path);
-          m.result.objects = objects;
-        }
-        if (dense) addDense(m.result, m.frame, m.seg.labels);
+        if (pipeline.addKeyframeMasks(m.stamp, m.seg, &objects) != 0) score(objects, m.rgb_path);
         in_flight.pop_front();
       }
     };
     const auto t0 = std::chrono::steady_clock::now();
     for (size_t i = 0; i < n && !g_interrupted; ++i) {
-      if (realtime) deliver(i);
+      deliver(i);
       geoyolo::io::RgbdFrame frame;
       {
         geoyolo::ScopedTimer t(&slam.timing(), "io.read_frame");
@@ -270,31 +285,16 @@ int main(int argc, char** argv) {
         if (empty_depth <= 5) std::fprintf(stderr, "geoyolo_run: warning: %s has no valid depth\n", frame.depth_path.c_str());
       }
       geoyolo::detection::Segmentation seg;
-      if (mask_source && !realtime) {
-        {
-          geoyolo::ScopedTimer t(&slam.timing(), "detection.masks");
-          seg = mask_source->masksFor(frame.bgr, frame.rgb_path);
-        }
-        geoyolo::ScopedTimer t(&slam.timing(), "detection.depth_completion");
-        geoyolo::detection::completeDepthInMasks(frame.depth_m, seg.labels);
+      if (timing == geoyolo::system::MaskTiming::kEveryFrame) {
+        geoyolo::ScopedTimer t(&slam.timing(), "detection.masks");
+        seg = mask_source->masksFor(frame.bgr, frame.rgb_path);
       }
       if (oracle && !motion_log_path.empty()) frame_truth = oracle->movingFlags(frame.rgb_path);
-      const auto r = slam.processFrame(frame.bgr, frame.depth_m, frame.stamp,
-                                       mask_source && !realtime ? &seg : nullptr);
-      if (!realtime) score(r.objects, frame.rgb_path);
-      if (realtime && r.keyframe && (mask_source || dense)) {
-        // The detector's call for this keyframe (timed apart: it runs in
-        // parallel with tracking in the real system).
-        InFlight m{i + static_cast<size_t>(mask_delay), r, frame, {}};
-        if (mask_source) {
-          geoyolo::ScopedTimer t(&slam.timing(), "detection.masks (async)");
-          m.seg = mask_source->masksFor(frame.bgr, frame.rgb_path);
-        }
-        in_flight.push_back(std::move(m));
-        if (mask_delay == 0) deliver(i);
-      } else if (dense && r.keyframe) {
-        addDense(r, frame, seg.labels);
-      }
+      frame_index = i;
+      frame_rgb_path = frame.rgb_path;
+      const auto r = pipeline.processFrame(frame.bgr, frame.depth_m, frame.stamp, &seg);
+      if (timing == geoyolo::system::MaskTiming::kEveryFrame) score(r.objects, frame.rgb_path);
+      if (mask_delay == 0) deliver(i);
       if (r.tracked) online.push_back({frame.stamp, r.T_wc});
       ++processed;
       tracked += r.tracked;
@@ -306,6 +306,12 @@ int main(int argc, char** argv) {
       }
     }
     deliver(static_cast<size_t>(-1));  // masks still in flight at the end
+    pipeline.flush();
+    const auto pstats = pipeline.stats();
+    if (pstats.keyframes_without_masks > 0 || pstats.masks_unmatched > 0) {
+      std::fprintf(stderr, "geoyolo_run: warning: %zu keyframes got no masks, %zu masks matched no waiting keyframe\n",
+                   pstats.keyframes_without_masks, pstats.masks_unmatched);
+    }
     if (g_interrupted) std::fprintf(stderr, "geoyolo_run: interrupted: writing outputs of %zu frames\n", processed);
     slam.finish();
     if (worker) worker->drain();
@@ -366,12 +372,12 @@ int main(int argc, char** argv) {
                   "\"lost\": %zu, \"relocalizations\": %zu, \"keyframes\": %zu, \"map_points\": %zu, "
                   "\"empty_depth_frames\": %zu, \"out_of_order_frames\": %zu, \"seconds\": %.2f, "
                   "\"interrupted\": %s, \"masks\": \"%s\", \"dynamics\": \"%s\", \"mode\": \"%s\", "
-                  "\"late_keyframe_masks\": %zu, \"evaluation\": ",
+                  "\"late_keyframe_masks\": %zu, \"keyframes_without_masks\": %zu, \"evaluation\": ",
                   folder.c_str(), config_path.c_str(), mapping.c_str(), processed, tracked,
                   slam.tracker().framesLost(), slam.tracker().relocalizations(), slam.map().numActiveKeyFrames(),
                   slam.map().mapPoints().size(), empty_depth, out_of_order, seconds, g_interrupted ? "true" : "false",
                   masks_arg.c_str(), geoyolo::tracking::toString(config.tracking.dynamics_mode).c_str(),
-                  timing_mode.c_str(), late_applied);
+                  timing_mode.c_str(), pstats.masks_applied, pstats.keyframes_without_masks);
     geoyolo::io::writeFileAtomically((fs::path(out_dir) / "run.json").string(),
                                      summary + ate_json + ", \"motion_states\": " + motion_json + "}\n");
 

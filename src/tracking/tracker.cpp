@@ -101,7 +101,7 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
                                    params_.dynamics_mode == DynamicsMode::kSemanticOnly);
   if (use_masks) {
     ScopedTimer t(timing_, "dynamics.follow_objects");
-    f.features.assignInstances(masks->labels);
+    f.features.assignInstances(masks->labels, params_.dynamics.mask_margin_px);
     followObjects(f, *masks);
   } else {
     f.features.assignInstances(cv::Mat());
@@ -221,13 +221,18 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
 }
 
 bool Tracker::initialize(map::Frame& f) {
-  int with_depth = 0;
-  for (size_t i = 0; i < f.size(); ++i) with_depth += f.features.hasDepth(i);
-  if (with_depth < params_.min_init_features) return false;
+  // The first map is built from the static part of the view only: a person
+  // close to the camera in the first frame would otherwise anchor the map.
+  int usable = 0;
+  for (size_t i = 0; i < f.size(); ++i) usable += f.features.hasDepth(i) && !f.features.excluded[i];
+  if (usable < params_.min_init_features) return false;
   f.T_cw = Eigen::Isometry3d::Identity();
   auto kf = std::make_shared<map::KeyFrame>(map_.newKeyFrameId(), f.id, f.stamp, f.features, f.map_points, f.T_cw);
+  kf->objects = f.objects;
   for (size_t i = 0; i < f.size(); ++i) {
-    if (f.features.hasDepth(i)) f.map_points[i] = newMapPoint(kf, i, Eigen::Isometry3d::Identity());
+    if (f.features.hasDepth(i) && !f.features.excluded[i]) {
+      f.map_points[i] = newMapPoint(kf, i, Eigen::Isometry3d::Identity());
+    }
   }
   map_.addKeyFrame(kf);
   last_keyframe_ = reference_ = kf;
@@ -442,9 +447,13 @@ bool Tracker::needNewKeyFrame(const map::Frame& f, int inliers) const {
   // in keyframes that is 1 / 2.
   const int ref_matches = reference_->trackedMapPoints(n_kfs <= 2 ? 1 : 2);
   const bool idle = mapping_idle_ ? mapping_idle_() : true;
+  // Features on moving (or not yet judged prior-dynamic) objects count
+  // neither way: a person close to the camera is no reason for a keyframe,
+  // and a keyframe would give them no map points anyway.
   int tracked_close = 0, untracked_close = 0;
   for (size_t i = 0; i < f.size(); ++i) {
     if (!f.features.hasDepth(i) || f.features.depth[i] > params_.close_depth_m) continue;
+    if (f.features.excluded[i]) continue;
     if (f.map_points[i] && !f.outlier[i]) ++tracked_close;
     else ++untracked_close;
   }
@@ -533,6 +542,7 @@ std::vector<map::TrackedObject> Tracker::associateObjects(const detection::Segme
       o.track_id = p.track_id;
       o.state = p.state;
       o.outlier_ratio = p.outlier_ratio;
+      o.static_verdicts = p.static_verdicts;
     } else {
       o.track_id = next_track_id_++;
     }
@@ -554,7 +564,7 @@ uint64_t Tracker::applyKeyFrameMasks(double stamp, const detection::Segmentation
   }
   if (!kf || masks.labels.empty()) return 0;
   const dynamics::MotionCheckParams& P = params_.dynamics;
-  kf->assignInstances(masks.labels);
+  kf->assignInstances(masks.labels, P.mask_margin_px);
   const std::vector<map::TrackedObject> previous =
       masked_keyframes_.empty() ? std::vector<map::TrackedObject>() : masked_keyframes_.back()->objects;
   std::vector<map::TrackedObject> objects = associateObjects(masks, previous);
@@ -662,7 +672,13 @@ void Tracker::decideObjects(const map::FeatureSet& features, const Eigen::Isomet
     if (d.view < 0 && d.suspicious) o.state = map::MotionState::kUnknown;
     if (d.view < 0) continue;  // no view had enough matches: the state stays
     o.outlier_ratio = d.outlier_ratio;
-    o.state = d.moving ? map::MotionState::kMoving : map::MotionState::kStatic;
+    o.static_verdicts = d.moving ? 0 : o.static_verdicts + 1;
+    const bool prior = o.group == static_cast<uint8_t>(detection::ClassGroup::kPriorDynamic);
+    if (d.moving) {
+      o.state = map::MotionState::kMoving;
+    } else if (!prior || o.static_verdicts >= P.prior_dynamic_static_verdicts) {
+      o.state = map::MotionState::kStatic;
+    }  // else a prior-dynamic object keeps its state (moving or undecided) until the verdicts agree
   }
 }
 

@@ -43,7 +43,9 @@ struct FeatureSet {
   void restoreDerived(const camera::PinholeCamera& camera);
 
   /// Object labels at the raw keypoint positions (empty labels: all 0).
-  void assignInstances(const cv::Mat& labels);
+  /// Each feature takes the label under it or, failing that, the first one
+  /// found margin_px away (8 directions): the outline of a mask belongs to it.
+  void assignInstances(const cv::Mat& labels, int margin_px = 0);
 
   /// Indices of features within radius r of (u, v) with min_level <= octave
   /// <= max_level (-1 = unbounded). Writes into `out` (cleared first).

@@ -28,7 +28,7 @@ class KeyFrame {
   const FeatureSet& features() const { return features_; }
   /// Instance labels and exclusion flags of the features, for masks that
   /// arrive after the keyframe was made (real-time mode); under the map lock.
-  void assignInstances(const cv::Mat& labels) { features_.assignInstances(labels); }
+  void assignInstances(const cv::Mat& labels, int margin_px = 0) { features_.assignInstances(labels, margin_px); }
   std::vector<uint8_t>& excludedFeatures() { return features_.excluded; }
 
   const Eigen::Isometry3d& pose() const { return T_cw_; }  ///< world -> camera

@@ -10,6 +10,13 @@ struct LocalBaParams {
   int first_iterations = 5;   ///< with Huber kernels, before outlier removal
   int second_iterations = 10; ///< after outlier removal
   int threads = 2;
+  /// The window: kf and its best covisible keyframes, at most this many
+  /// (0: every covisible one, as ORB-SLAM). Bounds the cost where a crowd
+  /// makes many keyframes that all see one another.
+  int max_local_keyframes = 20;
+  /// Keyframes outside the window that see its points enter as fixed
+  /// poses, at most this many (those with the most such observations first).
+  int max_fixed_keyframes = 20;
 };
 
 struct LocalBaStats {
@@ -19,9 +26,10 @@ struct LocalBaStats {
 };
 
 /// Local bundle adjustment around `kf` (ORB-SLAM's LocalBundleAdjustment):
-/// optimizes the poses of kf and its covisible keyframes and every map point
-/// they see; keyframes that see those points but are not covisible enter as
-/// fixed poses; the first keyframe is always fixed (gauge). Ceres with
+/// optimizes the poses of kf and its covisible keyframes (the best
+/// max_local_keyframes) and every map point they see; keyframes that see
+/// those points but are not in the window enter as fixed poses (at most
+/// max_fixed_keyframes); the first keyframe is always fixed (gauge). Ceres with
 /// sparse Schur (SuiteSparse), Huber kernels, information from the pyramid
 /// level; observations whose chi-square exceeds 7.815 / 5.991 after the first
 /// pass are dropped from the map.

@@ -19,6 +19,7 @@
 #include <memory>
 #include <string>
 
+#include "geoyolo_slam/system/frame_pipeline.h"
 #include "geoyolo_slam/system/slam_system.h"
 
 namespace geoyolo::ros_io {
@@ -77,24 +78,17 @@ class SlamRos {
 
   message_filters::Subscriber<sensor_msgs::Image> rgb_sub_, depth_sub_;
   std::unique_ptr<message_filters::Synchronizer<SyncPolicy>> sync_;
-  // ~masks: none | sync (every frame waits for its masks: lockstep accuracy
-  // mode) | latest (frames use masks that already arrived; never waits).
-  // Masks are paired with rgb + depth by their exact stamp (the detection
-  // node copies the image header); in sync mode a frame whose masks have
-  // not arrived yet waits in pending_ (bounded) until they do.
-  // keyframes (real-time mode): frames never wait and carry no masks; each
+  // ~masks: none | sync (every frame waits for its masks: lockstep with
+  // masks on every frame) | keyframes (real time: frames never wait; each
   // keyframe's image goes out on geoyolo/keyframe_image, the detection node
-  // (~keyframes_only) answers, and the masks are applied to that keyframe
-  // late (SlamSystem::addKeyFrameMasks). The keyframe message for the dense
-  // mapper waits for them (at most ~keyframe_masks_timeout_frames frames).
+  // (~keyframes_only) answers, and the pipeline applies the masks to that
+  // keyframe late; its keyframe message waits for them, at most
+  // ~keyframe_masks_timeout_frames frames). Masks are paired by their exact
+  // stamp (the detection node copies the image header); in sync mode a frame
+  // whose masks have not arrived yet waits in pending_ (bounded).
   std::string mask_mode_ = "none";
-  struct AwaitingKeyframe {
-    tracking::TrackingResult result;
-    ros::Time stamp;
-    cv::Mat bgr, depth_m;
-    size_t frame;  // frames_ when it was made
-  };
-  std::deque<AwaitingKeyframe> awaiting_;
+  std::unique_ptr<system::FramePipeline> pipeline_;
+  sensor_msgs::ImageConstPtr current_rgb_;  ///< the frame being tracked (its message is the keyframe image)
   int keyframe_masks_timeout_frames_ = 30;
   ros::Publisher keyframe_image_pub_;
   void onKeyframeMasks(const geoyolo_slam::ObjectMasksConstPtr& masks);

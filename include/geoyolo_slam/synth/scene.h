@@ -41,10 +41,12 @@ enum class CameraMotion { kStatic, kXyz, kRpy, kHalfsphere };
 enum class SceneContent {
   kWalking,  ///< a walking person, a carried box, a seated person, a chair
   kSitting,  ///< the seated person and the chair only: nothing moves
-  kEmpty     ///< furniture only
+  kEmpty,    ///< furniture only
+  kCrowd     ///< three people walking across close to the camera (0.9-1.9 m, together
+             ///< 30-60 % of the view at times), a seated person, a chair
 };
 
-/// Parses "<content>_<motion>", e.g. walking_xyz, sitting_rpy, empty_halfsphere.
+/// Parses "<content>_<motion>", e.g. walking_xyz, sitting_rpy, empty_halfsphere, crowd_xyz.
 /// Throws geoyolo::Error listing the valid names otherwise.
 void parseScenario(const std::string& name, SceneContent& content, CameraMotion& motion);
 std::vector<std::string> scenarioNames();
@@ -75,10 +77,13 @@ class SyntheticScene {
   static constexpr uint16_t kSeatedPerson = 2;
   static constexpr uint16_t kCarriedBox = 3;
   static constexpr uint16_t kChair = 4;
+  static constexpr uint16_t kCrowdPerson2 = 5;  ///< kCrowd: the walkers are 1, 5 and 6
+  static constexpr uint16_t kCrowdPerson3 = 6;
 
  private:
   Eigen::Vector3d carriedBoxPosition(double t) const;
   void appendDynamic(double t, std::vector<Box>& boxes) const;
+  void appendCrowd(double t, std::vector<Box>& boxes) const;
 
   SceneContent content_;
   CameraMotion motion_;

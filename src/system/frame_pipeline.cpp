@@ -1,0 +1,136 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "geoyolo_slam/system/frame_pipeline.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/detection/mask_source.h"
+
+namespace geoyolo::system {
+
+MaskTiming parseMaskTiming(const std::string& s) {
+  if (s == "none") return MaskTiming::kNone;
+  if (s == "every-frame") return MaskTiming::kEveryFrame;
+  if (s == "keyframes") return MaskTiming::kKeyframesLate;
+  throw Error("unknown mask timing '" + s + "' (none, every-frame, keyframes)");
+}
+
+std::string toString(MaskTiming t) {
+  switch (t) {
+    case MaskTiming::kNone: return "none";
+    case MaskTiming::kEveryFrame: return "every-frame";
+    case MaskTiming::kKeyframesLate: return "keyframes";
+  }
+  return "none";
+}
+
+FramePipeline::FramePipeline(SlamSystem& slam, const Params& params) : slam_(slam), params_(params) {
+  if (params_.masks_timeout_frames < 1) throw Error("masks timeout must be at least 1 frame");
+}
+
+void FramePipeline::configure(SlamConfig& config, MaskTiming timing) {
+  config.tracking.late_keyframe_masks = timing == MaskTiming::kKeyframesLate;
+}
+
+tracking::TrackingResult FramePipeline::processFrame(const cv::Mat& bgr, cv::Mat& depth_m, double stamp,
+                                                     const detection::Segmentation* masks) {
+  const bool own_masks = params_.timing == MaskTiming::kEveryFrame && masks && !masks->labels.empty();
+  if (own_masks) {
+    ScopedTimer t(&slam_.timing(), "detection.depth_completion");
+    detection::completeDepthInMasks(depth_m, masks->labels);
+  }
+  const tracking::TrackingResult r = slam_.processFrame(bgr, depth_m, stamp, own_masks ? masks : nullptr);
+  std::vector<KeyframeOutput> ready;
+  bool request = false;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    ++stats_.frames;
+    if (r.keyframe) {
+      ++stats_.keyframes;
+      KeyframeOutput out{r, stamp, bgr, depth_m, own_masks ? masks->labels : cv::Mat(), false};
+      if (params_.timing == MaskTiming::kKeyframesLate) {
+        out.bgr = bgr.clone();  // the caller's buffers are reused before the masks come
+        out.depth_m = depth_m.clone();
+        awaiting_.push_back({std::move(out), stats_.frames});
+        request = true;
+      } else {
+        ready.push_back(std::move(out));
+      }
+    }
+    if (stats_.frames > static_cast<size_t>(params_.masks_timeout_frames)) {
+      release(ready, stats_.frames - static_cast<size_t>(params_.masks_timeout_frames));
+    }
+  }
+  if (request && request_) request_(stamp, bgr);
+  if (sink_) {
+    for (const KeyframeOutput& k : ready) sink_(k);
+  }
+  return r;
+}
+
+void FramePipeline::release(std::vector<KeyframeOutput>& out, size_t older_than_frame) {
+  while (!awaiting_.empty() && awaiting_.front().frame <= older_than_frame) {
+    awaiting_.front().out.masks_missing = true;
+    out.push_back(std::move(awaiting_.front().out));
+    awaiting_.pop_front();
+    ++stats_.keyframes_without_masks;
+  }
+}
+
+uint64_t FramePipeline::addKeyframeMasks(double stamp, const detection::Segmentation& masks,
+                                         std::vector<map::TrackedObject>* objects) {
+  KeyframeOutput out;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    const auto it = std::find_if(awaiting_.begin(), awaiting_.end(),
+                                 [stamp](const Awaiting& a) { return std::abs(a.out.stamp - stamp) < 1e-6; });
+    if (it == awaiting_.end() || masks.labels.size() != it->out.bgr.size()) {
+      ++stats_.masks_unmatched;
+      return 0;
+    }
+    out = std::move(it->out);
+    awaiting_.erase(it);
+  }
+  std::vector<map::TrackedObject> applied;
+  const uint64_t id = slam_.addKeyFrameMasks(stamp, masks, &applied);
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (id == 0) ++stats_.masks_unmatched;
+    else ++stats_.masks_applied;
+  }
+  if (id != 0) {
+    out.result.objects = applied;
+    out.labels = masks.labels;
+    ScopedTimer t(&slam_.timing(), "detection.depth_completion");
+    detection::completeDepthInMasks(out.depth_m, out.labels);
+  } else {
+    out.masks_missing = true;  // the tracker no longer knows the keyframe: no labels without states
+  }
+  if (objects) *objects = applied;
+  if (sink_) sink_(out);
+  return id;
+}
+
+void FramePipeline::flush() {
+  std::vector<KeyframeOutput> ready;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    release(ready, static_cast<size_t>(-1));
+  }
+  if (sink_) {
+    for (const KeyframeOutput& k : ready) sink_(k);
+  }
+}
+
+size_t FramePipeline::awaitingMasks() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return awaiting_.size();
+}
+
+FramePipeline::Stats FramePipeline::stats() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return stats_;
+}
+
+}  // namespace geoyolo::system

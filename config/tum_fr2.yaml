@@ -24,6 +24,7 @@ orb:
   fast_threshold_low: 7
 tracking:
   close_depth_m: 3.0       # depth trusted like stereo below this (ORB-SLAM's ThDepth)
+  min_init_features: 300   # static features with depth (people left out) to start the map
   min_inliers: 30
   max_frames_between_keyframes: 30
   keyframe_ref_ratio: 0.75
@@ -32,6 +33,8 @@ tracking:
 mapping:
   bundle_adjustment: true
   ba_threads: 2
+  ba_max_local_keyframes: 20   # local BA window: kf + best covisible (0: all)
+  ba_max_fixed_keyframes: 20   # fixed poses around it, most shared points first (0: all)
 dynamics:
   mode: full                   # off | semantic | geometry | full
   epipolar_thresh_sigma: 3.0   # epipolar distance / keypoint level sigma
@@ -47,6 +50,7 @@ dynamics:
   window_frames: 10            # following dynamic window
   check_interval_frames: 1     # objects re-checked every frame (0: keyframes only)
   min_gap_frames: 5            # reference views at least this many frames back
+  mask_margin_px: 4            # features this close to a mask (px) belong to it: outlines move with it
 dense:                         # dense static map (DESIGN.md 8)
   remove_moving: true          # false: fuse raw keyframes (the naive baseline)
   restore: true                # multi-view fill + edge-aware interpolation of removed pixels

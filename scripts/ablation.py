@@ -52,8 +52,8 @@ def main():
         # (precision / recall then count keyframe decisions).
         for mode in ("off", "semantic", "geometry", "full", "realtime"):
             out = os.path.join(a.out, name, mode)
-            extra = ["--dynamics", "full", "--mode", "realtime", "--mask-delay", "3"] if mode == "realtime" \
-                else ["--dynamics", mode]
+            extra = ["--dynamics", "full", "--mode", "keyframes", "--mask-delay", "3"] if mode == "realtime" \
+                else ["--dynamics", mode, "--mode", "every-frame"]
             r = subprocess.run([os.path.join(BIN, "geoyolo_run"), seq, "--config", config_for(seq), "--out", out,
                                 "--quiet", "--masks", masks, "--mapping", a.mapping] + extra,
                                capture_output=True, text=True)

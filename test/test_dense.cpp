@@ -627,7 +627,9 @@ TEST(Runner, CtrlCMidRunStillWritesEveryOutput) {
   std::ifstream traj(out + "/trajectory.txt");
   size_t poses = 0;
   for (std::string l; std::getline(traj, l);) poses += !l.empty() && l[0] != '#';
-  EXPECT_GE(poses, 50u);
+  // The default timing (keyframe masks 5 frames late) builds the map from a
+  // segmented frame: the frames before its masks come are not tracked.
+  EXPECT_GE(poses, 44u);
   EXPECT_LT(poses, 240u) << "the run was stopped early";
   const auto cloud = dense::loadCloud(out + "/static_cloud.ply");
   EXPECT_GT(cloud->size(), 1000u);

@@ -16,6 +16,7 @@
 #include "geoyolo_slam/synth/renderer.h"
 #include "geoyolo_slam/synth/scene.h"
 #include "geoyolo_slam/synth/sequence.h"
+#include "geoyolo_slam/system/frame_pipeline.h"
 #include "geoyolo_slam/system/slam_system.h"
 #include "test_support.h"
 
@@ -415,4 +416,106 @@ TEST(DynamicScenes, RealTimeModeDoesNotStackKeyframesWhileMasksAreDue) {
   EXPECT_EQ(tracked, static_cast<size_t>(frames));
   EXPECT_LE(keyframes, 30u);
   EXPECT_GE(keyframes, 3u);
+}
+
+namespace {
+
+struct CrowdRun {
+  double ate = -1;
+  size_t keyframes = 0, tp = 0, fp = 0, fn = 0, masks_applied = 0, dense_fed = 0, dense_labelled = 0;
+};
+
+/// The per-frame chain (system::FramePipeline) over a synthetic sequence
+/// with its truth masks: every frame with its own masks, or keyframes only
+/// with their masks `delay` frames late (the real-time computation).
+CrowdRun runCrowd(const std::string& dir, system::MaskTiming timing, size_t delay) {
+  system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
+  system::FramePipeline::configure(config, timing);
+  system::SlamSystem slam(config, system::MappingMode::kLockstep);
+  system::FramePipeline pipeline(slam, {timing, 30});
+  io::TumDatasetReader reader(dir, {config.camera.max_association_dt_s, config.camera.depth});
+  detection::OracleMaskSource oracle(dir);
+  CrowdRun run;
+  pipeline.setKeyframeSink([&](const system::KeyframeOutput& k) {
+    ++run.dense_fed;
+    run.dense_labelled += !k.labels.empty();
+  });
+  auto score = [&](const std::vector<map::TrackedObject>& objects, const std::string& rgb) {
+    const auto truth = oracle.movingFlags(rgb);
+    for (const auto& o : objects) {
+      if (o.state == map::MotionState::kUnknown || !truth.count(o.label)) continue;
+      const bool moving = o.state == map::MotionState::kMoving, truly = truth.at(o.label);
+      run.tp += moving && truly, run.fp += moving && !truly, run.fn += !moving && truly;
+    }
+  };
+  struct Due {
+    size_t at;
+    double stamp;
+    std::string rgb;
+    detection::Segmentation seg;
+  };
+  std::deque<Due> due;
+  std::string rgb_path;
+  size_t index = 0;
+  pipeline.setSegmentRequest([&](double stamp, const cv::Mat& bgr) {
+    due.push_back({index + delay, stamp, rgb_path, oracle.masksFor(bgr, rgb_path)});
+  });
+  for (size_t i = 0; i <= reader.size(); ++i) {
+    while (!due.empty() && (due.front().at <= i || i == reader.size())) {
+      std::vector<map::TrackedObject> objects;
+      if (pipeline.addKeyframeMasks(due.front().stamp, due.front().seg, &objects) != 0) score(objects, due.front().rgb);
+      due.pop_front();
+    }
+    if (i == reader.size()) break;
+    io::RgbdFrame f = reader.load(i);
+    index = i;
+    rgb_path = f.rgb_path;
+    detection::Segmentation seg;
+    if (timing == system::MaskTiming::kEveryFrame) seg = oracle.masksFor(f.bgr, f.rgb_path);
+    const auto r = pipeline.processFrame(f.bgr, f.depth_m, f.stamp, &seg);
+    if (timing == system::MaskTiming::kEveryFrame) score(r.objects, f.rgb_path);
+  }
+  pipeline.flush();
+  slam.finish();
+  run.masks_applied = pipeline.stats().masks_applied;
+  run.keyframes = pipeline.stats().keyframes;  // the first one included (built when its masks came)
+  run.ate = eval::evaluateTrajectory(reader.groundtruth(), slam.frameTrajectory(), {}).ate.rmse;
+  return run;
+}
+
+}  // namespace
+
+TEST(DynamicScenes, CrowdCloseToTheCameraInBothTimingsOfThePipeline) {
+  // crowd_xyz: three walkers cross 0.75 to 1.9 m in front of the camera, 30
+  // to 50 % of the image for most of these 150 frames (masks.txt counts).
+  const std::string dir = test::makeTempDir("crowd");
+  synth::SequenceOptions o;
+  o.scenario = "crowd_xyz";
+  o.frames = 150;
+  o.out_dir = dir;
+  synth::generateSequence(o);
+  const CrowdRun every = runCrowd(dir, system::MaskTiming::kEveryFrame, 0);
+  const CrowdRun late = runCrowd(dir, system::MaskTiming::kKeyframesLate, 3);
+  auto precision = [](const CrowdRun& r) { return r.tp + r.fp ? double(r.tp) / (r.tp + r.fp) : 1.0; };
+  auto recall = [](const CrowdRun& r) { return r.tp + r.fn ? double(r.tp) / (r.tp + r.fn) : 1.0; };
+  std::printf("crowd_xyz 150 frames: every frame ATE %.4f m, %zu keyframes, moving precision %.3f recall %.3f; "
+              "keyframes late (3 frames) ATE %.4f m, %zu keyframes, %zu masks applied, precision %.3f recall %.3f\n",
+              every.ate, every.keyframes, precision(every), recall(every), late.ate, late.keyframes,
+              late.masks_applied, precision(late), recall(late));
+  EXPECT_LT(every.ate, 0.010);
+  EXPECT_LT(late.ate, 0.012);
+  // Keyframe discipline: people close to the camera call for no keyframes
+  // (was one every 2-3 frames on the Bonn crowd). At most 25 per 100 frames.
+  EXPECT_LE(every.keyframes, 38u);
+  EXPECT_LE(late.keyframes, 38u);
+  ASSERT_GT(every.tp, 100u);
+  EXPECT_GE(recall(every), 0.95);
+  EXPECT_GE(precision(every), 0.95);
+  EXPECT_GE(recall(late), 0.95);
+  EXPECT_GE(precision(late), 0.95);
+  // Every keyframe reaches the dense feed, and in the late timing each with the masks it was judged by.
+  EXPECT_EQ(every.dense_fed, every.keyframes);
+  EXPECT_EQ(late.dense_fed, late.keyframes);
+  EXPECT_EQ(late.masks_applied, late.keyframes);
+  EXPECT_EQ(late.dense_labelled, late.keyframes);
 }

@@ -3,6 +3,7 @@
 // the published trajectory (ATE bound) and the stamps of pose and path.
 #include <geometry_msgs/PoseStamped.h>
 #include <gtest/gtest.h>
+#include <unistd.h>
 #include <nav_msgs/Path.h>
 #include <ros/ros.h>
 #include <std_srvs/Trigger.h>
@@ -272,7 +273,9 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
 TEST(RosGraph, NodesWithoutConfigurationSayWhyAndExit) {
   const std::string dir = std::filesystem::canonical("/proc/self/exe").parent_path().string();
   for (const char* node : {"local_mapping_node", "slam_node", "dense_mapping_node"}) {
-    const std::string log = "/tmp/geoyolo_bad_config_" + std::string(node) + ".log";
+    // One file per test process: several rostests run this test at once.
+    const std::string log =
+        "/tmp/geoyolo_bad_config_" + std::string(node) + "_" + std::to_string(::getpid()) + ".log";
     const std::string cmd = "timeout 30 " + dir + "/" + node + " __name:=bad_" + node + " > " + log + " 2>&1";
     const int status = std::system(cmd.c_str());
     ASSERT_TRUE(WIFEXITED(status)) << node;

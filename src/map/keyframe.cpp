@@ -15,7 +15,7 @@ KeyFrame::KeyFrame(uint64_t id, uint64_t frame_id, double stamp, FeatureSet feat
 int KeyFrame::trackedMapPoints(size_t min_observations) const {
   int n = 0;
   for (const MapPointPtr& mp : map_points_) {
-    if (mp && !mp->isBad() && !mp->isProvisional() && mp->numObservations() >= min_observations) ++n;
+    if (mp && !mp->isBad() && !mp->isExcluded() && mp->numObservations() >= min_observations) ++n;
   }
   return n;
 }

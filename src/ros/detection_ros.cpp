@@ -23,6 +23,14 @@ DetectionRos::DetectionRos(ros::NodeHandle nh, ros::NodeHandle pnh) {
   pnh.param<std::string>("classes", classes, "");
   pnh.param("publish_overlay", overlay_, true);
   pnh.param("keyframes_only", keyframes_only_, false);
+  // The detector shares a small CPU with tracking: one OpenCV thread by
+  // default leaves tracking a core (2 cores, YOLO-320: tracking 50 ms per
+  // frame with 2 DNN threads, frames dropped). Process-wide: in a nodelet
+  // manager it sets the threads of every nodelet's OpenCV calls.
+  int threads = 1;
+  pnh.param("threads", threads, 1);
+  if (threads < 0) throw Error("parameter ~threads must be >= 0 (0: OpenCV's default)");
+  if (threads > 0) cv::setNumThreads(threads);
   params.confidence = static_cast<float>(conf);
   params.nms_iou = static_cast<float>(iou);
   params.mask_threshold = static_cast<float>(mask);

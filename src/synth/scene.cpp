@@ -139,14 +139,14 @@ Eigen::Isometry3d lookAt(const Eigen::Vector3d& eye, const Eigen::Vector3d& targ
 
 // Walking person: back and forth along x at y = 1.75 m, 0.7 m/s.
 constexpr double kWalkSpeed = 0.7, kWalkX0 = -1.0, kWalkX1 = 1.3, kWalkY = 0.8;
-// Crowd: three walkers cross the view at 0.9, 1.3 and 1.9 m from the camera's
+// Crowd: three walkers cross the view at 0.75, 1.15 and 1.9 m from the camera's
 // base (y = -1.4), each on its own speed and phase, turning outside the view.
 struct CrowdWalker {
   uint16_t id;
   double y, x0, x1, speed, phase_s;
 };
-constexpr CrowdWalker kCrowdWalkers[] = {{1, -0.5, -2.2, 2.2, 0.8, 0.0},
-                                         {5, -0.1, -2.3, 2.3, 0.6, 4.0},
+constexpr CrowdWalker kCrowdWalkers[] = {{1, -0.65, -2.2, 2.2, 0.8, 0.0},
+                                         {5, -0.25, -2.3, 2.3, 0.6, 4.0},
                                          {6, 0.5, -2.4, 2.4, 0.9, 1.5}};
 // Carried box: rests 3 s on the floor, is carried 3 s to the cabinet, rests
 // 3 s, is carried back (period 12 s).

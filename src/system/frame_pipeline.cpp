@@ -40,12 +40,31 @@ tracking::TrackingResult FramePipeline::processFrame(const cv::Mat& bgr, cv::Mat
     ScopedTimer t(&slam_.timing(), "detection.depth_completion");
     detection::completeDepthInMasks(depth_m, masks->labels);
   }
-  const tracking::TrackingResult r = slam_.processFrame(bgr, depth_m, stamp, own_masks ? masks : nullptr);
-  std::vector<KeyframeOutput> ready;
-  bool request = false;
+  const bool before_map = params_.timing == MaskTiming::kKeyframesLate &&
+                          slam_.tracker().state() == tracking::TrackingState::kNotInitialized;
+  bool request = false, wait = false;
   {
     std::lock_guard<std::mutex> lock(mutex_);
     ++stats_.frames;
+    if (before_map && !init_.pending && stats_.init_blind == 0) {
+      init_ = {true, stamp, bgr.clone(), depth_m.clone(), stats_.frames};
+      request = wait = true;
+    } else if (before_map && init_.pending) {
+      wait = stats_.frames <= init_.frame + static_cast<size_t>(params_.masks_timeout_frames);
+      if (!wait) {
+        init_ = InitCandidate{};  // its masks never came: the map is built from this frame as it is
+        ++stats_.init_blind;
+      }
+    }
+  }
+  if (wait) {  // not tracked: the map waits for the candidate's masks
+    if (request && request_) request_(stamp, bgr);
+    return tracking::TrackingResult{};
+  }
+  const tracking::TrackingResult r = slam_.processFrame(bgr, depth_m, stamp, own_masks ? masks : nullptr);
+  std::vector<KeyframeOutput> ready;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
     if (r.keyframe) {
       ++stats_.keyframes;
       KeyframeOutput out{r, stamp, bgr, depth_m, own_masks ? masks->labels : cv::Mat(), false};
@@ -78,8 +97,35 @@ void FramePipeline::release(std::vector<KeyframeOutput>& out, size_t older_than_
   }
 }
 
+bool FramePipeline::initializeFromMasks(double stamp, const detection::Segmentation& masks, uint64_t& id) {
+  InitCandidate c;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!init_.pending || std::abs(init_.stamp - stamp) > 1e-6) return false;
+    c = std::move(init_);
+    init_ = InitCandidate{};
+  }
+  id = 0;
+  if (masks.labels.size() != c.bgr.size()) return true;  // unusable: the next frame is the next candidate
+  detection::completeDepthInMasks(c.depth_m, masks.labels);
+  const tracking::TrackingResult r = slam_.processFrame(c.bgr, c.depth_m, stamp, &masks);
+  if (!r.keyframe) return true;  // too few static features: the next frame is the next candidate
+  // The tracker registers it as a masked keyframe (the reference of later checks).
+  std::vector<map::TrackedObject> applied;
+  id = slam_.addKeyFrameMasks(stamp, masks, &applied);
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    ++stats_.keyframes;
+    ++stats_.masks_applied;
+  }
+  if (sink_) sink_(KeyframeOutput{r, stamp, c.bgr, c.depth_m, masks.labels, false});
+  return true;
+}
+
 uint64_t FramePipeline::addKeyframeMasks(double stamp, const detection::Segmentation& masks,
                                          std::vector<map::TrackedObject>* objects) {
+  uint64_t init_id = 0;
+  if (initializeFromMasks(stamp, masks, init_id)) return init_id;
   KeyframeOutput out;
   {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -89,6 +135,9 @@ uint64_t FramePipeline::addKeyframeMasks(double stamp, const detection::Segmenta
       ++stats_.masks_unmatched;
       return 0;
     }
+    // How late the masks came, in frames tracked since their keyframe (a
+    // count, kept in the timing table beside the stages).
+    slam_.timing().add("detection.mask_delay_frames", static_cast<double>(stats_.frames - it->frame));
     out = std::move(it->out);
     awaiting_.erase(it);
   }

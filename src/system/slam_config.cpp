@@ -62,7 +62,6 @@ SlamConfig loadSlamConfig(const std::string& path) {
   read(dy, "window_frames", d.window_frames, wd);
   read(dy, "check_interval_frames", d.check_interval_frames, wd);
   read(dy, "min_gap_frames", d.min_gap_frames, wd);
-  read(dy, "prior_dynamic_static_verdicts", d.prior_dynamic_static_verdicts, wd);
   read(dy, "mask_margin_px", d.mask_margin_px, wd);
   if (!(d.alpha > 0.5 && d.alpha < 1 && d.beta > 0.5 && d.beta < 1)) throw Error(wd + ": alpha and beta must be in (0.5, 1)");
 

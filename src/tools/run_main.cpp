@@ -33,7 +33,7 @@ void usage(FILE* out) {
                "usage: geoyolo_run <dataset-folder|bag> --config FILE [--out DIR] [--max-frames N]\n"
                "                   [--mapping lockstep|threaded|replicated|replicated-threaded] [--masks none|oracle|yolo|DIR] [--model M.onnx]\n"
                "                   [--model-size 320|640] [--dynamics off|semantic|geometry|full] [--dense] [--quiet]\n"
-               "                   [--mode lockstep|realtime] [--mask-delay FRAMES]\n"
+               "                   [--mode keyframes|every-frame] [--mask-delay FRAMES]\n"
                "\n"
                "Runs RGB-D SLAM over a TUM/Bonn folder or a TUM-layout rosbag and writes, in DIR (default ./out/run):\n"
                "  trajectory.txt           every tracked frame, TUM format, camera-to-world\n"
@@ -51,10 +51,13 @@ void usage(FILE* out) {
                "              written by geoyolo_detect --masks-out; default: oracle for a synthetic sequence,\n"
                "              yolo when --model is given, else none\n"
                "  --dynamics  moving-object handling (default: the config's, normally full)\n"
-               "  --mode lockstep  every frame is tracked with its own masks (the accuracy mode, default)\n"
-               "  --mode realtime  tracking never waits: only keyframes are segmented, and their masks reach\n"
-               "              tracking --mask-delay frames later (default 2, about a 320 YOLO call at 30 Hz);\n"
-               "              the decision acts on later frames through the map points' moving probability\n"
+               "  --mode keyframes  the live graph's computation (default): tracking never waits, keyframes are\n"
+               "              segmented and their masks reach tracking --mask-delay frames later (default 5,\n"
+               "              YOLOv8n-seg 320 beside tracking on 2 cores); the decision acts on later frames\n"
+               "              through the map points' moving probability. Deterministic: it predicts a live run\n"
+               "  --mode every-frame  each frame is tracked with its own masks (the detector's time is not\n"
+               "              hidden; a live graph cannot run it in real time on a CPU). Old names: realtime,\n"
+               "              lockstep\n"
                "  --dense     build the dense static map (the config's dense: section); writes\n"
                "              static_cloud.ply, static_cloud.pcd and static_map.bt\n"
                "  --motion-log FILE  one CSV row per correspondence of every object decision (residuals in\n"
@@ -69,8 +72,8 @@ int main(int argc, char** argv) {
   std::string folder, config_path, out_dir = "out/run", mapping = "lockstep", masks_arg, model_path, dynamics_arg;
   int model_size = 320;
   long max_frames = -1;
-  std::string timing_mode = "lockstep", motion_log_path;
-  int mask_delay = 2;
+  std::string timing_mode = "keyframes", motion_log_path;
+  int mask_delay = 5;
   bool quiet = false;
   bool dense_on = false;
   try {
@@ -119,9 +122,13 @@ int main(int argc, char** argv) {
     }
     if (mapping != "lockstep" && mapping != "threaded" && mapping != "replicated" && mapping != "replicated-threaded")
       throw geoyolo::Error("--mapping must be lockstep, threaded, replicated or replicated-threaded");
-    if (timing_mode != "lockstep" && timing_mode != "realtime") throw geoyolo::Error("--mode must be lockstep or realtime");
+    // The names of earlier releases stay accepted.
+    if (timing_mode == "realtime") timing_mode = "keyframes";
+    if (timing_mode == "lockstep") timing_mode = "every-frame";
+    if (timing_mode != "keyframes" && timing_mode != "every-frame")
+      throw geoyolo::Error("--mode must be keyframes or every-frame");
     if (mask_delay < 0) throw geoyolo::Error("--mask-delay must be >= 0");
-    const bool realtime = timing_mode == "realtime";
+    const bool realtime = timing_mode == "keyframes";
     geoyolo::system::SlamConfig config = geoyolo::system::loadSlamConfig(config_path);
     if (!dynamics_arg.empty()) config.tracking.dynamics_mode = geoyolo::tracking::parseDynamicsMode(dynamics_arg);
     namespace fs = std::filesystem;

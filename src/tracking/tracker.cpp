@@ -157,7 +157,7 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
     ScopedTimer t(timing_, "tracking.local_map");
     ok = trackLocalMap(f, inliers);
   }
-  if (ok && !f.T_cw.matrix().allFinite()) ok = false;  // never publish a NaN pose: the frame is lost
+  if (ok && !f.T_cw.matrix().allFinite()) ok = false;
   map::KeyFramePtr new_kf;
   const bool full_masks = use_masks && params_.dynamics_mode == DynamicsMode::kFull;
   const int interval = params_.dynamics.check_interval_frames;
@@ -376,7 +376,11 @@ bool Tracker::trackLocalMap(map::Frame& f, int& inliers) {
     mp->increaseFound();
     if (mp->numObservations() > 0) ++inliers;
   }
-  const int needed = (f.id < last_reloc_frame_ + 30) ? params_.min_inliers_after_reloc : params_.min_inliers;
+  // The stricter bound holds just after a relocalization, not at the start
+  // of the run (last_reloc_frame_ is 0 then): a crowd in the first second
+  // would otherwise lose a frame with 40 good inliers.
+  const bool after_reloc = relocalizations_ > 0 && f.id < last_reloc_frame_ + 30;
+  const int needed = after_reloc ? params_.min_inliers_after_reloc : params_.min_inliers;
   return inliers >= needed;
 }
 
@@ -452,8 +456,8 @@ bool Tracker::needNewKeyFrame(const map::Frame& f, int inliers) const {
   // and a keyframe would give them no map points anyway.
   int tracked_close = 0, untracked_close = 0;
   for (size_t i = 0; i < f.size(); ++i) {
-    if (!f.features.hasDepth(i) || f.features.depth[i] > params_.close_depth_m) continue;
     if (f.features.excluded[i]) continue;
+    if (!f.features.hasDepth(i) || f.features.depth[i] > params_.close_depth_m) continue;
     if (f.map_points[i] && !f.outlier[i]) ++tracked_close;
     else ++untracked_close;
   }
@@ -542,7 +546,6 @@ std::vector<map::TrackedObject> Tracker::associateObjects(const detection::Segme
       o.track_id = p.track_id;
       o.state = p.state;
       o.outlier_ratio = p.outlier_ratio;
-      o.static_verdicts = p.static_verdicts;
     } else {
       o.track_id = next_track_id_++;
     }
@@ -672,13 +675,7 @@ void Tracker::decideObjects(const map::FeatureSet& features, const Eigen::Isomet
     if (d.view < 0 && d.suspicious) o.state = map::MotionState::kUnknown;
     if (d.view < 0) continue;  // no view had enough matches: the state stays
     o.outlier_ratio = d.outlier_ratio;
-    o.static_verdicts = d.moving ? 0 : o.static_verdicts + 1;
-    const bool prior = o.group == static_cast<uint8_t>(detection::ClassGroup::kPriorDynamic);
-    if (d.moving) {
-      o.state = map::MotionState::kMoving;
-    } else if (!prior || o.static_verdicts >= P.prior_dynamic_static_verdicts) {
-      o.state = map::MotionState::kStatic;
-    }  // else a prior-dynamic object keeps its state (moving or undecided) until the verdicts agree
+    o.state = d.moving ? map::MotionState::kMoving : map::MotionState::kStatic;
   }
 }
 

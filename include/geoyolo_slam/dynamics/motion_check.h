@@ -31,12 +31,9 @@ struct MotionCheckParams {
   /// A reference view must be this many frames older than the checked one:
   /// over a shorter time a walking person moves too little to stand out.
   int min_gap_frames = 5;
-  /// A prior-dynamic object (a person) becomes static only after this many
-  /// consecutive static decisions: one wrong verdict on a walking person
-  /// would put its points into the map and pull the pose along (Bonn crowd).
-  int prior_dynamic_static_verdicts = 3;
   /// Features this close to a mask (px) belong to it: YOLO's masks come from
-  /// 160x160 prototypes, and the corners on a person's outline move with them.
+  /// 160x160 prototypes, and the corners on a person's outline move with them
+  /// (Bonn crowd frames 300-499: ATE 0.130 m with 0 px, 0.0175 m with 4 px).
   int mask_margin_px = 4;
 };
 

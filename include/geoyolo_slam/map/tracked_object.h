@@ -19,7 +19,6 @@ struct TrackedObject {
   cv::Rect box;
   MotionState state = MotionState::kUnknown;
   double outlier_ratio = -1;  ///< of the last decision (-1: none yet)
-  int static_verdicts = 0;    ///< consecutive "static" decisions (a moving one resets it)
 };
 
 }  // namespace geoyolo::map

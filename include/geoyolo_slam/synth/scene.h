@@ -42,7 +42,7 @@ enum class SceneContent {
   kWalking,  ///< a walking person, a carried box, a seated person, a chair
   kSitting,  ///< the seated person and the chair only: nothing moves
   kEmpty,    ///< furniture only
-  kCrowd     ///< three people walking across close to the camera (0.9-1.9 m, together
+  kCrowd     ///< three people walking across close to the camera (0.75-1.9 m, together
              ///< 30-60 % of the view at times), a seated person, a chair
 };
 

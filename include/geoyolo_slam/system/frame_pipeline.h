@@ -59,6 +59,7 @@ class FramePipeline {
     size_t masks_applied = 0;          ///< late masks applied to their keyframe
     size_t masks_unmatched = 0;        ///< late masks whose stamp is no waiting keyframe's
     size_t keyframes_without_masks = 0;///< released by the timeout or at the end
+    size_t init_blind = 0;             ///< the map was built without masks (they never came)
   };
 
   FramePipeline(SlamSystem& slam, const Params& params);
@@ -97,6 +98,17 @@ class FramePipeline {
     size_t frame;  ///< frames_ when it was made
   };
   void release(std::vector<KeyframeOutput>& out, size_t older_than_frame);
+  /// kKeyframesLate, before the map exists: the frame to build it from waits
+  /// for its own masks (people in the first view must not anchor the map);
+  /// frames in between are not tracked. After the timeout it is built blind.
+  struct InitCandidate {
+    bool pending = false;
+    double stamp = 0;
+    cv::Mat bgr, depth_m;
+    size_t frame = 0;
+  };
+  InitCandidate init_;
+  bool initializeFromMasks(double stamp, const detection::Segmentation& masks, uint64_t& id);
 
   SlamSystem& slam_;
   Params params_;

@@ -33,7 +33,10 @@ DynamicsMode parseDynamicsMode(const std::string& s);
 std::string toString(DynamicsMode m);
 
 struct TrackingParams {
-  int min_init_features = 500;          ///< features with depth needed to start the map
+  /// Static features with depth needed to start the map (ORB-SLAM: 500 of
+  /// any kind; people are left out here, and a crowded first view of the
+  /// Bonn crowd has 450 static ones).
+  int min_init_features = 300;
   float motion_search_radius_px = 15;   ///< projection search against the last frame
   float local_map_radius_px = 3;        ///< projection search of the local map
   int min_inliers = 30;                 ///< local-map inliers for a tracked frame

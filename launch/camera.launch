@@ -2,6 +2,8 @@
      roslaunch geoyolo_slam camera.launch config:=/path/camera.yaml rgb:=... depth:=...
      (defaults: openni2 / astra topics; RealSense: rgb:=/camera/color/image_raw depth:=/camera/aligned_depth_to_color/image_raw) -->
 <launch>
+  <arg name="background_nice" default="10"
+       doc="nice level of detection and dense mapping: tracking, which never waits, gets the CPU first (0: same priority)"/>
   <arg name="config" doc="camera YAML with this camera's intrinsics (config/*.yaml as a template)"/>
   <arg name="rgb" default="/camera/rgb/image_rect_color"/>
   <arg name="depth" default="/camera/depth_registered/image_raw"/>
@@ -14,7 +16,7 @@
   <arg name="detection" default="$(eval arg('model') != '')"/>
   <arg name="keyframe_masks" default="true"
        doc="true: keyframes only, masks applied late (never waits); false: every frame waits for its masks (frames dropped)"/>
-  <node if="$(arg detection)" pkg="geoyolo_slam" type="detection_node" name="geoyolo_detection" output="screen">
+  <node if="$(arg detection)" pkg="geoyolo_slam" type="detection_node" name="geoyolo_detection" launch-prefix="nice -n $(arg background_nice)" output="screen">
     <remap from="camera/rgb/image_color" to="$(arg rgb)"/>
     <param name="model" value="$(arg model)"/>
     <param name="input_size" value="$(arg model_size)"/>
@@ -37,7 +39,7 @@
     <param name="output_dir" value="$(arg output_dir)"/>
   </node>
   <arg name="dense" default="true"/>
-  <node if="$(arg dense)" pkg="geoyolo_slam" type="dense_mapping_node" name="geoyolo_dense_mapping" output="screen">
+  <node if="$(arg dense)" pkg="geoyolo_slam" type="dense_mapping_node" name="geoyolo_dense_mapping" launch-prefix="nice -n $(arg background_nice)" output="screen">
     <param name="config" value="$(arg config)"/>
     <param name="output_dir" value="$(arg output_dir)"/>
   </node>

@@ -1,5 +1,7 @@
 <!-- Shared by tum.launch / bonn.launch / synthetic use: player (folder or bag) + SLAM + optional rviz. -->
 <launch>
+  <arg name="background_nice" default="10"
+       doc="nice level of detection and dense mapping: tracking, which never waits, gets the CPU first (0: same priority)"/>
   <arg name="source" doc="TUM/Bonn folder or TUM-layout bag"/>
   <arg name="config" doc="camera + SLAM YAML"/>
   <arg name="lockstep" default="true" doc="true: player waits for each frame, mapping inline (deterministic ATE); false: real time"/>
@@ -23,7 +25,7 @@
   <arg name="masks" value="$(eval ('keyframes' if arg('keyframe_masks') else 'sync') if arg('detection') else 'none')"/>
 
   <node if="$(eval arg('detection') and not arg('nodelet'))" pkg="geoyolo_slam" type="detection_node"
-        name="geoyolo_detection" output="screen">
+        name="geoyolo_detection" launch-prefix="nice -n $(arg background_nice)" output="screen">
     <param name="model" value="$(arg model)"/>
     <param name="input_size" value="$(arg model_size)"/>
     <param name="classes" value="$(find geoyolo_slam)/config/classes.yaml"/>
@@ -70,7 +72,7 @@
     </node>
   </group>
   <node if="$(eval arg('dense') and not arg('nodelet'))" pkg="geoyolo_slam" type="dense_mapping_node"
-        name="geoyolo_dense_mapping" output="screen">
+        name="geoyolo_dense_mapping" launch-prefix="nice -n $(arg background_nice)" output="screen">
     <param name="config" value="$(arg config)"/>
     <param name="output_dir" value="$(arg output_dir)"/>
   </node>

@@ -58,7 +58,9 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
   auto kf_image_sub = nh.subscribe<sensor_msgs::Image>("geoyolo/keyframe_image", 10, [&](const sensor_msgs::ImageConstPtr& im) {
     ++keyframe_images;
     const auto it = recent_masks.find(im->header.stamp.toSec());
-    ASSERT_NE(it, recent_masks.end()) << "keyframe image with an unknown stamp";
+    ASSERT_NE(it, recent_masks.end()) << "keyframe image with an unknown stamp " << std::fixed
+                                      << im->header.stamp.toSec() << " (known: " << recent_masks.size() << ", from "
+                                      << (recent_masks.empty() ? 0.0 : recent_masks.begin()->first) << ")";
     masks_pub.publish(ros_io::toMasksMsg(it->second, im->header));
   });
   // With dense mapping in the graph: keyframes carry motion states, map
@@ -157,16 +159,34 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
     sent_keyframes.clear();  // the test's own message is no keyframe of tracking's
   }
 
+  // live_rate_hz > 0: the live graph. Frames go out at that rate whatever
+  // the SLAM does (rendered beforehand), never waiting for its answer: the
+  // node drops what it cannot take, as with a camera.
+  double live_rate_hz = 0, min_tracked_share = 1.0;
+  pnh.param("live_rate_hz", live_rate_hz, 0.0);
+  pnh.param("min_tracked_share", min_tracked_share, 1.0);
+  const bool live = live_rate_hz > 0;
   synth::SceneContent content;
   synth::CameraMotion motion;
   synth::parseScenario(scenario, content, motion);
   const synth::SyntheticScene scene(content, motion, 1);
+  std::vector<synth::RenderedView> views;
+  if (live) {
+    views.resize(static_cast<size_t>(frames));
+    cv::parallel_for_(cv::Range(0, frames), [&](const cv::Range& r) {
+      for (int i = r.start; i < r.end; ++i)
+        views[static_cast<size_t>(i)] =
+            synth::renderView(scene.boxesAt(i / 30.0), scene.cameraPose(i / 30.0), synth::PinholeIntrinsics{});
+    });
+  }
   io::Trajectory gt;
   std::set<double> image_stamps;
+  const ros::WallTime play_start = ros::WallTime::now();
   for (int i = 0; i < frames; ++i) {
     const double t = i / 30.0;
     const ros::Time stamp(1700000000.0 + t);
-    const synth::RenderedView v = synth::renderView(scene.boxesAt(t), scene.cameraPose(t), synth::PinholeIntrinsics{});
+    const synth::RenderedView v = live ? views[static_cast<size_t>(i)]
+                                       : synth::renderView(scene.boxesAt(t), scene.cameraPose(t), synth::PinholeIntrinsics{});
     cv::Mat bgr, depth;
     synth::applySensorModel(v, synth::SensorModel{}, 1, static_cast<uint32_t>(i), bgr, depth);
     depth.setTo(std::numeric_limits<float>::quiet_NaN(), depth == 0);
@@ -196,10 +216,19 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
       h.frame_id = "camera";
       if (publish_masks) masks_pub.publish(ros_io::toMasksMsg(seg, h));
       recent_masks[stamp.toSec()] = std::move(seg);
-      while (recent_masks.size() > 60) recent_masks.erase(recent_masks.begin());
+      // Live, tracking may run seconds behind the frames sent: keep every frame's masks.
+      while (!live && recent_masks.size() > 60) recent_masks.erase(recent_masks.begin());
+    }
+    if (live) {  // the frame's due time at the rate, spinning (keyframe images are answered) until then
+      const ros::WallTime due = play_start + ros::WallDuration(i / live_rate_hz);
+      do {  // at least once: a late frame still answers the keyframe images that came
+        ros::spinOnce();
+        ros::WallDuration(0.001).sleep();
+      } while (ros::WallTime::now() < due);
     }
     rgb_pub.publish(ros_io::toImageMsg(bgr, "bgr8", stamp, "camera"));
     depth_pub.publish(ros_io::toImageMsg(depth, "32FC1", stamp, "camera"));
+    if (live) continue;
     const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(20.0);
     while (acked < stamp.toSec() - 1e-6 && ros::WallTime::now() < deadline) {
       ros::spinOnce();
@@ -213,14 +242,20 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
     ros::WallDuration(0.01).sleep();
   }
   EXPECT_EQ(last_state, "ok");
-  ASSERT_GE(poses.size(), static_cast<size_t>(frames - 2)) << "frames not tracked";
+  if (live) {
+    std::printf("ROS graph, live at %.0f Hz: %zu of %d frames tracked (bound %.0f %%)\n", live_rate_hz, poses.size(),
+                frames, 100 * min_tracked_share);
+    ASSERT_GE(poses.size(), static_cast<size_t>(min_tracked_share * frames)) << "frames not tracked";
+  } else {
+    ASSERT_GE(poses.size(), static_cast<size_t>(frames - 2)) << "frames not tracked";
+  }
   for (const auto& p : poses) EXPECT_EQ(image_stamps.count(p.stamp), 1u) << "pose stamp " << p.stamp << " is no image stamp";
   ASSERT_FALSE(last_path.poses.empty());
   EXPECT_EQ(last_path.header.frame_id, "map");
-  EXPECT_NEAR(last_path.poses.back().header.stamp.toSec(), gt.back().stamp, 1e-6);
+  if (!live) EXPECT_NEAR(last_path.poses.back().header.stamp.toSec(), gt.back().stamp, 1e-6);
   const auto result = eval::evaluateTrajectory(gt, poses, {});
-  std::printf("ROS graph, lockstep, %s, %d frames: ATE RMSE %.4f m (bound %.3f)\n", scenario.c_str(), frames,
-              result.ate.rmse, max_ate);
+  std::printf("ROS graph, %s, %s, %d frames: ATE RMSE %.4f m (bound %.3f)\n", live ? "live" : "lockstep",
+              scenario.c_str(), frames, result.ate.rmse, max_ate);
   EXPECT_LT(result.ate.rmse, max_ate);
   if (check_map_updates) {
     std::printf("tracking sent %zu keyframes, local mapping answered %zu (%zu point states)\n", sent_keyframes.size(),

@@ -157,7 +157,7 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
     ScopedTimer t(timing_, "tracking.local_map");
     ok = trackLocalMap(f, inliers);
   }
-  if (ok && !f.T_cw.matrix().allFinite()) ok = false;
+  if (ok && !f.T_cw.matrix().allFinite()) ok = false;  // never publish a NaN pose: the frame is lost
   map::KeyFramePtr new_kf;
   const bool full_masks = use_masks && params_.dynamics_mode == DynamicsMode::kFull;
   const int interval = params_.dynamics.check_interval_frames;

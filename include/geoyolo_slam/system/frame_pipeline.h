@@ -32,8 +32,8 @@ struct KeyframeOutput {
   bool masks_missing = false;  ///< kKeyframesLate: released after the timeout without masks
 };
 
-/// The per-frame chain, the same in the runner, the benchmarks and the ROS
-/// nodes: depth completion inside the masks, tracking, the keyframe hand-off
+/// The per-frame chain, the same in the runner (`geoyolo_run`, and so
+/// `bench tracking`) and the SLAM node: depth completion inside the masks, tracking, the keyframe hand-off
 /// to segmentation, late keyframe masks and the dense feed. Lockstep and real
 /// time are the same computation; only who delivers the masks and when
 /// differs (the runner after a fixed number of frames, the ROS node when the

@@ -9,7 +9,6 @@
 #include <std_msgs/Header.h>
 #include <std_msgs/String.h>
 
-#include <algorithm>
 #include <filesystem>
 #include <opencv2/imgproc.hpp>
 
@@ -349,8 +348,9 @@ void SlamRos::writeOutputs() {
   slam_->finish();
   const auto st = pipeline_->stats();
   if (mask_mode_ == "keyframes") {
-    std::fprintf(stderr, "geoyolo: %zu keyframes: %zu got their masks, %zu none; %zu masks matched no keyframe\n",
-                 st.keyframes, st.masks_applied, st.keyframes_without_masks, st.masks_unmatched);
+    std::fprintf(stderr, "geoyolo: %zu keyframes: %zu got their masks, %zu none; %zu masks matched no keyframe%s\n",
+                 st.keyframes, st.masks_applied, st.keyframes_without_masks, st.masks_unmatched,
+                 st.init_blind ? "; first map built without masks" : "");
   }
   if (output_dir_.empty()) return;
   namespace fs = std::filesystem;

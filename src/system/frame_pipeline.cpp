@@ -172,11 +172,6 @@ void FramePipeline::flush() {
   }
 }
 
-size_t FramePipeline::awaitingMasks() const {
-  std::lock_guard<std::mutex> lock(mutex_);
-  return awaiting_.size();
-}
-
 FramePipeline::Stats FramePipeline::stats() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return stats_;

@@ -304,7 +304,6 @@ int main(int argc, char** argv) {
       if (mask_delay == 0) deliver(i);
       if (r.tracked) online.push_back({frame.stamp, r.T_wc});
       ++processed;
-      tracked += r.tracked;
       keyframes += r.keyframe;
       if (!quiet && (processed % 25 == 0)) {
         std::printf("frame %zu/%zu  state %s  features %d  inliers %d  keyframes %zu\n", processed, n,
@@ -315,9 +314,11 @@ int main(int argc, char** argv) {
     deliver(static_cast<size_t>(-1));  // masks still in flight at the end
     pipeline.flush();
     const auto pstats = pipeline.stats();
-    if (pstats.keyframes_without_masks > 0 || pstats.masks_unmatched > 0) {
-      std::fprintf(stderr, "geoyolo_run: warning: %zu keyframes got no masks, %zu masks matched no waiting keyframe\n",
-                   pstats.keyframes_without_masks, pstats.masks_unmatched);
+    if (pstats.keyframes_without_masks > 0 || pstats.masks_unmatched > 0 || pstats.init_blind > 0) {
+      std::fprintf(stderr,
+                   "geoyolo_run: warning: %zu keyframes got no masks, %zu masks matched no waiting keyframe%s\n",
+                   pstats.keyframes_without_masks, pstats.masks_unmatched,
+                   pstats.init_blind ? "; the first map was built without masks (they never came)" : "");
     }
     if (g_interrupted) std::fprintf(stderr, "geoyolo_run: interrupted: writing outputs of %zu frames\n", processed);
     slam.finish();
@@ -325,6 +326,7 @@ int main(int argc, char** argv) {
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
     const auto traj = slam.frameTrajectory();
+    tracked = traj.size();  // the first map's frame included (built in the pipeline when its masks came)
     geoyolo::io::writeTumTrajectory((fs::path(out_dir) / "trajectory.txt").string(), traj);
     geoyolo::io::writeTumTrajectory((fs::path(out_dir) / "keyframe_trajectory.txt").string(), slam.keyframeTrajectory());
     geoyolo::io::writeTumTrajectory((fs::path(out_dir) / "online_trajectory.txt").string(), online);

@@ -88,7 +88,6 @@ class FramePipeline {
   /// End of the run: keyframes still waiting go to the dense feed without masks.
   void flush();
 
-  size_t awaitingMasks() const;
   Stats stats() const;
   SlamSystem& slam() { return slam_; }
 

@@ -2,12 +2,9 @@
 #include "geoyolo_slam/optimization/pose_optimizer.h"
 
 #include <algorithm>
-
-#include <ceres/ceres.h>
-
 #include <cmath>
 
-#include "geoyolo_slam/optimization/reprojection_error.h"
+#include <Eigen/Dense>
 
 namespace geoyolo::optimization {
 
@@ -31,31 +28,147 @@ namespace {
 
 constexpr double kChi2Stereo = 7.815;
 constexpr double kChi2Mono = 5.991;
+constexpr int kRounds = 4;
+constexpr int kIterationsPerRound = 10;
+// A term whose point lies behind the camera at a trial pose costs this much:
+// a step that pushes points behind the camera is rejected.
+constexpr double kBehindCost = 1e6;
 
 struct PoseTerm {
   size_t index;
   bool stereo;
-  double sqrt_info;
+  double info;  // 1 / sigma^2 of the keypoint's pyramid level
   Eigen::Vector3d point;
+  Eigen::Vector3d obs;  // u, v, u_right (unused when !stereo)
 };
 
+// Whitened residual of one term at pose T, and whether the point is in front.
+// r has 3 rows; only 2 are used for a monocular term.
+bool residual(const PoseTerm& t, const camera::PinholeCamera& cam, const Eigen::Isometry3d& T, Eigen::Vector3d& pc,
+              Eigen::Vector3d& r) {
+  pc = T * t.point;
+  if (!(pc.z() > 1e-6)) return false;
+  const double inv_z = 1.0 / pc.z();
+  const double u = cam.fx() * pc.x() * inv_z + cam.cx();
+  r.x() = u - t.obs.x();
+  r.y() = cam.fy() * pc.y() * inv_z + cam.cy() - t.obs.y();
+  r.z() = t.stereo ? u - cam.bf() * inv_z - t.obs.z() : 0.0;
+  return true;
+}
+
 // Squared, information-weighted error of one term at pose T.
-double chi2(const PoseTerm& t, const map::Frame& f, const camera::PinholeCamera& cam, const Eigen::Isometry3d& T) {
-  const Eigen::Vector3d pc = T * t.point;
-  if (pc.z() <= 1e-6) return 1e9;
-  const Eigen::Vector2d uv = cam.project(pc);
-  const cv::Point2f& obs = f.features.points[t.index];
-  double e2 = (uv.x() - obs.x) * (uv.x() - obs.x) + (uv.y() - obs.y) * (uv.y() - obs.y);
-  if (t.stereo) {
-    const double er = uv.x() - cam.bf() / pc.z() - f.features.u_right[t.index];
-    e2 += er * er;
+double chi2(const PoseTerm& t, const camera::PinholeCamera& cam, const Eigen::Isometry3d& T) {
+  Eigen::Vector3d pc, r;
+  if (!residual(t, cam, T, pc, r)) return 1e9;
+  return r.squaredNorm() * t.info;
+}
+
+// Huber cost of a chi-square value e2 with threshold delta^2 (Ceres' and
+// g2o's convention: rho(s) = s below delta^2, 2 delta sqrt(s) - delta^2 above).
+double huber(double e2, double delta2, bool robust) {
+  if (!robust || e2 <= delta2) return e2;
+  return 2.0 * std::sqrt(delta2 * e2) - delta2;
+}
+
+double totalCost(const std::vector<PoseTerm>& terms, const std::vector<char>& active, const camera::PinholeCamera& cam,
+                 const Eigen::Isometry3d& T, bool robust) {
+  double cost = 0;
+  for (size_t k = 0; k < terms.size(); ++k) {
+    if (!active[k]) continue;
+    Eigen::Vector3d pc, r;
+    if (!residual(terms[k], cam, T, pc, r)) {
+      cost += kBehindCost;
+      continue;
+    }
+    cost += huber(r.squaredNorm() * terms[k].info, terms[k].stereo ? kChi2Stereo : kChi2Mono, robust);
   }
-  return e2 * t.sqrt_info * t.sqrt_info;
+  return cost;
+}
+
+// Normal equations of the active terms at T, for the left perturbation
+// T <- exp(delta) T, delta = (rotation, translation). Huber by iteratively
+// reweighted least squares (the weight rho'(s) of each term).
+void normalEquations(const std::vector<PoseTerm>& terms, const std::vector<char>& active,
+                     const camera::PinholeCamera& cam, const Eigen::Isometry3d& T, bool robust,
+                     Eigen::Matrix<double, 6, 6>& H, Eigen::Matrix<double, 6, 1>& g) {
+  H.setZero();
+  g.setZero();
+  Eigen::Matrix<double, 3, 6> Jp;  // d pc / d delta = [-[pc]x  I]
+  Jp.rightCols<3>().setIdentity();
+  for (size_t k = 0; k < terms.size(); ++k) {
+    if (!active[k]) continue;
+    const PoseTerm& t = terms[k];
+    Eigen::Vector3d pc, r;
+    if (!residual(t, cam, T, pc, r)) continue;
+    const double delta2 = t.stereo ? kChi2Stereo : kChi2Mono;
+    const double e2 = r.squaredNorm() * t.info;
+    const double w = t.info * ((!robust || e2 <= delta2) ? 1.0 : std::sqrt(delta2 / e2));
+    Jp.leftCols<3>() << 0, pc.z(), -pc.y(), -pc.z(), 0, pc.x(), pc.y(), -pc.x(), 0;
+    const double inv_z = 1.0 / pc.z();
+    const double inv_z2 = inv_z * inv_z;
+    Eigen::Matrix<double, 3, 3> Jproj;
+    Jproj << cam.fx() * inv_z, 0, -cam.fx() * pc.x() * inv_z2, 0, cam.fy() * inv_z, -cam.fy() * pc.y() * inv_z2,
+        cam.fx() * inv_z, 0, -cam.fx() * pc.x() * inv_z2 + cam.bf() * inv_z2;
+    if (!t.stereo) Jproj.row(2).setZero();
+    const Eigen::Matrix<double, 3, 6> J = Jproj * Jp;
+    H.noalias() += w * J.transpose() * J;
+    g.noalias() += w * J.transpose() * r;
+  }
+}
+
+Eigen::Isometry3d applyStep(const Eigen::Matrix<double, 6, 1>& d, const Eigen::Isometry3d& T) {
+  Eigen::Isometry3d step = Eigen::Isometry3d::Identity();
+  const Eigen::Vector3d w = d.head<3>();
+  const double angle = w.norm();
+  if (angle > 1e-15) step.linear() = Eigen::AngleAxisd(angle, w / angle).toRotationMatrix();
+  step.translation() = d.tail<3>();
+  Eigen::Isometry3d out = step * T;
+  // Keep the rotation orthonormal over many small updates.
+  out.linear() = Eigen::Quaterniond(out.rotation()).normalized().toRotationMatrix();
+  return out;
+}
+
+// Levenberg-Marquardt on the 6 pose parameters (g2o's schedule for
+// ORB-SLAM's pose optimization: at most 10 iterations per round).
+Eigen::Isometry3d solveRound(const std::vector<PoseTerm>& terms, const std::vector<char>& active,
+                             const camera::PinholeCamera& cam, Eigen::Isometry3d T, bool robust) {
+  double cost = totalCost(terms, active, cam, T, robust);
+  double lambda = 1e-4;
+  Eigen::Matrix<double, 6, 6> H;
+  Eigen::Matrix<double, 6, 1> g;
+  for (int it = 0; it < kIterationsPerRound; ++it) {
+    normalEquations(terms, active, cam, T, robust, H, g);
+    bool accepted = false;
+    for (int attempt = 0; attempt < 8 && !accepted; ++attempt) {
+      Eigen::Matrix<double, 6, 6> A = H;
+      A.diagonal() += lambda * H.diagonal().cwiseMax(1e-9);
+      const Eigen::Matrix<double, 6, 1> d = A.ldlt().solve(-g);
+      if (!d.allFinite()) return T;
+      const Eigen::Isometry3d trial = applyStep(d, T);
+      const double trial_cost = totalCost(terms, active, cam, trial, robust);
+      if (trial_cost < cost) {
+        const bool converged = d.squaredNorm() < 1e-16 || cost - trial_cost < 1e-9 * cost;
+        T = trial;
+        cost = trial_cost;
+        lambda = std::max(lambda * 0.1, 1e-10);
+        accepted = true;
+        if (converged) return T;
+      } else {
+        lambda *= 10.0;
+      }
+    }
+    if (!accepted) break;  // no step lowers the cost: at a minimum
+  }
+  return T;
 }
 
 }  // namespace
 
 int optimizePose(map::Frame& frame, const camera::PinholeCamera& cam, const map::ScaleInfo& scales) {
+  if (!frame.T_cw.matrix().allFinite()) {
+    std::fill(frame.outlier.begin(), frame.outlier.end(), 0);
+    return 0;
+  }
   std::vector<PoseTerm> terms;
   terms.reserve(frame.size());
   for (size_t i = 0; i < frame.size(); ++i) {
@@ -66,62 +179,36 @@ int optimizePose(map::Frame& frame, const camera::PinholeCamera& cam, const map:
       frame.outlier[i] = 1;
       continue;
     }
+    const Eigen::Vector3d X = mp->position();
+    if (!X.allFinite()) {
+      frame.outlier[i] = 1;
+      continue;
+    }
     const int level = frame.features.keypoints[i].octave;
-    terms.push_back({i, frame.features.u_right[i] > 0, std::sqrt(scales.inv_sigma2[static_cast<size_t>(level)]),
-                     mp->position()});
+    const cv::Point2f& pt = frame.features.points[i];
+    const bool stereo = frame.features.u_right[i] > 0;
+    terms.push_back({i, stereo, scales.inv_sigma2[static_cast<size_t>(level)], X,
+                     Eigen::Vector3d(pt.x, pt.y, stereo ? frame.features.u_right[i] : 0.0)});
   }
   if (terms.size() < 3) return 0;
 
-  double pose[6];
-  toParameters(frame.T_cw, pose);
+  Eigen::Isometry3d T = frame.T_cw;
   std::vector<char> inlier(terms.size(), 1);
-  ceres::Solver::Options options;
-  options.linear_solver_type = ceres::DENSE_QR;
-  options.max_num_iterations = 10;
-  options.num_threads = 1;
-  options.logging_type = ceres::SILENT;
-  for (int round = 0; round < 4; ++round) {
-    ceres::Problem::Options po;
-    po.cost_function_ownership = ceres::TAKE_OWNERSHIP;
-    po.loss_function_ownership = ceres::TAKE_OWNERSHIP;
-    ceres::Problem problem(po);
-    int used = 0;
+  for (int round = 0; round < kRounds; ++round) {
+    if (std::count(inlier.begin(), inlier.end(), 1) < 3) break;
+    T = solveRound(terms, inlier, cam, T, round < kRounds - 1);
     for (size_t k = 0; k < terms.size(); ++k) {
-      if (!inlier[k]) continue;
-      const PoseTerm& t = terms[k];
-      const cv::Point2f& pt = frame.features.points[t.index];
-      const Observation obs{pt.x, pt.y, t.stereo ? frame.features.u_right[t.index] : -1.0, t.sqrt_info,
-                            cam.fx(), cam.fy(), cam.cx(), cam.cy(), cam.bf()};
-      ceres::CostFunction* cost;
-      if (t.stereo) {
-        cost = new ceres::AutoDiffCostFunction<PoseOnlyReprojectionError, 3, 6>(
-            new PoseOnlyReprojectionError(obs, t.point.data()));
-      } else {
-        cost = new ceres::AutoDiffCostFunction<PoseOnlyReprojectionError, 2, 6>(
-            new PoseOnlyReprojectionError(obs, t.point.data()));
-      }
-      problem.AddResidualBlock(
-          cost, round < 3 ? new ceres::HuberLoss(std::sqrt(t.stereo ? kChi2Stereo : kChi2Mono)) : nullptr, pose);
-      ++used;
-    }
-    if (used < 3) break;
-    ceres::Solver::Summary summary;
-    ceres::Solve(options, &problem, &summary);
-    const Eigen::Isometry3d T = fromParameters(pose);
-    for (size_t k = 0; k < terms.size(); ++k) {
-      const double c = chi2(terms[k], frame, cam, T);
-      inlier[k] = c <= (terms[k].stereo ? kChi2Stereo : kChi2Mono);
+      inlier[k] = chi2(terms[k], cam, T) <= (terms[k].stereo ? kChi2Stereo : kChi2Mono);
     }
   }
-  const Eigen::Isometry3d result = fromParameters(pose);
-  if (!result.matrix().allFinite()) {
-    // A degenerate problem (or a non-finite point) diverged: keep the prior
-    // pose and report no inliers, so tracking calls the frame lost instead
-    // of publishing a NaN pose.
+  if (!T.matrix().allFinite()) {
+    // A degenerate problem diverged: keep the prior pose and report no
+    // inliers, so tracking calls the frame lost instead of publishing a NaN
+    // pose.
     std::fill(frame.outlier.begin(), frame.outlier.end(), 0);
     return 0;
   }
-  frame.T_cw = result;
+  frame.T_cw = T;
   int inliers = 0;
   for (size_t k = 0; k < terms.size(); ++k) {
     frame.outlier[terms[k].index] = inlier[k] ? 0 : 1;

@@ -9,7 +9,9 @@
 namespace geoyolo::optimization {
 
 /// Pose-only bundle adjustment of a frame against its matched map points
-/// (ORB-SLAM's PoseOptimization) with Ceres: Huber kernel, information
+/// (ORB-SLAM's PoseOptimization): Levenberg-Marquardt on the 6 pose
+/// parameters with analytic Jacobians (a left perturbation of T_cw), at most
+/// 10 iterations per round, Huber kernel by reweighting, information
 /// 1/sigma^2 of the keypoint's pyramid level, four rounds; after each round
 /// matches whose chi-square exceeds 7.815 (3 dof, RGB-D) / 5.991 (2 dof) are
 /// marked outliers and left out of the next round (and re-admitted if they
@@ -18,7 +20,8 @@ namespace geoyolo::optimization {
 /// solution that is not finite is rejected: T_cw stays, 0 is returned.
 int optimizePose(map::Frame& frame, const camera::PinholeCamera& cam, const map::ScaleInfo& scales);
 
-/// Angle-axis + translation <-> isometry, the parameterisation used with Ceres.
+/// Angle-axis + translation <-> isometry, the parameterisation of the local
+/// bundle adjustment (Ceres).
 void toParameters(const Eigen::Isometry3d& T, double* params);
 Eigen::Isometry3d fromParameters(const double* params);
 

@@ -42,17 +42,4 @@ struct ReprojectionError {
   Observation obs;
 };
 
-/// Residual over the pose only, the point held constant (pose optimization).
-struct PoseOnlyReprojectionError {
-  PoseOnlyReprojectionError(const Observation& o, const double* p) : obs(o), point{p[0], p[1], p[2]} {}
-  template <typename T>
-  bool operator()(const T* pose, T* r) const {
-    const T p[3] = {T(point[0]), T(point[1]), T(point[2])};
-    obs.residual(pose, p, r);
-    return true;
-  }
-  Observation obs;
-  double point[3];
-};
-
 }  // namespace geoyolo::optimization

@@ -161,6 +161,67 @@ TEST(DynamicWindow, FallsBackToAnEarlierFrameWhenTheKeyframeHasNoMatches) {
   EXPECT_EQ(dynamics::checkObject(current, T_cur, 7, {{&keyframe, T_window, 0}}, cam, scale, params).view, -1);
 }
 
+TEST(OcclusionEdges, FeaturesBetweenTwoMasksCarryBothLabels) {
+  // Object 1 left of x = 320, object 2 right of it, background below y = 200.
+  cv::Mat labels(240, 640, CV_16U, cv::Scalar(0));
+  labels(cv::Rect(0, 0, 320, 200)).setTo(1);
+  labels(cv::Rect(320, 0, 320, 200)).setTo(2);
+  map::FeatureSet fs;
+  for (const cv::Point2f p : {cv::Point2f(300, 100), cv::Point2f(318, 100), cv::Point2f(322, 100),
+                              cv::Point2f(100, 202), cv::Point2f(100, 230)}) {
+    fs.keypoints.emplace_back(p, 31.f);
+  }
+  fs.assignInstances(labels, 4);
+  EXPECT_EQ(fs.instance, (std::vector<uint16_t>{1, 1, 2, 1, 0}));
+  EXPECT_EQ(fs.boundary, (std::vector<uint16_t>{0, 2, 1, 0, 0}));
+  EXPECT_EQ(fs.boundaryLabel(99), 0);  // out of range (restored features): none
+  fs.assignInstances(labels, 0);
+  EXPECT_EQ(fs.boundary, (std::vector<uint16_t>(5, 0)));
+}
+
+TEST(OcclusionEdges, CornersMovingWithTheObjectInFrontDoNotMakeAStillOneMove) {
+  // A still object 7 (30 features) and 25 corners on the edge where a
+  // walker (object 9) passes in front of it: they carry label 7 but move
+  // with the walker, 25 cm between the views. As edge features they vote
+  // for neither object; counted as 7's, they would call it moving.
+  const auto cam = testCamera();
+  std::mt19937 rng(8);
+  std::uniform_int_distribution<int> byte(0, 255);
+  std::uniform_real_distribution<double> ux(100, 540), uy(100, 380), uz(2.0, 3.0);
+  map::FeatureSet ref, cur;
+  const Eigen::Isometry3d T_ref = Eigen::Isometry3d::Identity(), T_cur = sideways(0.15);
+  for (int i = 0; i < 55; ++i) {
+    const bool edge = i >= 30;
+    const Eigen::Vector3d p = cam.backProject(ux(rng), uy(rng), uz(rng));
+    cv::Mat d(1, 32, CV_8U);
+    for (int b = 0; b < 32; ++b) d.at<uint8_t>(b) = static_cast<uint8_t>(byte(rng));
+    auto add = [&](map::FeatureSet& fs, const Eigen::Vector3d& pc) {
+      const Eigen::Vector2d uv = cam.project(pc);
+      fs.keypoints.emplace_back(static_cast<float>(uv.x()), static_cast<float>(uv.y()), 31.f, 0.f, 1.f, 0);
+      fs.points.emplace_back(static_cast<float>(uv.x()), static_cast<float>(uv.y()));
+      fs.depth.push_back(static_cast<float>(pc.z()));
+      fs.u_right.push_back(-1);
+      fs.instance.push_back(7);
+      fs.boundary.push_back(edge ? 9 : 0);
+      fs.descriptors.push_back(d);
+    };
+    add(ref, p);
+    add(cur, T_cur * (edge ? p + Eigen::Vector3d(0.25, 0, 0) : p));
+  }
+  const std::vector<float> scale(8, 1.0f);
+  const dynamics::MotionCheckParams params;
+  const std::vector<dynamics::ReferenceView> views = {{&ref, T_ref, 7}};
+  const auto d = dynamics::checkObject(cur, T_cur, 7, views, cam, scale, params);
+  EXPECT_EQ(d.matches, 30u);
+  EXPECT_FALSE(d.moving);
+  map::FeatureSet cur_blind = cur, ref_blind = ref;
+  cur_blind.boundary.clear();
+  ref_blind.boundary.clear();
+  const auto blind = dynamics::checkObject(cur_blind, T_cur, 7, {{&ref_blind, T_ref, 7}}, cam, scale, params);
+  EXPECT_EQ(blind.matches, 55u);
+  EXPECT_TRUE(blind.moving) << "the edge corners are enough to call it moving when they vote";
+}
+
 TEST(DynamicScenes, ScriptedObjectsGetTheirTrueMotionState) {
   const std::string dir = test::makeTempDir("dyn");
   synth::SequenceOptions o;
@@ -486,28 +547,30 @@ CrowdRun runCrowd(const std::string& dir, system::MaskTiming timing, size_t dela
 }  // namespace
 
 TEST(DynamicScenes, CrowdCloseToTheCameraInBothTimingsOfThePipeline) {
-  // crowd_xyz: three walkers cross 0.75 to 1.9 m in front of the camera, 30
-  // to 50 % of the image for most of these 150 frames (masks.txt counts).
+  // crowd_xyz: three walkers cross 0.75 to 1.9 m in front of the camera
+  // (19 % of the image on average over these 300 frames, up to 50 %, over
+  // 30 % in 85 frames), passing in front of a seated person and a chair.
   const std::string dir = test::makeTempDir("crowd");
   synth::SequenceOptions o;
   o.scenario = "crowd_xyz";
-  o.frames = 150;
+  o.frames = 300;
   o.out_dir = dir;
   synth::generateSequence(o);
   const CrowdRun every = runCrowd(dir, system::MaskTiming::kEveryFrame, 0);
   const CrowdRun late = runCrowd(dir, system::MaskTiming::kKeyframesLate, 3);
   auto precision = [](const CrowdRun& r) { return r.tp + r.fp ? double(r.tp) / (r.tp + r.fp) : 1.0; };
   auto recall = [](const CrowdRun& r) { return r.tp + r.fn ? double(r.tp) / (r.tp + r.fn) : 1.0; };
-  std::printf("crowd_xyz 150 frames: every frame ATE %.4f m, %zu keyframes, moving precision %.3f recall %.3f; "
+  std::printf("crowd_xyz 300 frames: every frame ATE %.4f m, %zu keyframes, moving precision %.3f recall %.3f; "
               "keyframes late (3 frames) ATE %.4f m, %zu keyframes, %zu masks applied, precision %.3f recall %.3f\n",
               every.ate, every.keyframes, precision(every), recall(every), late.ate, late.keyframes,
               late.masks_applied, precision(late), recall(late));
   EXPECT_LT(every.ate, 0.010);
   EXPECT_LT(late.ate, 0.012);
   // Keyframe discipline: people close to the camera call for no keyframes
-  // (was one every 2-3 frames on the Bonn crowd). At most 25 per 100 frames.
-  EXPECT_LE(every.keyframes, 38u);
-  EXPECT_LE(late.keyframes, 38u);
+  // (was one every 2-3 frames on the Bonn crowd). At most 20 per 100 frames
+  // (measured: 44 and 43 made in 300 frames).
+  EXPECT_LE(every.keyframes, 60u);
+  EXPECT_LE(late.keyframes, 60u);
   ASSERT_GT(every.tp, 100u);
   EXPECT_GE(recall(every), 0.95);
   EXPECT_GE(precision(every), 0.95);

@@ -58,7 +58,7 @@ void matchObject(const map::FeatureSet& cur, const std::vector<size_t>& own, con
   matches.clear();
   std::vector<size_t> theirs;
   for (size_t j = 0; j < rf.size(); ++j) {
-    if (rf.instance[j] == ref_label) theirs.push_back(j);
+    if (rf.instance[j] == ref_label && !rf.boundaryLabel(j)) theirs.push_back(j);
   }
   // Mutual best matches only: on a textured object a one-way best match is
   // often a wrong one, and a wrong match looks like motion.
@@ -84,8 +84,10 @@ void matchObject(const map::FeatureSet& cur, const std::vector<size_t>& own, con
     Correspondence c;
     c.x1 = Eigen::Vector2d(rf.points[j].x, rf.points[j].y);
     c.x2 = Eigen::Vector2d(cur.points[i].x, cur.points[i].y);
-    c.z1 = rf.depth[j];
-    c.z2 = cur.depth[i];
+    // A depth on a silhouette may be either surface's: the depth terms
+    // would see motion where there is none.
+    c.z1 = rf.onDepthEdge(j) ? 0.0 : rf.depth[j];
+    c.z2 = cur.onDepthEdge(i) ? 0.0 : cur.depth[i];
     c.sigma_px = level_scale[static_cast<size_t>(cur.keypoints[i].octave)];
     matches.push_back(c);
   }
@@ -100,7 +102,9 @@ ObjectDecision checkObject(const map::FeatureSet& cur, const Eigen::Isometry3d& 
   ObjectDecision d;
   std::vector<size_t> mine;
   for (size_t i = 0; i < cur.size(); ++i) {
-    if (cur.instance[i] == label) mine.push_back(i);
+    // Corners on an occlusion edge between two objects move with the one in
+    // front, whichever's label they carry: they vote for neither.
+    if (cur.instance[i] == label && !cur.boundaryLabel(i)) mine.push_back(i);
   }
   if (static_cast<int>(mine.size()) < params.min_matches) return d;
   std::vector<Correspondence> matches;

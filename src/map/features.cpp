@@ -10,6 +10,8 @@ void FeatureSet::assignDepthAndGrid(const cv::Mat& depth_m, const camera::Pinhol
   const size_t n = keypoints.size();
   depth.assign(n, 0.0f);
   u_right.assign(n, -1.0f);
+  depth_edge.assign(n, 0);
+  constexpr int kEdgeStep = 2;
   for (size_t i = 0; i < n; ++i) {
     const int u = cvRound(keypoints[i].pt.x), v = cvRound(keypoints[i].pt.y);
     if (depth_m.empty() || u < 0 || v < 0 || u >= depth_m.cols || v >= depth_m.rows) continue;
@@ -17,6 +19,12 @@ void FeatureSet::assignDepthAndGrid(const cv::Mat& depth_m, const camera::Pinhol
     if (z > 0) {
       depth[i] = z;
       u_right[i] = points[i].x - static_cast<float>(cam.bf()) / z;
+      const int us[4] = {u - kEdgeStep, u + kEdgeStep, u, u}, vs[4] = {v, v, v - kEdgeStep, v + kEdgeStep};
+      for (int k = 0; k < 4 && !depth_edge[i]; ++k) {
+        if (us[k] < 0 || vs[k] < 0 || us[k] >= depth_m.cols || vs[k] >= depth_m.rows) continue;
+        const float zn = depth_m.at<float>(vs[k], us[k]);
+        depth_edge[i] = zn <= 0 || std::abs(zn - z) > kDepthEdgeM;
+      }
     }
   }
   buildGrid(cam);
@@ -48,6 +56,7 @@ void FeatureSet::buildGrid(const camera::PinholeCamera& cam) {
 
 void FeatureSet::assignInstances(const cv::Mat& labels, int margin_px) {
   instance.assign(keypoints.size(), 0);
+  boundary.assign(keypoints.size(), 0);
   excluded.assign(keypoints.size(), 0);
   if (labels.empty()) return;
   const int m = std::max(0, margin_px), d = (m * 7 + 5) / 10;  // d: the diagonal step, m / sqrt(2)
@@ -57,9 +66,15 @@ void FeatureSet::assignInstances(const cv::Mat& labels, int margin_px) {
   };
   for (size_t i = 0; i < keypoints.size(); ++i) {
     const int u = cvRound(keypoints[i].pt.x), v = cvRound(keypoints[i].pt.y);
-    uint16_t l = at(u, v);
-    for (int k = 0; k < 8 && l == 0 && m > 0; ++k) l = at(u + du[k], v + dv[k]);
+    uint16_t l = at(u, v), other = 0;
+    for (int k = 0; k < 8 && m > 0 && !other; ++k) {
+      const uint16_t s = at(u + du[k], v + dv[k]);
+      if (!s || s == l) continue;
+      if (!l) l = s;
+      else other = s;
+    }
     instance[i] = l;
+    boundary[i] = other;
   }
 }
 

@@ -97,8 +97,7 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
   }
   f.map_points.assign(f.size(), nullptr);
   f.outlier.assign(f.size(), 0);
-  const bool use_masks = masks && (params_.dynamics_mode == DynamicsMode::kFull ||
-                                   params_.dynamics_mode == DynamicsMode::kSemanticOnly);
+  const bool use_masks = masks && masksUsed();
   if (use_masks) {
     ScopedTimer t(timing_, "dynamics.follow_objects");
     f.features.assignInstances(masks->labels, params_.dynamics.mask_margin_px);
@@ -482,7 +481,9 @@ map::KeyFramePtr Tracker::createKeyFrame(map::Frame& f) {
   kf->objects = f.objects;
   const Eigen::Isometry3d T_wc = f.T_cw.inverse();
   int created = 0;
-  const bool provisional = params_.late_keyframe_masks && params_.provisional_points_frames > 0 && f.objects.empty();
+  // Without masks in use (dynamics off, geometry only) nothing waits for them.
+  const bool provisional =
+      params_.late_keyframe_masks && masksUsed() && params_.provisional_points_frames > 0 && f.objects.empty();
   for (const auto& [z, i] : featuresByDepth(f.features)) {
     if (!f.map_points[i] && !f.features.excluded[i]) {
       f.map_points[i] = newMapPoint(kf, i, T_wc);
@@ -516,40 +517,69 @@ void Tracker::discardOutliers(map::Frame& f) const {
 }
 
 void Tracker::followObjects(map::Frame& f, const detection::Segmentation& masks) {
-  f.objects = associateObjects(masks, last_.objects);
+  f.objects = associateObjects(masks, last_.objects, f.id);
 }
 
 std::vector<map::TrackedObject> Tracker::associateObjects(const detection::Segmentation& masks,
-                                                          const std::vector<map::TrackedObject>& previous) {
+                                                          const std::vector<map::TrackedObject>& previous,
+                                                          uint64_t frame_id) {
   std::vector<map::TrackedObject> objects;
   objects.reserve(masks.instances.size());
-  std::vector<char> used(previous.size(), 0);
   for (const detection::Instance& in : masks.instances) {
     map::TrackedObject o;
     o.label = in.id;
     o.class_name = in.class_name;
     o.group = static_cast<uint8_t>(in.group);
     o.box = in.box;
-    // The same object as before: same class, best box overlap.
-    double best_iou = 0.3;
-    int best = -1;
+    o.frame_id = frame_id;
+    objects.push_back(o);
+  }
+  // The same object as before: same class and an overlap (IoU > 0.3) of the
+  // box with the earlier box moved on by the object's velocity; pairs are
+  // taken best overlap first over all objects. With unmoved boxes taken in
+  // the masks' order, a seated person that a walker had hidden took the
+  // walker's track (and its moving state) as the walker went on (synthetic
+  // crowd_xyz: 34 of 177 decided frames of the seated person "moving").
+  struct Pair {
+    double iou;
+    size_t cur, prev;
+  };
+  std::vector<Pair> pairs;
+  for (size_t c = 0; c < objects.size(); ++c) {
     for (size_t k = 0; k < previous.size(); ++k) {
       const map::TrackedObject& p = previous[k];
-      if (used[k] || p.class_name != o.class_name) continue;
-      const double inter = (p.box & o.box).area();
-      const double iou = inter / (p.box.area() + o.box.area() - inter);
-      if (iou > best_iou) best_iou = iou, best = static_cast<int>(k);
+      if (p.class_name != objects[c].class_name) continue;
+      const double dt = frame_id > p.frame_id ? static_cast<double>(frame_id - p.frame_id) : 0.0;
+      const cv::Rect predicted(cvRound(p.box.x + p.velocity.x * dt), cvRound(p.box.y + p.velocity.y * dt),
+                               p.box.width, p.box.height);
+      const double inter = (predicted & objects[c].box).area();
+      const double iou = inter / (predicted.area() + objects[c].box.area() - inter);
+      if (iou > 0.3) pairs.push_back({iou, c, k});
     }
-    if (best >= 0) {
-      used[static_cast<size_t>(best)] = 1;
-      const map::TrackedObject& p = previous[static_cast<size_t>(best)];
-      o.track_id = p.track_id;
-      o.state = p.state;
-      o.outlier_ratio = p.outlier_ratio;
+  }
+  std::stable_sort(pairs.begin(), pairs.end(), [](const Pair& a, const Pair& b) { return a.iou > b.iou; });
+  std::vector<char> cur_used(objects.size(), 0), prev_used(previous.size(), 0);
+  for (const Pair& pr : pairs) {
+    if (cur_used[pr.cur] || prev_used[pr.prev]) continue;
+    cur_used[pr.cur] = prev_used[pr.prev] = 1;
+    map::TrackedObject& o = objects[pr.cur];
+    const map::TrackedObject& p = previous[pr.prev];
+    o.track_id = p.track_id;
+    o.state = p.state;
+    o.outlier_ratio = p.outlier_ratio;
+    if (frame_id > p.frame_id) {
+      // Box centre motion per frame, smoothed: boxes of partly hidden
+      // objects jump.
+      const double dt = static_cast<double>(frame_id - p.frame_id);
+      const cv::Point2f step((o.box.x + 0.5f * o.box.width - p.box.x - 0.5f * p.box.width) / dt,
+                             (o.box.y + 0.5f * o.box.height - p.box.y - 0.5f * p.box.height) / dt);
+      o.velocity = 0.5f * p.velocity + 0.5f * step;
     } else {
-      o.track_id = next_track_id_++;
+      o.velocity = p.velocity;
     }
-    objects.push_back(o);
+  }
+  for (size_t c = 0; c < objects.size(); ++c) {
+    if (!cur_used[c]) objects[c].track_id = next_track_id_++;
   }
   return objects;
 }
@@ -570,7 +600,7 @@ uint64_t Tracker::applyKeyFrameMasks(double stamp, const detection::Segmentation
   kf->assignInstances(masks.labels, P.mask_margin_px);
   const std::vector<map::TrackedObject> previous =
       masked_keyframes_.empty() ? std::vector<map::TrackedObject>() : masked_keyframes_.back()->objects;
-  std::vector<map::TrackedObject> objects = associateObjects(masks, previous);
+  std::vector<map::TrackedObject> objects = associateObjects(masks, previous, kf->frameId());
   if (params_.dynamics_mode == DynamicsMode::kFull) {
     // Reference views: the earlier masked keyframes, newest first, at least
     // min_gap_frames older (their poses are the optimized ones by now).
@@ -585,9 +615,14 @@ uint64_t Tracker::applyKeyFrameMasks(double stamp, const detection::Segmentation
   kf->objects = objects;
   // The keyframe's observation of its points, now with the masks: a point
   // on a moving object (or an undecided prior-dynamic one) is observed d.
+  // Without the masks in use (dynamics off or geometry only) nothing is
+  // dropped: the keyframe timing must then be the same computation as
+  // every frame without masks (it had dropped every undecided person).
   std::unordered_map<uint16_t, bool> dynamic;
   const bool semantic = params_.dynamics_mode == DynamicsMode::kSemanticOnly;
+  const bool masks_used = masksUsed();
   for (const auto& o : objects) {
+    if (!masks_used) break;
     const bool prior = o.group == static_cast<uint8_t>(detection::ClassGroup::kPriorDynamic);
     dynamic[o.label] = semantic ? prior : (o.state == map::MotionState::kMoving ||
                                            (o.state == map::MotionState::kUnknown && prior));
@@ -595,12 +630,12 @@ uint64_t Tracker::applyKeyFrameMasks(double stamp, const detection::Segmentation
   std::vector<uint8_t>& excluded = kf->excludedFeatures();
   const map::FeatureSet& fs = kf->features();
   for (size_t i = 0; i < fs.size(); ++i) {
-    const uint16_t l = fs.instance[i];
-    const bool d = l && dynamic[l];
+    const uint16_t l = fs.instance[i], b = fs.boundaryLabel(i);
+    const bool d = (l && dynamic[l]) || (b && dynamic[b]);
     excluded[i] = d;
     const map::MapPointPtr& mp = kf->mapPoint(i);
     if (!mp || mp->isBad()) continue;
-    if (params_.dynamics_mode == DynamicsMode::kOff) continue;
+    if (!masks_used) continue;
     if (semantic) {
       if (d) mp->observeMotion(true, P.alpha, P.beta, P.moving_threshold);
     } else {
@@ -622,17 +657,20 @@ void Tracker::applyExclusion(map::Frame& f) const {
   std::unordered_map<uint16_t, const map::TrackedObject*> by_label;
   for (const auto& o : f.objects) by_label[o.label] = &o;
   const bool semantic = params_.dynamics_mode == DynamicsMode::kSemanticOnly;
-  for (size_t i = 0; i < f.size(); ++i) {
-    const uint16_t l = f.features.instance[i];
-    if (!l) continue;
+  // Semantic-only drops every prior-dynamic object; the full system drops
+  // moving objects and prior-dynamic ones it has not judged yet.
+  auto dropped = [&](uint16_t l) {
+    if (!l) return false;
     const auto it = by_label.find(l);
-    if (it == by_label.end()) continue;
+    if (it == by_label.end()) return false;
     const map::TrackedObject& o = *it->second;
     const bool prior_dynamic = o.group == static_cast<uint8_t>(detection::ClassGroup::kPriorDynamic);
-    // Semantic-only drops every prior-dynamic object; the full system drops
-    // moving objects and prior-dynamic ones it has not judged yet.
-    ex[i] = semantic ? prior_dynamic
-                     : (o.state == map::MotionState::kMoving || (o.state == map::MotionState::kUnknown && prior_dynamic));
+    return semantic ? prior_dynamic
+                    : (o.state == map::MotionState::kMoving || (o.state == map::MotionState::kUnknown && prior_dynamic));
+  };
+  // A corner on the edge between two objects goes with either one dropped.
+  for (size_t i = 0; i < f.size(); ++i) {
+    ex[i] = dropped(f.features.instance[i]) || dropped(f.features.boundaryLabel(i));
   }
   for (size_t i = 0; i < f.size(); ++i) {
     if (ex[i] && f.map_points[i]) f.map_points[i].reset();

@@ -145,11 +145,17 @@ class Tracker {
   map::MapPointPtr newMapPoint(const map::KeyFramePtr& kf, size_t i, const Eigen::Isometry3d& T_wc);
   // Dynamic objects (DESIGN.md 5, 6).
   void followObjects(map::Frame& f, const detection::Segmentation& masks);
-  /// Objects of `masks`, each with the track id and state of the same object
-  /// (class, best box IoU >= 0.3) in `previous`, or a new track id.
+  /// Objects of `masks` (seen in frame `frame_id`), each with the track id
+  /// and state of the same object in `previous` (class, IoU > 0.3 with its box
+  /// moved on by its velocity), or a new track id.
   std::vector<map::TrackedObject> associateObjects(const detection::Segmentation& masks,
-                                                   const std::vector<map::TrackedObject>& previous);
+                                                   const std::vector<map::TrackedObject>& previous,
+                                                   uint64_t frame_id);
   void applyExclusion(map::Frame& f) const;
+  /// The dynamics mode uses the masks (full, semantic only).
+  bool masksUsed() const {
+    return params_.dynamics_mode == DynamicsMode::kFull || params_.dynamics_mode == DynamicsMode::kSemanticOnly;
+  }
   void decideMotionStates(map::Frame& f);
   /// A view to check objects against: features, pose and its objects (for the labels by track id).
   struct ObjectView {

@@ -84,10 +84,8 @@ void matchObject(const map::FeatureSet& cur, const std::vector<size_t>& own, con
     Correspondence c;
     c.x1 = Eigen::Vector2d(rf.points[j].x, rf.points[j].y);
     c.x2 = Eigen::Vector2d(cur.points[i].x, cur.points[i].y);
-    // A depth on a silhouette may be either surface's: the depth terms
-    // would see motion where there is none.
-    c.z1 = rf.onDepthEdge(j) ? 0.0 : rf.depth[j];
-    c.z2 = cur.onDepthEdge(i) ? 0.0 : cur.depth[i];
+    c.z1 = rf.depth[j];
+    c.z2 = cur.depth[i];
     c.sigma_px = level_scale[static_cast<size_t>(cur.keypoints[i].octave)];
     matches.push_back(c);
   }

@@ -10,8 +10,6 @@ void FeatureSet::assignDepthAndGrid(const cv::Mat& depth_m, const camera::Pinhol
   const size_t n = keypoints.size();
   depth.assign(n, 0.0f);
   u_right.assign(n, -1.0f);
-  depth_edge.assign(n, 0);
-  constexpr int kEdgeStep = 2;
   for (size_t i = 0; i < n; ++i) {
     const int u = cvRound(keypoints[i].pt.x), v = cvRound(keypoints[i].pt.y);
     if (depth_m.empty() || u < 0 || v < 0 || u >= depth_m.cols || v >= depth_m.rows) continue;
@@ -19,12 +17,6 @@ void FeatureSet::assignDepthAndGrid(const cv::Mat& depth_m, const camera::Pinhol
     if (z > 0) {
       depth[i] = z;
       u_right[i] = points[i].x - static_cast<float>(cam.bf()) / z;
-      const int us[4] = {u - kEdgeStep, u + kEdgeStep, u, u}, vs[4] = {v, v, v - kEdgeStep, v + kEdgeStep};
-      for (int k = 0; k < 4 && !depth_edge[i]; ++k) {
-        if (us[k] < 0 || vs[k] < 0 || us[k] >= depth_m.cols || vs[k] >= depth_m.rows) continue;
-        const float zn = depth_m.at<float>(vs[k], us[k]);
-        depth_edge[i] = zn <= 0 || std::abs(zn - z) > kDepthEdgeM;
-      }
     }
   }
   buildGrid(cam);

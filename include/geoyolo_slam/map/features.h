@@ -26,11 +26,6 @@ struct FeatureSet {
   cv::Mat descriptors;                  ///< N x 32 CV_8U
   std::vector<float> depth;             ///< metres, 0 = no depth
   std::vector<float> u_right;           ///< u - bf / depth, -1 = no depth
-  /// 1: the depth 2 px away (4 directions) is missing or differs by more than
-  /// kDepthEdgeM: the corner is on a silhouette and its depth may be either
-  /// surface's. May be empty (features restored from a message).
-  std::vector<uint8_t> depth_edge;
-  static constexpr float kDepthEdgeM = 0.05f;
   std::vector<uint16_t> instance;       ///< object label at the keypoint, 0 = none
   /// Another object's label within the mask margin (an occlusion edge
   /// between two objects: the corner moves with the one in front), 0 = none.
@@ -43,7 +38,6 @@ struct FeatureSet {
   const uint8_t* descriptor(size_t i) const { return descriptors.ptr<uint8_t>(static_cast<int>(i)); }
   bool hasDepth(size_t i) const { return depth[i] > 0; }
   uint16_t boundaryLabel(size_t i) const { return i < boundary.size() ? boundary[i] : 0; }
-  bool onDepthEdge(size_t i) const { return i < depth_edge.size() && depth_edge[i]; }
 
   /// Fills depth / u_right from a CV_32F depth image (metres) at the raw
   /// keypoint positions (registered depth) and builds the search grid.

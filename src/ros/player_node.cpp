@@ -9,6 +9,7 @@
 #include <std_msgs/Header.h>
 
 #include <atomic>
+#include <boost/make_shared.hpp>
 #include <filesystem>
 #include <memory>
 
@@ -35,6 +36,13 @@ int main(int argc, char** argv) {
   pnh.param("shutdown_on_complete", shutdown_on_complete, true);
   bool wait_for_detection = false;
   pnh.param("wait_for_detection", wait_for_detection, false);
+  // Real time: decode the whole recording before playing it, as a camera
+  // delivers raw frames. Decoding JPEG / PNG while playing took half a core
+  // of this 2-core machine beside the SLAM (Bonn frames, 30 Hz).
+  bool preload = true;
+  int preload_max_mb = 4096;
+  pnh.param("preload", preload, true);
+  pnh.param("preload_max_mb", preload_max_mb, 4096);
 
   auto rgb_pub = nh.advertise<sensor_msgs::Image>("camera/rgb/image_color", 2);
   auto depth_pub = nh.advertise<sensor_msgs::Image>("camera/depth/image", 2);
@@ -70,6 +78,37 @@ int main(int argc, char** argv) {
     const auto config = geoyolo::system::loadSlamConfig(config_path);
     const auto source = geoyolo::ros_io::openFrameSource(dataset, config.camera);
     const size_t total = max_frames >= 0 ? std::min(source->size(), static_cast<size_t>(max_frames)) : source->size();
+    struct Prepared {
+      double stamp = 0;
+      sensor_msgs::ImagePtr rgb, depth;
+    };
+    auto prepare = [&](size_t i) {
+      const geoyolo::io::RgbdFrame f = source->load(i);
+      const ros::Time stamp(f.stamp);
+      cv::Mat depth = f.depth_m.clone();
+      depth.setTo(std::numeric_limits<float>::quiet_NaN(), f.depth_m == 0);
+      Prepared p;
+      p.stamp = f.stamp;
+      p.rgb = boost::make_shared<sensor_msgs::Image>(geoyolo::ros_io::toImageMsg(f.bgr, "bgr8", stamp, frame_id));
+      p.depth = boost::make_shared<sensor_msgs::Image>(geoyolo::ros_io::toImageMsg(depth, "32FC1", stamp, frame_id));
+      return p;
+    };
+    std::vector<Prepared> preloaded;
+    if (preload && !lockstep && total > 0) {
+      const ros::WallTime t0 = ros::WallTime::now();
+      Prepared first = prepare(0);
+      const double mb = static_cast<double>(first.rgb->data.size() + first.depth->data.size()) * total / 1e6;
+      if (mb <= preload_max_mb) {
+        preloaded.reserve(total);
+        preloaded.push_back(std::move(first));
+        for (size_t i = 1; i < total && ros::ok(); ++i) preloaded.push_back(prepare(i));
+        ROS_INFO("geoyolo player: %zu frames decoded before playing (%.0f MB, %.1f s)", preloaded.size(), mb,
+                 (ros::WallTime::now() - t0).toSec());
+      } else {
+        ROS_WARN("geoyolo player: %zu frames would take %.0f MB, over ~preload_max_mb (%d): decoding while playing, "
+                 "beside the SLAM", total, mb, preload_max_mb);
+      }
+    }
     // Give the SLAM time to subscribe so that the first frames are not lost.
     const ros::WallTime wait_until = ros::WallTime::now() + ros::WallDuration(wait_subscribers_s);
     const uint32_t rgb_subscribers = wait_for_detection ? 2 : 1;  // the SLAM, and the detection node
@@ -82,28 +121,32 @@ int main(int argc, char** argv) {
     ROS_INFO("geoyolo player: %zu frames from %s (%s)", total, dataset.c_str(), lockstep ? "lockstep" : "real time");
     report(geoyolo_slam::RunState::STARTED, 0, static_cast<uint32_t>(total), "");
     const ros::WallTime start = ros::WallTime::now();
-    const double first_stamp = total ? source->load(0).stamp : 0.0;
+    const double first_stamp = total ? (preloaded.empty() ? source->load(0).stamp : preloaded[0].stamp) : 0.0;
     size_t timeouts = 0;
     for (size_t i = 0; i < total && ros::ok(); ++i) {
-      const geoyolo::io::RgbdFrame f = source->load(i);
+      Prepared next;
+      if (i < preloaded.size()) {
+        next = std::move(preloaded[i]);  // published once: its memory goes with it
+      } else {
+        next = prepare(i);
+      }
       if (!lockstep) {  // real time: keep the dataset's frame timing
-        const ros::WallTime due = start + ros::WallDuration((f.stamp - first_stamp) / rate);
+        const ros::WallTime due = start + ros::WallDuration((next.stamp - first_stamp) / rate);
         const ros::WallDuration left = due - ros::WallTime::now();
         if (left.toSec() > 0) left.sleep();
       }
-      const ros::Time stamp(f.stamp);
-      cv::Mat depth = f.depth_m.clone();
-      depth.setTo(std::numeric_limits<float>::quiet_NaN(), f.depth_m == 0);
-      rgb_pub.publish(geoyolo::ros_io::toImageMsg(f.bgr, "bgr8", stamp, frame_id));
-      depth_pub.publish(geoyolo::ros_io::toImageMsg(depth, "32FC1", stamp, frame_id));
+      const ros::Time stamp(next.stamp);
+      rgb_pub.publish(next.rgb);
+      depth_pub.publish(next.depth);
       info_pub.publish(geoyolo::ros_io::cameraInfoMsg(config.camera, stamp, frame_id));
+      next = Prepared{};
       if (lockstep) {
         const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(ack_timeout_s);
-        while (ros::ok() && acked.load() < f.stamp - 1e-6 && ros::WallTime::now() < deadline) {
+        while (ros::ok() && acked.load() < stamp.toSec() - 1e-6 && ros::WallTime::now() < deadline) {
           ros::spinOnce();
           ros::WallDuration(0.001).sleep();
         }
-        if (acked.load() < f.stamp - 1e-6 && ++timeouts <= 5) {
+        if (acked.load() < stamp.toSec() - 1e-6 && ++timeouts <= 5) {
           ROS_WARN("geoyolo player: no acknowledgement for frame %zu within %.1f s", i, ack_timeout_s);
         }
       } else {

@@ -35,6 +35,27 @@ Eigen::Isometry3d sideways(double x) {
   return T;
 }
 
+// One feature of `label` at camera point pc (pyramid level 0, depth, no
+// right coordinate), on the occlusion edge with `edge_label` when non-zero.
+void addFeature(map::FeatureSet& fs, const camera::PinholeCamera& cam, const Eigen::Vector3d& pc,
+                const cv::Mat& desc, uint16_t label, uint16_t edge_label = 0) {
+  const Eigen::Vector2d uv = cam.project(pc);
+  fs.keypoints.emplace_back(static_cast<float>(uv.x()), static_cast<float>(uv.y()), 31.f, 0.f, 1.f, 0);
+  fs.points.emplace_back(static_cast<float>(uv.x()), static_cast<float>(uv.y()));
+  fs.depth.push_back(static_cast<float>(pc.z()));
+  fs.u_right.push_back(-1);
+  fs.instance.push_back(label);
+  fs.boundary.push_back(edge_label);
+  fs.descriptors.push_back(desc);
+}
+
+cv::Mat randomDescriptor(std::mt19937& rng) {
+  std::uniform_int_distribution<int> byte(0, 255);
+  cv::Mat d(1, 32, CV_8U);
+  for (int b = 0; b < 32; ++b) d.at<uint8_t>(b) = static_cast<uint8_t>(byte(rng));
+  return d;
+}
+
 dynamics::Correspondence observe(const camera::PinholeCamera& cam, const Eigen::Isometry3d& T21,
                                  const Eigen::Vector3d& p1, const Eigen::Vector3d& p2_world_moved) {
   dynamics::Correspondence c;
@@ -111,7 +132,6 @@ TEST(MovingProbability, BayesSequenceMatchesHandComputedValues) {
 TEST(DynamicWindow, FallsBackToAnEarlierFrameWhenTheKeyframeHasNoMatches) {
   const auto cam = testCamera();
   std::mt19937 rng(2);
-  std::uniform_int_distribution<int> byte(0, 255);
   std::uniform_real_distribution<double> ux(100, 540), uy(100, 380), uz(2.0, 3.0);
   // 40 features of object 7 seen from the window frame (pose identity) and,
   // after the camera moved 15 cm, from the current frame; the object itself
@@ -120,22 +140,10 @@ TEST(DynamicWindow, FallsBackToAnEarlierFrameWhenTheKeyframeHasNoMatches) {
   const Eigen::Isometry3d T_window = Eigen::Isometry3d::Identity(), T_cur = sideways(0.15);
   for (int i = 0; i < 40; ++i) {
     const Eigen::Vector3d p = cam.backProject(ux(rng), uy(rng), uz(rng));
-    cv::Mat d(1, 32, CV_8U);
-    for (int b = 0; b < 32; ++b) d.at<uint8_t>(b) = static_cast<uint8_t>(byte(rng));
-    auto add = [&](map::FeatureSet& fs, const Eigen::Vector3d& pc, const cv::Mat& desc) {
-      const Eigen::Vector2d uv = cam.project(pc);
-      fs.keypoints.emplace_back(static_cast<float>(uv.x()), static_cast<float>(uv.y()), 31.f, 0.f, 1.f, 0);
-      fs.points.emplace_back(static_cast<float>(uv.x()), static_cast<float>(uv.y()));
-      fs.depth.push_back(static_cast<float>(pc.z()));
-      fs.u_right.push_back(-1);
-      fs.instance.push_back(7);
-      fs.descriptors.push_back(desc);
-    };
-    add(window, p, d);
-    add(current, T_cur * (p + Eigen::Vector3d(0.25, 0, 0)), d);
-    cv::Mat other(1, 32, CV_8U);
-    for (int b = 0; b < 32; ++b) other.at<uint8_t>(b) = static_cast<uint8_t>(byte(rng));  // nothing matches
-    add(keyframe, p, other);
+    const cv::Mat d = randomDescriptor(rng);
+    addFeature(window, cam, p, d, 7);
+    addFeature(current, cam, T_cur * (p + Eigen::Vector3d(0.25, 0, 0)), d, 7);
+    addFeature(keyframe, cam, p, randomDescriptor(rng), 7);  // nothing matches
   }
   const std::vector<float> scale(8, 1.0f);
   const dynamics::MotionCheckParams params;
@@ -186,27 +194,15 @@ TEST(OcclusionEdges, CornersMovingWithTheObjectInFrontDoNotMakeAStillOneMove) {
   // for neither object; counted as 7's, they would call it moving.
   const auto cam = testCamera();
   std::mt19937 rng(8);
-  std::uniform_int_distribution<int> byte(0, 255);
   std::uniform_real_distribution<double> ux(100, 540), uy(100, 380), uz(2.0, 3.0);
   map::FeatureSet ref, cur;
   const Eigen::Isometry3d T_ref = Eigen::Isometry3d::Identity(), T_cur = sideways(0.15);
   for (int i = 0; i < 55; ++i) {
     const bool edge = i >= 30;
     const Eigen::Vector3d p = cam.backProject(ux(rng), uy(rng), uz(rng));
-    cv::Mat d(1, 32, CV_8U);
-    for (int b = 0; b < 32; ++b) d.at<uint8_t>(b) = static_cast<uint8_t>(byte(rng));
-    auto add = [&](map::FeatureSet& fs, const Eigen::Vector3d& pc) {
-      const Eigen::Vector2d uv = cam.project(pc);
-      fs.keypoints.emplace_back(static_cast<float>(uv.x()), static_cast<float>(uv.y()), 31.f, 0.f, 1.f, 0);
-      fs.points.emplace_back(static_cast<float>(uv.x()), static_cast<float>(uv.y()));
-      fs.depth.push_back(static_cast<float>(pc.z()));
-      fs.u_right.push_back(-1);
-      fs.instance.push_back(7);
-      fs.boundary.push_back(edge ? 9 : 0);
-      fs.descriptors.push_back(d);
-    };
-    add(ref, p);
-    add(cur, T_cur * (edge ? p + Eigen::Vector3d(0.25, 0, 0) : p));
+    const cv::Mat d = randomDescriptor(rng);
+    addFeature(ref, cam, p, d, 7, edge ? 9 : 0);
+    addFeature(cur, cam, T_cur * (edge ? p + Eigen::Vector3d(0.25, 0, 0) : p), d, 7, edge ? 9 : 0);
   }
   const std::vector<float> scale(8, 1.0f);
   const dynamics::MotionCheckParams params;
@@ -374,19 +370,6 @@ TEST(DynamicScenes, RealTimeKeyframeMasksArriveLateAndStillReachTracking) {
   EXPECT_GT(moving, 50u) << "the walker's points are saved as moving";
   EXPECT_LT(moving, n / 4);
 }
-
-namespace {
-void addFeature(map::FeatureSet& fs, const camera::PinholeCamera& cam, const Eigen::Vector3d& pc, const cv::Mat& desc,
-                uint16_t label) {
-  const Eigen::Vector2d uv = cam.project(pc);
-  fs.keypoints.emplace_back(static_cast<float>(uv.x()), static_cast<float>(uv.y()), 31.f, 0.f, 1.f, 0);
-  fs.points.emplace_back(static_cast<float>(uv.x()), static_cast<float>(uv.y()));
-  fs.depth.push_back(static_cast<float>(pc.z()));
-  fs.u_right.push_back(-1);
-  fs.instance.push_back(label);
-  fs.descriptors.push_back(desc);
-}
-}  // namespace
 
 TEST(JointCheck, WrongMatchesOnASmallObjectNeitherPassNorDecide) {
   // A static object with 5 features seen from two views 15 cm apart. Some

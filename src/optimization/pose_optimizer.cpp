@@ -42,8 +42,8 @@ struct PoseTerm {
   Eigen::Vector3d obs;  // u, v, u_right (unused when !stereo)
 };
 
-// Whitened residual of one term at pose T, and whether the point is in front.
-// r has 3 rows; only 2 are used for a monocular term.
+// Residual in pixels (u, v, u_right) of one term at pose T, and whether the
+// point is in front; the third row is 0 for a monocular term.
 bool residual(const PoseTerm& t, const camera::PinholeCamera& cam, const Eigen::Isometry3d& T, Eigen::Vector3d& pc,
               Eigen::Vector3d& r) {
   pc = T * t.point;

@@ -49,6 +49,17 @@ void addFeature(map::FeatureSet& fs, const camera::PinholeCamera& cam, const Eig
   fs.descriptors.push_back(desc);
 }
 
+// A synthetic sequence of `frames` frames in a new temporary folder.
+std::string makeSequence(const std::string& tag, const std::string& scenario, int frames) {
+  const std::string dir = test::makeTempDir(tag);
+  synth::SequenceOptions o;
+  o.scenario = scenario;
+  o.frames = frames;
+  o.out_dir = dir;
+  synth::generateSequence(o);
+  return dir;
+}
+
 cv::Mat randomDescriptor(std::mt19937& rng) {
   std::uniform_int_distribution<int> byte(0, 255);
   cv::Mat d(1, 32, CV_8U);
@@ -219,12 +230,8 @@ TEST(OcclusionEdges, CornersMovingWithTheObjectInFrontDoNotMakeAStillOneMove) {
 }
 
 TEST(DynamicScenes, ScriptedObjectsGetTheirTrueMotionState) {
-  const std::string dir = test::makeTempDir("dyn");
-  synth::SequenceOptions o;
-  o.scenario = "walking_xyz";
-  o.frames = 240;  // the box rests 3 s, is carried 3 s, rests again
-  o.out_dir = dir;
-  synth::generateSequence(o);
+  // 240 frames: the box rests 3 s, is carried 3 s, rests again.
+  const std::string dir = makeSequence("dyn", "walking_xyz", 240);
   const system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
   system::SlamSystem slam(config, system::MappingMode::kLockstep);
   io::TumDatasetReader reader(dir, {config.camera.max_association_dt_s, config.camera.depth});
@@ -272,12 +279,7 @@ TEST(DynamicScenes, ScriptedObjectsGetTheirTrueMotionState) {
 TEST(DynamicScenes, RealTimeKeyframeMasksArriveLateAndStillReachTracking) {
   // Real-time mode: frames are tracked without masks; each keyframe's masks
   // arrive 2 frames later and act on later frames through the map points.
-  const std::string dir = test::makeTempDir("dyn_rt");
-  synth::SequenceOptions o;
-  o.scenario = "walking_xyz";
-  o.frames = 240;
-  o.out_dir = dir;
-  synth::generateSequence(o);
+  const std::string dir = makeSequence("dyn_rt", "walking_xyz", 240);
   system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
   config.tracking.late_keyframe_masks = true;
   system::SlamSystem slam(config, system::MappingMode::kLockstep);
@@ -533,12 +535,7 @@ TEST(DynamicScenes, CrowdCloseToTheCameraInBothTimingsOfThePipeline) {
   // crowd_xyz: three walkers cross 0.75 to 1.9 m in front of the camera
   // (19 % of the image on average over these 300 frames, up to 50 %, over
   // 30 % in 85 frames), passing in front of a seated person and a chair.
-  const std::string dir = test::makeTempDir("crowd");
-  synth::SequenceOptions o;
-  o.scenario = "crowd_xyz";
-  o.frames = 300;
-  o.out_dir = dir;
-  synth::generateSequence(o);
+  const std::string dir = makeSequence("crowd", "crowd_xyz", 300);
   const CrowdRun every = runCrowd(dir, system::MaskTiming::kEveryFrame, 0);
   const CrowdRun late = runCrowd(dir, system::MaskTiming::kKeyframesLate, 3);
   auto precision = [](const CrowdRun& r) { return r.tp + r.fp ? double(r.tp) / (r.tp + r.fp) : 1.0; };

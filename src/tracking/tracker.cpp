@@ -621,8 +621,8 @@ uint64_t Tracker::applyKeyFrameMasks(double stamp, const detection::Segmentation
   std::unordered_map<uint16_t, bool> dynamic;
   const bool semantic = params_.dynamics_mode == DynamicsMode::kSemanticOnly;
   const bool masks_used = masksUsed();
-  for (const auto& o : objects) {
-    if (!masks_used) break;
+  for (size_t k = 0; masks_used && k < objects.size(); ++k) {
+    const map::TrackedObject& o = objects[k];
     const bool prior = o.group == static_cast<uint8_t>(detection::ClassGroup::kPriorDynamic);
     dynamic[o.label] = semantic ? prior : (o.state == map::MotionState::kMoving ||
                                            (o.state == map::MotionState::kUnknown && prior));

@@ -3,7 +3,9 @@
      (defaults: openni2 / astra topics; RealSense: rgb:=/camera/color/image_raw depth:=/camera/aligned_depth_to_color/image_raw) -->
 <launch>
   <arg name="background_nice" default="10"
-       doc="nice level of detection and dense mapping: tracking, which never waits, gets the CPU first (0: same priority)"/>
+       doc="nice level of detection and dense mapping (~nice: the node's autogroup too): tracking, which never waits, gets the CPU first (0: same priority)"/>
+  <arg name="mapping_nice" default="5"
+       doc="nice level of the local mapping node: below tracking, above detection and dense mapping"/>
   <arg name="config" doc="camera YAML with this camera's intrinsics (config/*.yaml as a template)"/>
   <arg name="rgb" default="/camera/rgb/image_rect_color"/>
   <arg name="depth" default="/camera/depth_registered/image_raw"/>
@@ -16,7 +18,8 @@
   <arg name="detection" default="$(eval arg('model') != '')"/>
   <arg name="keyframe_masks" default="true"
        doc="true: keyframes only, masks applied late (never waits); false: every frame waits for its masks (frames dropped)"/>
-  <node if="$(arg detection)" pkg="geoyolo_slam" type="detection_node" name="geoyolo_detection" launch-prefix="nice -n $(arg background_nice)" output="screen">
+  <node if="$(arg detection)" pkg="geoyolo_slam" type="detection_node" name="geoyolo_detection" output="screen">
+    <param name="nice" value="$(arg background_nice)"/>
     <remap from="camera/rgb/image_color" to="$(arg rgb)"/>
     <param name="model" value="$(arg model)"/>
     <param name="input_size" value="$(arg model_size)"/>
@@ -35,11 +38,13 @@
     <param name="output_dir" value="$(arg output_dir)"/>
   </node>
   <node if="$(arg split_mapping)" pkg="geoyolo_slam" type="local_mapping_node" name="geoyolo_local_mapping" output="screen">
+    <param name="nice" value="$(arg mapping_nice)"/>
     <param name="config" value="$(arg config)"/>
     <param name="output_dir" value="$(arg output_dir)"/>
   </node>
   <arg name="dense" default="true"/>
-  <node if="$(arg dense)" pkg="geoyolo_slam" type="dense_mapping_node" name="geoyolo_dense_mapping" launch-prefix="nice -n $(arg background_nice)" output="screen">
+  <node if="$(arg dense)" pkg="geoyolo_slam" type="dense_mapping_node" name="geoyolo_dense_mapping" output="screen">
+    <param name="nice" value="$(arg background_nice)"/>
     <param name="config" value="$(arg config)"/>
     <param name="output_dir" value="$(arg output_dir)"/>
   </node>

@@ -1,7 +1,9 @@
 <!-- Shared by tum.launch / bonn.launch / synthetic use: player (folder or bag) + SLAM + optional rviz. -->
 <launch>
   <arg name="background_nice" default="10"
-       doc="nice level of detection and dense mapping: tracking, which never waits, gets the CPU first (0: same priority)"/>
+       doc="nice level of detection and dense mapping (~nice: the node's autogroup too): tracking, which never waits, gets the CPU first (0: same priority)"/>
+  <arg name="mapping_nice" default="5"
+       doc="nice level of the local mapping node: below tracking, above detection and dense mapping"/>
   <arg name="source" doc="TUM/Bonn folder or TUM-layout bag"/>
   <arg name="config" doc="camera + SLAM YAML"/>
   <arg name="lockstep" default="true" doc="true: player waits for each frame, mapping inline (deterministic ATE); false: real time"/>
@@ -25,7 +27,8 @@
   <arg name="masks" value="$(eval ('keyframes' if arg('keyframe_masks') else 'sync') if arg('detection') else 'none')"/>
 
   <node if="$(eval arg('detection') and not arg('nodelet'))" pkg="geoyolo_slam" type="detection_node"
-        name="geoyolo_detection" launch-prefix="nice -n $(arg background_nice)" output="screen">
+        name="geoyolo_detection" output="screen">
+    <param name="nice" value="$(arg background_nice)"/>
     <param name="model" value="$(arg model)"/>
     <param name="input_size" value="$(arg model_size)"/>
     <param name="classes" value="$(find geoyolo_slam)/config/classes.yaml"/>
@@ -41,6 +44,7 @@
   </node>
   <node if="$(eval arg('split_mapping') and not arg('nodelet'))" pkg="geoyolo_slam" type="local_mapping_node"
         name="geoyolo_local_mapping" output="screen">
+    <param name="nice" value="$(arg mapping_nice)"/>
     <param name="config" value="$(arg config)"/>
     <param name="output_dir" value="$(arg output_dir)"/>
   </node>
@@ -72,7 +76,8 @@
     </node>
   </group>
   <node if="$(eval arg('dense') and not arg('nodelet'))" pkg="geoyolo_slam" type="dense_mapping_node"
-        name="geoyolo_dense_mapping" launch-prefix="nice -n $(arg background_nice)" output="screen">
+        name="geoyolo_dense_mapping" output="screen">
+    <param name="nice" value="$(arg background_nice)"/>
     <param name="config" value="$(arg config)"/>
     <param name="output_dir" value="$(arg output_dir)"/>
   </node>

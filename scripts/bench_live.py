@@ -16,6 +16,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import time
 
 
 def fail(msg):
@@ -36,6 +37,84 @@ def count_poses(path):
         return 0
     with open(path) as f:
         return sum(1 for line in f if line.strip() and not line.startswith("#"))
+
+
+def recording_seconds(dataset):
+    """Seconds from the first to the last colour frame (None for a bag)."""
+    if dataset.endswith(".bag"):
+        return None
+    stamps = []
+    with open(os.path.join(dataset, "rgb.txt")) as f:
+        for line in f:
+            if line.strip() and not line.startswith("#"):
+                stamps.append(float(line.split()[0]))
+    return stamps[-1] - stamps[0] if len(stamps) > 1 else None
+
+
+def node_cpu(root_pid):
+    """CPU seconds (user + system) so far of each ROS node below root_pid,
+    by its __name:= argument."""
+    tick = os.sysconf("SC_CLK_TCK")
+    parent, cpu = {}, {}
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        parent[int(d)] = int(fields[1])
+        cpu[int(d)] = (int(fields[11]) + int(fields[12])) / tick
+    out = {}
+    for pid, c in cpu.items():
+        p = pid
+        while p in parent and p != root_pid and p > 1:
+            p = parent[p]
+        if p != root_pid or pid == root_pid:
+            continue
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as f:
+                args = f.read().split(b"\0")
+        except OSError:
+            continue
+        names = [x[len(b"__name:="):].decode() for x in args if x.startswith(b"__name:=")]
+        if names:
+            out[names[0]] = c
+    return out
+
+
+def run_sampling_cpu(cmd, log_path, env, timeout_s, seconds):
+    """Runs roslaunch with its output to log_path, sampling its nodes' CPU
+    time; returns ({node: CPU seconds while the recording played}, seconds it
+    played). The player's log line marks the start of playing (after its
+    decoding); it ends `seconds` later (a bag: at the player's last line)."""
+    # Line-buffered output (stdbuf's setting is inherited by the nodes), so
+    # that the player's line shows in the log when it is printed.
+    env = dict(env, PYTHONUNBUFFERED="1")
+    with open(log_path, "w") as log:
+        proc = subprocess.Popen(["stdbuf", "-oL", "-eL"] + cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
+    start = stop = None
+    end = time.monotonic() + timeout_s
+    while proc.poll() is None:
+        now = time.monotonic()
+        if now > end:
+            proc.terminate()
+            proc.wait()
+            raise subprocess.TimeoutExpired(cmd, timeout_s)
+        if start is None or stop is None:
+            with open(log_path, errors="replace") as f:
+                text = f.read()
+            if start is None and "(real time)" in text:
+                start = (now, node_cpu(proc.pid))
+            if start is not None and stop is None and (
+                    (seconds is not None and now >= start[0] + seconds) or
+                    (seconds is None and "geoyolo player: completed" in text)):
+                stop = (now, node_cpu(proc.pid))
+        time.sleep(0.1)
+    if start is None or stop is None:
+        return {}, None
+    return {n: c - start[1].get(n, 0.0) for n, c in stop[1].items()}, stop[0] - start[0]
 
 
 def timing_row(path, stage):
@@ -77,6 +156,7 @@ def main():
             fail(f"{p} does not exist")
     gt = None if a.dataset.endswith(".bag") else os.path.join(a.dataset, "groundtruth.txt")
     total = count_frames(a.dataset)
+    seconds = recording_seconds(a.dataset)
     launch, source_arg = launch_for(a.config)
     base = a.out or tempfile.mkdtemp(prefix="geoyolo_bench_live_")
     os.makedirs(base, exist_ok=True)
@@ -89,11 +169,10 @@ def main():
         cmd = ["roslaunch", "-p", "11499", "geoyolo_slam", launch, f"{source_arg}:={os.path.abspath(a.dataset)}",
                f"config:={os.path.abspath(a.config)}", f"model:={os.path.abspath(a.model)}", "rviz:=false",
                f"output_dir:={out}"] + a.launch_args
-        with open(out + ".log", "w") as log:
-            try:
-                subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, timeout=a.timeout_s, check=False)
-            except subprocess.TimeoutExpired:
-                fail(f"run {k + 1} took longer than {a.timeout_s} s (log: {out}.log)")
+        try:
+            cpu, played = run_sampling_cpu(cmd, out + ".log", env, a.timeout_s, seconds)
+        except subprocess.TimeoutExpired:
+            fail(f"run {k + 1} took longer than {a.timeout_s} s (log: {out}.log)")
         traj = os.path.join(out, "trajectory.txt")
         if not os.path.exists(traj):
             fail(f"run {k + 1} wrote no trajectory (log: {out}.log)")
@@ -121,11 +200,15 @@ def main():
             "delay_p90": float(delay["p90_ms"]) if delay else float("nan"),
             "track_med": float(track["median_ms"]) if track else float("nan"),
             "track_p90": float(track["p90_ms"]) if track else float("nan"),
+            "cpu": {n: 100 * c / played for n, c in cpu.items()} if played else {},
         })
         r = rows[-1]
         print(f"run {k + 1}: ATE {r['ate'] if r['ate'] is not None else float('nan'):.4f} m, "
               f"{r['tracked']}/{total or '?'} frames tracked, {r['made']} keyframes made ({r['keyframes']} kept), "
               f"{r['masks']} keyframe masks, tracking {r['track_med']:.1f} ms", flush=True)
+        print("  CPU while playing, % of one core: " + ", ".join(
+            f"{n.replace('geoyolo_', '')} {c:.0f}" for n, c in sorted(r["cpu"].items(), key=lambda x: -x[1])),
+            flush=True)
 
     print(f"\n{a.runs} live runs of {a.dataset} at 1x ({launch}, default arguments"
           f"{' + ' + ' '.join(a.launch_args) if a.launch_args else ''}); outputs in {base}\n")
@@ -136,6 +219,15 @@ def main():
         ate = f"{r['ate']:.4f}" if r["ate"] is not None else "-"
         print(f"| {k + 1} | {ate} | {r['tracked']} / {total or '?'} | {r['made']} / {r['keyframes']} | {r['masks']} | "
               f"{r['delay_med']:.0f} / {r['delay_p90']:.0f} | {r['track_med']:.1f} / {r['track_p90']:.1f} |")
+    nodes = sorted({n for r in rows for n in r["cpu"]}, key=lambda n: -statistics.median(
+        r["cpu"].get(n, 0.0) for r in rows))
+    if nodes:
+        print("\nCPU per node while the recording played (after the player's decoding), % of one core, "
+              "median over the runs:\n")
+        print("| " + " | ".join(n.replace("geoyolo_", "") for n in nodes) + " | all |")
+        print("|" + "---|" * (len(nodes) + 1))
+        med = [statistics.median(r["cpu"].get(n, 0.0) for r in rows) for n in nodes]
+        print("| " + " | ".join(f"{m:.0f}" for m in med) + f" | {sum(med):.0f} |")
     ates = [r["ate"] for r in rows if r["ate"] is not None]
     if ates:
         print(f"\nATE RMSE median {statistics.median(ates):.4f} m, min {min(ates):.4f}, max {max(ates):.4f}; "

@@ -10,6 +10,7 @@
 #include "geoyolo_slam/map/map.h"
 #include "geoyolo_slam/optimization/local_bundle_adjustment.h"
 #include "geoyolo_slam/optimization/pose_optimizer.h"
+#include "geoyolo_slam/optimization/reprojection_error.h"
 
 using namespace geoyolo;
 
@@ -113,6 +114,49 @@ TEST(PoseOptimization, NonFiniteInputNeverYieldsANaNPose) {
   map::Frame g = makeFrame(cam, truth, 100, 0.5, 0.0, rng, is_outlier);
   g.T_cw.translation().x() = nan;
   EXPECT_EQ(optimization::optimizePose(g, cam, scales), 0);
+}
+
+TEST(ReprojectionJacobians, MatchNumericDifferencesOfTheResidual) {
+  // The analytic Jacobians shared by the pose optimizer and local BA: of the
+  // whitened (u, v, u_right) residual with respect to a left perturbation of
+  // the pose and to the world point, against central differences.
+  const camera::PinholeCamera cam(testCamera());
+  const Eigen::Isometry3d T = pose(0.1, -0.2, 0.05, 0.3, -0.1, 0.2);
+  const Eigen::Vector3d X(0.4, -0.3, 2.5);
+  for (const bool stereo : {true, false}) {
+    const optimization::Observation o{300, 200, stereo ? 280.0 : -1.0, 0.8, cam.fx(), cam.fy(),
+                                      cam.cx(), cam.cy(), cam.bf()};
+    auto residual = [&](const Eigen::Isometry3d& Tcw, const Eigen::Vector3d& x) {
+      Eigen::Vector3d r = Eigen::Vector3d::Zero();
+      EXPECT_TRUE(o.residual(Tcw * x, r.data()));
+      return r;
+    };
+    const Eigen::Vector3d pc = T * X;
+    const Eigen::Matrix3d Jproj =
+        o.sqrt_info * optimization::projectionJacobian(pc, cam.fx(), cam.fy(), cam.bf(), stereo);
+    const Eigen::Matrix<double, 3, 6> J_pose = Jproj * optimization::leftPerturbationJacobian(pc);
+    const Eigen::Matrix3d J_point = Jproj * T.rotation();
+    const double h = 1e-6;
+    for (int k = 0; k < 6; ++k) {
+      Eigen::Matrix<double, 6, 1> d = Eigen::Matrix<double, 6, 1>::Zero();
+      d(k) = h;
+      auto step = [](const Eigen::Matrix<double, 6, 1>& delta) {
+        Eigen::Isometry3d S = Eigen::Isometry3d::Identity();
+        const Eigen::Vector3d w = delta.head<3>();
+        if (w.norm() > 0) S.linear() = Eigen::AngleAxisd(w.norm(), w.normalized()).toRotationMatrix();
+        S.translation() = delta.tail<3>();
+        return S;
+      };
+      const Eigen::Vector3d num = (residual(step(d) * T, X) - residual(step(-d) * T, X)) / (2 * h);
+      EXPECT_LT((num - J_pose.col(k)).norm(), 1e-5 * (1 + num.norm())) << "pose column " << k << " stereo " << stereo;
+    }
+    for (int k = 0; k < 3; ++k) {
+      const Eigen::Vector3d e = Eigen::Vector3d::Unit(k) * h;
+      const Eigen::Vector3d num = (residual(T, X + e) - residual(T, X - e)) / (2 * h);
+      EXPECT_LT((num - J_point.col(k)).norm(), 1e-5 * (1 + num.norm())) << "point column " << k;
+    }
+    if (!stereo) EXPECT_TRUE(J_pose.row(2).isZero()) << "a monocular observation has no third row";
+  }
 }
 
 TEST(LocalBundleAdjustment, ReducesErrorOfAPerturbedProblem) {

@@ -5,11 +5,13 @@
 
 #include <algorithm>
 #include <array>
-#include <limits>
 #include <cmath>
+#include <limits>
+#include <memory>
 #include <unordered_map>
 
-#include "geoyolo_slam/optimization/pose_optimizer.h"
+#include <Eigen/Geometry>
+
 #include "geoyolo_slam/optimization/reprojection_error.h"
 
 namespace geoyolo::optimization {
@@ -18,6 +20,7 @@ namespace {
 
 constexpr double kChi2Stereo = 7.815;
 constexpr double kChi2Mono = 5.991;
+constexpr size_t kMaxDenseSchurPoses = 60;
 
 struct BaObservation {
   size_t kf_slot, point_slot, feature_index;
@@ -26,9 +29,120 @@ struct BaObservation {
   ceres::ResidualBlockId block = nullptr;
 };
 
+// Pose parameters of the solve: R_cw row-major (9) and t_cw (3). The
+// rotation is stored as a matrix, so no residual evaluation computes a
+// rotation from angles.
+constexpr int kPoseSize = 12;
+using PoseParams = std::array<double, kPoseSize>;
+using RowMajor3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
+
+PoseParams toPoseParams(const Eigen::Isometry3d& T) {
+  PoseParams p;
+  Eigen::Map<RowMajor3> R(p.data());
+  Eigen::Map<Eigen::Vector3d> t(p.data() + 9);
+  R = T.rotation();
+  t = T.translation();
+  return p;
+}
+
+Eigen::Isometry3d fromPoseParams(const PoseParams& p) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = Eigen::Map<const RowMajor3>(p.data());
+  T.translation() = Eigen::Map<const Eigen::Vector3d>(p.data() + 9);
+  return T;
+}
+
+Eigen::Vector3d cameraPoint(const double* pose, const double* point) {
+  return Eigen::Map<const RowMajor3>(pose) * Eigen::Map<const Eigen::Vector3d>(point) +
+         Eigen::Map<const Eigen::Vector3d>(pose + 9);
+}
+
+Eigen::Matrix3d expRotation(const Eigen::Vector3d& w) {
+  const double angle = w.norm();
+  if (angle < 1e-15) return Eigen::Matrix3d::Identity();
+  return Eigen::AngleAxisd(angle, w / angle).toRotationMatrix();
+}
+
+// The pose update T <- exp(delta) T on the 12 stored parameters, delta =
+// (rotation, translation): the left perturbation of the pose optimizer.
+// The cost function gives its Jacobian with respect to delta in the first 6
+// of its 12 columns, so the Plus Jacobian is [I; 0] and Ceres' product of
+// the two is the Jacobian in the tangent space.
+class LeftPerturbedPose final : public ceres::Manifold {
+ public:
+  int AmbientSize() const override { return kPoseSize; }
+  int TangentSize() const override { return 6; }
+  bool Plus(const double* x, const double* delta, double* out) const override {
+    const Eigen::Matrix3d dR = expRotation(Eigen::Map<const Eigen::Vector3d>(delta));
+    const Eigen::Matrix3d R = dR * Eigen::Map<const RowMajor3>(x);
+    Eigen::Map<RowMajor3> R_out(out);
+    Eigen::Map<Eigen::Vector3d> t_out(out + 9);
+    R_out = Eigen::Quaterniond(R).normalized().toRotationMatrix();
+    t_out = dR * Eigen::Map<const Eigen::Vector3d>(x + 9) + Eigen::Map<const Eigen::Vector3d>(delta + 3);
+    return true;
+  }
+  bool PlusJacobian(const double*, double* J) const override {
+    Eigen::Map<Eigen::Matrix<double, kPoseSize, 6, Eigen::RowMajor>> m(J);
+    m.setZero();
+    m.topRows<6>().setIdentity();
+    return true;
+  }
+  bool Minus(const double* y, const double* x, double* delta) const override {
+    const Eigen::Matrix3d dR = Eigen::Map<const RowMajor3>(y) * Eigen::Map<const RowMajor3>(x).transpose();
+    const Eigen::AngleAxisd aa(dR);
+    Eigen::Map<Eigen::Vector3d> w(delta), dt(delta + 3);
+    w = aa.angle() * aa.axis();
+    dt = Eigen::Map<const Eigen::Vector3d>(y + 9) - dR * Eigen::Map<const Eigen::Vector3d>(x + 9);
+    return true;
+  }
+  bool MinusJacobian(const double*, double* J) const override {
+    Eigen::Map<Eigen::Matrix<double, 6, kPoseSize, Eigen::RowMajor>> m(J);
+    m.setZero();
+    m.leftCols<6>().setIdentity();
+    return true;
+  }
+};
+
+// Reprojection residual over (pose, point) with analytic Jacobians.
+class ReprojectionCost final : public ceres::CostFunction {
+ public:
+  explicit ReprojectionCost(const Observation& o) : obs_(o) {
+    set_num_residuals(o.stereo() ? 3 : 2);
+    mutable_parameter_block_sizes()->push_back(kPoseSize);
+    mutable_parameter_block_sizes()->push_back(3);
+  }
+  bool Evaluate(double const* const* params, double* r, double** jacobians) const override {
+    const Eigen::Vector3d pc = cameraPoint(params[0], params[1]);
+    const bool in_front = obs_.residual(pc, r);
+    if (!jacobians) return true;
+    const int n = num_residuals();
+    using PoseJ = Eigen::Matrix<double, Eigen::Dynamic, kPoseSize, Eigen::RowMajor>;
+    using PointJ = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;
+    if (!in_front) {  // a constant residual
+      if (jacobians[0]) Eigen::Map<PoseJ>(jacobians[0], n, kPoseSize).setZero();
+      if (jacobians[1]) Eigen::Map<PointJ>(jacobians[1], n, 3).setZero();
+      return true;
+    }
+    const Eigen::Matrix3d Jproj = obs_.sqrt_info * projectionJacobian(pc, obs_.fx, obs_.fy, obs_.bf, obs_.stereo());
+    if (jacobians[0]) {
+      Eigen::Map<PoseJ> J(jacobians[0], n, kPoseSize);
+      J.leftCols<6>() = (Jproj * leftPerturbationJacobian(pc)).topRows(n);
+      J.rightCols<6>().setZero();
+    }
+    if (jacobians[1]) {
+      Eigen::Map<PointJ> J(jacobians[1], n, 3);
+      J = (Jproj * Eigen::Map<const RowMajor3>(params[0])).topRows(n);
+    }
+    return true;
+  }
+
+ private:
+  Observation obs_;
+};
+
 double observationChi2(const BaObservation& o, const double* pose, const double* point) {
   double r[3] = {0, 0, 0};
-  o.obs.residual(pose, point, r);
+  o.obs.residual(cameraPoint(pose, point), r);
   return r[0] * r[0] + r[1] * r[1] + (o.stereo ? r[2] * r[2] : 0.0);
 }
 
@@ -40,7 +154,7 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
   std::vector<map::KeyFrame*> keyframes;  // local first, then fixed
   std::vector<char> fixed;
   std::vector<map::MapPointPtr> points;
-  std::vector<std::array<double, 6>> pose_params;
+  std::vector<PoseParams> pose_params;
   std::vector<std::array<double, 3>> point_params;
   std::vector<BaObservation> observations;
   {
@@ -51,9 +165,7 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
       slot[k] = keyframes.size();
       keyframes.push_back(k);
       fixed.push_back(is_fixed || k->id() == 1);
-      std::array<double, 6> p;
-      toParameters(k->pose(), p.data());
-      pose_params.push_back(p);
+      pose_params.push_back(toPoseParams(k->pose()));
     };
     kf->ba_local_kf = tag;
     addKeyFrame(kf.get(), false);
@@ -118,24 +230,46 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
   if (points.empty() || observations.empty()) return stats;
 
   // --- solve without the map lock ---
+  // One manifold and two loss functions serve every block (not owned by the
+  // problem); points are eliminated first (Schur complement on the poses).
+  // Ceres only calls their const members: sharing them between solves is safe.
+  static LeftPerturbedPose manifold;
+  static ceres::HuberLoss huber_stereo(std::sqrt(kChi2Stereo)), huber_mono(std::sqrt(kChi2Mono));
   ceres::Problem::Options po;
+  po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   ceres::Problem problem(po);
   for (BaObservation& o : observations) {
-    ceres::CostFunction* cost =
-        o.stereo ? static_cast<ceres::CostFunction*>(
-                       new ceres::AutoDiffCostFunction<ReprojectionError, 3, 6, 3>(new ReprojectionError(o.obs)))
-                 : new ceres::AutoDiffCostFunction<ReprojectionError, 2, 6, 3>(new ReprojectionError(o.obs));
-    o.block = problem.AddResidualBlock(cost, new ceres::HuberLoss(std::sqrt(o.stereo ? kChi2Stereo : kChi2Mono)),
-                                       pose_params[o.kf_slot].data(), point_params[o.point_slot].data());
+    o.block = problem.AddResidualBlock(new ReprojectionCost(o.obs), o.stereo ? &huber_stereo : &huber_mono,
+                                       pose_params[o.kf_slot].data(),
+                                       point_params[o.point_slot].data());
   }
+  size_t n_free_poses = 0;
   for (size_t i = 0; i < keyframes.size(); ++i) {
-    if (fixed[i] && problem.HasParameterBlock(pose_params[i].data())) {
+    if (!problem.HasParameterBlock(pose_params[i].data())) continue;
+    problem.SetManifold(pose_params[i].data(), &manifold);
+    if (fixed[i]) {
       problem.SetParameterBlockConstant(pose_params[i].data());
+    } else {
+      ++n_free_poses;
     }
   }
   ceres::Solver::Options options;
-  options.linear_solver_type = ceres::SPARSE_SCHUR;
+  // The reduced camera system has 6 rows per free pose: up to a few dozen
+  // poses a dense Cholesky of it is faster than a sparse one (crowd 0-299:
+  // local BA 196 -> 180 ms median); a window without a bound goes sparse.
+  options.linear_solver_type = n_free_poses <= kMaxDenseSchurPoses ? ceres::DENSE_SCHUR : ceres::SPARSE_SCHUR;
   options.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+  // Built for each solve: the solver may prune the ordering it is given.
+  auto eliminatePointsFirst = [&] {
+    auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
+    for (auto& p : point_params) ordering->AddElementToGroup(p.data(), 0);
+    for (size_t i = 0; i < keyframes.size(); ++i) {
+      if (problem.HasParameterBlock(pose_params[i].data())) ordering->AddElementToGroup(pose_params[i].data(), 1);
+    }
+    return ordering;
+  };
+  options.linear_solver_ordering = eliminatePointsFirst();
   options.num_threads = params.threads;
   options.max_num_iterations = params.first_iterations;
   options.logging_type = ceres::SILENT;
@@ -153,13 +287,14 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
     }
   }
   options.max_num_iterations = params.second_iterations;
+  options.linear_solver_ordering = eliminatePointsFirst();
   ceres::Solve(options, &problem, &summary);
   stats.final_cost = summary.final_cost;
 
   // A diverged solve (non-finite parameters) is dropped whole: the map keeps
   // its poses and points rather than take NaNs.
   bool finite = true;
-  for (const auto& p : pose_params) finite = finite && std::isfinite(p[0] + p[1] + p[2] + p[3] + p[4] + p[5]);
+  for (const auto& p : pose_params) finite = finite && Eigen::Map<const Eigen::Matrix<double, kPoseSize, 1>>(p.data()).allFinite();
   for (const auto& p : point_params) finite = finite && std::isfinite(p[0] + p[1] + p[2]);
   if (!finite) {
     stats.rejected = true;
@@ -178,7 +313,7 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
     ++stats.outliers_removed;
   }
   for (size_t i = 0; i < keyframes.size(); ++i) {
-    if (!fixed[i] && !keyframes[i]->isBad()) keyframes[i]->setPose(fromParameters(pose_params[i].data()));
+    if (!fixed[i] && !keyframes[i]->isBad()) keyframes[i]->setPose(fromPoseParams(pose_params[i]));
   }
   for (size_t p = 0; p < points.size(); ++p) {
     if (points[p]->isBad()) continue;

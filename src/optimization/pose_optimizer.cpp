@@ -6,23 +6,9 @@
 
 #include <Eigen/Dense>
 
+#include "geoyolo_slam/optimization/reprojection_error.h"
+
 namespace geoyolo::optimization {
-
-void toParameters(const Eigen::Isometry3d& T, double* p) {
-  const Eigen::AngleAxisd aa(T.rotation());
-  const Eigen::Vector3d r = aa.angle() * aa.axis();
-  p[0] = r.x(), p[1] = r.y(), p[2] = r.z();
-  p[3] = T.translation().x(), p[4] = T.translation().y(), p[5] = T.translation().z();
-}
-
-Eigen::Isometry3d fromParameters(const double* p) {
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  const Eigen::Vector3d r(p[0], p[1], p[2]);
-  const double angle = r.norm();
-  if (angle > 1e-12) T.linear() = Eigen::AngleAxisd(angle, r / angle).toRotationMatrix();
-  T.translation() = Eigen::Vector3d(p[3], p[4], p[5]);
-  return T;
-}
 
 namespace {
 
@@ -93,8 +79,6 @@ void normalEquations(const std::vector<PoseTerm>& terms, const std::vector<char>
                      Eigen::Matrix<double, 6, 6>& H, Eigen::Matrix<double, 6, 1>& g) {
   H.setZero();
   g.setZero();
-  Eigen::Matrix<double, 3, 6> Jp;  // d pc / d delta = [-[pc]x  I]
-  Jp.rightCols<3>().setIdentity();
   for (size_t k = 0; k < terms.size(); ++k) {
     if (!active[k]) continue;
     const PoseTerm& t = terms[k];
@@ -103,14 +87,8 @@ void normalEquations(const std::vector<PoseTerm>& terms, const std::vector<char>
     const double delta2 = t.stereo ? kChi2Stereo : kChi2Mono;
     const double e2 = r.squaredNorm() * t.info;
     const double w = t.info * ((!robust || e2 <= delta2) ? 1.0 : std::sqrt(delta2 / e2));
-    Jp.leftCols<3>() << 0, pc.z(), -pc.y(), -pc.z(), 0, pc.x(), pc.y(), -pc.x(), 0;
-    const double inv_z = 1.0 / pc.z();
-    const double inv_z2 = inv_z * inv_z;
-    Eigen::Matrix<double, 3, 3> Jproj;
-    Jproj << cam.fx() * inv_z, 0, -cam.fx() * pc.x() * inv_z2, 0, cam.fy() * inv_z, -cam.fy() * pc.y() * inv_z2,
-        cam.fx() * inv_z, 0, -cam.fx() * pc.x() * inv_z2 + cam.bf() * inv_z2;
-    if (!t.stereo) Jproj.row(2).setZero();
-    const Eigen::Matrix<double, 3, 6> J = Jproj * Jp;
+    const Eigen::Matrix<double, 3, 6> J =
+        projectionJacobian(pc, cam.fx(), cam.fy(), cam.bf(), t.stereo) * leftPerturbationJacobian(pc);
     H.noalias() += w * J.transpose() * J;
     g.noalias() += w * J.transpose() * r;
   }

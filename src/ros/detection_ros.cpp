@@ -40,7 +40,15 @@ DetectionRos::DetectionRos(ros::NodeHandle nh, ros::NodeHandle pnh) {
   masks_pub_ = nh.advertise<geoyolo_slam::ObjectMasks>("geoyolo/masks", 5);
   overlay_pub_ = nh.advertise<sensor_msgs::Image>("geoyolo/masks_overlay", 1);
   input_ = keyframes_only_ ? "geoyolo/keyframe_image" : "camera/rgb/image_color";
-  sub_ = nh.subscribe(input_, keyframes_only_ ? 5 : 1, &DetectionRos::onImage, this);
+  // One image waits while one is segmented: when keyframes come faster than
+  // YOLO answers (a crowd on 2 cores), the newest is segmented next and the
+  // older ones are skipped; the SLAM node counts and reports keyframes
+  // without masks. A longer queue answers every keyframe, later and later:
+  // past the SLAM node's timeout (30 frames) those masks are of no use.
+  int queue = 1;
+  pnh.param("queue_size", queue, 1);
+  if (queue < 1) throw Error("parameter ~queue_size must be >= 1");
+  sub_ = nh.subscribe(input_, static_cast<uint32_t>(queue), &DetectionRos::onImage, this);
   ROS_INFO("geoyolo detection: %s at %d, %s -> %s", params.model_path.c_str(), params.input_size,
            sub_.getTopic().c_str(), masks_pub_.getTopic().c_str());
 }

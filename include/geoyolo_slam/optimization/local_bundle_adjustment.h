@@ -29,10 +29,13 @@ struct LocalBaStats {
 /// optimizes the poses of kf and its covisible keyframes (the best
 /// max_local_keyframes) and every map point they see; keyframes that see
 /// those points but are not in the window enter as fixed poses (at most
-/// max_fixed_keyframes); the first keyframe is always fixed (gauge). Ceres with
-/// sparse Schur (SuiteSparse), Huber kernels, information from the pyramid
-/// level; observations whose chi-square exceeds 7.815 / 5.991 after the first
-/// pass are dropped from the map.
+/// max_fixed_keyframes); the first keyframe is always fixed (gauge). Ceres:
+/// Levenberg-Marquardt with the points eliminated by Schur complement (a
+/// dense reduced camera system up to 60 free poses, SuiteSparse above),
+/// analytic Jacobians for a left perturbation of each pose (the pose
+/// optimizer's), Huber kernels, information from the pyramid level;
+/// observations whose chi-square exceeds 7.815 / 5.991 after the first pass
+/// are dropped from the map.
 ///
 /// Locking: the problem is gathered and the result written back under
 /// map.mutex(); the solve itself runs without the lock, so tracking goes on.

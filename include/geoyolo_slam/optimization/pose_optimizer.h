@@ -20,9 +20,4 @@ namespace geoyolo::optimization {
 /// solution that is not finite is rejected: T_cw stays, 0 is returned.
 int optimizePose(map::Frame& frame, const camera::PinholeCamera& cam, const map::ScaleInfo& scales);
 
-/// Angle-axis + translation <-> isometry, the parameterisation of the local
-/// bundle adjustment (Ceres).
-void toParameters(const Eigen::Isometry3d& T, double* params);
-Eigen::Isometry3d fromParameters(const double* params);
-
 }  // namespace geoyolo::optimization

@@ -15,6 +15,8 @@
 #include <map>
 #include <random>
 #include <set>
+#include <string>
+#include <vector>
 #include <opencv2/imgproc.hpp>
 
 #include "geoyolo_slam/common/error.h"
@@ -582,18 +584,47 @@ TEST(DenseConfig, ReadsTheDenseSectionAndRejectsBadValues) {
   EXPECT_NO_THROW(dense::loadDenseParams(test::configPath("bonn.yaml")));
 }
 
-TEST(Runner, CtrlCMidRunStillWritesEveryOutput) {
-  // geoyolo_run on a synthetic dynamic sequence with the dense map, stopped
-  // by SIGINT once 50 frames are done: it exits with 130 and every output is
-  // there and loads (trajectories, run.json, the sparse and dense maps).
-  const std::string dir = test::makeTempDir("sigint");
-  synth::SequenceOptions o;
-  o.scenario = "walking_xyz";
-  o.frames = 240;
-  o.out_dir = dir + "/seq";
-  synth::generateSequence(o);
-  const std::string out = dir + "/out", bin = std::string(GEOYOLO_BIN_DIR) + "/geoyolo_run";
+// The runner stopped mid-run by a signal, sent to the binary itself or to
+// `scripts/geoyolo run` (which execs it), or by `timeout`: it exits with
+// 128 + the signal (timeout: 124) and every output is there and loads
+// (trajectories, run.json naming the signal, the sparse and dense maps).
+struct StopCase {
+  const char* name;
+  int sig;            // sent once frame 50 is reported (0: `timeout` sends it)
+  bool via_wrapper;   // scripts/geoyolo run instead of geoyolo_run
+};
+
+class RunnerStopped : public ::testing::TestWithParam<StopCase> {
+ protected:
+  // One synthetic dynamic sequence for every case.
+  static const std::string& sequence() {
+    static const std::string seq = [] {
+      synth::SequenceOptions o;
+      o.scenario = "walking_xyz";
+      o.frames = 240;
+      o.out_dir = test::makeTempDir("stopped_seq") + "/seq";
+      synth::generateSequence(o);
+      return o.out_dir;
+    }();
+    return seq;
+  }
+};
+
+TEST_P(RunnerStopped, WritesEveryOutputAndExitsWithTheSignal) {
+  const StopCase c = GetParam();
+  const std::string out = test::makeTempDir(std::string("stopped_") + c.name) + "/out";
+  const std::string bin = std::string(GEOYOLO_BIN_DIR) + "/geoyolo_run";
+  const std::string wrapper = std::string(GEOYOLO_SCRIPTS_DIR) + "/geoyolo";
   const std::string config = test::configPath("synthetic.yaml");
+  const std::string seq = sequence();
+  std::vector<std::string> args;
+  // 7 s: about 100 of the 240 frames on the 2-core machine (17.7 fps).
+  if (c.sig == 0) args = {"/usr/bin/timeout", "-s", "TERM", "7"};
+  if (c.via_wrapper || c.sig == 0) {
+    args.insert(args.end(), {"/bin/bash", wrapper, "run", seq, "--config", config, "--out", out});
+  } else {
+    args.insert(args.end(), {bin, seq, "--config", config, "--out", out, "--dense"});
+  }
   int pipe_fd[2];
   ASSERT_EQ(pipe(pipe_fd), 0);
   const pid_t pid = fork();
@@ -601,29 +632,38 @@ TEST(Runner, CtrlCMidRunStillWritesEveryOutput) {
   if (pid == 0) {
     dup2(pipe_fd[1], STDOUT_FILENO);
     close(pipe_fd[0]);
-    execl(bin.c_str(), bin.c_str(), o.out_dir.c_str(), "--config", config.c_str(), "--out", out.c_str(), "--dense",
-          static_cast<char*>(nullptr));
+    // The wrapper runs the binaries of this build as they are (no catkin_make
+    // from inside the tests).
+    setenv("GEOYOLO_NO_BUILD", "1", 1);
+    setenv("GEOYOLO_WS", (std::filesystem::path(GEOYOLO_BIN_DIR) / "../../..").lexically_normal().c_str(), 1);
+    std::vector<char*> argv;
+    for (std::string& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    execv(argv[0], argv.data());
     _exit(127);
   }
   close(pipe_fd[1]);
   FILE* child_out = fdopen(pipe_fd[0], "r");
   char line[512];
-  bool signalled = false;
+  bool signalled = c.sig == 0, frame50 = false;
   while (std::fgets(line, sizeof(line), child_out)) {
-    if (!signalled && std::strncmp(line, "frame 50/", 9) == 0) {
-      kill(pid, SIGINT);
+    if (std::strncmp(line, "frame 50/", 9) == 0) frame50 = true;
+    if (!signalled && frame50) {
+      kill(pid, c.sig);  // the wrapper's pid is the runner's after exec
       signalled = true;
     }
   }
   std::fclose(child_out);
   int status = 0;
   ASSERT_EQ(waitpid(pid, &status, 0), pid);
-  ASSERT_TRUE(signalled) << "the run never reported frame 50";
-  ASSERT_TRUE(WIFEXITED(status));
-  EXPECT_EQ(WEXITSTATUS(status), 130) << "interrupted runs exit with 128 + SIGINT";
+  ASSERT_TRUE(frame50) << "the run never reported frame 50";
+  ASSERT_TRUE(WIFEXITED(status)) << "killed by signal " << (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
+  EXPECT_EQ(WEXITSTATUS(status), c.sig ? 128 + c.sig : 124) << "exit code: 128 + the signal (timeout: 124)";
   std::ifstream run_json(out + "/run.json");
   const std::string json((std::istreambuf_iterator<char>(run_json)), std::istreambuf_iterator<char>());
   EXPECT_NE(json.find("\"interrupted\": true"), std::string::npos) << json;
+  const std::string signame = std::string("\"signal\": \"SIG") + sigabbrev_np(c.sig ? c.sig : SIGTERM) + "\"";
+  EXPECT_NE(json.find(signame), std::string::npos) << json;
   std::ifstream traj(out + "/trajectory.txt");
   size_t poses = 0;
   for (std::string l; std::getline(traj, l);) poses += !l.empty() && l[0] != '#';
@@ -644,6 +684,13 @@ TEST(Runner, CtrlCMidRunStillWritesEveryOutput) {
     EXPECT_EQ(e.path().string().find(".tmp"), std::string::npos) << "a temporary file was left: " << e.path();
   }
 }
+
+INSTANTIATE_TEST_SUITE_P(Signals, RunnerStopped,
+                         ::testing::Values(StopCase{"int", SIGINT, false}, StopCase{"term", SIGTERM, false},
+                                           StopCase{"hup", SIGHUP, false}, StopCase{"wrapper_int", SIGINT, true},
+                                           StopCase{"wrapper_term", SIGTERM, true},
+                                           StopCase{"wrapper_hup", SIGHUP, true}, StopCase{"timeout", 0, true}),
+                         [](const ::testing::TestParamInfo<StopCase>& i) { return std::string(i.param.name); });
 
 // Point picking (DESIGN.md 9): a click snaps to the nearest map point within
 // the radius, and the distances are those between the snapped points.

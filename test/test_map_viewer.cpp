@@ -29,9 +29,10 @@ using namespace geoyolo;
 
 namespace {
 
-/// Starts map_viewer_node with `args` (rosrun style), its output into `log`.
-pid_t startViewer(const std::vector<std::string>& args, const std::string& log) {
-  const std::string bin = std::string(GEOYOLO_BIN_DIR) + "/map_viewer_node";
+/// Starts one of the package's nodes with `args` (rosrun style), its output
+/// into `log`.
+pid_t startNode(const std::string& type, const std::vector<std::string>& args, const std::string& log) {
+  const std::string bin = std::string(GEOYOLO_BIN_DIR) + "/" + type;
   const pid_t pid = fork();
   if (pid == 0) {
     FILE* f = std::fopen(log.c_str(), "w");
@@ -43,6 +44,10 @@ pid_t startViewer(const std::vector<std::string>& args, const std::string& log) 
     _exit(127);
   }
   return pid;
+}
+
+pid_t startViewer(const std::vector<std::string>& args, const std::string& log) {
+  return startNode("map_viewer_node", args, log);
 }
 
 /// Exit code of `pid` once it ends within `seconds`; -1 if it did not end.
@@ -182,6 +187,24 @@ TEST(DenseSave, AnUnwritableOrMissingOutputFolderIsReportedAndTheNodeSurvives) {
   ASSERT_TRUE(ros::service::call("no_output/geoyolo/dense_mapping/save", t));
   EXPECT_FALSE(t.response.success);
   EXPECT_EQ(t.response.message, "~output_dir is not set: nowhere to save");
+}
+
+// SIGTERM (kill, timeout, roslaunch's escalation) and SIGHUP (a closed
+// terminal) end a node as Ctrl-C does: it writes its outputs and exits 0.
+TEST(DenseSave, TermAndHupEndTheNodeAsCtrlCDoes) {
+  const std::string dir = test::makeTempDir("dense_signals");
+  for (const int sig : {SIGTERM, SIGHUP}) {
+    const std::string ns = "sig" + std::to_string(sig), out = dir + "/" + ns;
+    const pid_t pid = startNode("dense_mapping_node",
+                                {"__name:=dense", "__ns:=" + ns, "_config:=" + test::configPath("synthetic.yaml"),
+                                 "_output_dir:=" + out},
+                                dir + "/" + ns + ".log");
+    ASSERT_TRUE(ros::service::waitForService(ns + "/geoyolo/dense_mapping/save", ros::Duration(20.0)));
+    kill(pid, sig);
+    const std::string log = dir + "/" + ns + ".log";
+    EXPECT_EQ(exitCode(pid, 20.0), 0) << "signal " << sig << ": " << readAll(log);
+    EXPECT_NE(readAll(log).find("geoyolo dense: 0 keyframes received"), std::string::npos) << readAll(log);
+  }
 }
 
 int main(int argc, char** argv) {

@@ -16,10 +16,12 @@
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/io/frame_source.h"
 #include "geoyolo_slam/ros/bag_frame_source.h"
+#include "geoyolo_slam/ros/node_main.h"
 #include "geoyolo_slam/system/slam_config.h"
 
 int main(int argc, char** argv) {
   ros::init(argc, argv, "geoyolo_player");
+  geoyolo::ros_io::shutDownOnTermAndHup();
   ros::NodeHandle nh, pnh("~");
   std::string dataset, config_path, frame_id;
   bool lockstep = true, shutdown_on_complete = true;

@@ -5,6 +5,7 @@
 #include <map>
 #include <chrono>
 #include <csignal>
+#include <cstring>
 #include <deque>
 #include <cstdio>
 #include <filesystem>
@@ -25,8 +26,10 @@
 
 namespace {
 
-std::atomic<bool> g_interrupted{false};
-void onSignal(int) { g_interrupted = true; }
+// The signal that stopped the run (0: none): SIGINT, SIGTERM or SIGHUP end
+// the frame loop, the outputs are written, and the exit code is 128 + it.
+std::atomic<int> g_signal{0};
+void onSignal(int sig) { g_signal = sig; }
 
 void usage(FILE* out) {
   std::fprintf(out,
@@ -161,8 +164,7 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "geoyolo_run: warning: %zu rgb frames have no depth within %.3f s and are skipped\n",
                    reader.unmatchedRgb(), config.camera.max_association_dt_s);
     }
-    std::signal(SIGINT, onSignal);
-    std::signal(SIGTERM, onSignal);
+    for (const int sig : {SIGINT, SIGTERM, SIGHUP}) std::signal(sig, onSignal);
 
     const auto mode = mapping == "lockstep"   ? geoyolo::system::MappingMode::kLockstep
                       : mapping == "threaded" ? geoyolo::system::MappingMode::kThreaded
@@ -268,7 +270,7 @@ int main(int argc, char** argv) {
       }
     };
     const auto t0 = std::chrono::steady_clock::now();
-    for (size_t i = 0; i < n && !g_interrupted; ++i) {
+    for (size_t i = 0; i < n && !g_signal; ++i) {
       deliver(i);
       geoyolo::io::RgbdFrame frame;
       {
@@ -320,7 +322,10 @@ int main(int argc, char** argv) {
                    pstats.keyframes_without_masks, pstats.masks_unmatched,
                    pstats.init_blind ? "; the first map was built without masks (they never came)" : "");
     }
-    if (g_interrupted) std::fprintf(stderr, "geoyolo_run: interrupted: writing outputs of %zu frames\n", processed);
+    const int stopped_by = g_signal.load();
+    if (stopped_by) {
+      std::fprintf(stderr, "geoyolo_run: %s: writing outputs of %zu frames\n", strsignal(stopped_by), processed);
+    }
     slam.finish();
     if (worker) worker->drain();
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -380,11 +385,12 @@ int main(int argc, char** argv) {
                   "{\"dataset\": \"%s\", \"config\": \"%s\", \"mapping\": \"%s\", \"frames\": %zu, \"tracked\": %zu, "
                   "\"lost\": %zu, \"relocalizations\": %zu, \"keyframes\": %zu, \"map_points\": %zu, "
                   "\"empty_depth_frames\": %zu, \"out_of_order_frames\": %zu, \"seconds\": %.2f, "
-                  "\"interrupted\": %s, \"masks\": \"%s\", \"dynamics\": \"%s\", \"mode\": \"%s\", "
+                  "\"interrupted\": %s, \"signal\": \"%s\", \"masks\": \"%s\", \"dynamics\": \"%s\", \"mode\": \"%s\", "
                   "\"late_keyframe_masks\": %zu, \"keyframes_without_masks\": %zu, \"evaluation\": ",
                   folder.c_str(), config_path.c_str(), mapping.c_str(), processed, tracked,
                   slam.tracker().framesLost(), slam.tracker().relocalizations(), slam.map().numActiveKeyFrames(),
-                  slam.map().mapPoints().size(), empty_depth, out_of_order, seconds, g_interrupted ? "true" : "false",
+                  slam.map().mapPoints().size(), empty_depth, out_of_order, seconds, stopped_by ? "true" : "false",
+                  stopped_by ? (std::string("SIG") + sigabbrev_np(stopped_by)).c_str() : "",
                   masks_arg.c_str(), geoyolo::tracking::toString(config.tracking.dynamics_mode).c_str(),
                   timing_mode.c_str(), pstats.masks_applied, pstats.keyframes_without_masks);
     geoyolo::io::writeFileAtomically((fs::path(out_dir) / "run.json").string(),
@@ -398,7 +404,7 @@ int main(int argc, char** argv) {
                            dense_points, dense->keyframes());
     std::printf("\n%s", slam.timing().table().c_str());
     std::printf("outputs in %s\n", out_dir.c_str());
-    return g_interrupted ? 130 : 0;
+    return stopped_by ? 128 + stopped_by : 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "geoyolo_run: error: %s\n", e.what());
     return 1;

@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <csignal>
 #include <cstring>
 #include <exception>
 #include <fstream>
@@ -46,6 +47,13 @@ inline std::string lowerPriority(int nice) {
   return done + (group ? ", autogroup at nice " + std::to_string(nice) : ", autogroup unchanged (write refused)");
 }
 
+/// SIGTERM and SIGHUP end the node as Ctrl-C does (roscpp itself handles
+/// SIGINT only, and `kill`, `timeout` or a closed terminal killed the node
+/// before it wrote its outputs). Call after ros::init.
+inline void shutDownOnTermAndHup() {
+  for (const int sig : {SIGTERM, SIGHUP}) std::signal(sig, [](int) { ros::requestShutdown(); });
+}
+
 /// main() of a plain ROS node around one of the wrappers (SlamRos,
 /// MappingRos, DenseRos, DetectionRos; their nodelets are HostNodelet):
 /// lowers its priority by ~nice (0: none), builds it, spins, and after
@@ -54,6 +62,7 @@ inline std::string lowerPriority(int nice) {
 template <typename Wrapper>
 int runNode(int argc, char** argv, const char* node_name, const char* what) {
   ros::init(argc, argv, node_name);
+  shutDownOnTermAndHup();
   // The handles outlive the wrapper, so roscpp is still up when the fatal
   // message of a failed start is logged (the last handle's end shuts it down).
   ros::NodeHandle nh, pnh("~");

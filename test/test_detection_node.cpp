@@ -102,19 +102,30 @@ TEST(DetectionNode, CameraFasterThanInferenceDropsStaleFramesAndKeepsStamps) {
   EXPECT_LT(lat.back(), 1000.0f);
   EXPECT_GE(with_two, 0.8 * live.stamps.size());
 
-  // Keyframes-only mode: a burst of 5 keyframe images is answered in full.
+  // Keyframes-only mode: of a burst of 5 keyframe images, the one being
+  // segmented and the newest are answered (~queue_size 1); the ones between
+  // are skipped, never answered after a newer one.
   std::set<double> kf_sent;
+  double newest = 0;
   for (int k = 0; k < 5; ++k) {
     const ros::Time stamp = ros::Time::now();
     kf_sent.insert(stamp.toSec());
+    newest = stamp.toSec();
     kf_images.publish(ros_io::toImageMsg(images[static_cast<size_t>(4 * k)], "bgr8", stamp, "camera"));
     ros::WallDuration(0.005).sleep();
   }
-  test::waitFor([&] { return keyframes.stamps.size() >= 5; }, 20.0);
-  ASSERT_EQ(keyframes.stamps.size(), 5u);
-  for (double s : keyframes.stamps) EXPECT_EQ(kf_sent.count(s), 1u);
+  test::waitFor([&] { return !keyframes.stamps.empty() && keyframes.stamps.back() == newest; }, 20.0);
+  test::waitFor([&] { return false; }, 1.0);  // nothing else comes
+  ASSERT_GE(keyframes.stamps.size(), 2u);
+  EXPECT_LT(keyframes.stamps.size(), 5u) << "keyframes that waited behind a newer one are skipped";
+  EXPECT_EQ(keyframes.stamps.back(), newest) << "the newest keyframe is always answered";
+  for (size_t i = 0; i < keyframes.stamps.size(); ++i) {
+    EXPECT_EQ(kf_sent.count(keyframes.stamps[i]), 1u);
+    if (i) EXPECT_GT(keyframes.stamps[i], keyframes.stamps[i - 1]);
+  }
   EXPECT_EQ(static_cast<size_t>(std::count_if(keyframes.persons.begin(), keyframes.persons.end(),
-                                              [](size_t p) { return p >= 2; })), 5u);
+                                              [](size_t p) { return p >= 2; })),
+            keyframes.stamps.size());
 }
 
 int main(int argc, char** argv) {

@@ -123,7 +123,9 @@ TEST(RunPanel, StartsARunFollowsItAndListsItsOutputs) {
   const std::string dir = test::makeTempDir("panel_run");
   synth::SequenceOptions o;
   o.scenario = "walking_xyz";
-  o.frames = 45;
+  // Long enough that the save asked for at frame 20 is answered before the
+  // run ends: the dense node runs at nice 10 and may be keyframes behind.
+  o.frames = 90;
   o.out_dir = dir + "/seq";
   synth::generateSequence(o);
   RunPanel panel;
@@ -149,7 +151,7 @@ TEST(RunPanel, StartsARunFollowsItAndListsItsOutputs) {
       180.0);
   EXPECT_TRUE(saved) << "the dense mapping node's save service never appeared";
   ASSERT_FALSE(panel.running()) << "the run did not end in 180 s";
-  EXPECT_EQ(most, 45) << "the progress bar followed the player";
+  EXPECT_EQ(most, o.frames) << "the progress bar followed the player";
   EXPECT_TRUE(panel.statusText().startsWith("completed. Outputs in " + QString::fromStdString(dir + "/out")))
       << panel.statusText().toStdString();
   EXPECT_NE(panel.statusText().indexOf("trajectory.txt"), -1) << panel.statusText().toStdString();

@@ -594,9 +594,9 @@ struct StopCase {
   bool via_wrapper;   // scripts/geoyolo run instead of geoyolo_run
 };
 
-class RunnerStopped : public ::testing::TestWithParam<StopCase> {
+// One synthetic dynamic sequence (240 frames) for the runner's fault tests.
+class SyntheticRun : public ::testing::Test {
  protected:
-  // One synthetic dynamic sequence for every case.
   static const std::string& sequence() {
     static const std::string seq = [] {
       synth::SequenceOptions o;
@@ -609,6 +609,8 @@ class RunnerStopped : public ::testing::TestWithParam<StopCase> {
     return seq;
   }
 };
+
+class RunnerStopped : public SyntheticRun, public ::testing::WithParamInterface<StopCase> {};
 
 TEST_P(RunnerStopped, WritesEveryOutputAndExitsWithTheSignal) {
   const StopCase c = GetParam();
@@ -691,6 +693,99 @@ INSTANTIATE_TEST_SUITE_P(Signals, RunnerStopped,
                                            StopCase{"wrapper_term", SIGTERM, true},
                                            StopCase{"wrapper_hup", SIGHUP, true}, StopCase{"timeout", 0, true}),
                          [](const ::testing::TestParamInfo<StopCase>& i) { return std::string(i.param.name); });
+
+// Runs `args` (args[0] a path), its stdout and stderr into `output`;
+// returns the exit status (-1: killed by a signal).
+int runCapturing(std::vector<std::string> args, std::string& output) {
+  int pipe_fd[2];
+  if (pipe(pipe_fd) != 0) return -1;
+  const pid_t pid = fork();
+  if (pid == 0) {
+    dup2(pipe_fd[1], STDOUT_FILENO);
+    dup2(pipe_fd[1], STDERR_FILENO);
+    close(pipe_fd[0]);
+    std::vector<char*> argv;
+    for (std::string& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    execv(argv[0], argv.data());
+    _exit(127);
+  }
+  close(pipe_fd[1]);
+  char buf[4096];
+  for (ssize_t k; (k = read(pipe_fd[0], buf, sizeof(buf))) > 0;) output.append(buf, static_cast<size_t>(k));
+  close(pipe_fd[0]);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+// The sequence of SyntheticRun, hard-linked into `dir` (its files can then
+// be replaced or removed one by one), with its list of colour images.
+std::vector<std::string> linkSequence(const std::string& from, const std::string& dir) {
+  std::filesystem::copy(from, dir, std::filesystem::copy_options::recursive |
+                                       std::filesystem::copy_options::create_hard_links);
+  std::vector<std::string> rgb;
+  std::ifstream list(dir + "/rgb.txt");
+  for (std::string l; std::getline(list, l);) {
+    if (l.empty() || l[0] == '#') continue;
+    rgb.push_back(dir + "/" + l.substr(l.find(' ') + 1));
+  }
+  return rgb;
+}
+
+std::string readRunJson(const std::string& out) {
+  std::ifstream f(out + "/run.json");
+  return std::string((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+}
+
+size_t countPoses(const std::string& path) {
+  std::ifstream traj(path);
+  size_t poses = 0;
+  for (std::string l; std::getline(traj, l);) poses += !l.empty() && l[0] != '#';
+  return poses;
+}
+
+// A truncated image mid-run is skipped with a warning and the run goes on;
+// a run of unreadable frames (the rest of the recording gone) stops it, and
+// the outputs of the frames before are written, with the reason in run.json.
+TEST_F(SyntheticRun, ABadFrameIsSkippedAndARunOfThemStopsTheRunWithItsOutputs) {
+  const std::string dir = test::makeTempDir("bad_frames");
+  const std::vector<std::string> rgb = linkSequence(sequence(), dir + "/seq");
+  ASSERT_EQ(rgb.size(), 240u);
+  const std::string bin = std::string(GEOYOLO_BIN_DIR) + "/geoyolo_run";
+  const std::string config = test::configPath("synthetic.yaml");
+
+  std::filesystem::remove(rgb[30]);
+  test::writeText(rgb[30], "\x89PNG\r\n\x1a\n truncated");
+  std::string log;
+  EXPECT_EQ(runCapturing({bin, dir + "/seq", "--config", config, "--out", dir + "/one"}, log), 0) << log;
+  EXPECT_NE(log.find("frame 30 skipped"), std::string::npos) << log;
+  std::string json = readRunJson(dir + "/one");
+  EXPECT_NE(json.find("\"bad_frames\": 1, \"stopped\": \"\""), std::string::npos) << json;
+  EXPECT_GE(countPoses(dir + "/one/trajectory.txt"), 220u) << "the frames after the bad one are tracked";
+
+  for (size_t i = 100; i < rgb.size(); ++i) std::filesystem::remove(rgb[i]);
+  log.clear();
+  EXPECT_EQ(runCapturing({bin, dir + "/seq", "--config", config, "--out", dir + "/rest"}, log), 1) << log;
+  EXPECT_NE(log.find("stopped: 10 frames in a row could not be read"), std::string::npos) << log;
+  json = readRunJson(dir + "/rest");
+  EXPECT_NE(json.find("\"bad_frames\": 11, \"stopped\": \"10 frames in a row"), std::string::npos) << json;
+  const size_t poses = countPoses(dir + "/rest/trajectory.txt");
+  EXPECT_GE(poses, 85u);
+  EXPECT_LT(poses, 100u);
+  EXPECT_GT(std::filesystem::file_size(dir + "/rest/keyframe_trajectory.txt"), 0u);
+}
+
+// An output folder that cannot be written is found before the first frame.
+TEST_F(SyntheticRun, AnUnwritableOutputFolderIsFoundBeforeTheFirstFrame) {
+  std::string log;
+  const std::string bin = std::string(GEOYOLO_BIN_DIR) + "/geoyolo_run";
+  // /sys exists and is a folder, but not even root can create a file in it.
+  EXPECT_EQ(runCapturing({bin, sequence(), "--config", test::configPath("synthetic.yaml"), "--out", "/sys"}, log), 1)
+      << log;
+  EXPECT_NE(log.find("output folder /sys is not writable"), std::string::npos) << log;
+  EXPECT_EQ(log.find("frame 25/"), std::string::npos) << "no frame was processed: " << log;
+}
 
 // Point picking (DESIGN.md 9): a click snaps to the nearest map point within
 // the radius, and the distances are those between the snapped points.

@@ -21,6 +21,17 @@ void ensureDirectory(const std::string& dir) {
   }
 }
 
+void ensureWritableDirectory(const std::string& dir) {
+  ensureDirectory(dir);
+  const std::string probe =
+      (std::filesystem::path(dir.empty() ? "." : dir) / (".geoyolo_write_test." + std::to_string(::getpid())))
+          .string();
+  const int fd = ::open(probe.c_str(), O_WRONLY | O_CREAT | O_EXCL, 0644);
+  if (fd < 0) throw Error("output folder " + dir + " is not writable: " + std::strerror(errno));
+  ::close(fd);
+  ::unlink(probe.c_str());
+}
+
 void writeFileAtomically(const std::string& path, const std::string& content) {
   const std::filesystem::path target(path);
   const std::string tmp = path + ".tmp." + std::to_string(::getpid());

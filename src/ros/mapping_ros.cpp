@@ -18,6 +18,8 @@ MappingRos::MappingRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(
   config_ = system::loadSlamConfig(config_path);
   pnh_.param<std::string>("map_frame", map_frame_, "map");
   pnh_.param<std::string>("output_dir", output_dir_, "");
+  // Checked now, not after the last frame: a run must not end with nowhere to write.
+  if (!output_dir_.empty()) io::ensureWritableDirectory(output_dir_);
   pnh_.param("map_points_period_s", map_points_period_s_, 1.0);
   camera_ = std::make_unique<camera::PinholeCamera>(config_.camera);
   server_ = std::make_unique<mapping::MappingServer>(*camera_, config_.orb, config_.mapping, &timing_);

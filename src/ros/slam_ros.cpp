@@ -33,6 +33,8 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
   pnh_.param<std::string>("map_frame", map_frame_, "map");
   pnh_.param<std::string>("camera_frame", camera_frame_, "camera");
   pnh_.param<std::string>("output_dir", output_dir_, "");
+  // Checked now, not after the last frame: a run must not end with nowhere to write.
+  if (!output_dir_.empty()) io::ensureWritableDirectory(output_dir_);
   pnh_.param("depth_factor_16uc1", depth_factor_16u_, 1000.0);
   pnh_.param("map_points_period_s", map_points_period_s_, 1.0);
   pnh_.param("publish_tracking_image", publish_image_, true);

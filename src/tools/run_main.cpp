@@ -13,6 +13,7 @@
 
 #include "geoyolo_slam/common/cli.h"
 #include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/common/json.h"
 #include "geoyolo_slam/dense/dense_config.h"
 #include "geoyolo_slam/detection/mask_source.h"
 #include "geoyolo_slam/detection/yolo_segmenter.h"
@@ -30,6 +31,10 @@ namespace {
 // the frame loop, the outputs are written, and the exit code is 128 + it.
 std::atomic<int> g_signal{0};
 void onSignal(int sig) { g_signal = sig; }
+
+// Frames that cannot be read in a row before the run stops (and writes the
+// outputs of the frames before them).
+constexpr size_t kMaxConsecutiveBadFrames = 10;
 
 void usage(FILE* out) {
   std::fprintf(out,
@@ -159,7 +164,7 @@ int main(int argc, char** argv) {
     geoyolo::system::FramePipeline::configure(config, timing);
     const auto source = geoyolo::ros_io::openFrameSource(folder, config.camera);
     const geoyolo::io::FrameSource& reader = *source;
-    geoyolo::io::ensureDirectory(out_dir);
+    geoyolo::io::ensureWritableDirectory(out_dir);  // before the first frame, not after the last
     if (reader.unmatchedRgb() > 0) {
       std::fprintf(stderr, "geoyolo_run: warning: %zu rgb frames have no depth within %.3f s and are skipped\n",
                    reader.unmatchedRgb(), config.camera.max_association_dt_s);
@@ -269,19 +274,38 @@ int main(int argc, char** argv) {
         in_flight.pop_front();
       }
     };
+    size_t bad_frames = 0, consecutive_bad = 0, good_frames = 0;
+    std::string stop_reason;  // why the frame loop ended early (empty: it did not, or a signal)
     const auto t0 = std::chrono::steady_clock::now();
     for (size_t i = 0; i < n && !g_signal; ++i) {
       deliver(i);
       geoyolo::io::RgbdFrame frame;
-      {
+      std::string bad;  // why this frame cannot be used (empty: it can)
+      try {
         geoyolo::ScopedTimer t(&slam.timing(), "io.read_frame");
         frame = reader.load(i);
+      } catch (const std::exception& e) {
+        bad = e.what();
       }
-      if (frame.bgr.cols != config.camera.width || frame.bgr.rows != config.camera.height) {
-        throw geoyolo::Error("image " + frame.rgb_path + " is " + std::to_string(frame.bgr.cols) + "x" +
-                             std::to_string(frame.bgr.rows) + " but " + config_path + " says " +
-                             std::to_string(config.camera.width) + "x" + std::to_string(config.camera.height));
+      if (bad.empty() && (frame.bgr.cols != config.camera.width || frame.bgr.rows != config.camera.height)) {
+        bad = "image " + frame.rgb_path + " is " + std::to_string(frame.bgr.cols) + "x" +
+              std::to_string(frame.bgr.rows) + " but " + config_path + " says " +
+              std::to_string(config.camera.width) + "x" + std::to_string(config.camera.height);
+        if (good_frames == 0) throw geoyolo::Error(bad);  // the config, not a frame, is wrong
       }
+      if (!bad.empty()) {
+        // A missing, truncated or odd frame is skipped; a run of them ends
+        // the loop, and the outputs of the frames before are written.
+        ++bad_frames;
+        if (bad_frames <= 5) std::fprintf(stderr, "geoyolo_run: warning: frame %zu skipped: %s\n", i, bad.c_str());
+        if (++consecutive_bad >= kMaxConsecutiveBadFrames) {
+          stop_reason = std::to_string(consecutive_bad) + " frames in a row could not be read (last: " + bad + ")";
+          break;
+        }
+        continue;
+      }
+      consecutive_bad = 0;
+      ++good_frames;
       if (frame.stamp <= last_stamp) {
         ++out_of_order;
         std::fprintf(stderr, "geoyolo_run: warning: %s is not newer than the previous frame: skipped\n",
@@ -380,17 +404,20 @@ int main(int argc, char** argv) {
       std::snprintf(buf, sizeof(buf), "}, \"precision\": %.4f, \"recall\": %.4f}", precision, recall);
       motion_json += buf;
     }
-    char summary[1024];
+    char summary[8192];  // paths and the stop reason included
     std::snprintf(summary, sizeof(summary),
                   "{\"dataset\": \"%s\", \"config\": \"%s\", \"mapping\": \"%s\", \"frames\": %zu, \"tracked\": %zu, "
                   "\"lost\": %zu, \"relocalizations\": %zu, \"keyframes\": %zu, \"map_points\": %zu, "
                   "\"empty_depth_frames\": %zu, \"out_of_order_frames\": %zu, \"seconds\": %.2f, "
-                  "\"interrupted\": %s, \"signal\": \"%s\", \"masks\": \"%s\", \"dynamics\": \"%s\", \"mode\": \"%s\", "
+                  "\"interrupted\": %s, \"signal\": \"%s\", \"bad_frames\": %zu, \"stopped\": \"%s\", "
+                  "\"masks\": \"%s\", \"dynamics\": \"%s\", \"mode\": \"%s\", "
                   "\"late_keyframe_masks\": %zu, \"keyframes_without_masks\": %zu, \"evaluation\": ",
-                  folder.c_str(), config_path.c_str(), mapping.c_str(), processed, tracked,
+                  geoyolo::jsonEscape(folder).c_str(), geoyolo::jsonEscape(config_path).c_str(), mapping.c_str(),
+                  processed, tracked,
                   slam.tracker().framesLost(), slam.tracker().relocalizations(), slam.map().numActiveKeyFrames(),
                   slam.map().mapPoints().size(), empty_depth, out_of_order, seconds, stopped_by ? "true" : "false",
-                  stopped_by ? (std::string("SIG") + sigabbrev_np(stopped_by)).c_str() : "",
+                  stopped_by ? (std::string("SIG") + sigabbrev_np(stopped_by)).c_str() : "", bad_frames,
+                  geoyolo::jsonEscape(stop_reason).c_str(),
                   masks_arg.c_str(), geoyolo::tracking::toString(config.tracking.dynamics_mode).c_str(),
                   timing_mode.c_str(), pstats.masks_applied, pstats.keyframes_without_masks);
     geoyolo::io::writeFileAtomically((fs::path(out_dir) / "run.json").string(),
@@ -404,6 +431,11 @@ int main(int argc, char** argv) {
                            dense_points, dense->keyframes());
     std::printf("\n%s", slam.timing().table().c_str());
     std::printf("outputs in %s\n", out_dir.c_str());
+    if (!stop_reason.empty()) {
+      std::fprintf(stderr, "geoyolo_run: error: stopped: %s; the outputs of %zu frames are written\n",
+                   stop_reason.c_str(), processed);
+      return 1;
+    }
     return stopped_by ? 128 + stopped_by : 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "geoyolo_run: error: %s\n", e.what());

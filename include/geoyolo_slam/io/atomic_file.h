@@ -15,4 +15,10 @@ void writeFileAtomically(const std::string& path, const std::string& content);
 /// Creates `dir` and its parents if needed; throws geoyolo::Error on failure.
 void ensureDirectory(const std::string& dir);
 
+/// ensureDirectory(), then proves that a file can be created in `dir` (a
+/// probe file, removed at once): a run checks its output folder before the
+/// first frame instead of failing after the last. Throws geoyolo::Error
+/// naming the folder and the reason.
+void ensureWritableDirectory(const std::string& dir);
+
 }  // namespace geoyolo::io

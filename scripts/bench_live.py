@@ -157,6 +157,12 @@ def main():
     gt = None if a.dataset.endswith(".bag") else os.path.join(a.dataset, "groundtruth.txt")
     total = count_frames(a.dataset)
     seconds = recording_seconds(a.dataset)
+    for arg in a.launch_args:  # played faster or slower: the window scales
+        if arg.startswith("rate:=") and seconds is not None:
+            try:
+                seconds /= float(arg[len("rate:="):])
+            except (ValueError, ZeroDivisionError):
+                fail(f"{arg}: the rate must be a positive number")
     launch, source_arg = launch_for(a.config)
     base = a.out or tempfile.mkdtemp(prefix="geoyolo_bench_live_")
     os.makedirs(base, exist_ok=True)
@@ -206,9 +212,9 @@ def main():
         print(f"run {k + 1}: ATE {r['ate'] if r['ate'] is not None else float('nan'):.4f} m, "
               f"{r['tracked']}/{total or '?'} frames tracked, {r['made']} keyframes made ({r['keyframes']} kept), "
               f"{r['masks']} keyframe masks, tracking {r['track_med']:.1f} ms", flush=True)
-        print("  CPU while playing, % of one core: " + ", ".join(
-            f"{n.replace('geoyolo_', '')} {c:.0f}" for n, c in sorted(r["cpu"].items(), key=lambda x: -x[1])),
-            flush=True)
+        print("  CPU while playing, % of one core: " + (", ".join(
+            f"{n.replace('geoyolo_', '')} {c:.0f}" for n, c in sorted(r["cpu"].items(), key=lambda x: -x[1]))
+            or "not measured (the player's start line was not seen)"), flush=True)
 
     print(f"\n{a.runs} live runs of {a.dataset} at 1x ({launch}, default arguments"
           f"{' + ' + ' '.join(a.launch_args) if a.launch_args else ''}); outputs in {base}\n")

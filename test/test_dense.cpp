@@ -588,6 +588,15 @@ TEST(DenseConfig, ReadsTheDenseSectionAndRejectsBadValues) {
 // `scripts/geoyolo run` (which execs it), or by `timeout`: it exits with
 // 128 + the signal (timeout: 124) and every output is there and loads
 // (trajectories, run.json naming the signal, the sparse and dense maps).
+// In a forked child: runs `args` (args[0] a path); never returns.
+[[noreturn]] void execArgs(std::vector<std::string> args) {
+  std::vector<char*> argv;
+  for (std::string& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  execv(argv[0], argv.data());
+  _exit(127);
+}
+
 struct StopCase {
   const char* name;
   int sig;            // sent once frame 50 is reported (0: `timeout` sends it)
@@ -638,11 +647,7 @@ TEST_P(RunnerStopped, WritesEveryOutputAndExitsWithTheSignal) {
     // from inside the tests).
     setenv("GEOYOLO_NO_BUILD", "1", 1);
     setenv("GEOYOLO_WS", (std::filesystem::path(GEOYOLO_BIN_DIR) / "../../..").lexically_normal().c_str(), 1);
-    std::vector<char*> argv;
-    for (std::string& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    execv(argv[0], argv.data());
-    _exit(127);
+    execArgs(args);
   }
   close(pipe_fd[1]);
   FILE* child_out = fdopen(pipe_fd[0], "r");
@@ -704,11 +709,7 @@ int runCapturing(std::vector<std::string> args, std::string& output) {
     dup2(pipe_fd[1], STDOUT_FILENO);
     dup2(pipe_fd[1], STDERR_FILENO);
     close(pipe_fd[0]);
-    std::vector<char*> argv;
-    for (std::string& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    execv(argv[0], argv.data());
-    _exit(127);
+    execArgs(args);
   }
   close(pipe_fd[1]);
   char buf[4096];

@@ -40,6 +40,7 @@ add_library(geoyolo_core
   src/synth/renderer.cpp
   src/synth/sequence.cpp
   src/common/timing.cpp
+  src/common/yaml_read.cpp
   src/camera/pinhole_camera.cpp
   src/features/orb_extractor.cpp
   src/features/pattern_learning.cpp
@@ -59,6 +60,7 @@ add_library(geoyolo_core
   src/system/frame_pipeline.cpp
   src/detection/segmentation.cpp
   src/detection/yolo_segmenter.cpp
+  src/detection/onnx_shape.cpp
   src/detection/mask_source.cpp
   src/dynamics/motion_check.cpp
 )

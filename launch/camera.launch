@@ -14,7 +14,7 @@
   <arg name="measure" default="$(arg rviz)" doc="measure node: clicked points snap to the static cloud, distances logged and drawn"/>
   <arg name="output_dir" default="$(env HOME)/.ros/geoyolo"/>
   <arg name="model" default="$(optenv GEOYOLO_MODEL)" doc="YOLOv8-seg ONNX; empty: no detection (static-world SLAM)"/>
-  <arg name="model_size" default="320"/>
+  <arg name="model_size" default="0" doc="YOLO input size; 0: read from the ONNX model"/>
   <arg name="detection" default="$(eval arg('model') != '')"/>
   <arg name="keyframe_masks" default="true"
        doc="true: keyframes only, masks applied late (never waits); false: every frame waits for its masks (frames dropped)"/>

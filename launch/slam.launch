@@ -15,7 +15,7 @@
   <arg name="nodelet" default="false" doc="run detection, SLAM and dense mapping as nodelets in one manager"/>
   <arg name="detection" default="false" doc="run the YOLOv8-seg detection node: dynamic objects handled"/>
   <arg name="model" default="$(optenv GEOYOLO_MODEL)" doc="YOLOv8-seg ONNX (e.g. ../shared/models/yolov8n-seg-320.onnx)"/>
-  <arg name="model_size" default="320"/>
+  <arg name="model_size" default="0" doc="YOLO input size; 0: read from the ONNX model"/>
   <arg name="dense" default="true" doc="run the dense mapping node: static cloud and OctoMap, saved to output_dir"/>
   <arg name="keyframe_masks" default="true"
        doc="true: keyframes are segmented, tracking never waits and applies their masks late (lockstep: the same, with the

@@ -11,7 +11,7 @@
   <arg name="nodelet" default="false"/>
   <arg name="detection" default="true" doc="dynamic objects: YOLOv8-seg masks (needs model:=)"/>
   <arg name="model" default="$(optenv GEOYOLO_MODEL)"/>
-  <arg name="model_size" default="320"/>
+  <arg name="model_size" default="0" doc="YOLO input size; 0: read from the ONNX model"/>
   <arg name="keyframe_masks" default="true"
        doc="true: keyframes are segmented, tracking never waits and applies their masks late; false: every frame waits for its own masks (~masks:=sync)"/>
   <arg name="dense" default="true" doc="dense static map (geoyolo/static_cloud, static_cloud.ply in output_dir)"/>

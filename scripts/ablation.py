@@ -30,7 +30,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("sequences", nargs="+")
     ap.add_argument("--model", default=os.path.join(os.path.dirname(ROOT), "shared", "models", "yolov8n-seg-320.onnx"))
-    ap.add_argument("--model-size", default="320")
+    ap.add_argument("--model-size", default="0", help="0: read from the model")
     ap.add_argument("--out", default=os.path.join(ROOT, "out", "ablation"))
     ap.add_argument("--mapping", default="lockstep")
     a = ap.parse_args()

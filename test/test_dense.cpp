@@ -582,6 +582,23 @@ TEST(DenseConfig, ReadsTheDenseSectionAndRejectsBadValues) {
   test::writeText(dir + "/type.yaml", "dense:\n  restore: maybe\n");
   EXPECT_THROW(dense::loadDenseParams(dir + "/type.yaml"), Error);
   EXPECT_NO_THROW(dense::loadDenseParams(test::configPath("bonn.yaml")));
+  auto message = [](const std::string& path) {
+    try {
+      dense::loadDenseParams(path);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  test::writeText(dir + "/typo.yaml", "dense:\n  voxel: 0.03\n");
+  EXPECT_NE(message(dir + "/typo.yaml").find("dense: unknown key 'voxel' (did you mean 'voxel_m'?)"),
+            std::string::npos) << message(dir + "/typo.yaml");
+  test::writeText(dir + "/range.yaml", "dense:\n  min_depth_m: 0.5\n  max_depth_m: 0.4\n");
+  EXPECT_NE(message(dir + "/range.yaml").find("'min_depth_m' must be below 'max_depth_m'"), std::string::npos)
+      << message(dir + "/range.yaml");
+  test::writeText(dir + "/section.yaml", "dence:\n  voxel_m: 0.03\n");
+  EXPECT_NE(message(dir + "/section.yaml").find("unknown section 'dence' (did you mean 'dense'?)"),
+            std::string::npos) << message(dir + "/section.yaml");
 }
 
 // The runner stopped mid-run by a signal, sent to the binary itself or to

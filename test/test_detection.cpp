@@ -76,6 +76,44 @@ TEST(YoloSegmenter, ZidaneHasTwoPersonsAtBothSizes) {
   EXPECT_EQ(countClass(s320.segment(img), "person", 0.5f), 2);
 }
 
+// The input size comes from the ONNX file itself (the graph's first input,
+// 1x3xSxS), so `--model yolov8n-seg-640.onnx` needs no size flag.
+TEST(YoloSegmenter, ReadsTheInputSizeFromTheModel) {
+  GEOYOLO_REQUIRE_SHARED("models/yolov8n-seg-320.onnx");
+  EXPECT_EQ(detection::onnxSquareInputSize(model(320)), 320);
+  EXPECT_EQ(detection::onnxSquareInputSize(model(640)), 640);
+  detection::SegmenterParams p;
+  p.model_path = model(640);
+  EXPECT_EQ(detection::YoloSegmenter(p).params().input_size, 640);
+  const std::string dir = test::makeTempDir("onnx");
+  test::writeText(dir + "/text.onnx", "this is not an onnx file");
+  EXPECT_EQ(detection::onnxSquareInputSize(dir + "/text.onnx"), 0);
+  EXPECT_EQ(detection::onnxSquareInputSize(dir + "/missing.onnx"), 0);
+  // A truncated copy of a real model: no crash, no size.
+  std::ifstream in(model(320), std::ios::binary);
+  std::string head(64, '\0');
+  in.read(&head[0], static_cast<std::streamsize>(head.size()));
+  test::writeText(dir + "/truncated.onnx", head);
+  EXPECT_EQ(detection::onnxSquareInputSize(dir + "/truncated.onnx"), 0);
+  // A hand-made graph input with a symbolic batch and a 1x3x256x256 image.
+  auto field = [](int number, const std::string& bytes) {
+    std::string out(1, static_cast<char>(number << 3 | 2));
+    out += static_cast<char>(bytes.size());  // every length here is below 128
+    return out + bytes;
+  };
+  auto dim = [&](int v) {  // Dimension.dim_value, varint 256 = 0x80 0x02
+    std::string varint = v < 128 ? std::string(1, static_cast<char>(v)) : std::string("\x80\x02", 2);
+    return field(1, std::string(1, '\x08') + varint);
+  };
+  const std::string shape = field(1, field(2, "N")) + dim(3) + dim(256) + dim(256);
+  const std::string input = field(1, "images") + field(2, field(1, field(2, shape)));
+  test::writeText(dir + "/made.onnx", field(7, field(11, input)));
+  EXPECT_EQ(detection::onnxSquareInputSize(dir + "/made.onnx"), 256);
+  const std::string dynamic = field(1, field(2, "N")) + dim(3) + field(1, field(2, "H")) + field(1, field(2, "W"));
+  test::writeText(dir + "/dynamic.onnx", field(7, field(11, field(2, field(1, field(2, dynamic))))));
+  EXPECT_EQ(detection::onnxSquareInputSize(dir + "/dynamic.onnx"), 0);
+}
+
 TEST(YoloSegmenter, BothSeatedPersonsInTumSittingFrames) {
   GEOYOLO_REQUIRE_SHARED("data/tum_fr3_sitting_xyz_rgb20/rgb");
   int frames = 0, both = 0;
@@ -105,9 +143,10 @@ TEST(YoloSegmenter, BadModelsAndImagesGiveClearErrors) {
   test::writeText(dir + "/corrupt.onnx", "this is not an onnx file");
   EXPECT_NE(message([&] { detection::YoloSegmenter s({dir + "/corrupt.onnx", 640}); }).find("cannot load model"),
             std::string::npos);
-  // The 320 model run at 640 does not produce the expected shapes.
+  // The 320 model asked to run at 640: the size is read from the file, and a
+  // size that disagrees names both (it failed in forward() before).
   const std::string wrong = message([] { detection::YoloSegmenter s({model(320), 640}); });
-  EXPECT_NE(wrong.find("does not take a 640x640 input"), std::string::npos) << wrong;
+  EXPECT_NE(wrong.find("was exported for a 320x320 input, not 640"), std::string::npos) << wrong;
   EXPECT_NE(message([] { segmenter640().segment(cv::Mat()); }).find("empty image"), std::string::npos);
   EXPECT_NE(message([] { segmenter640().segment(cv::Mat(480, 640, CV_8UC1, cv::Scalar(9))); }).find("BGR8"),
             std::string::npos);

@@ -5,6 +5,8 @@
 
 #include <cmath>
 #include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <opencv2/imgcodecs.hpp>
 
 #include "geoyolo_slam/common/error.h"
@@ -12,6 +14,7 @@
 #include "geoyolo_slam/io/depth.h"
 #include "geoyolo_slam/io/trajectory_io.h"
 #include "geoyolo_slam/io/tum_dataset.h"
+#include "geoyolo_slam/system/slam_config.h"
 #include "test_support.h"
 
 namespace fs = std::filesystem;
@@ -57,8 +60,69 @@ TEST(CameraConfig, ErrorsNameFileAndKey) {
   writeText(dir + "/nofx.yaml", "camera:\n  width: 640\n  height: 480\n  fy: 1\n  cx: 1\n  cy: 1\n");
   EXPECT_ERROR_WITH(io::loadCameraConfig(dir + "/nofx.yaml"), "'fx'");
   writeText(dir + "/badenc.yaml",
-            "camera: {width: 640, height: 480, fx: 1, fy: 1, cx: 1, cy: 1}\ndepth: {encoding: 8UC1}\n");
+            "camera: {width: 640, height: 480, fx: 500, fy: 500, cx: 320, cy: 240}\ndepth: {encoding: 8UC1}\n");
   EXPECT_ERROR_WITH(io::loadCameraConfig(dir + "/badenc.yaml"), "8UC1");
+}
+
+namespace {
+
+// A shipped config with one line replaced (or a line added under a section).
+std::string editedConfig(const std::string& dir, const std::string& name, const std::string& from,
+                         const std::string& to) {
+  std::ifstream in(configPath("bonn.yaml"));
+  std::stringstream text;
+  text << in.rdbuf();
+  std::string s = text.str();
+  const size_t at = s.find(from);
+  EXPECT_NE(at, std::string::npos) << from;
+  if (at != std::string::npos) s.replace(at, from.size(), to);
+  const std::string path = dir + "/" + name + ".yaml";
+  writeText(path, s);
+  return path;
+}
+
+}  // namespace
+
+// A misspelt key or section was ignored (the default ran instead, without a
+// word); values no camera or tracker can have were accepted (cx: 99999 ran
+// to an ATE of 4 m). Both are errors naming the file, section and key.
+TEST(Config, UnknownKeysAndSectionsAreErrorsWithTheNearestName) {
+  const std::string dir = makeTempDir("cfg_keys");
+  EXPECT_NO_THROW(system::loadSlamConfig(configPath("bonn.yaml")));
+  EXPECT_ERROR_WITH(system::loadSlamConfig(editedConfig(dir, "orb", "n_features:", "n_featurs:")),
+                    "orb: unknown key 'n_featurs' (did you mean 'n_features'?)");
+  EXPECT_ERROR_WITH(system::loadSlamConfig(editedConfig(dir, "section", "tracking:", "trackng:")),
+                    "unknown section 'trackng' (did you mean 'tracking'?)");
+  EXPECT_ERROR_WITH(io::loadCameraConfig(editedConfig(dir, "cam", "  fps: 30", "  fps: 30\n  k1: 0.1")),
+                    "camera: unknown key 'k1'");
+  // Far from every name: no guess.
+  try {
+    system::loadSlamConfig(editedConfig(dir, "far", "mapping:\n", "mapping:\n  completely_different: 1\n"));
+    ADD_FAILURE() << "no error for an unknown key";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("unknown key 'completely_different'"), std::string::npos) << e.what();
+    EXPECT_EQ(std::string(e.what()).find("did you mean"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Config, ValuesOutsideTheirRangeAreErrors) {
+  const std::string dir = makeTempDir("cfg_range");
+  EXPECT_ERROR_WITH(io::loadCameraConfig(editedConfig(dir, "cx", "cx: 315.593520", "cx: 99999")),
+                    "principal point (cx, cy) must lie inside the 640x480 image");
+  EXPECT_ERROR_WITH(io::loadCameraConfig(editedConfig(dir, "fx", "fx: 542.822841", "fx: 5.4")), "fx and fy must lie in");
+  EXPECT_ERROR_WITH(system::loadSlamConfig(editedConfig(dir, "inl", "min_inliers: 30", "min_inliers: 0")),
+                    "tracking: 'min_inliers' is 0, outside 6 .. 100000");
+  EXPECT_ERROR_WITH(system::loadSlamConfig(editedConfig(dir, "fast", "fast_threshold_low: 7", "fast_threshold_low: 40")),
+                    "'fast_threshold_low' is 40, outside 1 .. 20");
+  EXPECT_ERROR_WITH(system::loadSlamConfig(editedConfig(dir, "ratio", "keyframe_ref_ratio: 0.75", "keyframe_ref_ratio: 7.5")),
+                    "'keyframe_ref_ratio' is 7.5");
+  EXPECT_ERROR_WITH(system::loadSlamConfig(editedConfig(dir, "alpha", "alpha: 0.9", "alpha: 1.0")), "'alpha' is 1");
+  EXPECT_ERROR_WITH(system::loadSlamConfig(editedConfig(dir, "mode", "mode: full", "mode: fulll")),
+                    "dynamics: unknown dynamics mode");
+  // The same values in range load.
+  const system::SlamConfig ok =
+      system::loadSlamConfig(editedConfig(dir, "ok", "min_inliers: 30", "min_inliers: 6"));
+  EXPECT_EQ(ok.tracking.min_inliers, 6);
 }
 
 TEST(Depth, Decodes16BitWithFactor) {
@@ -181,6 +245,14 @@ TEST(TumDataset, BadInputGivesErrorsNamingTheFile) {
   EXPECT_ERROR_WITH(io::TumDatasetReader(dir, opt), "no rgb/depth pair");
   writeText(dir + "/rgb.txt", "1.0\n");
   EXPECT_ERROR_WITH(io::TumDatasetReader(dir, opt), "rgb.txt:1");
+  // Timestamps parsed whole: "15x8..." was read as 15 and the frame skipped
+  // for "no depth within 0.020 s"; a repeated stamp had the same wrong cause.
+  writeText(dir + "/rgb.txt", "# c\n15x8339820.44382 rgb/1.png\n");
+  EXPECT_ERROR_WITH(io::TumDatasetReader(dir, opt), "rgb.txt:2: timestamp '15x8339820.44382' is not a number");
+  writeText(dir + "/rgb.txt", "1.0 rgb/1.png\n2.0 rgb/2.png\n1.000 rgb/3.png\n");
+  EXPECT_ERROR_WITH(io::TumDatasetReader(dir, opt), "rgb.txt:3: timestamp 1.000 repeats line 1");
+  writeText(dir + "/rgb.txt", "-4 rgb/1.png\n");
+  EXPECT_ERROR_WITH(io::TumDatasetReader(dir, opt), "timestamp '-4' is not a number of seconds");
   // Listed but unreadable PNG.
   fs::create_directories(dir + "/rgb");
   fs::create_directories(dir + "/depth");
@@ -226,6 +298,10 @@ TEST(Trajectory, RejectsNaNAndMalformedLines) {
   EXPECT_FALSE(fs::exists(dir + "/nan.txt"));
   writeText(dir + "/bad.txt", "# header\n1.0 0 0 0 0 0 0 1\n2.0 0 0\n");
   EXPECT_ERROR_WITH(io::readTumTrajectory(dir + "/bad.txt"), "bad.txt:3");
+  writeText(dir + "/typo.txt", "1.0 0 0 0 0 0 0 1\n2.0 0 0 0x5 0 0 0 1\n");
+  EXPECT_ERROR_WITH(io::readTumTrajectory(dir + "/typo.txt"), "typo.txt:2: '0x5' is not a number");
+  writeText(dir + "/stamp.txt", "15x8339820.44382 0 0 0 0 0 0 1\n");
+  EXPECT_ERROR_WITH(io::readTumTrajectory(dir + "/stamp.txt"), "'15x8339820.44382' is not a number");
   writeText(dir + "/nanread.txt", "1.0 nan 0 0 0 0 0 1\n");
   EXPECT_ERROR_WITH(io::readTumTrajectory(dir + "/nanread.txt"), "non-finite");
   EXPECT_ERROR_WITH(io::writeTumTrajectory("/proc/geoyolo/not/writable.txt", io::Trajectory{}),

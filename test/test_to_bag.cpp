@@ -8,11 +8,13 @@
 #include <tf2_msgs/TFMessage.h>
 
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <map>
 
 #include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/ros/bag_frame_source.h"
 #include "geoyolo_slam/ros/tum_bag_writer.h"
 #include "geoyolo_slam/synth/sequence.h"
 #include "test_support.h"
@@ -105,4 +107,69 @@ TEST(ToBag, UnwritablePathAndWrongImageSize) {
   }
   EXPECT_FALSE(std::filesystem::exists(dir + "/wrong.bag"));
   EXPECT_FALSE(std::filesystem::exists(dir + "/wrong.bag.partial"));
+}
+
+namespace {
+
+std::string commandOutput(const std::string& command) {
+  std::string out;
+  if (FILE* p = popen(command.c_str(), "r")) {
+    char buf[512];
+    while (fgets(buf, sizeof buf, p)) out += buf;
+    pclose(p);
+  }
+  return out;
+}
+
+}  // namespace
+
+// A bag says which camera it is: its camera_info replaces the intrinsics of
+// a config guessed from the file name (the same Bonn bag renamed crowd.bag
+// ran with the TUM fr3 camera), with a warning naming both; the OpenNI
+// defaults the official TUM bags carry never replace a calibration; and the
+// wrapper picks the config whose camera matches the bag's.
+TEST(ToBag, CameraInfoOfTheBagWinsOverAGuessedConfig) {
+  const std::string dir = test::makeTempDir("baginfo");
+  synth::SequenceOptions o;
+  o.frames = 2;
+  o.out_dir = dir + "/seq";
+  synth::generateSequence(o);
+  const io::CameraConfig bonn = io::loadCameraConfig(test::configPath("bonn.yaml"));
+  const io::TumDatasetReader reader(o.out_dir, {bonn.max_association_dt_s, bonn.depth});
+  const std::string bag = dir + "/crowd.bag";
+  ros_io::writeTumBag(reader, bonn, bag);
+
+  const ros_io::BagFrameSource source(bag, 0.02);
+  const io::RecordedCamera* recorded = source.recordedCamera();
+  ASSERT_NE(recorded, nullptr);
+  EXPECT_DOUBLE_EQ(recorded->fx, bonn.fx);
+  EXPECT_DOUBLE_EQ(recorded->cy, bonn.cy);
+  EXPECT_DOUBLE_EQ(recorded->distortion[0], bonn.distortion[0]);
+  io::CameraConfig guessed = io::loadCameraConfig(test::configPath("tum_fr3.yaml"));
+  const std::string warning = io::adoptRecordedCamera(guessed, *recorded);
+  EXPECT_NE(warning.find("disagrees with config 'tum_fr3'"), std::string::npos) << warning;
+  EXPECT_NE(warning.find("fx 542.82"), std::string::npos) << warning;
+  EXPECT_DOUBLE_EQ(guessed.fx, bonn.fx);
+  EXPECT_DOUBLE_EQ(guessed.distortion[0], bonn.distortion[0]);
+  EXPECT_EQ(io::adoptRecordedCamera(guessed, *recorded), "") << "the same camera again: no warning";
+
+  // The driver defaults keep the config's calibration.
+  io::RecordedCamera openni = *recorded;
+  openni.fx = openni.fy = 525.0, openni.cx = 319.5, openni.cy = 239.5;
+  openni.distortion = {};
+  io::CameraConfig fr1 = io::loadCameraConfig(test::configPath("tum_fr1.yaml"));
+  EXPECT_NE(io::adoptRecordedCamera(fr1, openni).find("uncalibrated OpenNI defaults"), std::string::npos);
+  EXPECT_DOUBLE_EQ(fr1.fx, 517.306408);
+  // Recorded intrinsics that are no camera's are an error, not adopted.
+  io::RecordedCamera bad = *recorded;
+  bad.cx = 99999;
+  EXPECT_THROW(io::adoptRecordedCamera(fr1, bad), Error);
+
+  const std::string script = std::string(GEOYOLO_SCRIPTS_DIR) + "/config_for_bag.py";
+  const std::string chosen = commandOutput("/usr/bin/python3 " + script + " " + bag + " " + GEOYOLO_CONFIG_DIR);
+  EXPECT_NE(chosen.find("/bonn.yaml"), std::string::npos) << chosen;
+  // A synthetic sequence's camera is the OpenNI default: the name decides.
+  const io::CameraConfig synthetic = io::loadCameraConfig(test::configPath("synthetic.yaml"));
+  ros_io::writeTumBag(reader, synthetic, dir + "/synthetic.bag");
+  EXPECT_EQ(commandOutput("/usr/bin/python3 " + script + " " + dir + "/synthetic.bag " + GEOYOLO_CONFIG_DIR), "");
 }

@@ -7,41 +7,32 @@ namespace geoyolo::dense {
 
 DenseParams loadDenseParams(const std::string& yaml_path) {
   DenseParams p;
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(yaml_path);
-  } catch (const YAML::Exception& e) {
-    throw Error("cannot read " + yaml_path + ": " + e.what());
-  }
-  const std::string w = yaml_path + " dense";
-  const YAML::Node d = root["dense"];
-  using yaml::read;
-  read(d, "remove_moving", p.remove_moving, w);
-  read(d, "restore", p.restore, w);
-  read(d, "drop_undecided_prior_dynamic", p.drop_undecided_prior_dynamic, w);
-  read(d, "mask_dilation_px", p.mask_dilation_px, w);
-  read(d, "source_keyframes", p.source_keyframes, w);
-  read(d, "max_image_keyframes", p.max_image_keyframes, w);
-  read(d, "pixel_step", p.pixel_step, w);
-  read(d, "voxel_m", p.voxel_m, w);
-  read(d, "sor_k", p.sor_k, w);
-  read(d, "sor_std", p.sor_std, w);
-  read(d, "octomap", p.octomap, w);
-  read(d, "octomap_resolution_m", p.octomap_resolution_m, w);
-  read(d, "carve_cloud", p.carve_cloud, w);
+  const YAML::Node root = yaml::loadConfigFile(yaml_path);
+  yaml::Section d(root, "dense", yaml_path);
+  const std::string& w = d.where();
+  d.read("remove_moving", p.remove_moving);
+  d.read("restore", p.restore);
+  d.read("drop_undecided_prior_dynamic", p.drop_undecided_prior_dynamic);
+  d.read("mask_dilation_px", p.mask_dilation_px, 0, 100);
+  d.read("source_keyframes", p.source_keyframes, 0, 1000);
+  d.read("max_image_keyframes", p.max_image_keyframes, 1, 100000);
+  d.read("pixel_step", p.pixel_step, 1, 64);
+  d.read("voxel_m", p.voxel_m, 0.001, 10.0);
+  d.read("sor_k", p.sor_k, 0, 1000);
+  d.read("sor_std", p.sor_std, 0.0, 100.0);
+  d.read("octomap", p.octomap);
+  d.read("octomap_resolution_m", p.octomap_resolution_m, 0.005, 10.0);
+  d.read("carve_cloud", p.carve_cloud);
   RestorationParams& r = p.restoration;
-  read(d, "multi_view_fill", r.multi_view, w);
-  read(d, "interpolate", r.interpolate, w);
-  read(d, "lambda_colour", r.lambda_colour, w);
-  read(d, "lambda_depth", r.lambda_depth, w);
-  read(d, "max_search_px", r.max_search_px, w);
-  read(d, "min_depth_m", r.min_depth_m, w);
-  read(d, "max_depth_m", r.max_depth_m, w);
-  yaml::requirePositive(p.voxel_m, "voxel_m", w);
-  yaml::requirePositive(p.octomap_resolution_m, "octomap_resolution_m", w);
-  yaml::requirePositive(p.pixel_step, "pixel_step", w);
-  yaml::requirePositive(r.max_depth_m, "max_depth_m", w);
-  if (r.lambda_colour < 0 || r.lambda_depth < 0) throw Error(w + ": lambda_colour and lambda_depth must be >= 0");
+  d.read("multi_view_fill", r.multi_view);
+  d.read("interpolate", r.interpolate);
+  d.read("lambda_colour", r.lambda_colour, 0.0, 1e6);
+  d.read("lambda_depth", r.lambda_depth, 0.0, 1e6);
+  d.read("max_search_px", r.max_search_px, 1, 10000);
+  d.read("min_depth_m", r.min_depth_m, 0.0, 100.0);
+  d.read("max_depth_m", r.max_depth_m, 0.01, 100.0);
+  d.finish();
+  if (r.min_depth_m >= r.max_depth_m) throw Error(w + ": 'min_depth_m' must be below 'max_depth_m'");
   if (p.max_image_keyframes < p.source_keyframes)
     throw Error(w + ": 'max_image_keyframes' must be at least 'source_keyframes'");
   return p;

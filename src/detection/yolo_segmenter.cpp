@@ -20,8 +20,6 @@ double msSince(std::chrono::steady_clock::time_point t0) {
 
 YoloSegmenter::YoloSegmenter(const SegmenterParams& params, const ClassGroups& groups)
     : params_(params), groups_(groups) {
-  const int s = params_.input_size;
-  if (s <= 0 || s % 32 != 0) throw Error("segmenter input_size must be a positive multiple of 32, got " + std::to_string(s));
   if (!std::filesystem::is_regular_file(params_.model_path)) throw Error("model file not found: " + params_.model_path);
   try {
     net_ = cv::dnn::readNetFromONNX(params_.model_path);
@@ -30,6 +28,23 @@ YoloSegmenter::YoloSegmenter(const SegmenterParams& params, const ClassGroups& g
                 CV_VERSION + "; export with opset=12, simplify=True, dynamic=False): " + e.err);
   }
   if (net_.empty()) throw Error("cannot load model " + params_.model_path);
+  // The size the model was exported for, from the file: a size given that
+  // disagrees is an error naming both (it had failed in forward() with "does
+  // not take a 320x320 input" until the user found the right flag).
+  const int exported = onnxSquareInputSize(params_.model_path);
+  if (params_.input_size == 0) {
+    if (exported == 0) {
+      throw Error("model " + params_.model_path +
+                  " has no fixed square N x 3 x S x S input to read the size from: give the input size");
+    }
+    params_.input_size = exported;
+  } else if (exported != 0 && exported != params_.input_size) {
+    throw Error("model " + params_.model_path + " was exported for a " + std::to_string(exported) + "x" +
+                std::to_string(exported) + " input, not " + std::to_string(params_.input_size) +
+                " (leave the size out: it is read from the model)");
+  }
+  const int s = params_.input_size;
+  if (s <= 0 || s % 32 != 0) throw Error("segmenter input_size must be a positive multiple of 32, got " + std::to_string(s));
   net_.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
   net_.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
   // A dry run checks the output shapes against the configured input size.

@@ -1,12 +1,12 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "geoyolo_slam/io/camera_config.h"
 
-#include <yaml-cpp/yaml.h>
-
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 
 #include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/common/yaml_read.h"
 
 namespace geoyolo::io {
 
@@ -27,80 +27,109 @@ std::string toString(DepthEncoding encoding) {
   return encoding == DepthEncoding::kUInt16Scaled ? "16UC1" : "32FC1";
 }
 
-namespace {
-
-template <typename T>
-T required(const YAML::Node& section, const std::string& key, const std::string& where) {
-  const YAML::Node node = section[key];
-  if (!node) throw Error(where + ": missing key '" + key + "'");
-  try {
-    return node.as<T>();
-  } catch (const YAML::Exception&) {
-    throw Error(where + ": key '" + key + "' has the wrong type");
+void checkIntrinsics(const CameraConfig& c, const std::string& where) {
+  if (c.width <= 0 || c.height <= 0) throw Error(where + ": width and height must be positive");
+  if (!(c.fx > 0 && c.fy > 0)) throw Error(where + ": fx and fy must be positive");
+  // A focal length beyond these is a field of view under 3 degrees or over
+  // 175: a typo (a value in mm, a missing digit), not a camera.
+  const double lo = c.width / 20.0, hi = c.width * 20.0;
+  if (c.fx < lo || c.fx > hi || c.fy < lo || c.fy > hi) {
+    throw Error(where + ": fx and fy must lie in " + std::to_string(lo) + " .. " + std::to_string(hi) +
+                " pixels for a " + std::to_string(c.width) + " px wide image");
+  }
+  if (!(c.cx > 0 && c.cx < c.width && c.cy > 0 && c.cy < c.height)) {
+    throw Error(where + ": the principal point (cx, cy) must lie inside the " + std::to_string(c.width) + "x" +
+                std::to_string(c.height) + " image");
+  }
+  for (double k : c.distortion) {
+    if (!std::isfinite(k) || std::abs(k) > 10.0) throw Error(where + ": distortion coefficients must lie in -10 .. 10");
   }
 }
 
-template <typename T>
-T optional(const YAML::Node& section, const std::string& key, T fallback,
-           const std::string& where) {
-  if (!section || !section[key]) return fallback;
-  return required<T>(section, key, where);
+bool isOpenNiDefault(const RecordedCamera& r) {
+  bool zero = true;
+  for (double k : r.distortion) zero = zero && k == 0.0;
+  return zero && r.width == 640 && r.height == 480 && r.fx == 525.0 && r.fy == 525.0 && r.cx == 319.5 && r.cy == 239.5;
 }
 
-}  // namespace
+std::string adoptRecordedCamera(CameraConfig& c, const RecordedCamera& r) {
+  if (isOpenNiDefault(r) && !(c.fx == r.fx && c.fy == r.fy && c.cx == r.cx && c.cy == r.cy)) {
+    // The official TUM bags carry the driver's defaults, not the calibration.
+    return r.source + " holds the uncalibrated OpenNI defaults (fx 525, cx 319.5): keeping the calibration of '" +
+           c.name + "'";
+  }
+  CameraConfig adopted = c;
+  adopted.width = r.width, adopted.height = r.height;
+  adopted.fx = r.fx, adopted.fy = r.fy, adopted.cx = r.cx, adopted.cy = r.cy;
+  adopted.distortion = r.distortion;
+  checkIntrinsics(adopted, r.source);
+  bool same = c.width == r.width && c.height == r.height && std::abs(c.fx - r.fx) <= 0.5 &&
+              std::abs(c.fy - r.fy) <= 0.5 && std::abs(c.cx - r.cx) <= 0.5 && std::abs(c.cy - r.cy) <= 0.5;
+  for (size_t i = 0; i < c.distortion.size(); ++i) same = same && std::abs(c.distortion[i] - r.distortion[i]) <= 1e-4;
+  std::string warning;
+  if (!same) {
+    char buf[512];
+    std::snprintf(buf, sizeof buf,
+                  "%s (%dx%d, fx %.2f fy %.2f cx %.2f cy %.2f, k1 %.4f) disagrees with config '%s' (%dx%d, fx %.2f "
+                  "fy %.2f cx %.2f cy %.2f, k1 %.4f): using the recorded camera",
+                  r.source.c_str(), r.width, r.height, r.fx, r.fy, r.cx, r.cy, r.distortion[0], c.name.c_str(),
+                  c.width, c.height, c.fx, c.fy, c.cx, c.cy, c.distortion[0]);
+    warning = buf;
+  }
+  c = adopted;
+  return warning;
+}
 
 CameraConfig loadCameraConfig(const std::string& yaml_path) {
-  if (!std::filesystem::is_regular_file(yaml_path)) {
-    throw Error("config file not found: " + yaml_path);
-  }
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(yaml_path);
-  } catch (const YAML::Exception& e) {
-    throw Error(yaml_path + ": invalid YAML: " + e.what());
-  }
-  const YAML::Node cam = root["camera"];
-  if (!cam) throw Error(yaml_path + ": missing section 'camera'");
-  const std::string where = yaml_path + " camera";
+  const YAML::Node root = yaml::loadConfigFile(yaml_path);
+  yaml::Section cam(root, "camera", yaml_path);
+  if (!cam.present()) throw Error(yaml_path + ": missing section 'camera'");
+  const std::string& where = cam.where();
 
   CameraConfig c;
-  c.name = optional<std::string>(cam, "name", std::filesystem::path(yaml_path).stem(), where);
-  c.width = required<int>(cam, "width", where);
-  c.height = required<int>(cam, "height", where);
-  c.fx = required<double>(cam, "fx", where);
-  c.fy = required<double>(cam, "fy", where);
-  c.cx = required<double>(cam, "cx", where);
-  c.cy = required<double>(cam, "cy", where);
-  c.fps = optional<double>(cam, "fps", 30.0, where);
-  if (cam["distortion"]) {
-    const auto d = required<std::vector<double>>(cam, "distortion", where);
+  c.name = std::filesystem::path(yaml_path).stem();
+  cam.read("name", c.name);
+  c.width = cam.required<int>("width");
+  c.height = cam.required<int>("height");
+  c.fx = cam.required<double>("fx");
+  c.fy = cam.required<double>("fy");
+  c.cx = cam.required<double>("cx");
+  c.cy = cam.required<double>("cy");
+  cam.read("fps", c.fps);
+  if (cam.has("distortion")) {
+    const auto d = cam.required<std::vector<double>>("distortion");
     if (d.size() != 4 && d.size() != 5) {
       throw Error(where + ": 'distortion' needs 4 or 5 values (k1 k2 p1 p2 [k3])");
     }
     for (size_t i = 0; i < d.size(); ++i) c.distortion[i] = d[i];
   }
-  if (c.width <= 0 || c.height <= 0) throw Error(where + ": width and height must be positive");
-  if (!(c.fx > 0 && c.fy > 0)) throw Error(where + ": fx and fy must be positive");
+  cam.finish();
+  checkIntrinsics(c, where);
   if (!(c.fps > 0)) throw Error(where + ": fps must be positive");
 
-  const YAML::Node depth = root["depth"];
-  const std::string dwhere = yaml_path + " depth";
-  c.depth.encoding =
-      parseDepthEncoding(optional<std::string>(depth, "encoding", "16UC1", dwhere));
-  c.depth.factor = optional<double>(depth, "factor", 5000.0, dwhere);
-  c.depth.max_depth_m = optional<double>(depth, "max_depth_m", 0.0, dwhere);
-  if (!(c.depth.factor > 0)) throw Error(dwhere + ": 'factor' must be positive");
-  if (c.depth.max_depth_m < 0) throw Error(dwhere + ": 'max_depth_m' must be >= 0");
+  yaml::Section depth(root, "depth", yaml_path);
+  std::string encoding = "16UC1";
+  depth.read("encoding", encoding);
+  try {
+    c.depth.encoding = parseDepthEncoding(encoding);
+  } catch (const Error& e) {
+    throw Error(depth.where() + ": " + e.what());
+  }
+  depth.read("factor", c.depth.factor);
+  depth.read("max_depth_m", c.depth.max_depth_m);
+  depth.finish();
+  if (!(c.depth.factor > 0)) throw Error(depth.where() + ": 'factor' must be positive");
+  if (c.depth.max_depth_m < 0) throw Error(depth.where() + ": 'max_depth_m' must be >= 0");
 
-  const YAML::Node dataset = root["dataset"];
-  const std::string swhere = yaml_path + " dataset";
-  c.max_association_dt_s = optional<double>(dataset, "max_association_dt_s", 0.02, swhere);
-  c.groundtruth_frame = optional<std::string>(dataset, "groundtruth_frame", "camera", swhere);
+  yaml::Section dataset(root, "dataset", yaml_path);
+  dataset.read("max_association_dt_s", c.max_association_dt_s);
+  dataset.read("groundtruth_frame", c.groundtruth_frame);
+  dataset.finish();
   if (c.groundtruth_frame != "camera" && c.groundtruth_frame != "bonn_marker") {
-    throw Error(swhere + ": 'groundtruth_frame' must be camera or bonn_marker");
+    throw Error(dataset.where() + ": 'groundtruth_frame' must be camera or bonn_marker");
   }
   if (!(c.max_association_dt_s > 0)) {
-    throw Error(swhere + ": 'max_association_dt_s' must be positive");
+    throw Error(dataset.where() + ": 'max_association_dt_s' must be positive");
   }
   return c;
 }

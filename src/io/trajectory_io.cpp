@@ -10,6 +10,7 @@
 
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/io/atomic_file.h"
+#include "geoyolo_slam/io/number_parse.h"
 
 namespace geoyolo::io {
 
@@ -24,17 +25,18 @@ Trajectory readTumTrajectory(const std::string& path) {
     const auto first = line.find_first_not_of(" \t\r");
     if (first == std::string::npos || line[first] == '#') continue;
     std::replace(line.begin(), line.end(), ',', ' ');
-    // strtod (not operator>>) so that "nan" / "inf" parse and are reported as such.
+    // Whole tokens (not operator>>): "nan" / "inf" parse and are reported as
+    // such, and "15x83" is an error, not 15.
     double v[8];
-    const char* cursor = line.c_str();
+    std::istringstream fields(line);
+    std::string token;
     for (double& x : v) {
-      char* end = nullptr;
-      x = std::strtod(cursor, &end);
-      if (end == cursor) {
-        throw Error(path + ":" + std::to_string(line_no) +
-                    ": expected 'timestamp tx ty tz qx qy qz qw'");
+      if (!(fields >> token)) {
+        throw Error(path + ":" + std::to_string(line_no) + ": expected 'timestamp tx ty tz qx qy qz qw'");
       }
-      cursor = end;
+      if (!parseWholeNumber(token, x)) {
+        throw Error(path + ":" + std::to_string(line_no) + ": '" + token + "' is not a number");
+      }
     }
     for (double x : v) {
       if (!std::isfinite(x)) {

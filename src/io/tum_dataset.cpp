@@ -5,11 +5,13 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
 #include <tuple>
 
 #include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/io/number_parse.h"
 #include "geoyolo_slam/io/depth.h"
 
 namespace fs = std::filesystem;
@@ -20,17 +22,25 @@ std::vector<std::pair<double, std::string>> readImageList(const std::string& pat
   std::ifstream in(path);
   if (!in) throw Error("cannot open image list " + path);
   std::vector<std::pair<double, std::string>> out;
+  std::map<double, int> seen;  // stamp -> line
   std::string line;
   int line_no = 0;
   while (std::getline(in, line)) {
     ++line_no;
     const auto first = line.find_first_not_of(" \t\r");
     if (first == std::string::npos || line[first] == '#') continue;
+    const std::string where = path + ":" + std::to_string(line_no);
     std::istringstream fields(line);
-    double stamp;
-    std::string file;
-    if (!(fields >> stamp >> file) || !std::isfinite(stamp)) {
-      throw Error(path + ":" + std::to_string(line_no) + ": expected 'timestamp filename'");
+    std::string stamp_text, file;
+    double stamp = 0;
+    if (!(fields >> stamp_text >> file)) throw Error(where + ": expected 'timestamp filename'");
+    if (!parseWholeNumber(stamp_text, stamp) || !std::isfinite(stamp) || stamp < 0) {
+      throw Error(where + ": timestamp '" + stamp_text + "' is not a number of seconds");
+    }
+    const auto [it, fresh] = seen.emplace(stamp, line_no);
+    if (!fresh) {
+      throw Error(where + ": timestamp " + stamp_text + " repeats line " + std::to_string(it->second) +
+                  " (each image needs a stamp of its own)");
     }
     out.emplace_back(stamp, file);
   }

@@ -15,7 +15,7 @@ DetectionRos::DetectionRos(ros::NodeHandle nh, ros::NodeHandle pnh) {
   detection::SegmenterParams params;
   std::string classes;
   pnh.param<std::string>("model", params.model_path, "");
-  pnh.param("input_size", params.input_size, 320);
+  pnh.param("input_size", params.input_size, 0);  // 0: from the ONNX model
   double conf = params.confidence, iou = params.nms_iou, mask = params.mask_threshold;
   pnh.param("confidence", conf, conf);
   pnh.param("nms_iou", iou, iou);
@@ -49,7 +49,7 @@ DetectionRos::DetectionRos(ros::NodeHandle nh, ros::NodeHandle pnh) {
   pnh.param("queue_size", queue, 1);
   if (queue < 1) throw Error("parameter ~queue_size must be >= 1");
   sub_ = nh.subscribe(input_, static_cast<uint32_t>(queue), &DetectionRos::onImage, this);
-  ROS_INFO("geoyolo detection: %s at %d, %s -> %s", params.model_path.c_str(), params.input_size,
+  ROS_INFO("geoyolo detection: %s at %d, %s -> %s", params.model_path.c_str(), segmenter_->params().input_size,
            sub_.getTopic().c_str(), masks_pub_.getTopic().c_str());
 }
 

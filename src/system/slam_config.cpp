@@ -1,80 +1,88 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "geoyolo_slam/system/slam_config.h"
 
+
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/common/yaml_read.h"
 
 namespace geoyolo::system {
 
-using yaml::read;
-using yaml::requirePositive;
+namespace {
+constexpr int kManyFrames = 100000;        // an upper bound that only catches typos (frames, features)
+constexpr float kFarPx = 1000.0f;          // search radii in pixels
+}  // namespace
 
 SlamConfig loadSlamConfig(const std::string& path) {
   SlamConfig c;
   c.camera = io::loadCameraConfig(path);  // validates the file and the camera sections
-  const YAML::Node root = YAML::LoadFile(path);
+  const YAML::Node root = yaml::loadConfigFile(path);
 
-  const std::string wo = path + " orb";
-  const YAML::Node orb = root["orb"];
-  read(orb, "n_features", c.orb.n_features, wo);
-  read(orb, "scale_factor", c.orb.scale_factor, wo);
-  read(orb, "n_levels", c.orb.n_levels, wo);
-  read(orb, "fast_threshold_high", c.orb.fast_threshold_high, wo);
-  read(orb, "fast_threshold_low", c.orb.fast_threshold_low, wo);
-  requirePositive(c.orb.n_features, "n_features", wo);
-  if (!(c.orb.scale_factor > 1.0)) throw Error(wo + ": 'scale_factor' must be > 1");
-  if (c.orb.n_levels < 1 || c.orb.n_levels > 16) throw Error(wo + ": 'n_levels' must be in 1..16");
+  yaml::Section orb(root, "orb", path);
+  orb.read("n_features", c.orb.n_features, 50, kManyFrames);
+  orb.read("scale_factor", c.orb.scale_factor, 1.01, 4.0);
+  orb.read("n_levels", c.orb.n_levels, 1, 16);
+  orb.read("fast_threshold_high", c.orb.fast_threshold_high, 1, 254);
+  orb.read("fast_threshold_low", c.orb.fast_threshold_low, 1, c.orb.fast_threshold_high);
+  orb.finish();
 
-  const std::string wt = path + " tracking";
-  const YAML::Node tr = root["tracking"];
-  read(tr, "min_init_features", c.tracking.min_init_features, wt);
-  read(tr, "motion_search_radius_px", c.tracking.motion_search_radius_px, wt);
-  read(tr, "local_map_radius_px", c.tracking.local_map_radius_px, wt);
-  read(tr, "min_inliers", c.tracking.min_inliers, wt);
-  read(tr, "min_inliers_after_reloc", c.tracking.min_inliers_after_reloc, wt);
-  read(tr, "provisional_points_frames", c.tracking.provisional_points_frames, wt);
-  read(tr, "close_depth_m", c.tracking.close_depth_m, wt);
-  read(tr, "max_frames_between_keyframes", c.tracking.max_frames_between_keyframes, wt);
-  read(tr, "min_frames_between_keyframes", c.tracking.min_frames_between_keyframes, wt);
-  read(tr, "keyframe_ref_ratio", c.tracking.keyframe_ref_ratio, wt);
-  read(tr, "lockstep_mapping_busy_frames", c.tracking.lockstep_mapping_busy_frames, wt);
-  read(tr, "min_new_points", c.tracking.min_new_points, wt);
-  read(tr, "relocalization_candidates", c.tracking.relocalization_candidates, wt);
-  requirePositive(c.tracking.close_depth_m, "close_depth_m", wt);
-  requirePositive(c.tracking.motion_search_radius_px, "motion_search_radius_px", wt);
+  yaml::Section tr(root, "tracking", path);
+  auto& t = c.tracking;
+  tr.read("min_init_features", t.min_init_features, 10, kManyFrames);
+  tr.read("motion_search_radius_px", t.motion_search_radius_px, 1.0f, kFarPx);
+  tr.read("local_map_radius_px", t.local_map_radius_px, 0.5f, kFarPx);
+  tr.read("min_inliers", t.min_inliers, 6, kManyFrames);
+  tr.read("min_inliers_after_reloc", t.min_inliers_after_reloc, 6, kManyFrames);
+  tr.read("provisional_points_frames", t.provisional_points_frames, 0, kManyFrames);
+  tr.read("close_depth_m", t.close_depth_m, 0.1, 100.0);
+  tr.read("max_frames_between_keyframes", t.max_frames_between_keyframes, 1, kManyFrames);
+  tr.read("min_frames_between_keyframes", t.min_frames_between_keyframes, 0, t.max_frames_between_keyframes);
+  tr.read("keyframe_ref_ratio", t.keyframe_ref_ratio, 0.05f, 1.0f);
+  tr.read("lockstep_mapping_busy_frames", t.lockstep_mapping_busy_frames, 0, kManyFrames);
+  tr.read("min_new_points", t.min_new_points, 0, kManyFrames);
+  tr.read("relocalization_candidates", t.relocalization_candidates, 1, kManyFrames);
+  tr.finish();
 
-  const std::string wd = path + " dynamics";
-  const YAML::Node dy = root["dynamics"];
-  std::string mode = tracking::toString(c.tracking.dynamics_mode);
-  read(dy, "mode", mode, wd);
-  c.tracking.dynamics_mode = tracking::parseDynamicsMode(mode);
-  auto& d = c.tracking.dynamics;
-  read(dy, "epipolar_thresh_sigma", d.epipolar_thresh_sigma, wd);
-  read(dy, "depth_thresh_sigma", d.depth_thresh_sigma, wd);
-  read(dy, "reprojection_thresh_sigma", d.reprojection_thresh_sigma, wd);
-  read(dy, "instance_outlier_ratio", d.instance_outlier_ratio, wd);
-  read(dy, "min_matches", d.min_matches, wd);
-  read(dy, "mutual_matches", d.mutual_matches, wd);
-  read(dy, "min_moving_outliers", d.min_moving_outliers, wd);
-  read(dy, "alpha", d.alpha, wd);
-  read(dy, "beta", d.beta, wd);
-  read(dy, "moving_threshold", d.moving_threshold, wd);
-  read(dy, "window_frames", d.window_frames, wd);
-  read(dy, "check_interval_frames", d.check_interval_frames, wd);
-  read(dy, "min_gap_frames", d.min_gap_frames, wd);
-  read(dy, "mask_margin_px", d.mask_margin_px, wd);
-  if (!(d.alpha > 0.5 && d.alpha < 1 && d.beta > 0.5 && d.beta < 1)) throw Error(wd + ": alpha and beta must be in (0.5, 1)");
+  yaml::Section dy(root, "dynamics", path);
+  std::string mode = tracking::toString(t.dynamics_mode);
+  dy.read("mode", mode);
+  try {
+    t.dynamics_mode = tracking::parseDynamicsMode(mode);
+  } catch (const Error& e) {
+    throw Error(dy.where() + ": " + e.what());
+  }
+  auto& d = t.dynamics;
+  const double kSigmas = 100.0;
+  dy.read("epipolar_thresh_sigma", d.epipolar_thresh_sigma, 0.1, kSigmas);
+  dy.read("depth_thresh_sigma", d.depth_thresh_sigma, 0.1, kSigmas);
+  dy.read("reprojection_thresh_sigma", d.reprojection_thresh_sigma, 0.1, kSigmas);
+  dy.read("instance_outlier_ratio", d.instance_outlier_ratio, 0.01, 1.0);
+  dy.read("min_matches", d.min_matches, 1, kManyFrames);
+  dy.read("mutual_matches", d.mutual_matches);
+  dy.read("min_moving_outliers", d.min_moving_outliers, 0, kManyFrames);
+  // Open interval (0.5, 1): a sensor no better than chance, or a certain one, breaks the Bayes rule.
+  const double above_half = 0.5 + 1e-9, below_one = 1.0 - 1e-9;
+  dy.read("alpha", d.alpha, above_half, below_one);
+  dy.read("beta", d.beta, above_half, below_one);
+  dy.read("moving_threshold", d.moving_threshold, 0.01, 0.99);
+  dy.read("window_frames", d.window_frames, 1, 1000);
+  dy.read("check_interval_frames", d.check_interval_frames, 0, kManyFrames);
+  dy.read("min_gap_frames", d.min_gap_frames, 0, 1000);
+  dy.read("mask_margin_px", d.mask_margin_px, 0, 100);
+  dy.finish();
 
-  const std::string wm = path + " mapping";
-  const YAML::Node mp = root["mapping"];
-  read(mp, "triangulation_neighbours", c.mapping.triangulation_neighbours, wm);
-  read(mp, "fusion_radius_px", c.mapping.fusion_radius_px, wm);
-  read(mp, "redundancy_ratio", c.mapping.redundancy_ratio, wm);
-  read(mp, "bundle_adjustment", c.mapping.bundle_adjustment, wm);
-  read(mp, "ba_threads", c.mapping.ba.threads, wm);
-  read(mp, "ba_max_local_keyframes", c.mapping.ba.max_local_keyframes, wm);
-  read(mp, "ba_max_fixed_keyframes", c.mapping.ba.max_fixed_keyframes, wm);
+  yaml::Section mp(root, "mapping", path);
+  mp.read("triangulation_neighbours", c.mapping.triangulation_neighbours, 1, 1000);
+  mp.read("fusion_radius_px", c.mapping.fusion_radius_px, 0.5f, kFarPx);
+  mp.read("redundancy_ratio", c.mapping.redundancy_ratio, 0.05, 1.0);
+  mp.read("bundle_adjustment", c.mapping.bundle_adjustment);
+  mp.read("ba_threads", c.mapping.ba.threads, 1, 256);
+  mp.read("ba_max_local_keyframes", c.mapping.ba.max_local_keyframes, 0, kManyFrames);
+  mp.read("ba_max_fixed_keyframes", c.mapping.ba.max_fixed_keyframes, 0, kManyFrames);
+  mp.finish();
   c.mapping.close_depth_m = c.tracking.close_depth_m;
+
+  // The dense section has its own loader (dense::loadDenseParams): its keys
+  // are checked there.
   return c;
 }
 

@@ -24,7 +24,7 @@ namespace {
 
 void usage(FILE* out) {
   std::fprintf(out,
-               "usage: geoyolo_detect --model M.onnx [--size 640|320] [--conf 0.25] [--classes classes.yaml]\n"
+               "usage: geoyolo_detect --model M.onnx [--size S] [--conf 0.25] [--classes classes.yaml]\n"
                "                      [--json FILE] [--overlay DIR] [--masks-out DIR] [--frames N] [--quiet]\n"
                "                      [--row] <image-or-folder-or-dataset>...\n\n"
                "Instance segmentation with a YOLOv8-seg ONNX model through OpenCV DNN. Prints one line per\n"
@@ -33,7 +33,8 @@ void usage(FILE* out) {
                "image, for `run --masks <DIR>` (slow networks offline, SLAM runs reuse them).\n"
                "A TUM/Bonn dataset folder (rgb.txt + depth.txt) is read with its associated depth, and depth\n"
                "completion inside the masks is timed and counted too. --frames N keeps the first N images,\n"
-               "--quiet drops the per-instance lines, --row prints one markdown row of medians (for bench detect).\n");
+               "--quiet drops the per-instance lines, --row prints one markdown row of medians (for bench detect).\n"
+               "--size S: the input size; left out, it is read from the ONNX file (a size that disagrees is an error).\n");
 }
 
 cv::Mat overlay(const cv::Mat& bgr, const detection::Segmentation& seg) {
@@ -126,6 +127,7 @@ int main(int argc, char** argv) {
     if (files.empty()) throw Error("no .png/.jpg images found in the inputs");
     const detection::ClassGroups groups = classes_path.empty() ? detection::ClassGroups() : detection::ClassGroups::fromYaml(classes_path);
     detection::YoloSegmenter segmenter(params, groups);
+    params.input_size = segmenter.params().input_size;  // read from the model when not given
     if (!overlay_dir.empty()) io::ensureDirectory(overlay_dir);
     TimingLog timing;
     detection::DepthCompletionStats completion;

@@ -40,7 +40,7 @@ void usage(FILE* out) {
   std::fprintf(out,
                "usage: geoyolo_run <dataset-folder|bag> --config FILE [--out DIR] [--max-frames N]\n"
                "                   [--mapping lockstep|threaded|replicated|replicated-threaded] [--masks none|oracle|yolo|DIR] [--model M.onnx]\n"
-               "                   [--model-size 320|640] [--dynamics off|semantic|geometry|full] [--dense] [--quiet]\n"
+               "                   [--model-size S] [--dynamics off|semantic|geometry|full] [--dense] [--quiet]\n"
                "                   [--mode keyframes|every-frame] [--mask-delay FRAMES]\n"
                "\n"
                "Runs RGB-D SLAM over a TUM/Bonn folder or a TUM-layout rosbag and writes, in DIR (default ./out/run):\n"
@@ -58,6 +58,7 @@ void usage(FILE* out) {
                "  --masks     instance masks: none, oracle (synthetic ground truth), yolo (--model) or a folder\n"
                "              written by geoyolo_detect --masks-out; default: oracle for a synthetic sequence,\n"
                "              yolo when --model is given, else none\n"
+               "  --model-size S  the model's input size; left out, it is read from the ONNX file\n"
                "  --dynamics  moving-object handling (default: the config's, normally full)\n"
                "  --mode keyframes  the live graph's computation (default): tracking never waits, keyframes are\n"
                "              segmented and their masks reach tracking --mask-delay frames later (default 5,\n"
@@ -78,7 +79,7 @@ void usage(FILE* out) {
 
 int main(int argc, char** argv) {
   std::string folder, config_path, out_dir = "out/run", mapping = "lockstep", masks_arg, model_path, dynamics_arg;
-  int model_size = 320;
+  int model_size = 0;  // 0: the size the ONNX model was exported for
   long max_frames = -1;
   std::string timing_mode = "keyframes", motion_log_path;
   int mask_delay = 5;
@@ -164,6 +165,12 @@ int main(int argc, char** argv) {
     geoyolo::system::FramePipeline::configure(config, timing);
     const auto source = geoyolo::ros_io::openFrameSource(folder, config.camera);
     const geoyolo::io::FrameSource& reader = *source;
+    std::string camera_from = "config";
+    if (const geoyolo::io::RecordedCamera* recorded = reader.recordedCamera()) {
+      const std::string warning = geoyolo::io::adoptRecordedCamera(config.camera, *recorded);
+      if (!warning.empty()) std::fprintf(stderr, "geoyolo_run: warning: %s\n", warning.c_str());
+      if (!geoyolo::io::isOpenNiDefault(*recorded) || warning.empty()) camera_from = recorded->source;
+    }
     geoyolo::io::ensureWritableDirectory(out_dir);  // before the first frame, not after the last
     if (reader.unmatchedRgb() > 0) {
       std::fprintf(stderr, "geoyolo_run: warning: %zu rgb frames have no depth within %.3f s and are skipped\n",
@@ -411,7 +418,7 @@ int main(int argc, char** argv) {
                   "\"empty_depth_frames\": %zu, \"out_of_order_frames\": %zu, \"seconds\": %.2f, "
                   "\"interrupted\": %s, \"signal\": \"%s\", \"bad_frames\": %zu, \"stopped\": \"%s\", "
                   "\"masks\": \"%s\", \"dynamics\": \"%s\", \"mode\": \"%s\", "
-                  "\"late_keyframe_masks\": %zu, \"keyframes_without_masks\": %zu, \"evaluation\": ",
+                  "\"late_keyframe_masks\": %zu, \"keyframes_without_masks\": %zu, \"camera\": \"%s\", \"evaluation\": ",
                   geoyolo::jsonEscape(folder).c_str(), geoyolo::jsonEscape(config_path).c_str(), mapping.c_str(),
                   processed, tracked,
                   slam.tracker().framesLost(), slam.tracker().relocalizations(), slam.map().numActiveKeyFrames(),
@@ -419,7 +426,8 @@ int main(int argc, char** argv) {
                   stopped_by ? (std::string("SIG") + sigabbrev_np(stopped_by)).c_str() : "", bad_frames,
                   geoyolo::jsonEscape(stop_reason).c_str(),
                   masks_arg.c_str(), geoyolo::tracking::toString(config.tracking.dynamics_mode).c_str(),
-                  timing_mode.c_str(), pstats.masks_applied, pstats.keyframes_without_masks);
+                  timing_mode.c_str(), pstats.masks_applied, pstats.keyframes_without_masks,
+                  geoyolo::jsonEscape(camera_from).c_str());
     geoyolo::io::writeFileAtomically((fs::path(out_dir) / "run.json").string(),
                                      summary + ate_json + ", \"motion_states\": " + motion_json + "}\n");
 

@@ -10,11 +10,16 @@ namespace geoyolo::detection {
 
 struct SegmenterParams {
   std::string model_path;
-  int input_size = 640;        ///< 320 or 640: the model's fixed square input
+  int input_size = 0;          ///< the model's fixed square input (320, 640); 0: read from the ONNX file
   float confidence = 0.25f;
   float nms_iou = 0.45f;
   float mask_threshold = 0.5f;
 };
+
+/// The side of an ONNX model's fixed square image input (the first graph
+/// input of shape N x 3 x S x S), read from the file's protobuf; 0 when the
+/// file is not ONNX, the input has symbolic (dynamic) sizes or is not square.
+int onnxSquareInputSize(const std::string& model_path);
 
 /// Per-call stage timings in milliseconds.
 struct SegmenterTimings {

@@ -42,6 +42,32 @@ struct CameraConfig {
 /// key is missing or a value is out of range.
 CameraConfig loadCameraConfig(const std::string& yaml_path);
 
+/// Throws geoyolo::Error naming `where` when the intrinsics cannot be a
+/// camera's: principal point outside the image, focal lengths for a field of
+/// view under 3 or over 175 degrees, distortion beyond +-10.
+void checkIntrinsics(const CameraConfig& camera, const std::string& where);
+
+/// The intrinsics recorded with the data (a bag's camera_info).
+struct RecordedCamera {
+  std::string source;  ///< e.g. "crowd.bag /camera/rgb/camera_info"
+  int width = 0, height = 0;
+  double fx = 0, fy = 0, cx = 0, cy = 0;
+  std::array<double, 5> distortion{};
+};
+
+/// The 640x480 driver defaults (fx = fy = 525, cx 319.5, cy 239.5, no
+/// distortion) that uncalibrated OpenNI cameras publish, and the official
+/// TUM bags carry instead of their calibration.
+bool isOpenNiDefault(const RecordedCamera& recorded);
+
+/// The recorded intrinsics replace the config's (they describe the data;
+/// the config may have been guessed from a file name), except the OpenNI
+/// defaults, which never replace another calibration. Returns a one-line
+/// warning naming both when they disagree (more than 0.5 px, another image
+/// size or other distortion), "" when they agree. Throws geoyolo::Error
+/// (checkIntrinsics) when the recorded ones are not a camera's.
+std::string adoptRecordedCamera(CameraConfig& camera, const RecordedCamera& recorded);
+
 /// Parses "16UC1" / "32FC1" (the sensor_msgs encodings); throws on anything else.
 DepthEncoding parseDepthEncoding(const std::string& text);
 std::string toString(DepthEncoding encoding);

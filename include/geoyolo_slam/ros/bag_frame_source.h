@@ -2,6 +2,7 @@
 #pragma once
 
 #include <memory>
+#include <optional>
 #include <rosbag/bag.h>
 #include <rosbag/view.h>
 #include <sensor_msgs/CameraInfo.h>
@@ -31,6 +32,8 @@ class BagFrameSource : public io::FrameSource {
   const io::Trajectory& groundtruth() const override { return groundtruth_; }
   size_t unmatchedRgb() const override { return rgb_.size() - pairs_.size(); }
   std::string name() const override { return path_; }
+  /// The first camera_info on the colour camera's info topic, if the bag has one.
+  const io::RecordedCamera* recordedCamera() const override { return camera_ ? &*camera_ : nullptr; }
 
  private:
   std::string path_;
@@ -40,6 +43,7 @@ class BagFrameSource : public io::FrameSource {
   std::vector<rosbag::MessageInstance> rgb_, depth_;
   std::vector<std::pair<size_t, size_t>> pairs_;
   io::Trajectory groundtruth_;
+  std::optional<io::RecordedCamera> camera_;
 };
 
 /// Converts sensor_msgs image bytes to OpenCV: colour to BGR8, depth to

@@ -7,6 +7,9 @@
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
 #include <random>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 namespace geoyolo::features {
 
@@ -46,6 +49,7 @@ int descriptorDistance(const uint8_t* a, const uint8_t* b) {
 }
 
 OrbExtractor::OrbExtractor(const OrbParams& p, const TestPattern& pattern) : params_(p), pattern_(pattern) {
+  for (size_t k = 0; k < pattern.size(); ++k) pattern_x_[k] = pattern[k].x, pattern_y_[k] = pattern[k].y;
   const int L = p.n_levels;
   scale_.resize(L);
   inv_scale_.resize(L);
@@ -241,14 +245,33 @@ void OrbExtractor::describe(const cv::Mat& smoothed, const cv::KeyPoint& kp, uin
   const float a = std::cos(angle), b = std::sin(angle);
   const uint8_t* center = &smoothed.at<uint8_t>(cvRound(kp.pt.y), cvRound(kp.pt.x));
   const int step = static_cast<int>(smoothed.step1());
-  auto value = [&](const cv::Point2f& p) {
-    return center[cvRound(p.x * b + p.y * a) * step + cvRound(p.x * a - p.y * b)];
-  };
+  // Offsets of the 512 rotated test points: row round(x b + y a), column
+  // round(x a - y b), in float and rounded to nearest even either way, so the
+  // SSE2 path gives the scalar path's bits.
+  alignas(16) int rows[kPatternPoints], cols[kPatternPoints];
+#if defined(__SSE2__)
+  const __m128 va = _mm_set1_ps(a), vb = _mm_set1_ps(b);
+  for (int k = 0; k < kPatternPoints; k += 4) {
+    const __m128 x = _mm_load_ps(&pattern_x_[static_cast<size_t>(k)]);
+    const __m128 y = _mm_load_ps(&pattern_y_[static_cast<size_t>(k)]);
+    _mm_store_si128(reinterpret_cast<__m128i*>(rows + k),
+                    _mm_cvtps_epi32(_mm_add_ps(_mm_mul_ps(x, vb), _mm_mul_ps(y, va))));
+    _mm_store_si128(reinterpret_cast<__m128i*>(cols + k),
+                    _mm_cvtps_epi32(_mm_sub_ps(_mm_mul_ps(x, va), _mm_mul_ps(y, vb))));
+  }
+#else
+  for (int k = 0; k < kPatternPoints; ++k) {
+    const float x = pattern_x_[static_cast<size_t>(k)], y = pattern_y_[static_cast<size_t>(k)];
+    rows[k] = cvRound(x * b + y * a);
+    cols[k] = cvRound(x * a - y * b);
+  }
+#endif
   for (int i = 0; i < 32; ++i) {
     uint8_t byte = 0;
     for (int bit = 0; bit < 8; ++bit) {
       const int k = (i * 8 + bit) * 2;
-      byte |= static_cast<uint8_t>((value(pattern_[k]) < value(pattern_[k + 1])) << bit);
+      const uint8_t v0 = center[rows[k] * step + cols[k]], v1 = center[rows[k + 1] * step + cols[k + 1]];
+      byte |= static_cast<uint8_t>((v0 < v1) << bit);
     }
     desc[i] = byte;
   }

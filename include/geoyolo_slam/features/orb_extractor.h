@@ -79,6 +79,8 @@ class OrbExtractor {
   std::vector<int> features_per_level_;
   std::vector<int> umax_;  // circle half-widths for the centroid patch
   TestPattern pattern_;
+  static constexpr int kPatternPoints = 512;
+  alignas(16) std::array<float, kPatternPoints> pattern_x_{}, pattern_y_{};  // pattern_ by coordinate (SIMD loads)
   std::vector<cv::Mat> pyramid_;
   std::vector<cv::Mat> smoothed_;
 };

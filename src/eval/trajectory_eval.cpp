@@ -107,7 +107,10 @@ EvaluationResult evaluateTrajectory(const io::Trajectory& groundtruth,
     dst.push_back(groundtruth[assoc.gt_index[k]].pose.translation());
   }
   r.alignment = alignRigid(src, dst);
-  for (size_t k = 0; k < src.size(); ++k) r.ate_errors.push_back((r.alignment * src[k] - dst[k]).norm());
+  for (size_t k = 0; k < src.size(); ++k) {
+    r.ate_errors.push_back((r.alignment * src[k] - dst[k]).norm());
+    r.ate_stamps.push_back(estimate[assoc.est_index[k]].stamp);
+  }
   r.ate = computeStats(r.ate_errors);
 
   // RPE over pairs (i, j) of associated poses with stamp_j >= stamp_i + delta,

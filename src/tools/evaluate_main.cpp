@@ -14,14 +14,16 @@ namespace {
 void usage(FILE* out) {
   std::fprintf(out,
                "usage: geoyolo_evaluate <groundtruth.txt> <estimate.txt> [--bonn-gt]\n"
-               "                        [--max-dt SECONDS] [--rpe-delta SECONDS] [--json FILE]\n"
+               "                        [--max-dt SECONDS] [--rpe-delta SECONDS] [--json FILE] [--errors FILE]\n"
                "\n"
                "ATE RMSE after SE(3) Umeyama alignment (no scale) of the estimate onto the\n"
                "groundtruth, poses associated within --max-dt (default 0.02 s, like\n"
                "evo_ape --t_max_diff); RPE = translation error over --rpe-delta (default 1 s).\n"
                "  --bonn-gt   groundtruth is Bonn RGB-D Dynamic marker poses: convert them to\n"
                "              camera poses (T_ROS^-1 T_gt T_ROS T_M) before evaluating.\n"
-               "  --json FILE also write the figures as JSON (atomically).\n");
+               "  --json FILE also write the figures as JSON (atomically).\n"
+               "  --errors FILE  also write each matched pose's ATE: `stamp error_m` per line\n"
+               "              (atomically), to see where a trajectory goes wrong.\n");
 }
 
 void printStats(const char* name, const geoyolo::eval::ErrorStats& s) {
@@ -32,7 +34,7 @@ void printStats(const char* name, const geoyolo::eval::ErrorStats& s) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string gt_path, est_path, json_path;
+  std::string gt_path, est_path, json_path, errors_path;
   bool bonn = false;
   geoyolo::eval::EvaluationOptions options;
   try {
@@ -49,6 +51,8 @@ int main(int argc, char** argv) {
         options.rpe_delta_s = std::stod(args.value());
       } else if (a == "--json") {
         json_path = args.value();
+      } else if (a == "--errors") {
+        errors_path = args.value();
       } else if (!a.empty() && a[0] == '-') {
         throw geoyolo::Error("unknown option " + a);
       } else if (gt_path.empty()) {
@@ -88,6 +92,15 @@ int main(int argc, char** argv) {
     printStats("ATE", r.ate);
     printStats("RPE", r.rpe);
     if (!json_path.empty()) geoyolo::io::writeFileAtomically(json_path, geoyolo::eval::toJson(r, convention));
+    if (!errors_path.empty()) {
+      std::string text = "# stamp ate_error_m (after the SE(3) alignment of the whole estimate)\n";
+      char line[64];
+      for (size_t k = 0; k < r.ate_errors.size(); ++k) {
+        std::snprintf(line, sizeof line, "%.6f %.6f\n", r.ate_stamps[k], r.ate_errors[k]);
+        text += line;
+      }
+      geoyolo::io::writeFileAtomically(errors_path, text);
+    }
     return 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "geoyolo_evaluate: error: %s\n", e.what());

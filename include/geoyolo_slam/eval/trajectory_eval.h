@@ -51,6 +51,7 @@ struct EvaluationResult {
   size_t unmatched_estimate = 0;  ///< estimate poses with no groundtruth within max_dt
   Eigen::Isometry3d alignment = Eigen::Isometry3d::Identity();  ///< maps estimate into gt frame
   std::vector<double> ate_errors;  ///< per matched pair, in estimate order
+  std::vector<double> ate_stamps;  ///< the estimate stamp of each ate_errors entry
 };
 
 /// ATE (SE(3) Umeyama alignment of the estimate onto the groundtruth) and

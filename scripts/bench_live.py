@@ -11,6 +11,7 @@ import argparse
 import csv
 import json
 import os
+import re
 import shutil
 import statistics
 import subprocess
@@ -196,12 +197,17 @@ def main():
         track = timing_row(timing, "tracking.total")
         delay = timing_row(timing, "detection.mask_delay_frames")
         made = timing_row(timing, "tracking.keyframe_creation")
+        late = 0  # masks after the dense feed's timeout, applied to tracking only (the node's last line)
+        with open(out + ".log", errors="replace") as f:
+            m = re.search(r"\((\d+) of those masks came later", f.read())
+            late = int(m.group(1)) if m else 0
         rows.append({
             "ate": ate,
             "tracked": count_poses(traj),
             "keyframes": count_poses(os.path.join(out, "keyframe_trajectory.txt")),
             "made": int(made["count"]) if made else 0,
             "masks": int(delay["count"]) if delay else 0,
+            "late": late,
             "delay_med": float(delay["median_ms"]) if delay else float("nan"),
             "delay_p90": float(delay["p90_ms"]) if delay else float("nan"),
             "track_med": float(track["median_ms"]) if track else float("nan"),
@@ -211,19 +217,20 @@ def main():
         r = rows[-1]
         print(f"run {k + 1}: ATE {r['ate'] if r['ate'] is not None else float('nan'):.4f} m, "
               f"{r['tracked']}/{total or '?'} frames tracked, {r['made']} keyframes made ({r['keyframes']} kept), "
-              f"{r['masks']} keyframe masks, tracking {r['track_med']:.1f} ms", flush=True)
+              f"{r['masks']} keyframe masks (+{r['late']} after the dense timeout), tracking {r['track_med']:.1f} ms",
+              flush=True)
         print("  CPU while playing, % of one core: " + (", ".join(
             f"{n.replace('geoyolo_', '')} {c:.0f}" for n, c in sorted(r["cpu"].items(), key=lambda x: -x[1]))
             or "not measured (the player's start line was not seen)"), flush=True)
 
     print(f"\n{a.runs} live runs of {a.dataset} at 1x ({launch}, default arguments"
           f"{' + ' + ' '.join(a.launch_args) if a.launch_args else ''}); outputs in {base}\n")
-    print("| run | ATE RMSE m | frames tracked | keyframes made / kept | keyframe masks | mask delay frames (median / p90) "
+    print("| run | ATE RMSE m | frames tracked | keyframes made / kept | keyframe masks (+ late) | mask delay frames (median / p90) "
           "| tracking ms (median / p90) |")
     print("|---|---|---|---|---|---|---|")
     for k, r in enumerate(rows):
         ate = f"{r['ate']:.4f}" if r["ate"] is not None else "-"
-        print(f"| {k + 1} | {ate} | {r['tracked']} / {total or '?'} | {r['made']} / {r['keyframes']} | {r['masks']} | "
+        print(f"| {k + 1} | {ate} | {r['tracked']} / {total or '?'} | {r['made']} / {r['keyframes']} | {r['masks']} (+{r['late']}) | "
               f"{r['delay_med']:.0f} / {r['delay_p90']:.0f} | {r['track_med']:.1f} / {r['track_p90']:.1f} |")
     nodes = sorted({n for r in rows for n in r["cpu"]}, key=lambda n: -statistics.median(
         r["cpu"].get(n, 0.0) for r in rows))

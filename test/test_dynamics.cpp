@@ -469,16 +469,17 @@ namespace {
 struct CrowdRun {
   double ate = -1;
   size_t keyframes = 0, tp = 0, fp = 0, fn = 0, masks_applied = 0, dense_fed = 0, dense_labelled = 0;
+  size_t after_release = 0, unmatched = 0;
 };
 
 /// The per-frame chain (system::FramePipeline) over a synthetic sequence
 /// with its truth masks: every frame with its own masks, or keyframes only
 /// with their masks `delay` frames late (the real-time computation).
-CrowdRun runCrowd(const std::string& dir, system::MaskTiming timing, size_t delay) {
+CrowdRun runCrowd(const std::string& dir, system::MaskTiming timing, size_t delay, int timeout_frames = 30) {
   system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
   system::FramePipeline::configure(config, timing);
   system::SlamSystem slam(config, system::MappingMode::kLockstep);
-  system::FramePipeline pipeline(slam, {timing, 30});
+  system::FramePipeline pipeline(slam, {timing, timeout_frames});
   io::TumDatasetReader reader(dir, {config.camera.max_association_dt_s, config.camera.depth});
   detection::OracleMaskSource oracle(dir);
   CrowdRun run;
@@ -524,6 +525,8 @@ CrowdRun runCrowd(const std::string& dir, system::MaskTiming timing, size_t dela
   pipeline.flush();
   slam.finish();
   run.masks_applied = pipeline.stats().masks_applied;
+  run.after_release = pipeline.stats().masks_after_release;
+  run.unmatched = pipeline.stats().masks_unmatched;
   run.keyframes = pipeline.stats().keyframes;  // the first one included (built when its masks came)
   run.ate = eval::evaluateTrajectory(reader.groundtruth(), slam.frameTrajectory(), {}).ate.rmse;
   return run;
@@ -564,4 +567,24 @@ TEST(DynamicScenes, CrowdCloseToTheCameraInBothTimingsOfThePipeline) {
   EXPECT_EQ(late.dense_fed, late.keyframes);
   EXPECT_EQ(late.masks_applied, late.keyframes);
   EXPECT_EQ(late.dense_labelled, late.keyframes);
+  EXPECT_EQ(late.after_release, 0u);
+
+  // A starved detector: masks 8 frames late, the dense feed waiting 4. The
+  // dense map gets the keyframes without them, but tracking still applies
+  // every one (they were dropped as "later than 30 frames" before), and the
+  // objects are still decided.
+  const CrowdRun starved = runCrowd(dir, system::MaskTiming::kKeyframesLate, 8, 4);
+  std::printf("masks 8 frames late, dense timeout 4: ATE %.4f m, %zu keyframes, %zu masks after the timeout, "
+              "%zu unmatched, precision %.3f recall %.3f\n",
+              starved.ate, starved.keyframes, starved.after_release, starved.unmatched, precision(starved),
+              recall(starved));
+  // The first map is built without masks when its candidate's come after
+  // the timeout; those masks then match no keyframe (at most that one).
+  EXPECT_LE(starved.unmatched, 1u);
+  EXPECT_GE(starved.after_release + starved.masks_applied, starved.keyframes - 1);
+  EXPECT_GE(starved.after_release, starved.keyframes - 1);  // the first map waits for its masks
+  EXPECT_EQ(starved.dense_labelled, starved.masks_applied);
+  EXPECT_GT(starved.tp, 20u);
+  EXPECT_GE(recall(starved), 0.9);
+  EXPECT_LT(starved.ate, 0.015);
 }

@@ -350,8 +350,10 @@ void SlamRos::writeOutputs() {
   slam_->finish();
   const auto st = pipeline_->stats();
   if (mask_mode_ == "keyframes") {
-    std::fprintf(stderr, "geoyolo: %zu keyframes: %zu got their masks, %zu none; %zu masks matched no keyframe%s\n",
-                 st.keyframes, st.masks_applied, st.keyframes_without_masks, st.masks_unmatched,
+    std::fprintf(stderr,
+                 "geoyolo: %zu keyframes: %zu got their masks, %zu none (%zu of those masks came later and were "
+                 "applied to tracking); %zu masks matched no keyframe%s\n",
+                 st.keyframes, st.masks_applied, st.keyframes_without_masks, st.masks_after_release, st.masks_unmatched,
                  st.init_blind ? "; first map built without masks" : "");
   }
   if (output_dir_.empty()) return;

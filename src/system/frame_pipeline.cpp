@@ -127,27 +127,36 @@ uint64_t FramePipeline::addKeyframeMasks(double stamp, const detection::Segmenta
   uint64_t init_id = 0;
   if (initializeFromMasks(stamp, masks, init_id)) return init_id;
   KeyframeOutput out;
+  bool released = false;  // the dense feed had the keyframe without masks
   {
     std::lock_guard<std::mutex> lock(mutex_);
     const auto it = std::find_if(awaiting_.begin(), awaiting_.end(),
                                  [stamp](const Awaiting& a) { return std::abs(a.out.stamp - stamp) < 1e-6; });
-    if (it == awaiting_.end() || masks.labels.size() != it->out.bgr.size()) {
+    if (it == awaiting_.end()) {
+      released = true;
+    } else if (masks.labels.size() != it->out.bgr.size()) {
       ++stats_.masks_unmatched;
       return 0;
+    } else {
+      // How late the masks came, in frames tracked since their keyframe (a
+      // count, kept in the timing table beside the stages).
+      slam_.timing().add("detection.mask_delay_frames", static_cast<double>(stats_.frames - it->frame));
+      out = std::move(it->out);
+      awaiting_.erase(it);
     }
-    // How late the masks came, in frames tracked since their keyframe (a
-    // count, kept in the timing table beside the stages).
-    slam_.timing().add("detection.mask_delay_frames", static_cast<double>(stats_.frames - it->frame));
-    out = std::move(it->out);
-    awaiting_.erase(it);
   }
+  // Masks later than the dense feed's timeout (a starved detector) still
+  // decide the keyframe's objects and its points' moving probability.
   std::vector<map::TrackedObject> applied;
   const uint64_t id = slam_.addKeyFrameMasks(stamp, masks, &applied);
   {
     std::lock_guard<std::mutex> lock(mutex_);
     if (id == 0) ++stats_.masks_unmatched;
+    else if (released) ++stats_.masks_after_release;
     else ++stats_.masks_applied;
   }
+  if (objects) *objects = applied;
+  if (released) return id;
   if (id != 0) {
     out.result.objects = applied;
     out.labels = masks.labels;
@@ -156,7 +165,6 @@ uint64_t FramePipeline::addKeyframeMasks(double stamp, const detection::Segmenta
   } else {
     out.masks_missing = true;  // the tracker no longer knows the keyframe: no labels without states
   }
-  if (objects) *objects = applied;
   if (sink_) sink_(out);
   return id;
 }

@@ -349,8 +349,9 @@ int main(int argc, char** argv) {
     const auto pstats = pipeline.stats();
     if (pstats.keyframes_without_masks > 0 || pstats.masks_unmatched > 0 || pstats.init_blind > 0) {
       std::fprintf(stderr,
-                   "geoyolo_run: warning: %zu keyframes got no masks, %zu masks matched no waiting keyframe%s\n",
-                   pstats.keyframes_without_masks, pstats.masks_unmatched,
+                   "geoyolo_run: warning: %zu keyframes went to dense mapping without masks (%zu of those masks came "
+                   "later, applied to tracking), %zu masks matched no keyframe%s\n",
+                   pstats.keyframes_without_masks, pstats.masks_after_release, pstats.masks_unmatched,
                    pstats.init_blind ? "; the first map was built without masks (they never came)" : "");
     }
     const int stopped_by = g_signal.load();

@@ -57,7 +57,8 @@ class FramePipeline {
   struct Stats {
     size_t frames = 0, keyframes = 0;
     size_t masks_applied = 0;          ///< late masks applied to their keyframe
-    size_t masks_unmatched = 0;        ///< late masks whose stamp is no waiting keyframe's
+    size_t masks_after_release = 0;    ///< masks after the dense feed's timeout: applied to tracking only
+    size_t masks_unmatched = 0;        ///< masks whose stamp is no keyframe's (tracking's or waiting)
     size_t keyframes_without_masks = 0;///< released by the timeout or at the end
     size_t init_blind = 0;             ///< the map was built without masks (they never came)
   };

@@ -70,12 +70,14 @@ TEST(DetectionNode, CameraFasterThanInferenceDropsStaleFramesAndKeepsStamps) {
   ASSERT_GT(kf_images.getNumSubscribers(), 0u) << "keyframes-only detection node did not start";
   ros::WallDuration(0.5).sleep();
 
-  // A 100 Hz camera, 5 passes over the 20 frames: faster than any CPU YOLO
-  // call (38-57 ms here), so the node must drop frames.
-  const int sent_frames = 100;
+  // A 100 Hz camera over the 20 frames, at least 100 frames and until the
+  // node has answered 6 (at most 30 s): faster than any CPU YOLO call (38-57
+  // ms on one machine, 320-370 ms on a slower one), so the node must drop
+  // frames. A fixed 100 frames gave a slow machine too few answers to judge.
+  int sent_frames = 0;
   std::set<double> sent;
   const ros::Time t0 = ros::Time::now();
-  for (int k = 0; k < sent_frames; ++k) {
+  for (int k = 0; k < 3000 && (k < 100 || live.stamps.size() < 6); ++k, ++sent_frames) {
     const ros::Time stamp = ros::Time::now();
     sent.insert(stamp.toSec());
     camera.publish(ros_io::toImageMsg(images[static_cast<size_t>(k) % images.size()], "bgr8", stamp, "camera"));

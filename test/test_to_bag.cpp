@@ -21,14 +21,23 @@
 
 using namespace geoyolo;
 
-TEST(ToBag, SyntheticSequenceInTumLayout) {
-  const std::string dir = test::makeTempDir("bag");
+namespace {
+
+// A synthetic sequence of `frames` frames in dir/seq, read with `cam`'s settings.
+io::TumDatasetReader syntheticReader(const std::string& dir, int frames, const io::CameraConfig& cam) {
   synth::SequenceOptions o;
-  o.frames = 5;
+  o.frames = frames;
   o.out_dir = dir + "/seq";
   synth::generateSequence(o);
+  return io::TumDatasetReader(o.out_dir, {cam.max_association_dt_s, cam.depth});
+}
+
+}  // namespace
+
+TEST(ToBag, SyntheticSequenceInTumLayout) {
+  const std::string dir = test::makeTempDir("bag");
   const io::CameraConfig cam = io::loadCameraConfig(test::configPath("synthetic.yaml"));
-  const io::TumDatasetReader reader(o.out_dir, {cam.max_association_dt_s, cam.depth});
+  const io::TumDatasetReader reader = syntheticReader(dir, 5, cam);
   const std::string bag_path = dir + "/seq.bag";
   const auto s = ros_io::writeTumBag(reader, cam, bag_path);
   EXPECT_EQ(s.frames, 5u);
@@ -91,12 +100,8 @@ TEST(ToBag, SyntheticSequenceInTumLayout) {
 
 TEST(ToBag, UnwritablePathAndWrongImageSize) {
   const std::string dir = test::makeTempDir("bagbad");
-  synth::SequenceOptions o;
-  o.frames = 2;
-  o.out_dir = dir + "/seq";
-  synth::generateSequence(o);
   io::CameraConfig cam = io::loadCameraConfig(test::configPath("synthetic.yaml"));
-  const io::TumDatasetReader reader(o.out_dir, {cam.max_association_dt_s, cam.depth});
+  const io::TumDatasetReader reader = syntheticReader(dir, 2, cam);
   EXPECT_THROW(ros_io::writeTumBag(reader, cam, "/proc/geoyolo/x.bag"), Error);
   cam.width = 320;
   try {
@@ -130,12 +135,8 @@ std::string commandOutput(const std::string& command) {
 // wrapper picks the config whose camera matches the bag's.
 TEST(ToBag, CameraInfoOfTheBagWinsOverAGuessedConfig) {
   const std::string dir = test::makeTempDir("baginfo");
-  synth::SequenceOptions o;
-  o.frames = 2;
-  o.out_dir = dir + "/seq";
-  synth::generateSequence(o);
   const io::CameraConfig bonn = io::loadCameraConfig(test::configPath("bonn.yaml"));
-  const io::TumDatasetReader reader(o.out_dir, {bonn.max_association_dt_s, bonn.depth});
+  const io::TumDatasetReader reader = syntheticReader(dir, 2, bonn);
   const std::string bag = dir + "/crowd.bag";
   ros_io::writeTumBag(reader, bonn, bag);
 

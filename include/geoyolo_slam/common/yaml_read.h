@@ -76,8 +76,4 @@ class Section {
   std::vector<std::string> known_;
 };
 
-inline void requirePositive(double v, const char* key, const std::string& where) {
-  if (!(v > 0)) throw Error(where + ": '" + std::string(key) + "' must be positive");
-}
-
 }  // namespace geoyolo::yaml

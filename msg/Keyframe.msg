@@ -6,6 +6,7 @@ std_msgs/Header header     # stamp = the image's stamp; frame_id = the map frame
 uint64 id
 uint64 frame_index         # tracking's frame counter when it was made
 geometry_msgs/Pose pose    # camera in the map frame at insertion (T_map_camera)
+uint8 anchor               # 1: the first keyframe of the map or of a new one after a loss (fixed in BA)
 sensor_msgs/Image rgb      # bgr8
 sensor_msgs/Image depth    # 32FC1 metres, after depth completion inside masks
 sensor_msgs/Image labels   # 16UC1 instance labels; empty (0 x 0) when no masks

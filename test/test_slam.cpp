@@ -14,6 +14,7 @@
 #include "geoyolo_slam/eval/trajectory_eval.h"
 #include "geoyolo_slam/mapping/local_mapper.h"
 #include "geoyolo_slam/mapping/mapping_server.h"
+#include "geoyolo_slam/system/frame_pipeline.h"
 #include "geoyolo_slam/system/slam_system.h"
 #include "geoyolo_slam/synth/renderer.h"
 #include "geoyolo_slam/synth/scene.h"
@@ -141,6 +142,142 @@ TEST(Slam, LostTrackingRelocalizesByPnPAgainstTheKeyframes) {
   EXPECT_LE(first_back, 113) << "relocalization took more than 3 frames";
   EXPECT_EQ(slam.tracker().relocalizations(), 1u);
   EXPECT_EQ(slam.tracker().framesLost(), static_cast<size_t>(5 + first_back - 111));
+}
+
+TEST(Slam, LostWhereNoKeyframeRelocalizesStartsANewMapAtTheLastPose) {
+  // Map a room for 60 frames, lose tracking on 8 blank frames, then come
+  // back in a room no keyframe has seen (the same layout, other textures:
+  // another seed). Relocalization cannot succeed there. With
+  // restart_after_lost_frames a new map starts at the last tracked pose and
+  // tracks the new room; without it every later frame stays lost.
+  const synth::SyntheticScene a = sceneNamed("empty_xyz");
+  synth::SceneContent content;
+  synth::CameraMotion motion;
+  synth::parseScenario("empty_xyz", content, motion);
+  const synth::SyntheticScene b(content, motion, 7);
+  auto frameAt = [](const synth::SyntheticScene& scene, int i, cv::Mat& bgr, cv::Mat& depth) {
+    const double t = i / 30.0;
+    const synth::RenderedView v = synth::renderView(scene.boxesAt(t), scene.cameraPose(t), synth::PinholeIntrinsics{});
+    synth::applySensorModel(v, synth::SensorModel{}, 1, static_cast<uint32_t>(i), bgr, depth);
+  };
+  for (const int restart_after : {0, 5}) {
+    SCOPED_TRACE("restart_after_lost_frames " + std::to_string(restart_after));
+    system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
+    config.tracking.restart_after_lost_frames = restart_after;
+    system::SlamSystem slam(config, system::MappingMode::kLockstep);
+    cv::Mat bgr, depth;
+    Eigen::Isometry3d last = Eigen::Isometry3d::Identity();
+    for (int i = 0; i < 60; ++i) {
+      frameAt(a, i, bgr, depth);
+      const auto r = slam.processFrame(bgr, depth, 100.0 + i / 30.0);
+      ASSERT_TRUE(r.tracked) << "frame " << i;
+      last = r.T_wc;
+    }
+    const cv::Mat blank = cv::Mat::zeros(480, 640, CV_8UC3), no_depth = cv::Mat::zeros(480, 640, CV_32FC1);
+    for (int i = 60; i < 68; ++i) EXPECT_FALSE(slam.processFrame(blank, no_depth, 100.0 + i / 30.0).tracked);
+    int tracked = 0, start = -1;
+    Eigen::Isometry3d start_pose = Eigen::Isometry3d::Identity();
+    double worst = 0;  // motion since the new map's first frame, against the truth
+    for (int i = 68; i < 128; ++i) {
+      frameAt(b, i, bgr, depth);
+      const auto r = slam.processFrame(bgr, depth, 100.0 + i / 30.0);
+      if (!r.tracked) continue;
+      ++tracked;
+      if (start < 0) {
+        start = i;
+        start_pose = r.T_wc;
+        EXPECT_TRUE(r.keyframe) << "the new map's first keyframe";
+      }
+      const Eigen::Isometry3d est = start_pose.inverse() * r.T_wc;
+      const Eigen::Isometry3d truth = b.cameraPose(start / 30.0).inverse() * b.cameraPose(i / 30.0);
+      worst = std::max(worst, (truth.inverse() * est).translation().norm());
+    }
+    slam.finish();
+    if (restart_after == 0) {
+      EXPECT_EQ(tracked, 0) << "relocalized into a room no keyframe has seen";
+      EXPECT_EQ(slam.tracker().restarts(), 0u);
+      continue;
+    }
+    EXPECT_EQ(slam.tracker().restarts(), 1u);
+    EXPECT_EQ(start, 68) << "the first frame with enough static features starts the new map";
+    EXPECT_EQ(tracked, 60);
+    EXPECT_LT((last.inverse() * start_pose).translation().norm(), 1e-9) << "the new map starts at the last pose";
+    EXPECT_LT(worst, 0.02) << "the new map tracks the new room";
+    // Its first keyframe anchors it: bundle adjustment left it where it began.
+    size_t anchors = 0;
+    for (const map::KeyFramePtr& kf : slam.map().keyframes()) {
+      if (!kf->isAnchor()) continue;
+      ++anchors;
+      if (kf->id() != 1) EXPECT_LT((kf->pose() * start_pose).translation().norm(), 1e-9);
+    }
+    EXPECT_EQ(anchors, 2u) << "keyframe 1 and the new map's first";
+    EXPECT_EQ(slam.frameTrajectory().size(), 120u) << "the old map's frames are kept";
+  }
+}
+
+TEST(Slam, InRealTimeANewMapAfterALossWaitsForItsFramesMasks) {
+  // As the first map does: people in view must not anchor a new one. The
+  // pipeline asks for the candidate's masks and tracks nothing until they
+  // come (or, after the timeout, builds the new map blind, counted).
+  const synth::SyntheticScene a = sceneNamed("empty_xyz");
+  synth::SceneContent content;
+  synth::CameraMotion motion;
+  synth::parseScenario("empty_xyz", content, motion);
+  const synth::SyntheticScene b(content, motion, 7);
+  auto frameAt = [](const synth::SyntheticScene& scene, int i, cv::Mat& bgr, cv::Mat& depth) {
+    const double t = i / 30.0;
+    const synth::RenderedView v = synth::renderView(scene.boxesAt(t), scene.cameraPose(t), synth::PinholeIntrinsics{});
+    synth::applySensorModel(v, synth::SensorModel{}, 1, static_cast<uint32_t>(i), bgr, depth);
+  };
+  for (const bool masks_come : {true, false}) {
+    SCOPED_TRACE(masks_come ? "masks come 4 frames late" : "masks never come");
+    system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
+    system::FramePipeline::configure(config, system::MaskTiming::kKeyframesLate);
+    system::SlamSystem slam(config, system::MappingMode::kLockstep);
+    const int timeout = 10;
+    system::FramePipeline pipeline(slam, {system::MaskTiming::kKeyframesLate, timeout});
+    std::deque<double> requests;
+    pipeline.setSegmentRequest([&](double stamp, const cv::Mat&) { requests.push_back(stamp); });
+    detection::Segmentation nothing;  // the rooms hold no objects
+    nothing.labels = cv::Mat::zeros(480, 640, CV_16UC1);
+    cv::Mat bgr, depth;
+    auto step = [&](const synth::SyntheticScene& scene, int i) {
+      frameAt(scene, i, bgr, depth);
+      const auto r = pipeline.processFrame(bgr, depth, 100.0 + i / 30.0, nullptr);
+      // Masks answer each request 4 frames later (the first map's too).
+      while (masks_come && !requests.empty() && requests.front() <= 100.0 + (i - 4) / 30.0 + 1e-9) {
+        pipeline.addKeyframeMasks(requests.front(), nothing);
+        requests.pop_front();
+      }
+      return r;
+    };
+    for (int i = 0; i < 60; ++i) step(a, i);
+    ASSERT_EQ(slam.tracker().state(), tracking::TrackingState::kOk);
+    const cv::Mat blank = cv::Mat::zeros(480, 640, CV_8UC3), no_depth = cv::Mat::zeros(480, 640, CV_32FC1);
+    for (int i = 60; i < 65; ++i) {  // 5 frames lost: a new map is due
+      cv::Mat d = no_depth.clone();
+      EXPECT_FALSE(pipeline.processFrame(blank, d, 100.0 + i / 30.0, nullptr).tracked);
+    }
+    ASSERT_TRUE(slam.tracker().restartDue());
+    int first_tracked = -1;
+    for (int i = 65; i < 110; ++i) {
+      const auto r = step(b, i);
+      if (first_tracked < 0) EXPECT_EQ(r.state, r.tracked ? tracking::TrackingState::kOk : tracking::TrackingState::kLost);
+      if (r.tracked && first_tracked < 0) first_tracked = i;
+    }
+    ASSERT_EQ(slam.tracker().restarts(), 1u);
+    EXPECT_EQ(slam.tracker().state(), tracking::TrackingState::kOk);
+    const auto stats = pipeline.stats();
+    if (masks_come) {
+      // Frame 65 waits for its masks (they come after frame 69), frames
+      // 66-69 are not tracked, 70 is the first one tracked in the new map.
+      EXPECT_EQ(first_tracked, 70);
+      EXPECT_EQ(stats.restarts_blind, 0u);
+    } else {
+      EXPECT_EQ(first_tracked, 65 + timeout + 1) << "built blind after the timeout";
+      EXPECT_EQ(stats.restarts_blind, 1u);
+    }
+  }
 }
 
 TEST(MapPointCulling, RecentPointRules) {

@@ -10,7 +10,7 @@ bool KeyFrameIdLess::operator()(const KeyFrame* a, const KeyFrame* b) const { re
 KeyFrame::KeyFrame(uint64_t id, uint64_t frame_id, double stamp, FeatureSet features,
                    std::vector<MapPointPtr> map_points, const Eigen::Isometry3d& T_cw)
     : id_(id), frame_id_(frame_id), stamp_(stamp), features_(std::move(features)),
-      map_points_(std::move(map_points)), T_cw_(T_cw) {}
+      map_points_(std::move(map_points)), T_cw_(T_cw), anchor_(id == 1) {}
 
 int KeyFrame::trackedMapPoints(size_t min_observations) const {
   int n = 0;
@@ -73,7 +73,7 @@ void KeyFrame::setConnections(std::vector<std::pair<KeyFrame*, int>> edges) {
     weights_[kf] = w;
     ordered_.push_back(kf);
   }
-  if (first_connection_ && id_ != 1 && !ordered_.empty()) {
+  if (first_connection_ && !anchor_ && !ordered_.empty()) {
     parent_ = ordered_.front();
     parent_->addChild(this);
     first_connection_ = false;
@@ -81,7 +81,7 @@ void KeyFrame::setConnections(std::vector<std::pair<KeyFrame*, int>> edges) {
 }
 
 void KeyFrame::setBad() {
-  if (bad_ || id_ == 1) return;  // the first keyframe anchors the map
+  if (bad_ || anchor_) return;  // an anchor holds its map in place
   for (auto& [kf, w] : weights_) kf->eraseConnection(this);
   for (size_t i = 0; i < map_points_.size(); ++i) {
     if (map_points_[i]) map_points_[i]->eraseObservation(this);

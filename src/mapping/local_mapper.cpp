@@ -243,7 +243,7 @@ void LocalMapper::fuseWithNeighbours(const map::KeyFramePtr& kf) {
 
 void LocalMapper::cullKeyFrames(const map::KeyFramePtr& kf) {
   for (map::KeyFrame* k : kf->covisibleOrdered()) {
-    if (k->id() == 1 || k->isBad() || k->not_erase) continue;
+    if (k->isAnchor() || k->isBad() || k->not_erase) continue;
     int close_points = 0, redundant = 0;
     const auto& f = k->features();
     for (size_t i = 0; i < k->mapPoints().size(); ++i) {

@@ -55,6 +55,7 @@ KeyFramePacket packKeyFrame(const map::KeyFrame& kf, const map::Map& map, uint64
   p.frame_id = kf.frameId();
   p.stamp = kf.stamp();
   p.T_cw = kf.pose();
+  p.anchor = kf.isAnchor();
   p.features = kf.features();
   p.objects = kf.objects;
   const size_t n = kf.mapPoints().size();
@@ -114,6 +115,7 @@ map::KeyFramePtr unpackKeyFrame(const KeyFramePacket& packet, map::Map& map, con
   auto kf = std::make_shared<map::KeyFrame>(packet.id, packet.frame_id, packet.stamp, std::move(features),
                                             std::vector<map::MapPointPtr>(n), packet.T_cw);
   kf->objects = packet.objects;
+  if (packet.anchor) kf->setAnchor();
   map.addKeyFrame(kf);
   std::unordered_map<uint64_t, size_t> status_of;
   for (size_t k = 0; k < packet.statuses.size(); ++k) status_of[packet.statuses[k].id] = k;

@@ -164,7 +164,7 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
     auto addKeyFrame = [&](map::KeyFrame* k, bool is_fixed) {
       slot[k] = keyframes.size();
       keyframes.push_back(k);
-      fixed.push_back(is_fixed || k->id() == 1);
+      fixed.push_back(is_fixed || k->isAnchor());
       pose_params.push_back(toPoseParams(k->pose()));
     };
     kf->ba_local_kf = tag;

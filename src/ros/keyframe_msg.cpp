@@ -162,6 +162,7 @@ geoyolo_slam::Keyframe toKeyframeMsg(const mapping::KeyFramePacket& p, const std
   m.id = p.id;
   m.frame_index = p.frame_id;
   m.pose = toPoseMsg(p.T_cw.inverse());
+  m.anchor = p.anchor;
   fillFeatures(p.features, m);
   m.instances = p.features.instance;
   m.excluded = p.features.excluded;
@@ -188,6 +189,7 @@ mapping::KeyFramePacket packetFromMsg(const geoyolo_slam::Keyframe& m) {
   p.id = m.id;
   p.frame_id = m.frame_index;
   p.stamp = m.header.stamp.toSec();
+  p.anchor = m.anchor != 0;
   p.T_cw = fromPoseMsg(m.pose).inverse();
   const size_t n = m.depths.size();
   requireLength(m.keypoints.size(), 4 * n, "keypoints", what);

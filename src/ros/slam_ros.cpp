@@ -352,9 +352,10 @@ void SlamRos::writeOutputs() {
   if (mask_mode_ == "keyframes") {
     std::fprintf(stderr,
                  "geoyolo: %zu keyframes: %zu got their masks, %zu none (%zu of those masks came later and were "
-                 "applied to tracking); %zu masks matched no keyframe%s\n",
+                 "applied to tracking); %zu masks matched no keyframe%s%s\n",
                  st.keyframes, st.masks_applied, st.keyframes_without_masks, st.masks_after_release, st.masks_unmatched,
-                 st.init_blind ? "; first map built without masks" : "");
+                 st.init_blind ? "; first map built without masks" : "",
+                 st.restarts_blind ? "; a new map after a loss built without masks" : "");
   }
   if (output_dir_.empty()) return;
   namespace fs = std::filesystem;
@@ -363,7 +364,9 @@ void SlamRos::writeOutputs() {
   io::writeTumTrajectory((fs::path(output_dir_) / "keyframe_trajectory.txt").string(), slam_->keyframeTrajectory());
   io::writeFileAtomically((fs::path(output_dir_) / "timing.csv").string(), slam_->timing().csv());
   slam_->writeMapPoints((fs::path(output_dir_) / "map_points.ply").string());
-  std::fprintf(stderr, "geoyolo: %zu frames; trajectories and timing.csv written to %s\n", frames_, output_dir_.c_str());
+  std::fprintf(stderr, "geoyolo: %zu frames (%zu lost, %zu relocalizations, %zu new maps); trajectories and timing.csv "
+               "written to %s\n", frames_, slam_->tracker().framesLost(), slam_->tracker().relocalizations(),
+               slam_->tracker().restarts(), output_dir_.c_str());
 }
 
 }  // namespace geoyolo::ros_io

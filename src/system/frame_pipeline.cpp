@@ -40,28 +40,37 @@ tracking::TrackingResult FramePipeline::processFrame(const cv::Mat& bgr, cv::Mat
     ScopedTimer t(&slam_.timing(), "detection.depth_completion");
     detection::completeDepthInMasks(depth_m, masks->labels);
   }
-  const bool before_map = params_.timing == MaskTiming::kKeyframesLate &&
-                          slam_.tracker().state() == tracking::TrackingState::kNotInitialized;
-  bool request = false, wait = false;
+  // Real-time masks: the first map, and a new one after a loss, wait for a
+  // frame's own masks.
+  const bool late = params_.timing == MaskTiming::kKeyframesLate;
+  const bool first_map = late && slam_.tracker().state() == tracking::TrackingState::kNotInitialized;
+  const bool new_map = late && slam_.tracker().restartDue();
+  bool request = false, wait = false, blind = false;
   {
     std::lock_guard<std::mutex> lock(mutex_);
     ++stats_.frames;
-    if (before_map && !init_.pending && stats_.init_blind == 0) {
+    if (((first_map && stats_.init_blind == 0) || new_map) && !init_.pending) {
       init_ = {true, stamp, bgr.clone(), depth_m.clone(), stats_.frames};
       request = wait = true;
-    } else if (before_map && init_.pending) {
+    } else if ((first_map || new_map) && init_.pending) {
       wait = stats_.frames <= init_.frame + static_cast<size_t>(params_.masks_timeout_frames);
       if (!wait) {
         init_ = InitCandidate{};  // its masks never came: the map is built from this frame as it is
-        ++stats_.init_blind;
+        if (first_map) ++stats_.init_blind;
+        else ++stats_.restarts_blind;
+        blind = new_map;
       }
     }
   }
   if (wait) {  // not tracked: the map waits for the candidate's masks
     if (request && request_) request_(stamp, bgr);
-    return tracking::TrackingResult{};
+    tracking::TrackingResult waiting;
+    waiting.state = slam_.tracker().state();  // not initialized, or lost
+    return waiting;
   }
-  const tracking::TrackingResult r = slam_.processFrame(bgr, depth_m, stamp, own_masks ? masks : nullptr);
+  static const detection::Segmentation kNoMasks;  // a new map built blind: masks that found nothing
+  const tracking::TrackingResult r =
+      slam_.processFrame(bgr, depth_m, stamp, own_masks ? masks : (blind ? &kNoMasks : nullptr));
   std::vector<KeyframeOutput> ready;
   {
     std::lock_guard<std::mutex> lock(mutex_);

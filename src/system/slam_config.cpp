@@ -40,6 +40,7 @@ SlamConfig loadSlamConfig(const std::string& path) {
   tr.read("lockstep_mapping_busy_frames", t.lockstep_mapping_busy_frames, 0, kManyFrames);
   tr.read("min_new_points", t.min_new_points, 0, kManyFrames);
   tr.read("relocalization_candidates", t.relocalization_candidates, 1, kManyFrames);
+  tr.read("restart_after_lost_frames", t.restart_after_lost_frames, 0, kManyFrames);
   tr.finish();
 
   yaml::Section dy(root, "dynamics", path);

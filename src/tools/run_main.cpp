@@ -347,12 +347,14 @@ int main(int argc, char** argv) {
     deliver(static_cast<size_t>(-1));  // masks still in flight at the end
     pipeline.flush();
     const auto pstats = pipeline.stats();
-    if (pstats.keyframes_without_masks > 0 || pstats.masks_unmatched > 0 || pstats.init_blind > 0) {
+    if (pstats.keyframes_without_masks > 0 || pstats.masks_unmatched > 0 || pstats.init_blind > 0 ||
+        pstats.restarts_blind > 0) {
       std::fprintf(stderr,
                    "geoyolo_run: warning: %zu keyframes went to dense mapping without masks (%zu of those masks came "
-                   "later, applied to tracking), %zu masks matched no keyframe%s\n",
+                   "later, applied to tracking), %zu masks matched no keyframe%s%s\n",
                    pstats.keyframes_without_masks, pstats.masks_after_release, pstats.masks_unmatched,
-                   pstats.init_blind ? "; the first map was built without masks (they never came)" : "");
+                   pstats.init_blind ? "; the first map was built without masks (they never came)" : "",
+                   pstats.restarts_blind ? "; a new map after a loss was built without masks" : "");
     }
     const int stopped_by = g_signal.load();
     if (stopped_by) {
@@ -415,15 +417,15 @@ int main(int argc, char** argv) {
     char summary[8192];  // paths and the stop reason included
     std::snprintf(summary, sizeof(summary),
                   "{\"dataset\": \"%s\", \"config\": \"%s\", \"mapping\": \"%s\", \"frames\": %zu, \"tracked\": %zu, "
-                  "\"lost\": %zu, \"relocalizations\": %zu, \"keyframes\": %zu, \"map_points\": %zu, "
+                  "\"lost\": %zu, \"relocalizations\": %zu, \"new_maps\": %zu, \"keyframes\": %zu, \"map_points\": %zu, "
                   "\"empty_depth_frames\": %zu, \"out_of_order_frames\": %zu, \"seconds\": %.2f, "
                   "\"interrupted\": %s, \"signal\": \"%s\", \"bad_frames\": %zu, \"stopped\": \"%s\", "
                   "\"masks\": \"%s\", \"dynamics\": \"%s\", \"mode\": \"%s\", "
                   "\"late_keyframe_masks\": %zu, \"keyframes_without_masks\": %zu, \"camera\": \"%s\", \"evaluation\": ",
                   geoyolo::jsonEscape(folder).c_str(), geoyolo::jsonEscape(config_path).c_str(), mapping.c_str(),
                   processed, tracked,
-                  slam.tracker().framesLost(), slam.tracker().relocalizations(), slam.map().numActiveKeyFrames(),
-                  slam.map().mapPoints().size(), empty_depth, out_of_order, seconds, stopped_by ? "true" : "false",
+                  slam.tracker().framesLost(), slam.tracker().relocalizations(), slam.tracker().restarts(),
+                  slam.map().numActiveKeyFrames(), slam.map().mapPoints().size(), empty_depth, out_of_order, seconds, stopped_by ? "true" : "false",
                   stopped_by ? (std::string("SIG") + sigabbrev_np(stopped_by)).c_str() : "", bad_frames,
                   geoyolo::jsonEscape(stop_reason).c_str(),
                   masks_arg.c_str(), geoyolo::tracking::toString(config.tracking.dynamics_mode).c_str(),
@@ -432,9 +434,10 @@ int main(int argc, char** argv) {
     geoyolo::io::writeFileAtomically((fs::path(out_dir) / "run.json").string(),
                                      summary + ate_json + ", \"motion_states\": " + motion_json + "}\n");
 
-    std::printf("\n%zu frames in %.1f s (%.1f fps): %zu tracked, %zu lost, %zu relocalizations, %zu keyframes\n",
-                processed, seconds, processed / std::max(seconds, 1e-9), tracked, slam.tracker().framesLost(),
-                slam.tracker().relocalizations(), slam.map().numActiveKeyFrames());
+    std::printf(
+        "\n%zu frames in %.1f s (%.1f fps): %zu tracked, %zu lost, %zu relocalizations, %zu new maps, %zu keyframes\n",
+        processed, seconds, processed / std::max(seconds, 1e-9), tracked, slam.tracker().framesLost(),
+        slam.tracker().relocalizations(), slam.tracker().restarts(), slam.map().numActiveKeyFrames());
     if (ate_rmse >= 0) std::printf("ATE RMSE %.4f m over %zu poses\n", ate_rmse, traj.size());
     if (dense) std::printf("dense static map: %zu points from %zu keyframes (static_cloud.ply/.pcd, static_map.bt)\n",
                            dense_points, dense->keyframes());

@@ -115,8 +115,23 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
     releaseProvisional(*awaiting_masks_.front());  // its masks never came: use the points as they are
     awaiting_masks_.pop_front();
   }
-  if (state_ == TrackingState::kNotInitialized) {
-    if (initialize(f)) {
+  // With real-time masks, a new map waits for a frame that has its own
+  // masks (FramePipeline), as the first one does: people close to the camera
+  // must not anchor it.
+  const bool restart = restartDue() && (masks != nullptr || !params_.late_keyframe_masks);
+  bool ok = false;  // relocalized: the old map is always preferred to a new one
+  if (restart) {
+    ScopedTimer t(timing_, "tracking.pose");
+    ok = relocalize(f);
+    if (ok) {
+      ++relocalizations_;
+      last_reloc_frame_ = f.id;
+    }
+  }
+  const bool started = (state_ == TrackingState::kNotInitialized || (restart && !ok)) &&
+                       startMap(f, state_ != TrackingState::kNotInitialized);
+  if (state_ == TrackingState::kNotInitialized || started) {
+    if (started) {
       state_ = TrackingState::kOk;
       result.tracked = result.keyframe = true;
       result.inliers = f.countTracked();
@@ -135,9 +150,8 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
     return result;
   }
 
-  bool ok = false;
   int inliers = 0;
-  {
+  if (!restart) {
     ScopedTimer t(timing_, "tracking.pose");
     if (state_ == TrackingState::kOk || state_ == TrackingState::kRelocalized) {
       updateLastFrame();
@@ -168,6 +182,7 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
     checked = true;
   }
   if (ok) {
+    lost_in_row_ = 0;
     state_ = (f.id == last_reloc_frame_) ? TrackingState::kRelocalized : TrackingState::kOk;
     velocity_ = f.T_cw * last_.T_cw.inverse();
     velocity_valid_ = state_ == TrackingState::kOk || last_.id + 1 == f.id;
@@ -204,6 +219,7 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
     if (state_ != TrackingState::kLost) velocity_valid_ = false;
     state_ = TrackingState::kLost;
     ++frames_lost_;
+    ++lost_in_row_;
     result.objects = f.objects;
     last_.objects = f.objects;  // keep following objects through the loss
   }
@@ -219,24 +235,37 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
   return result;
 }
 
-bool Tracker::initialize(map::Frame& f) {
-  // The first map is built from the static part of the view only: a person
-  // close to the camera in the first frame would otherwise anchor the map.
+bool Tracker::startMap(map::Frame& f, bool after_loss) {
+  // A map is built from the static part of the view only: a person close to
+  // the camera would otherwise anchor it.
   int usable = 0;
   for (size_t i = 0; i < f.size(); ++i) usable += f.features.hasDepth(i) && !f.features.excluded[i];
   if (usable < params_.min_init_features) return false;
+  // After a loss the new map starts where the camera was last seen, so that
+  // it continues the old one's frame (off by the motion during the loss).
   f.T_cw = Eigen::Isometry3d::Identity();
+  if (after_loss && !history_.empty()) f.T_cw = history_.back().T_cr * history_.back().reference->poseThroughTree();
   auto kf = std::make_shared<map::KeyFrame>(map_.newKeyFrameId(), f.id, f.stamp, f.features, f.map_points, f.T_cw);
   kf->objects = f.objects;
+  if (after_loss) kf->setAnchor();
+  const Eigen::Isometry3d T_wc = f.T_cw.inverse();
   for (size_t i = 0; i < f.size(); ++i) {
-    if (f.features.hasDepth(i) && !f.features.excluded[i]) {
-      f.map_points[i] = newMapPoint(kf, i, Eigen::Isometry3d::Identity());
-    }
+    if (f.features.hasDepth(i) && !f.features.excluded[i]) f.map_points[i] = newMapPoint(kf, i, T_wc);
   }
   map_.addKeyFrame(kf);
   last_keyframe_ = reference_ = kf;
   f.reference = kf;
   recent_keyframes_.push_back(kf);
+  map_keyframes_ = 1;
+  lost_in_row_ = 0;
+  if (after_loss) {
+    // The old map's views are off by the guess: objects are judged against
+    // the new map's keyframes only.
+    ++restarts_;
+    velocity_valid_ = false;
+    window_.clear();
+    masked_keyframes_.clear();
+  }
   return true;
 }
 
@@ -435,7 +464,7 @@ bool Tracker::relocalize(map::Frame& f) {
 }
 
 bool Tracker::needNewKeyFrame(const map::Frame& f, int inliers) const {
-  const size_t n_kfs = map_.numActiveKeyFrames();
+  const size_t n_kfs = std::min(map_.numActiveKeyFrames(), map_keyframes_);  // of the current map
   // Real-time mode: while a keyframe's masks are due, its new points are
   // provisional and cannot be tracked. They are not counted as the
   // reference's points (KeyFrame::trackedMapPoints), and the features on
@@ -493,6 +522,7 @@ map::KeyFramePtr Tracker::createKeyFrame(map::Frame& f) {
     if (z > params_.close_depth_m && created > params_.min_new_points) break;
   }
   map_.addKeyFrame(kf);
+  ++map_keyframes_;
   last_keyframe_ = kf;
   reference_ = kf;
   f.reference = kf;

@@ -62,6 +62,11 @@ class KeyFrame {
   /// frames referencing it still get a trajectory pose.
   void setBad();
   bool isBad() const { return bad_; }
+  /// Keyframe 1, or the first keyframe of a new map started after tracking
+  /// was lost (Tracker::restart): fixed in bundle adjustment, never culled,
+  /// never given a spanning-tree parent.
+  bool isAnchor() const { return anchor_; }
+  void setAnchor() { anchor_ = true; }
   /// Pose of a (possibly culled) keyframe through its parent chain.
   Eigen::Isometry3d poseThroughTree() const;
 
@@ -87,6 +92,7 @@ class KeyFrame {
   std::set<KeyFrame*, KeyFrameIdLess> children_;
   bool first_connection_ = true;
   bool bad_ = false;
+  bool anchor_ = false;
   Eigen::Isometry3d T_cp_ = Eigen::Isometry3d::Identity();  // to parent, set when culled
 };
 

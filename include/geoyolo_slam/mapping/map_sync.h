@@ -52,6 +52,7 @@ struct KeyFramePacket {
   uint64_t id = 0, frame_id = 0;
   double stamp = 0;
   Eigen::Isometry3d T_cw = Eigen::Isometry3d::Identity();
+  bool anchor = false;             ///< the first keyframe of a new map (KeyFrame::isAnchor)
   map::FeatureSet features;       ///< keypoints, points, descriptors, depth, instance, excluded
   std::vector<int64_t> point_ids;  ///< per feature, -1 none
   std::vector<NewPoint> new_points;

@@ -61,6 +61,7 @@ class FramePipeline {
     size_t masks_unmatched = 0;        ///< masks whose stamp is no keyframe's (tracking's or waiting)
     size_t keyframes_without_masks = 0;///< released by the timeout or at the end
     size_t init_blind = 0;             ///< the map was built without masks (they never came)
+    size_t restarts_blind = 0;         ///< new maps after a loss built without masks
   };
 
   FramePipeline(SlamSystem& slam, const Params& params);
@@ -98,8 +99,9 @@ class FramePipeline {
     size_t frame;  ///< frames_ when it was made
   };
   void release(std::vector<KeyframeOutput>& out, size_t older_than_frame);
-  /// kKeyframesLate, before the map exists: the frame to build it from waits
-  /// for its own masks (people in the first view must not anchor the map);
+  /// kKeyframesLate, before the map exists or when tracking has been lost
+  /// long enough for a new one (Tracker::restartDue): the frame to build it
+  /// from waits for its own masks (people in view must not anchor the map);
   /// frames in between are not tracked. After the timeout it is built blind.
   struct InitCandidate {
     bool pending = false;

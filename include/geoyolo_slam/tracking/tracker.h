@@ -51,6 +51,10 @@ struct TrackingParams {
   float keyframe_ref_ratio = 0.75f;     ///< new keyframe when tracked < ratio * reference's points
   int min_new_points = 100;             ///< closest points created per keyframe at least
   int relocalization_candidates = 20;   ///< most recent keyframes tried after a loss
+  /// A new map after this many frames lost in a row (0: relocalize only),
+  /// started from the current frame at the last tracked pose: ORB-SLAM's
+  /// reset of a young map, here without discarding the frames before.
+  int restart_after_lost_frames = 5;
   size_t max_local_keyframes = 80;
   DynamicsMode dynamics_mode = DynamicsMode::kFull;
   /// Real-time mode: masks come only for keyframes and after them
@@ -127,9 +131,19 @@ class Tracker {
 
   size_t framesLost() const { return frames_lost_; }
   size_t relocalizations() const { return relocalizations_; }
+  /// New maps started after a loss (restart_after_lost_frames).
+  size_t restarts() const { return restarts_; }
+  /// Lost long enough for a new map: the next frame with enough static
+  /// features starts one (with real-time masks: a frame given its masks).
+  bool restartDue() const {
+    return state_ == TrackingState::kLost && params_.restart_after_lost_frames > 0 &&
+           lost_in_row_ >= static_cast<size_t>(params_.restart_after_lost_frames);
+  }
 
  private:
-  bool initialize(map::Frame& f);
+  /// The first keyframe of a map from the static features of f with depth:
+  /// at the origin (the first map) or, after a loss, at the last tracked pose.
+  bool startMap(map::Frame& f, bool after_loss);
   bool trackWithMotionModel(map::Frame& f);
   bool trackReferenceKeyFrame(map::Frame& f);
   bool trackLocalMap(map::Frame& f, int& inliers);
@@ -206,7 +220,9 @@ class Tracker {
     Eigen::Isometry3d T_cr;  // camera pose relative to the reference keyframe
   };
   std::vector<FrameRecord> history_;
-  size_t frames_lost_ = 0, relocalizations_ = 0;
+  size_t frames_lost_ = 0, relocalizations_ = 0, restarts_ = 0;
+  size_t lost_in_row_ = 0;
+  size_t map_keyframes_ = 0;  ///< keyframes made in the current map (since its anchor)
 };
 
 }  // namespace geoyolo::tracking

@@ -118,6 +118,11 @@ def run_sampling_cpu(cmd, log_path, env, timeout_s, seconds):
     return {n: c - start[1].get(n, 0.0) for n, c in stop[1].items()}, stop[0] - start[0]
 
 
+def fmt(count):
+    """A count from the node's last line, or '?' when the line is missing."""
+    return "?" if count is None else str(count)
+
+
 def timing_row(path, stage):
     if not os.path.exists(path):
         return None
@@ -199,8 +204,11 @@ def main():
         made = timing_row(timing, "tracking.keyframe_creation")
         late = 0  # masks after the dense feed's timeout, applied to tracking only (the node's last line)
         with open(out + ".log", errors="replace") as f:
-            m = re.search(r"\((\d+) of those masks came later", f.read())
-            late = int(m.group(1)) if m else 0
+            log = f.read()
+        m = re.search(r"\((\d+) of those masks came later", log)
+        late = int(m.group(1)) if m else 0
+        m = re.search(r"\((\d+) lost, (\d+) relocalizations, (\d+) new maps\)", log)
+        lost, relocs, new_maps = (int(g) for g in m.groups()) if m else (None, None, None)
         rows.append({
             "ate": ate,
             "tracked": count_poses(traj),
@@ -208,6 +216,7 @@ def main():
             "made": int(made["count"]) if made else 0,
             "masks": int(delay["count"]) if delay else 0,
             "late": late,
+            "lost": lost, "relocs": relocs, "new_maps": new_maps,
             "delay_med": float(delay["median_ms"]) if delay else float("nan"),
             "delay_p90": float(delay["p90_ms"]) if delay else float("nan"),
             "track_med": float(track["median_ms"]) if track else float("nan"),
@@ -217,7 +226,8 @@ def main():
         r = rows[-1]
         print(f"run {k + 1}: ATE {r['ate'] if r['ate'] is not None else float('nan'):.4f} m, "
               f"{r['tracked']}/{total or '?'} frames tracked, {r['made']} keyframes made ({r['keyframes']} kept), "
-              f"{r['masks']} keyframe masks (+{r['late']} after the dense timeout), tracking {r['track_med']:.1f} ms",
+              f"{r['masks']} keyframe masks (+{r['late']} after the dense timeout), tracking {r['track_med']:.1f} ms, "
+              f"{fmt(r['lost'])} lost, {fmt(r['relocs'])} relocalizations, {fmt(r['new_maps'])} new maps",
               flush=True)
         print("  CPU while playing, % of one core: " + (", ".join(
             f"{n.replace('geoyolo_', '')} {c:.0f}" for n, c in sorted(r["cpu"].items(), key=lambda x: -x[1]))
@@ -226,12 +236,13 @@ def main():
     print(f"\n{a.runs} live runs of {a.dataset} at 1x ({launch}, default arguments"
           f"{' + ' + ' '.join(a.launch_args) if a.launch_args else ''}); outputs in {base}\n")
     print("| run | ATE RMSE m | frames tracked | keyframes made / kept | keyframe masks (+ late) | mask delay frames (median / p90) "
-          "| tracking ms (median / p90) |")
-    print("|---|---|---|---|---|---|---|")
+          "| tracking ms (median / p90) | lost / relocalized / new maps |")
+    print("|---|---|---|---|---|---|---|---|")
     for k, r in enumerate(rows):
         ate = f"{r['ate']:.4f}" if r["ate"] is not None else "-"
         print(f"| {k + 1} | {ate} | {r['tracked']} / {total or '?'} | {r['made']} / {r['keyframes']} | {r['masks']} (+{r['late']}) | "
-              f"{r['delay_med']:.0f} / {r['delay_p90']:.0f} | {r['track_med']:.1f} / {r['track_p90']:.1f} |")
+              f"{r['delay_med']:.0f} / {r['delay_p90']:.0f} | {r['track_med']:.1f} / {r['track_p90']:.1f} | "
+              f"{fmt(r['lost'])} / {fmt(r['relocs'])} / {fmt(r['new_maps'])} |")
     nodes = sorted({n for r in rows for n in r["cpu"]}, key=lambda n: -statistics.median(
         r["cpu"].get(n, 0.0) for r in rows))
     if nodes:

@@ -216,9 +216,11 @@ TEST(Slam, LostWhereNoKeyframeRelocalizesStartsANewMapAtTheLastPose) {
 }
 
 TEST(Slam, InRealTimeANewMapAfterALossWaitsForItsFramesMasks) {
-  // As the first map does: people in view must not anchor a new one. The
-  // pipeline asks for the candidate's masks and tracks nothing until they
-  // come (or, after the timeout, builds the new map blind, counted).
+  // As the first map does: people in view must not anchor a new one. After a
+  // loss the pipeline asks for a candidate frame's masks and builds the new
+  // map from it when they come; the frames in between go on to
+  // relocalization (a success drops the candidate). After the timeout the
+  // new map is built blind, counted.
   const synth::SyntheticScene a = sceneNamed("empty_xyz");
   synth::SceneContent content;
   synth::CameraMotion motion;
@@ -229,8 +231,9 @@ TEST(Slam, InRealTimeANewMapAfterALossWaitsForItsFramesMasks) {
     const synth::RenderedView v = synth::renderView(scene.boxesAt(t), scene.cameraPose(t), synth::PinholeIntrinsics{});
     synth::applySensorModel(v, synth::SensorModel{}, 1, static_cast<uint32_t>(i), bgr, depth);
   };
-  for (const bool masks_come : {true, false}) {
-    SCOPED_TRACE(masks_come ? "masks come 4 frames late" : "masks never come");
+  enum Case { kMasksCome, kMasksNeverCome, kBackInTheMappedRoom };
+  for (const Case c : {kMasksCome, kMasksNeverCome, kBackInTheMappedRoom}) {
+    SCOPED_TRACE(c == kMasksCome ? "masks come 4 frames late" : c == kMasksNeverCome ? "masks never come" : "relocalizes");
     system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
     system::FramePipeline::configure(config, system::MaskTiming::kKeyframesLate);
     system::SlamSystem slam(config, system::MappingMode::kLockstep);
@@ -245,7 +248,7 @@ TEST(Slam, InRealTimeANewMapAfterALossWaitsForItsFramesMasks) {
       frameAt(scene, i, bgr, depth);
       const auto r = pipeline.processFrame(bgr, depth, 100.0 + i / 30.0, nullptr);
       // Masks answer each request 4 frames later (the first map's too).
-      while (masks_come && !requests.empty() && requests.front() <= 100.0 + (i - 4) / 30.0 + 1e-9) {
+      while (c != kMasksNeverCome && !requests.empty() && requests.front() <= 100.0 + (i - 4) / 30.0 + 1e-9) {
         pipeline.addKeyframeMasks(requests.front(), nothing);
         requests.pop_front();
       }
@@ -261,21 +264,32 @@ TEST(Slam, InRealTimeANewMapAfterALossWaitsForItsFramesMasks) {
     ASSERT_TRUE(slam.tracker().restartDue());
     int first_tracked = -1;
     for (int i = 65; i < 110; ++i) {
-      const auto r = step(b, i);
-      if (first_tracked < 0) EXPECT_EQ(r.state, r.tracked ? tracking::TrackingState::kOk : tracking::TrackingState::kLost);
+      const auto r = step(c == kBackInTheMappedRoom ? a : b, i);
+      if (first_tracked < 0 && !r.tracked) EXPECT_EQ(r.state, tracking::TrackingState::kLost) << "frame " << i;
       if (r.tracked && first_tracked < 0) first_tracked = i;
     }
-    ASSERT_EQ(slam.tracker().restarts(), 1u);
     EXPECT_EQ(slam.tracker().state(), tracking::TrackingState::kOk);
     const auto stats = pipeline.stats();
-    if (masks_come) {
-      // Frame 65 waits for its masks (they come after frame 69), frames
-      // 66-69 are not tracked, 70 is the first one tracked in the new map.
-      EXPECT_EQ(first_tracked, 70);
-      EXPECT_EQ(stats.restarts_blind, 0u);
-    } else {
-      EXPECT_EQ(first_tracked, 65 + timeout + 1) << "built blind after the timeout";
-      EXPECT_EQ(stats.restarts_blind, 1u);
+    EXPECT_EQ(stats.masks_unmatched, 0u);
+    switch (c) {
+      case kMasksCome:
+        // Frame 65 is the candidate; its masks come after frame 69, which
+        // relocalization could not place; 70 is tracked in the new map.
+        EXPECT_EQ(slam.tracker().restarts(), 1u);
+        EXPECT_EQ(first_tracked, 70);
+        EXPECT_EQ(stats.restarts_blind, 0u);
+        break;
+      case kMasksNeverCome:
+        EXPECT_EQ(slam.tracker().restarts(), 1u);
+        EXPECT_EQ(first_tracked, 65 + timeout + 1) << "built blind after the timeout";
+        EXPECT_EQ(stats.restarts_blind, 1u);
+        break;
+      case kBackInTheMappedRoom:
+        EXPECT_EQ(slam.tracker().restarts(), 0u);
+        EXPECT_EQ(slam.tracker().relocalizations(), 1u);
+        EXPECT_EQ(first_tracked, 65) << "relocalized at once, not held for the candidate's masks";
+        EXPECT_EQ(stats.restart_candidates_dropped, 1u);
+        break;
     }
   }
 }

@@ -40,8 +40,9 @@ tracking::TrackingResult FramePipeline::processFrame(const cv::Mat& bgr, cv::Mat
     ScopedTimer t(&slam_.timing(), "detection.depth_completion");
     detection::completeDepthInMasks(depth_m, masks->labels);
   }
-  // Real-time masks: the first map, and a new one after a loss, wait for a
-  // frame's own masks.
+  // Real-time masks: the first map, and a new one after a loss, are built
+  // from a frame with its own masks. Before the first map the frames wait;
+  // after a loss they go on to relocalization while the candidate waits.
   const bool late = params_.timing == MaskTiming::kKeyframesLate;
   const bool first_map = late && slam_.tracker().state() == tracking::TrackingState::kNotInitialized;
   const bool new_map = late && slam_.tracker().restartDue();
@@ -49,17 +50,25 @@ tracking::TrackingResult FramePipeline::processFrame(const cv::Mat& bgr, cv::Mat
   {
     std::lock_guard<std::mutex> lock(mutex_);
     ++stats_.frames;
+    const bool expired =
+        init_.pending && stats_.frames > init_.frame + static_cast<size_t>(params_.masks_timeout_frames);
     if (((first_map && stats_.init_blind == 0) || new_map) && !init_.pending) {
       init_ = {true, stamp, bgr.clone(), depth_m.clone(), stats_.frames};
-      request = wait = true;
+      request = true;
+      wait = first_map;
     } else if ((first_map || new_map) && init_.pending) {
-      wait = stats_.frames <= init_.frame + static_cast<size_t>(params_.masks_timeout_frames);
-      if (!wait) {
+      wait = first_map && !expired;
+      if (expired) {
         init_ = InitCandidate{};  // its masks never came: the map is built from this frame as it is
         if (first_map) ++stats_.init_blind;
         else ++stats_.restarts_blind;
         blind = new_map;
       }
+    } else if (init_.pending && !first_map) {
+      // Relocalized while a new map's candidate waited: its masks are not needed.
+      dropped_candidate_ = init_.stamp;
+      init_ = InitCandidate{};
+      ++stats_.restart_candidates_dropped;
     }
   }
   if (wait) {  // not tracked: the map waits for the candidate's masks
@@ -135,6 +144,10 @@ uint64_t FramePipeline::addKeyframeMasks(double stamp, const detection::Segmenta
                                          std::vector<map::TrackedObject>* objects) {
   uint64_t init_id = 0;
   if (initializeFromMasks(stamp, masks, init_id)) return init_id;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (std::abs(stamp - dropped_candidate_) < 1e-6) return 0;  // counted in restart_candidates_dropped
+  }
   KeyframeOutput out;
   bool released = false;  // the dense feed had the keyframe without masks
   {

@@ -62,6 +62,7 @@ class FramePipeline {
     size_t keyframes_without_masks = 0;///< released by the timeout or at the end
     size_t init_blind = 0;             ///< the map was built without masks (they never came)
     size_t restarts_blind = 0;         ///< new maps after a loss built without masks
+    size_t restart_candidates_dropped = 0;  ///< relocalized before a new map's masks came
   };
 
   FramePipeline(SlamSystem& slam, const Params& params);
@@ -101,8 +102,10 @@ class FramePipeline {
   void release(std::vector<KeyframeOutput>& out, size_t older_than_frame);
   /// kKeyframesLate, before the map exists or when tracking has been lost
   /// long enough for a new one (Tracker::restartDue): the frame to build it
-  /// from waits for its own masks (people in view must not anchor the map);
-  /// frames in between are not tracked. After the timeout it is built blind.
+  /// from waits for its own masks (people in view must not anchor the map).
+  /// Before the first map the frames in between are not tracked; after a
+  /// loss they go on to relocalization, and the candidate is dropped when one
+  /// succeeds. After the timeout the map is built blind from the frame then.
   struct InitCandidate {
     bool pending = false;
     double stamp = 0;
@@ -110,6 +113,7 @@ class FramePipeline {
     size_t frame = 0;
   };
   InitCandidate init_;
+  double dropped_candidate_ = -1;  ///< stamp of the last candidate dropped (its masks are ignored)
   bool initializeFromMasks(double stamp, const detection::Segmentation& masks, uint64_t& id);
 
   SlamSystem& slam_;

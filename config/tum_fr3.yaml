@@ -26,6 +26,7 @@ tracking:
   close_depth_m: 3.0       # depth trusted like stereo below this (ORB-SLAM's ThDepth)
   min_init_features: 300   # static features with depth (people left out) to start the map
   min_inliers: 30
+  restart_after_lost_frames: 5 # lost this long and not relocalized: a new map at the last pose (0: never)
   max_frames_between_keyframes: 30
   keyframe_ref_ratio: 0.75
   lockstep_mapping_busy_frames: 0

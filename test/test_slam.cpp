@@ -160,11 +160,17 @@ TEST(Slam, LostWhereNoKeyframeRelocalizesStartsANewMapAtTheLastPose) {
     const synth::RenderedView v = synth::renderView(scene.boxesAt(t), scene.cameraPose(t), synth::PinholeIntrinsics{});
     synth::applySensorModel(v, synth::SensorModel{}, 1, static_cast<uint32_t>(i), bgr, depth);
   };
-  for (const int restart_after : {0, 5}) {
-    SCOPED_TRACE("restart_after_lost_frames " + std::to_string(restart_after));
+  // Local mapping inline, and on a replica (the local_mapping node's way).
+  for (const auto& [restart_after, remote] : {std::pair{0, false}, {5, false}, {5, true}}) {
+    SCOPED_TRACE("restart_after_lost_frames " + std::to_string(restart_after) + (remote ? ", replica" : ""));
     system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
     config.tracking.restart_after_lost_frames = restart_after;
-    system::SlamSystem slam(config, system::MappingMode::kLockstep);
+    system::SlamSystem slam(config, remote ? system::MappingMode::kRemote : system::MappingMode::kLockstep);
+    mapping::MappingServer server(slam.camera(), config.orb, config.mapping);
+    if (remote) {
+      slam.setRemoteMapping(
+          [&](const mapping::KeyFramePacket& packet) { slam.applyMapUpdate(server.process(packet)); }, true);
+    }
     cv::Mat bgr, depth;
     Eigen::Isometry3d last = Eigen::Isometry3d::Identity();
     for (int i = 0; i < 60; ++i) {
@@ -204,13 +210,16 @@ TEST(Slam, LostWhereNoKeyframeRelocalizesStartsANewMapAtTheLastPose) {
     EXPECT_LT((last.inverse() * start_pose).translation().norm(), 1e-9) << "the new map starts at the last pose";
     EXPECT_LT(worst, 0.02) << "the new map tracks the new room";
     // Its first keyframe anchors it: bundle adjustment left it where it began.
-    size_t anchors = 0;
-    for (const map::KeyFramePtr& kf : slam.map().keyframes()) {
-      if (!kf->isAnchor()) continue;
-      ++anchors;
-      if (kf->id() != 1) EXPECT_LT((kf->pose() * start_pose).translation().norm(), 1e-9);
+    for (map::Map* m : {&slam.map(), remote ? &server.map() : nullptr}) {
+      if (!m) continue;
+      size_t anchors = 0;
+      for (const map::KeyFramePtr& kf : m->keyframes()) {
+        if (!kf->isAnchor()) continue;
+        ++anchors;
+        if (kf->id() != 1) EXPECT_LT((kf->pose() * start_pose).translation().norm(), 1e-9);
+      }
+      EXPECT_EQ(anchors, 2u) << "keyframe 1 and the new map's first" << (m == &slam.map() ? "" : " (local mapping's map)");
     }
-    EXPECT_EQ(anchors, 2u) << "keyframe 1 and the new map's first";
     EXPECT_EQ(slam.frameTrajectory().size(), 120u) << "the old map's frames are kept";
   }
 }

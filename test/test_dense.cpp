@@ -508,6 +508,52 @@ TEST(DenseMapper, BoundsMemoryAndRefusesOnPoseUpdate) {
   EXPECT_NEAR(static_cast<double>(after->size()), static_cast<double>(before->size()), 0.05 * before->size());
 }
 
+TEST(DenseMapper, OldCloudsAreFrozenIntoOneWithoutChangingTheMap) {
+  // Keeping 8 keyframe clouds apart: the other 8 are merged into the frozen
+  // cloud. The map is the same as with every cloud kept apart; only pose
+  // updates of frozen keyframes no longer move their points.
+  const MappedScene& s = mappedScene();
+  dense::DenseParams all, bounded;
+  all.max_cloud_keyframes = 0;
+  bounded.max_image_keyframes = 6;
+  bounded.source_keyframes = 4;
+  bounded.max_cloud_keyframes = 8;
+  dense::DenseMapper *whole = nullptr, *mapper = nullptr;
+  const auto m_all = s.map(all, &whole);
+  const auto m_bounded = s.map(bounded, &mapper);
+  std::printf("all clouds apart: points %zu ghosts %.4f%% completeness %.3f; 8 apart, %zu frozen: points %zu ghosts "
+              "%.4f%% completeness %.3f\n",
+              m_all.points, 100 * m_all.ghost_ratio, m_all.completeness, mapper->keyframesFrozen(), m_bounded.points,
+              100 * m_bounded.ghost_ratio, m_bounded.completeness);
+  EXPECT_EQ(whole->keyframesFrozen(), 0u);
+  EXPECT_EQ(mapper->keyframesFrozen(), s.views.size() - 8);
+  EXPECT_EQ(mapper->keyframes(), s.views.size());
+  EXPECT_NEAR(static_cast<double>(m_bounded.points), static_cast<double>(m_all.points), 0.03 * m_all.points);
+  EXPECT_LT(m_bounded.ghost_ratio, 0.005);
+  EXPECT_GT(m_bounded.completeness, m_all.completeness - 0.01);
+  // Every keyframe moves by 1 m along x: the 8 kept apart follow, the
+  // frozen ones do not.
+  const auto before = mapper->cloud();
+  std::map<uint64_t, Eigen::Isometry3d> poses;
+  for (size_t k = 0; k < s.views.size(); ++k) {
+    Eigen::Isometry3d T = s.views[k].T_wc;
+    T.translation().x() += 1.0;
+    poses[k] = T;
+  }
+  const auto rep = mapper->updatePoses(poses);
+  EXPECT_EQ(rep.frozen, s.views.size() - 8);
+  EXPECT_EQ(rep.updated, 8u);
+  const auto after = mapper->cloud();
+  auto meanX = [](const dense::Cloud& c) {
+    double x = 0;
+    for (const auto& q : c.points) x += q.x;
+    return x / static_cast<double>(c.size());
+  };
+  const double shift = meanX(*after) - meanX(*before);
+  EXPECT_GT(shift, 0.1);
+  EXPECT_LT(shift, 0.9);
+}
+
 TEST(DenseMapper, BadKeyFramesAreReportedAndTheMapSurvives) {
   dense::DenseMapper mapper(denseK(), dense::DenseParams{});
   const View v = renderView(mappedScene().scene, 1.0, 30);

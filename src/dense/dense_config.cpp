@@ -16,6 +16,7 @@ DenseParams loadDenseParams(const std::string& yaml_path) {
   d.read("mask_dilation_px", p.mask_dilation_px, 0, 100);
   d.read("source_keyframes", p.source_keyframes, 0, 1000);
   d.read("max_image_keyframes", p.max_image_keyframes, 1, 100000);
+  d.read("max_cloud_keyframes", p.max_cloud_keyframes, 0, 1000000);
   d.read("pixel_step", p.pixel_step, 1, 64);
   d.read("voxel_m", p.voxel_m, 0.001, 10.0);
   d.read("sor_k", p.sor_k, 0, 1000);
@@ -35,6 +36,8 @@ DenseParams loadDenseParams(const std::string& yaml_path) {
   if (r.min_depth_m >= r.max_depth_m) throw Error(w + ": 'min_depth_m' must be below 'max_depth_m'");
   if (p.max_image_keyframes < p.source_keyframes)
     throw Error(w + ": 'max_image_keyframes' must be at least 'source_keyframes'");
+  if (p.max_cloud_keyframes > 0 && p.max_cloud_keyframes < p.max_image_keyframes)
+    throw Error(w + ": 'max_cloud_keyframes' must be 0 (no limit) or at least 'max_image_keyframes'");
   return p;
 }
 

@@ -60,7 +60,7 @@ void commit(const std::string& tmp, const std::string& path) {
 }  // namespace
 
 DenseMapper::DenseMapper(const Intrinsics& K, const DenseParams& params)
-    : K_(K), params_(params), cached_(std::make_shared<Cloud>()) {
+    : K_(K), params_(params), frozen_(std::make_shared<Cloud>()), cached_(std::make_shared<Cloud>()) {
   if (params_.voxel_m <= 0 || params_.octomap_resolution_m <= 0 || params_.pixel_step < 1)
     throw Error("dense mapping: voxel_m, octomap_resolution_m and pixel_step must be positive");
   if (params_.octomap) octree_ = std::make_unique<octomap::OcTree>(params_.octomap_resolution_m);
@@ -221,6 +221,7 @@ KeyFrameReport DenseMapper::addKeyFrame(const DenseKeyFrameInput& kf) {
       it->second.labels.release();
     }
   }
+  freezeOldClouds();
   cached_.reset();
   last_ = std::move(r);
   rep.fuse_ms = msSince(t1);
@@ -243,6 +244,10 @@ PoseUpdateReport DenseMapper::updatePoses(const std::map<uint64_t, Eigen::Isomet
       continue;
     }
     Entry& e = it->second;
+    if (e.frozen) {  // its points stay where they were frozen
+      ++rep.frozen;
+      continue;
+    }
     const Eigen::Isometry3d delta = e.T_wc.inverse() * T;
     if (delta.translation().norm() < 1e-9 && Eigen::AngleAxisd(delta.linear()).angle() < 1e-9) {
       ++rep.unchanged;
@@ -262,12 +267,54 @@ PoseUpdateReport DenseMapper::updatePoses(const std::map<uint64_t, Eigen::Isomet
 size_t DenseMapper::removeKeyFrames(const std::vector<uint64_t>& ids) {
   std::lock_guard<std::mutex> lock(mutex_);
   size_t n = 0;
-  for (uint64_t id : ids) n += entries_.erase(id);
+  for (uint64_t id : ids) {  // a frozen keyframe's points stay in the frozen cloud
+    const auto it = entries_.find(id);
+    if (it == entries_.end()) continue;
+    frozen_count_ -= it->second.frozen;
+    entries_.erase(it);
+    ++n;
+  }
   if (n) {
     cached_.reset();
     octree_stale_ = true;
   }
   return n;
+}
+
+void DenseMapper::appendInMapFrame(const Entry& e, Cloud& out) const {
+  if (e.frozen) return;
+  Cloud local = *e.local;
+  for (const auto& [track, oc] : e.objects)
+    if (!moved_tracks_.count(track)) local += *oc;
+  Cloud moved;
+  pcl::transformPointCloud(local, moved, Eigen::Affine3f(e.T_wc.cast<float>().matrix()));
+  out += moved;
+}
+
+void DenseMapper::freezeOldClouds() {
+  if (params_.max_cloud_keyframes <= 0) return;
+  const size_t keep = static_cast<size_t>(params_.max_cloud_keyframes);
+  // In batches of a tenth, so that the frozen cloud is voxelized again
+  // once per batch, not once per keyframe.
+  const size_t batch = std::max<size_t>(1, keep / 10);
+  if (entries_.size() - frozen_count_ < keep + batch) return;
+  size_t to_freeze = entries_.size() - frozen_count_ - keep;
+  for (auto& [id, e] : entries_) {
+    if (to_freeze == 0) break;
+    if (e.frozen) continue;
+    appendInMapFrame(e, *frozen_);
+    e.frozen = true;
+    e.local.reset();
+    e.objects.clear();
+    e.tracked.clear();
+    e.bgr.release();
+    e.depth_m.release();
+    e.removed.release();
+    e.labels.release();
+    ++frozen_count_;
+    --to_freeze;
+  }
+  frozen_ = voxelize(frozen_, params_.voxel_m);
 }
 
 void DenseMapper::insertIntoOctree(const Entry& e) {
@@ -291,7 +338,10 @@ void DenseMapper::insertIntoOctree(const Entry& e) {
 void DenseMapper::rebuildOctreeIfStale() {
   if (!params_.octomap || !octree_stale_) return;
   octree_ = std::make_unique<octomap::OcTree>(params_.octomap_resolution_m);
+  // Frozen keyframes cast no rays any more: their points are occupied.
+  for (const auto& p : voxelize(frozen_, params_.octomap_resolution_m)->points) octree_->updateNode(p.x, p.y, p.z, true);
   for (auto& [id, e] : entries_) {
+    if (e.frozen) continue;
     insertIntoOctree(e);
     e.T_wc_fused = e.T_wc;
   }
@@ -302,15 +352,8 @@ void DenseMapper::rebuildOctreeIfStale() {
 Cloud::Ptr DenseMapper::fuseLocked() {
   rebuildOctreeIfStale();
   if (cached_) return cached_;
-  auto all = std::make_shared<Cloud>();
-  for (const auto& [id, e] : entries_) {
-    Cloud local = *e.local;
-    for (const auto& [track, oc] : e.objects)
-      if (!moved_tracks_.count(track)) local += *oc;
-    Cloud moved;
-    pcl::transformPointCloud(local, moved, Eigen::Affine3f(e.T_wc.cast<float>().matrix()));
-    *all += moved;
-  }
+  auto all = std::make_shared<Cloud>(*frozen_);
+  for (const auto& [id, e] : entries_) appendInMapFrame(e, *all);
   Cloud::Ptr fused = voxelize(all, params_.voxel_m);
   if (params_.sor_k > 0 && fused->size() > static_cast<size_t>(params_.sor_k)) {
     auto filtered = std::make_shared<Cloud>();
@@ -372,6 +415,11 @@ size_t DenseMapper::keyframesWithImages() const {
   size_t n = 0;
   for (const auto& [id, e] : entries_) n += !e.bgr.empty();
   return n;
+}
+
+size_t DenseMapper::keyframesFrozen() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return frozen_count_;
 }
 
 RestoredImage DenseMapper::lastRestored() const {

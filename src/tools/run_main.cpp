@@ -439,8 +439,10 @@ int main(int argc, char** argv) {
         processed, seconds, processed / std::max(seconds, 1e-9), tracked, slam.tracker().framesLost(),
         slam.tracker().relocalizations(), slam.tracker().restarts(), slam.map().numActiveKeyFrames());
     if (ate_rmse >= 0) std::printf("ATE RMSE %.4f m over %zu poses\n", ate_rmse, traj.size());
-    if (dense) std::printf("dense static map: %zu points from %zu keyframes (static_cloud.ply/.pcd, static_map.bt)\n",
-                           dense_points, dense->keyframes());
+    if (dense) {
+      std::printf("dense static map: %zu points from %zu keyframes, %zu of them frozen (static_cloud.ply/.pcd, "
+                  "static_map.bt)\n", dense_points, dense->keyframes(), dense->keyframesFrozen());
+    }
     std::printf("\n%s", slam.timing().table().c_str());
     std::printf("outputs in %s\n", out_dir.c_str());
     if (!stop_reason.empty()) {

@@ -32,6 +32,11 @@ struct DenseParams {
   int mask_dilation_px = 4;
   int source_keyframes = 6;    ///< earlier keyframes warped into a new keyframe's holes
   int max_image_keyframes = 12;  ///< keyframes whose images are kept; older ones keep only their cloud
+  /// Keyframes whose clouds are kept apart (moved by each pose update); the
+  /// older ones are merged, at their pose then, into one voxelized cloud that
+  /// no longer moves (0: all kept apart). Memory then grows with the space
+  /// seen, not with the length of the recording.
+  int max_cloud_keyframes = 200;
   int pixel_step = 2;          ///< back-projection stride (pixels)
   double voxel_m = 0.02;       ///< voxel grid (centroid) of the fused cloud
   int sor_k = 16;              ///< statistical outlier removal: neighbours
@@ -64,6 +69,7 @@ struct KeyFrameReport {
 
 struct PoseUpdateReport {
   size_t updated = 0, unchanged = 0;
+  size_t frozen = 0;                  ///< poses of frozen keyframes: their points stay where they were frozen
   std::vector<uint64_t> unknown_ids;  ///< poses for keyframes the mapper never received
 };
 
@@ -72,8 +78,10 @@ struct PoseUpdateReport {
 /// pose; the map is the union of those clouds under the current (optimized)
 /// poses, voxel-downsampled and outlier-filtered, with an OctoMap whose free
 /// space carving erases what later views see through. Images are kept for the
-/// newest `max_image_keyframes` only (memory stays bounded); pose updates
-/// re-fuse from the local clouds. All public calls lock one mutex.
+/// newest `max_image_keyframes` only, clouds apart for the newest
+/// `max_cloud_keyframes` (older ones are frozen into one cloud: memory stays
+/// bounded); pose updates re-fuse from the local clouds. All public calls
+/// lock one mutex.
 class DenseMapper {
  public:
   DenseMapper(const Intrinsics& K, const DenseParams& params);
@@ -97,6 +105,8 @@ class DenseMapper {
 
   size_t keyframes() const;
   size_t keyframesWithImages() const;
+  /// Keyframes whose points were merged into the frozen cloud (max_cloud_keyframes).
+  size_t keyframesFrozen() const;
   const DenseParams& params() const { return params_; }
   /// The last restored keyframe's images (for overlays and tests).
   RestoredImage lastRestored() const;
@@ -111,8 +121,13 @@ class DenseMapper {
     cv::Mat bgr, depth_m, removed;       ///< kept for the newest keyframes only
     cv::Mat labels;
     std::vector<map::TrackedObject> tracked;
+    bool frozen = false;                 ///< its points are in frozen_ (local and objects released)
   };
   Cloud::Ptr fuseLocked();
+  /// Background and kept objects of e in the map frame, at its current pose.
+  void appendInMapFrame(const Entry& e, Cloud& out) const;
+  /// Merges the oldest clouds beyond max_cloud_keyframes into frozen_.
+  void freezeOldClouds();
   void rebuildOctreeIfStale();
   void insertIntoOctree(const Entry& e);
 
@@ -120,6 +135,8 @@ class DenseMapper {
   DenseParams params_;
   mutable std::mutex mutex_;
   std::map<uint64_t, Entry> entries_;
+  Cloud::Ptr frozen_;           ///< map frame, voxelized: the points of frozen keyframes
+  size_t frozen_count_ = 0;
   std::set<int> moved_tracks_;  ///< objects ever judged moving
   std::unique_ptr<octomap::OcTree> octree_;
   bool octree_stale_ = false;

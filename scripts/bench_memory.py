@@ -79,7 +79,7 @@ def main():
                 fail(f"geoyolo_synth failed: {r.stderr.strip()}")
         out = seq + "_run"
         code, peak, seconds = run_measured([os.path.join(a.bin, "geoyolo_run"), seq, "--config", a.config,
-                                            "--masks", "oracle", "--mode", "every-frame", "--out", out, "--quiet"],
+                                            "--masks", "oracle", "--mode", "every-frame", "--dense", "--out", out, "--quiet"],
                                            out + ".log")
         if code != 0:
             fail(f"geoyolo_run on {seq} exited with {code} (log: {out}.log)")

@@ -352,8 +352,18 @@ void DenseMapper::rebuildOctreeIfStale() {
 Cloud::Ptr DenseMapper::fuseLocked() {
   rebuildOctreeIfStale();
   if (cached_) return cached_;
+  // Voxelized every few keyframes on the way (the grid is absolute, so a
+  // voxel's points stay together): the union of every cloud is never held
+  // at once.
   auto all = std::make_shared<Cloud>(*frozen_);
-  for (const auto& [id, e] : entries_) appendInMapFrame(e, *all);
+  size_t since = 0;
+  for (const auto& [id, e] : entries_) {
+    appendInMapFrame(e, *all);
+    if (++since == 8) {
+      all = voxelize(all, params_.voxel_m);
+      since = 0;
+    }
+  }
   Cloud::Ptr fused = voxelize(all, params_.voxel_m);
   if (params_.sor_k > 0 && fused->size() > static_cast<size_t>(params_.sor_k)) {
     auto filtered = std::make_shared<Cloud>();

@@ -24,12 +24,19 @@ using namespace geoyolo;
 
 namespace {
 
-/// A scenario of the generator by name (seed 1).
-synth::SyntheticScene sceneNamed(const std::string& scenario) {
+/// A scenario of the generator by name (another seed: the same layout with other textures).
+synth::SyntheticScene sceneNamed(const std::string& scenario, uint32_t seed = 1) {
   synth::SceneContent content;
   synth::CameraMotion motion;
   synth::parseScenario(scenario, content, motion);
-  return synth::SyntheticScene(content, motion, 1);
+  return synth::SyntheticScene(content, motion, seed);
+}
+
+/// Renders frame i of a scenario (30 fps) with the sensor model.
+void renderFrame(const synth::SyntheticScene& scene, int i, cv::Mat& bgr, cv::Mat& depth) {
+  const double t = i / 30.0;
+  const synth::RenderedView v = synth::renderView(scene.boxesAt(t), scene.cameraPose(t), synth::PinholeIntrinsics{});
+  synth::applySensorModel(v, synth::SensorModel{}, 1, static_cast<uint32_t>(i), bgr, depth);
 }
 
 struct RunOutcome {
@@ -104,14 +111,9 @@ TEST(Slam, LostTrackingRelocalizesByPnPAgainstTheKeyframes) {
   const system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
   system::SlamSystem slam(config, system::MappingMode::kLockstep);
   const Eigen::Isometry3d first = scene.cameraPose(0.0);
-  auto frameAt = [&](int i, cv::Mat& bgr, cv::Mat& depth) {
-    const double t = i / 30.0;
-    const synth::RenderedView v = synth::renderView(scene.boxesAt(t), scene.cameraPose(t), synth::PinholeIntrinsics{});
-    synth::applySensorModel(v, synth::SensorModel{}, 1, static_cast<uint32_t>(i), bgr, depth);
-  };
   cv::Mat bgr, depth;
   for (int i = 0; i < 90; ++i) {
-    frameAt(i, bgr, depth);
+    renderFrame(scene, i, bgr, depth);
     ASSERT_TRUE(slam.processFrame(bgr, depth, 100.0 + i / 30.0).tracked) << "frame " << i;
   }
   const cv::Mat blank = cv::Mat::zeros(480, 640, CV_8UC3), no_depth = cv::Mat::zeros(480, 640, CV_32FC1);
@@ -122,7 +124,7 @@ TEST(Slam, LostTrackingRelocalizesByPnPAgainstTheKeyframes) {
   }
   int first_back = -1;
   for (int i = 111; i < 140; ++i) {
-    frameAt(i, bgr, depth);
+    renderFrame(scene, i, bgr, depth);
     const auto r = slam.processFrame(bgr, depth, 100.0 + i / 30.0);
     if (first_back < 0 && r.tracked) {
       first_back = i;
@@ -150,16 +152,7 @@ TEST(Slam, LostWhereNoKeyframeRelocalizesStartsANewMapAtTheLastPose) {
   // another seed). Relocalization cannot succeed there. With
   // restart_after_lost_frames a new map starts at the last tracked pose and
   // tracks the new room; without it every later frame stays lost.
-  const synth::SyntheticScene a = sceneNamed("empty_xyz");
-  synth::SceneContent content;
-  synth::CameraMotion motion;
-  synth::parseScenario("empty_xyz", content, motion);
-  const synth::SyntheticScene b(content, motion, 7);
-  auto frameAt = [](const synth::SyntheticScene& scene, int i, cv::Mat& bgr, cv::Mat& depth) {
-    const double t = i / 30.0;
-    const synth::RenderedView v = synth::renderView(scene.boxesAt(t), scene.cameraPose(t), synth::PinholeIntrinsics{});
-    synth::applySensorModel(v, synth::SensorModel{}, 1, static_cast<uint32_t>(i), bgr, depth);
-  };
+  const synth::SyntheticScene a = sceneNamed("empty_xyz"), b = sceneNamed("empty_xyz", 7);
   // Local mapping inline, and on a replica (the local_mapping node's way).
   for (const auto& [restart_after, remote] : {std::pair{0, false}, {5, false}, {5, true}}) {
     SCOPED_TRACE("restart_after_lost_frames " + std::to_string(restart_after) + (remote ? ", replica" : ""));
@@ -174,7 +167,7 @@ TEST(Slam, LostWhereNoKeyframeRelocalizesStartsANewMapAtTheLastPose) {
     cv::Mat bgr, depth;
     Eigen::Isometry3d last = Eigen::Isometry3d::Identity();
     for (int i = 0; i < 60; ++i) {
-      frameAt(a, i, bgr, depth);
+      renderFrame(a, i, bgr, depth);
       const auto r = slam.processFrame(bgr, depth, 100.0 + i / 30.0);
       ASSERT_TRUE(r.tracked) << "frame " << i;
       last = r.T_wc;
@@ -185,7 +178,7 @@ TEST(Slam, LostWhereNoKeyframeRelocalizesStartsANewMapAtTheLastPose) {
     Eigen::Isometry3d start_pose = Eigen::Isometry3d::Identity();
     double worst = 0;  // motion since the new map's first frame, against the truth
     for (int i = 68; i < 128; ++i) {
-      frameAt(b, i, bgr, depth);
+      renderFrame(b, i, bgr, depth);
       const auto r = slam.processFrame(bgr, depth, 100.0 + i / 30.0);
       if (!r.tracked) continue;
       ++tracked;
@@ -230,16 +223,7 @@ TEST(Slam, InRealTimeANewMapAfterALossWaitsForItsFramesMasks) {
   // map from it when they come; the frames in between go on to
   // relocalization (a success drops the candidate). After the timeout the
   // new map is built blind, counted.
-  const synth::SyntheticScene a = sceneNamed("empty_xyz");
-  synth::SceneContent content;
-  synth::CameraMotion motion;
-  synth::parseScenario("empty_xyz", content, motion);
-  const synth::SyntheticScene b(content, motion, 7);
-  auto frameAt = [](const synth::SyntheticScene& scene, int i, cv::Mat& bgr, cv::Mat& depth) {
-    const double t = i / 30.0;
-    const synth::RenderedView v = synth::renderView(scene.boxesAt(t), scene.cameraPose(t), synth::PinholeIntrinsics{});
-    synth::applySensorModel(v, synth::SensorModel{}, 1, static_cast<uint32_t>(i), bgr, depth);
-  };
+  const synth::SyntheticScene a = sceneNamed("empty_xyz"), b = sceneNamed("empty_xyz", 7);
   enum Case { kMasksCome, kMasksNeverCome, kBackInTheMappedRoom };
   for (const Case c : {kMasksCome, kMasksNeverCome, kBackInTheMappedRoom}) {
     SCOPED_TRACE(c == kMasksCome ? "masks come 4 frames late" : c == kMasksNeverCome ? "masks never come" : "relocalizes");
@@ -254,7 +238,7 @@ TEST(Slam, InRealTimeANewMapAfterALossWaitsForItsFramesMasks) {
     nothing.labels = cv::Mat::zeros(480, 640, CV_16UC1);
     cv::Mat bgr, depth;
     auto step = [&](const synth::SyntheticScene& scene, int i) {
-      frameAt(scene, i, bgr, depth);
+      renderFrame(scene, i, bgr, depth);
       const auto r = pipeline.processFrame(bgr, depth, 100.0 + i / 30.0, nullptr);
       // Masks answer each request 4 frames later (the first map's too).
       while (c != kMasksNeverCome && !requests.empty() && requests.front() <= 100.0 + (i - 4) / 30.0 + 1e-9) {
@@ -329,16 +313,6 @@ TEST(MapPointCulling, RecentPointRules) {
   EXPECT_TRUE(mapping::shouldCullRecentPoint(lonely, 3));
 }
 
-namespace {
-
-/// Renders frame i of a scenario (30 fps) with the sensor model.
-void renderFrame(const synth::SyntheticScene& scene, int i, cv::Mat& bgr, cv::Mat& depth) {
-  const double t = i / 30.0;
-  const synth::RenderedView v = synth::renderView(scene.boxesAt(t), scene.cameraPose(t), synth::PinholeIntrinsics{});
-  synth::applySensorModel(v, synth::SensorModel{}, 1, static_cast<uint32_t>(i), bgr, depth);
-}
-
-}  // namespace
 
 // Tracking and local mapping as two replicas exchanging keyframe and
 // map-update packets (the tracking and local_mapping nodes) must give the

@@ -118,9 +118,8 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
   // With real-time masks, a new map waits for a frame that has its own
   // masks (FramePipeline), as the first one does: people close to the camera
   // must not anchor it.
-  const bool restart = restartDue() && (masks != nullptr || !params_.late_keyframe_masks);
-  bool ok = false;  // relocalized: the old map is always preferred to a new one
-  if (restart) {
+  bool ok = false;
+  if (state_ == TrackingState::kLost) {  // the old map is always preferred to a new one
     ScopedTimer t(timing_, "tracking.pose");
     ok = relocalize(f);
     if (ok) {
@@ -128,7 +127,8 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
       last_reloc_frame_ = f.id;
     }
   }
-  const bool started = (state_ == TrackingState::kNotInitialized || (restart && !ok)) &&
+  const bool restart = !ok && restartDue() && (masks != nullptr || !params_.late_keyframe_masks);
+  const bool started = (state_ == TrackingState::kNotInitialized || restart) &&
                        startMap(f, state_ != TrackingState::kNotInitialized);
   if (state_ == TrackingState::kNotInitialized || started) {
     if (started) {
@@ -151,19 +151,11 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
   }
 
   int inliers = 0;
-  if (!restart) {
+  if (state_ == TrackingState::kOk || state_ == TrackingState::kRelocalized) {
     ScopedTimer t(timing_, "tracking.pose");
-    if (state_ == TrackingState::kOk || state_ == TrackingState::kRelocalized) {
-      updateLastFrame();
-      if (velocity_valid_ && f.id > last_reloc_frame_ + 1) ok = trackWithMotionModel(f);
-      if (!ok) ok = trackReferenceKeyFrame(f);
-    } else {
-      ok = relocalize(f);
-      if (ok) {
-        ++relocalizations_;
-        last_reloc_frame_ = f.id;
-      }
-    }
+    updateLastFrame();
+    if (velocity_valid_ && f.id > last_reloc_frame_ + 1) ok = trackWithMotionModel(f);
+    if (!ok) ok = trackReferenceKeyFrame(f);
     temporary_points_.clear();
   }
   if (ok) {

@@ -227,6 +227,9 @@ TEST(Slam, InRealTimeANewMapAfterALossWaitsForItsFramesMasks) {
   enum Case { kMasksCome, kMasksNeverCome, kBackInTheMappedRoom };
   for (const Case c : {kMasksCome, kMasksNeverCome, kBackInTheMappedRoom}) {
     SCOPED_TRACE(c == kMasksCome ? "masks come 4 frames late" : c == kMasksNeverCome ? "masks never come" : "relocalizes");
+    // Back in the mapped room the masks come at once: after the frame that
+    // relocalized, before the next one.
+    const int delay = c == kBackInTheMappedRoom ? 0 : 4;
     system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
     system::FramePipeline::configure(config, system::MaskTiming::kKeyframesLate);
     system::SlamSystem slam(config, system::MappingMode::kLockstep);
@@ -240,8 +243,8 @@ TEST(Slam, InRealTimeANewMapAfterALossWaitsForItsFramesMasks) {
     auto step = [&](const synth::SyntheticScene& scene, int i) {
       renderFrame(scene, i, bgr, depth);
       const auto r = pipeline.processFrame(bgr, depth, 100.0 + i / 30.0, nullptr);
-      // Masks answer each request 4 frames later (the first map's too).
-      while (c != kMasksNeverCome && !requests.empty() && requests.front() <= 100.0 + (i - 4) / 30.0 + 1e-9) {
+      // Masks answer each request `delay` frames later (the first map's too).
+      while (c != kMasksNeverCome && !requests.empty() && requests.front() <= 100.0 + (i - delay) / 30.0 + 1e-9) {
         pipeline.addKeyframeMasks(requests.front(), nothing);
         requests.pop_front();
       }
@@ -264,6 +267,10 @@ TEST(Slam, InRealTimeANewMapAfterALossWaitsForItsFramesMasks) {
     EXPECT_EQ(slam.tracker().state(), tracking::TrackingState::kOk);
     const auto stats = pipeline.stats();
     EXPECT_EQ(stats.masks_unmatched, 0u);
+    const io::Trajectory traj = slam.frameTrajectory();
+    for (size_t k = 1; k < traj.size(); ++k) {
+      ASSERT_GT(traj[k].stamp, traj[k - 1].stamp) << "a frame tracked twice or out of order";
+    }
     switch (c) {
       case kMasksCome:
         // Frame 65 is the candidate; its masks come after frame 69, which
@@ -281,7 +288,7 @@ TEST(Slam, InRealTimeANewMapAfterALossWaitsForItsFramesMasks) {
         EXPECT_EQ(slam.tracker().restarts(), 0u);
         EXPECT_EQ(slam.tracker().relocalizations(), 1u);
         EXPECT_EQ(first_tracked, 65) << "relocalized at once, not held for the candidate's masks";
-        EXPECT_EQ(stats.restart_candidates_dropped, 1u);
+        EXPECT_EQ(stats.restart_candidates_dropped, 1u) << "its masks came after the relocalization";
         break;
     }
   }

@@ -122,6 +122,14 @@ bool FramePipeline::initializeFromMasks(double stamp, const detection::Segmentat
     if (!init_.pending || std::abs(init_.stamp - stamp) > 1e-6) return false;
     c = std::move(init_);
     init_ = InitCandidate{};
+    const tracking::TrackingState state = slam_.tracker().state();
+    if (state != tracking::TrackingState::kNotInitialized && !slam_.tracker().restartDue()) {
+      // A new map's candidate, but tracking relocalized since: the frame,
+      // older than the ones tracked, must not be tracked now.
+      ++stats_.restart_candidates_dropped;
+      id = 0;
+      return true;
+    }
   }
   id = 0;
   if (masks.labels.size() != c.bgr.size()) return true;  // unusable: the next frame is the next candidate

@@ -123,8 +123,9 @@ TEST(RunPanel, StartsARunFollowsItAndListsItsOutputs) {
   const std::string dir = test::makeTempDir("panel_run");
   synth::SequenceOptions o;
   o.scenario = "walking_xyz";
-  // Long enough that the save asked for at frame 20 is answered before the
-  // run ends: the dense node runs at nice 10 and may be keyframes behind.
+  // The save asked for at frame 20 must be answered while the run goes on,
+  // though the dense node runs at nice 10 and may be keyframes behind (its
+  // save service has a thread of its own).
   o.frames = 90;
   o.out_dir = dir + "/seq";
   synth::generateSequence(o);

@@ -29,10 +29,17 @@ DenseRos::DenseRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh)
   keyframe_sub_ = nh_.subscribe("geoyolo/keyframe", 100, &DenseRos::onKeyframe, this);
   update_sub_ = nh_.subscribe("geoyolo/map_update", 20, &DenseRos::onMapUpdate, this);
   timer_ = nh_.createTimer(ros::Duration(period), &DenseRos::onTimer, this);
-  save_srv_ = nh_.advertiseService("geoyolo/dense_mapping/save", &DenseRos::onSave, this);
+  ros::AdvertiseServiceOptions save = ros::AdvertiseServiceOptions::create<std_srvs::Trigger>(
+      "geoyolo/dense_mapping/save", [this](std_srvs::Trigger::Request& q, std_srvs::Trigger::Response& r) {
+        return onSave(q, r);
+      }, ros::VoidConstPtr(), &save_queue_);
+  save_srv_ = nh_.advertiseService(save);
+  save_spinner_ = std::make_unique<ros::AsyncSpinner>(1, &save_queue_);
+  save_spinner_->start();
 }
 
 bool DenseRos::onSave(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res) {
+  std::lock_guard<std::mutex> lock(mutex_);
   if (output_dir_.empty()) {
     res.success = false;
     res.message = "~output_dir is not set: nowhere to save";
@@ -61,6 +68,7 @@ DenseRos::~DenseRos() {
 }
 
 void DenseRos::onKeyframe(const geoyolo_slam::KeyframeConstPtr& msg) {
+  std::lock_guard<std::mutex> lock(mutex_);
   ++received_;
   dense::DenseKeyFrameInput in;
   try {
@@ -99,6 +107,7 @@ void DenseRos::onKeyframe(const geoyolo_slam::KeyframeConstPtr& msg) {
 }
 
 void DenseRos::onMapUpdate(const geoyolo_slam::MapUpdateConstPtr& msg) {
+  std::lock_guard<std::mutex> lock(mutex_);
   try {
     const dense::PoseUpdateReport rep = mapper_->updatePoses(posesFromMapUpdate(*msg));
     // Keyframes the mapper has not received yet are normal (the update can
@@ -112,6 +121,7 @@ void DenseRos::onMapUpdate(const geoyolo_slam::MapUpdateConstPtr& msg) {
 }
 
 void DenseRos::onTimer(const ros::TimerEvent&) {
+  std::lock_guard<std::mutex> lock(mutex_);
   if (!dirty_) return;
   dirty_ = false;
   if (cloud_pub_.getNumSubscribers() > 0) cloud_pub_.publish(cloudToMsg(*mapper_->cloud(), map_frame_, ros::Time::now()));
@@ -122,6 +132,7 @@ void DenseRos::onTimer(const ros::TimerEvent&) {
 }
 
 void DenseRos::writeOutputs() {
+  std::lock_guard<std::mutex> lock(mutex_);
   if (outputs_written_ || !mapper_) return;
   outputs_written_ = true;
   if (output_dir_.empty()) return;

@@ -3,10 +3,12 @@
 
 #include <geoyolo_slam/Keyframe.h>
 #include <geoyolo_slam/MapUpdate.h>
+#include <ros/callback_queue.h>
 #include <ros/ros.h>
 #include <std_srvs/Trigger.h>
 
 #include <memory>
+#include <mutex>
 #include <string>
 
 #include "geoyolo_slam/dense/dense_mapper.h"
@@ -20,7 +22,9 @@ namespace geoyolo::ros_io {
 /// shutdown (Ctrl-C included).
 ///
 /// geoyolo/dense_mapping/save (std_srvs/Trigger) writes the same files now,
-/// mid-run, and answers what it wrote or why it could not.
+/// mid-run, and answers what it wrote or why it could not. It is served by
+/// a thread of its own: a node keyframes behind (it runs below tracking)
+/// still answers after the keyframe in hand, not after its whole backlog.
 ///
 /// Params: ~config (YAML with camera: and an optional dense: section),
 /// ~output_dir, ~publish_period_s (2.0), ~map_frame ("map").
@@ -43,8 +47,11 @@ class DenseRos {
   ros::Publisher cloud_pub_, voxels_pub_;
   ros::Timer timer_;
   ros::ServiceServer save_srv_;
+  std::mutex mutex_;  ///< the mapper and the counters: the save thread beside the callbacks
   bool dirty_ = false, outputs_written_ = false;
   size_t received_ = 0, rejected_ = 0;
+  ros::CallbackQueue save_queue_;
+  std::unique_ptr<ros::AsyncSpinner> save_spinner_;  ///< last: stopped before the rest goes
 };
 
 }  // namespace geoyolo::ros_io

@@ -18,7 +18,9 @@ find_package(Ceres REQUIRED)
 find_package(PCL 1.10 REQUIRED COMPONENTS common io filters kdtree search octree)
 find_package(octomap REQUIRED)
 
-add_message_files(FILES ObjectInstance.msg ObjectMasks.msg RunState.msg ObjectState.msg Keyframe.msg MapUpdate.msg)
+add_message_files(FILES ObjectInstance.msg ObjectMasks.msg RunState.msg ObjectState.msg Keyframe.msg MapUpdate.msg
+  MapSnapshot.msg)
+add_service_files(FILES GetMapSnapshot.srv)
 generate_messages(DEPENDENCIES std_msgs sensor_msgs geometry_msgs)
 
 catkin_package(

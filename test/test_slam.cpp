@@ -379,6 +379,134 @@ TEST(Replication, TwoReplicasTrackLikeOneSharedMap) {
               updates, max_diff, counter_mismatches, compared_points);
 }
 
+// Local mapping dies at frame 20 (nothing answers from then on) and a new
+// one starts at frame 50 from tracking's snapshot, as a respawned
+// local_mapping node does. Tracking must notice the silence, go on making
+// keyframes on its replica, and after the snapshot the two replicas must
+// agree exactly again while the run goes on.
+TEST(Replication, ARestartedLocalMappingCarriesOnFromTrackingsSnapshot) {
+  const synth::SyntheticScene scene = sceneNamed("sitting_halfsphere");
+  const system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
+  system::SlamSystem undisturbed(config, system::MappingMode::kLockstep);
+  system::SlamSystem tracking(config, system::MappingMode::kRemote);
+  tracking.setRemoteMappingTimeout(0.05);
+  auto first = std::make_unique<mapping::MappingServer>(tracking.camera(), config.orb, config.mapping);
+  mapping::MappingServer second(tracking.camera(), config.orb, config.mapping);
+  mapping::MappingServer* alive = first.get();
+  std::string first_difference;
+  size_t compared = 0, dropped = 0;
+  tracking.setRemoteMapping(
+      [&](const mapping::KeyFramePacket& packet) {
+        if (!alive) {
+          ++dropped;  // sent into the void: nobody listens
+          return;
+        }
+        ASSERT_TRUE(alive->follows(packet.id)) << "keyframe " << packet.id << " after " << alive->lastKeyFrame();
+        tracking.applyMapUpdate(alive->process(packet));
+        std::lock_guard<std::mutex> a(tracking.map().mutex()), b(alive->map().mutex());
+        const std::string d = mapping::replicaDifference(tracking.map(), alive->map(), packet.id, true);
+        if (first_difference.empty() && !d.empty()) first_difference = "after keyframe " + std::to_string(packet.id) + ": " + d;
+        compared += alive == &second;
+      },
+      true);
+  io::Trajectory gt;
+  uint64_t sent_at_death = 0, sent_at_restart = 0;
+  bool lost_seen = false;
+  for (int i = 0; i < 150; ++i) {
+    if (i == 20) {
+      first.reset();  // killed: its map is gone with it
+      alive = nullptr;
+      sent_at_death = tracking.lastKeyFrameSent();
+    }
+    if (i == 50) {
+      EXPECT_GT(dropped, 0u) << "keyframes were made while local mapping was gone";
+      sent_at_restart = tracking.lastKeyFrameSent();
+      const mapping::MapSnapshot snap = tracking.mapSnapshot();
+      EXPECT_EQ(snap.newestKeyFrame(), sent_at_restart);
+      second.load(snap);
+      alive = &second;
+      std::lock_guard<std::mutex> a(tracking.map().mutex()), b(second.map().mutex());
+      EXPECT_EQ(mapping::replicaDifference(tracking.map(), second.map(), snap.newestKeyFrame(), true), "")
+          << "the loaded replica is tracking's";
+      EXPECT_EQ(mapping::replicaDifference(second.map(), tracking.map(), snap.newestKeyFrame(), true), "");
+    }
+    cv::Mat bgr, depth;
+    renderFrame(scene, i, bgr, depth);
+    const double stamp = 100.0 + i / 30.0;
+    undisturbed.processFrame(bgr, depth, stamp);
+    const auto r = tracking.processFrame(bgr, depth, stamp);
+    EXPECT_TRUE(r.tracked) << "frame " << i;
+    gt.push_back({stamp, scene.cameraPose(i / 30.0)});
+    if (i >= 20 && i < 50) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+      lost_seen = lost_seen || tracking.remoteMappingHealth().lost;
+    }
+  }
+  undisturbed.finish();
+  const system::SlamSystem::RemoteMappingHealth h = tracking.remoteMappingHealth();
+  EXPECT_TRUE(lost_seen) << "50 ms without an answer while keyframes waited";
+  EXPECT_FALSE(h.lost);
+  EXPECT_EQ(h.losses, 1u);
+  EXPECT_EQ(h.resyncs, 1u);
+  EXPECT_GT(h.lost_s, 0.05);
+  EXPECT_GT(sent_at_restart, sent_at_death + 1) << "tracking made keyframes alone";
+  EXPECT_GT(tracking.lastKeyFrameSent(), sent_at_restart) << "keyframes after the restart";
+  EXPECT_EQ(tracking.lastKeyFrameAnswered(), tracking.lastKeyFrameSent());
+  EXPECT_EQ(second.loads(), 1u);
+  EXPECT_GE(compared, 1u) << "the restarted replica answered";
+  EXPECT_EQ(first_difference, "");
+  const double ate = eval::evaluateTrajectory(gt, tracking.frameTrajectory(), {}).ate.rmse;
+  const double ate_undisturbed = eval::evaluateTrajectory(gt, undisturbed.frameTrajectory(), {}).ate.rmse;
+  std::printf("local mapping gone for frames 20-49 (%zu keyframes unanswered, %.2f s lost), restarted from a snapshot "
+              "of %lu keyframes: ATE %.4f m (undisturbed %.4f m)\n", dropped, h.lost_s,
+              static_cast<unsigned long>(sent_at_restart), ate, ate_undisturbed);
+  // Within 2x of the undisturbed run, or 1 cm (the undisturbed one is a few mm).
+  EXPECT_LT(ate, std::max(2 * ate_undisturbed, 0.01));
+}
+
+// A snapshot that does not hold together is refused whole.
+TEST(Replication, ABadSnapshotIsRefusedAndTheServerWaitsForAGoodOne) {
+  const synth::SyntheticScene scene = sceneNamed("sitting_halfsphere");
+  const system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
+  system::SlamSystem tracking(config, system::MappingMode::kRemote);
+  tracking.setRemoteMapping([](const mapping::KeyFramePacket&) {}, false);
+  for (int i = 0; i < 60; ++i) {
+    cv::Mat bgr, depth;
+    renderFrame(scene, i, bgr, depth);
+    tracking.processFrame(bgr, depth, 100.0 + i / 30.0);
+  }
+  const mapping::MapSnapshot good = tracking.mapSnapshot();
+  ASSERT_GE(good.keyframes.size(), 2u);
+  ASSERT_GT(good.points.size(), 100u);
+  mapping::MappingServer server(tracking.camera(), config.orb, config.mapping);
+  EXPECT_FALSE(server.follows(good.newestKeyFrame() + 1)) << "a fresh server cannot take keyframe " << good.newestKeyFrame() + 1;
+  auto refused = [&](mapping::MapSnapshot bad, const std::string& why) {
+    EXPECT_THROW(server.load(bad), Error) << why;
+    EXPECT_EQ(server.map().allKeyFrames().size(), 0u) << why;
+    EXPECT_EQ(server.lastKeyFrame(), 0u) << why;
+  };
+  mapping::MapSnapshot bad = good;
+  bad.statuses.pop_back();
+  refused(bad, "a status short");
+  bad = good;
+  bad.keyframes[1].point_ids[0] = 999999999;
+  refused(bad, "an unknown point");
+  bad = good;
+  bad.graph[1].parent = 12345;
+  refused(bad, "an unknown parent");
+  bad = good;
+  std::swap(bad.keyframes[0], bad.keyframes[1]);
+  refused(bad, "keyframes out of order");
+  bad = good;
+  bad.points[0].position.x() = std::nan("");
+  refused(bad, "a NaN point");
+  server.load(good);
+  EXPECT_EQ(server.lastKeyFrame(), good.newestKeyFrame());
+  EXPECT_TRUE(server.follows(good.newestKeyFrame() + 1));
+  std::lock_guard<std::mutex> a(tracking.map().mutex()), b(server.map().mutex());
+  EXPECT_EQ(mapping::replicaDifference(tracking.map(), server.map(), good.newestKeyFrame(), true), "");
+}
+
 TEST(Replication, BadPacketsAreRefusedAndTheMapSurvives) {
   const synth::SyntheticScene scene = sceneNamed("empty_xyz");
   const system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));

@@ -120,6 +120,21 @@ void KeyFrame::setBad() {
   bad_ = true;
 }
 
+void KeyFrame::restoreGraph(std::vector<std::pair<KeyFrame*, int>> ordered_edges, KeyFrame* parent, bool culled,
+                            const Eigen::Isometry3d& T_cp) {
+  weights_.clear();
+  ordered_.clear();
+  for (const auto& [kf, w] : ordered_edges) {
+    weights_[kf] = w;
+    ordered_.push_back(kf);
+  }
+  parent_ = parent;
+  if (parent_) first_connection_ = false;
+  bad_ = culled;
+  T_cp_ = T_cp;
+  if (parent_ && !bad_) parent_->addChild(this);
+}
+
 Eigen::Isometry3d KeyFrame::poseThroughTree() const {
   if (!bad_ || !parent_) return T_cw_;
   return T_cp_ * parent_->poseThroughTree();

@@ -191,6 +191,114 @@ MapUpdatePacket collectMapUpdate(const map::Map& map, const map::KeyFrame& kf, s
   return u;
 }
 
+MapSnapshot takeMapSnapshot(const map::Map& map) {
+  MapSnapshot snap;
+  snap.keyframes.reserve(map.allKeyFrames().size());
+  for (const map::KeyFramePtr& kf : map.allKeyFrames()) {
+    KeyFramePacket p;
+    p.id = kf->id();
+    p.frame_id = kf->frameId();
+    p.stamp = kf->stamp();
+    p.T_cw = kf->pose();
+    p.anchor = kf->isAnchor();
+    p.features = kf->features();
+    p.objects = kf->objects;
+    p.point_ids.assign(kf->mapPoints().size(), -1);
+    MapSnapshot::Graph g;
+    g.parent = kf->parent() ? kf->parent()->id() : 0;
+    g.culled = kf->isBad();
+    g.T_cp = kf->poseToParent();
+    if (!kf->isBad()) {
+      for (size_t i = 0; i < kf->mapPoints().size(); ++i) {
+        const map::MapPointPtr& mp = kf->mapPoint(i);
+        if (mp && !mp->isBad()) p.point_ids[i] = static_cast<int64_t>(mp->id());
+      }
+      for (map::KeyFrame* k : kf->covisibleOrdered()) g.connections.emplace_back(k->id(), kf->weight(k));
+    }
+    snap.keyframes.push_back(std::move(p));
+    snap.graph.push_back(std::move(g));
+  }
+  for (const map::MapPointPtr& mp : map.mapPoints()) {
+    if (mp->isBad()) continue;
+    PointState ps;
+    ps.id = mp->id();
+    ps.reference_kf = mp->referenceKeyFrame() ? mp->referenceKeyFrame()->id() : 0;
+    ps.position = mp->position();
+    ps.normal = mp->normal();
+    ps.min_distance = mp->rawMinDistance();
+    ps.max_distance = mp->rawMaxDistance();
+    std::memcpy(ps.descriptor.data(), mp->descriptor(), 32);
+    snap.points.push_back(ps);
+    snap.statuses.push_back(statusOf(*mp));
+    snap.first_keyframes.push_back(mp->firstKeyFrameId());
+  }
+  return snap;
+}
+
+void loadMapSnapshot(const MapSnapshot& snap, map::Map& map, const camera::PinholeCamera& cam) {
+  if (!map.allKeyFrames().empty() || !map.mapPoints().empty()) throw Error("map snapshot: the map is not empty");
+  const size_t nk = snap.keyframes.size(), np = snap.points.size();
+  if (snap.graph.size() != nk || snap.statuses.size() != np || snap.first_keyframes.size() != np) {
+    throw Error("map snapshot: " + std::to_string(nk) + " keyframes with " + std::to_string(snap.graph.size()) +
+                " graph entries, " + std::to_string(np) + " points with " + std::to_string(snap.statuses.size()) +
+                " statuses and " + std::to_string(snap.first_keyframes.size()) + " first keyframes");
+  }
+  uint64_t last = 0;
+  for (const KeyFramePacket& p : snap.keyframes) {
+    const map::FeatureSet& in = p.features;
+    const size_t n = in.keypoints.size();
+    if (p.id <= last) throw Error("map snapshot: keyframe " + std::to_string(p.id) + " out of order");
+    last = p.id;
+    if (in.points.size() != n || in.depth.size() != n || p.point_ids.size() != n ||
+        static_cast<size_t>(in.descriptors.rows) != n || (n > 0 && in.descriptors.cols != 32) ||
+        in.instance.size() != n || in.excluded.size() != n) {
+      throw Error("map snapshot: keyframe " + std::to_string(p.id) + ": feature arrays of different lengths");
+    }
+    if (!p.T_cw.matrix().allFinite()) throw Error("map snapshot: keyframe " + std::to_string(p.id) + ": pose is not finite");
+    map::FeatureSet features = in;
+    features.restoreDerived(cam);
+    auto kf = std::make_shared<map::KeyFrame>(p.id, p.frame_id, p.stamp, std::move(features),
+                                              std::vector<map::MapPointPtr>(n), p.T_cw);
+    kf->objects = p.objects;
+    if (p.anchor) kf->setAnchor();
+    map.addKeyFrame(kf);
+  }
+  auto keyframe = [&](uint64_t id, const char* what) -> map::KeyFrame* {
+    if (id == 0) return nullptr;
+    const map::KeyFramePtr k = map.keyframeById(id);
+    if (!k) throw Error(std::string("map snapshot: ") + what + " names keyframe " + std::to_string(id) + ", not in it");
+    return k.get();
+  };
+  for (size_t k = 0; k < np; ++k) {
+    const PointState& s = snap.points[k];
+    if (!s.position.allFinite() || map.mapPointById(s.id)) throw Error("map snapshot: bad point " + std::to_string(s.id));
+    auto mp = std::make_shared<map::MapPoint>(s.id, s.position, keyframe(snap.first_keyframes[k], "a point"));
+    mp->setReferenceKeyFrame(keyframe(s.reference_kf, "a point"));
+    mp->setNormalAndRange(s.normal, s.min_distance, s.max_distance);
+    mp->setDescriptor(s.descriptor.data());
+    applyStatus(snap.statuses[k], *mp);
+    map.addMapPoint(mp);
+  }
+  for (size_t k = 0; k < nk; ++k) {
+    const KeyFramePacket& p = snap.keyframes[k];
+    const MapSnapshot::Graph& g = snap.graph[k];
+    const map::KeyFramePtr kf = map.keyframeById(p.id);
+    for (size_t i = 0; i < p.point_ids.size(); ++i) {
+      if (p.point_ids[i] < 0) continue;
+      const map::MapPointPtr mp = map.mapPointById(static_cast<uint64_t>(p.point_ids[i]));
+      if (!mp || g.culled) throw Error("map snapshot: keyframe " + std::to_string(p.id) + " names point " +
+                                       std::to_string(p.point_ids[i]) + (g.culled ? " though culled" : ", not in it"));
+      if (mp->isObservedBy(kf.get())) throw Error("map snapshot: point " + std::to_string(mp->id()) + " twice in keyframe " + std::to_string(p.id));
+      kf->setMapPoint(i, mp);
+      mp->addObservation(kf.get(), i);
+    }
+    std::vector<std::pair<map::KeyFrame*, int>> edges;
+    for (const auto& [id, w] : g.connections) edges.emplace_back(keyframe(id, "a covisibility edge"), w);
+    if (!g.T_cp.matrix().allFinite()) throw Error("map snapshot: keyframe " + std::to_string(p.id) + ": pose to parent is not finite");
+    kf->restoreGraph(std::move(edges), keyframe(g.parent, "a parent"), g.culled, g.T_cp);
+  }
+}
+
 size_t applyMapUpdate(const MapUpdatePacket& update, map::Map& map) {
   for (const auto& [id, T_cw] : update.poses) {
     const map::KeyFramePtr kf = map.keyframeById(id);

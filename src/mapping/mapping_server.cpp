@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "geoyolo_slam/mapping/mapping_server.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <mutex>
 
@@ -10,10 +11,41 @@ namespace geoyolo::mapping {
 
 MappingServer::MappingServer(const camera::PinholeCamera& cam, const features::OrbParams& orb,
                              const LocalMappingParams& params, TimingLog* timing)
-    : cam_(cam), scales_(features::OrbExtractor(orb).scaleInfo()) {
-  map_.setMapPointIds(2, 2);
-  mapper_ = std::make_unique<LocalMapper>(map_, cam_, scales_, params, timing);
+    : cam_(cam), scales_(features::OrbExtractor(orb).scaleInfo()), params_(params), timing_(timing) {
+  reset();
+}
+
+void MappingServer::reset() {
+  mapper_.reset();
+  map_ = std::make_unique<map::Map>();
+  map_->setMapPointIds(2, 2);
+  mapper_ = std::make_unique<LocalMapper>(*map_, cam_, scales_, params_, timing_);
   mapper_->setErasedLog(&erased_);
+  erased_.clear();
+  replaced_.clear();
+  fusion_order_.clear();
+  reported_bad_.clear();
+  last_id_ = 0;
+}
+
+void MappingServer::load(const MapSnapshot& snapshot) {
+  reset();
+  try {
+    std::lock_guard<std::mutex> lock(map_->mutex());
+    loadMapSnapshot(snapshot, *map_, cam_);
+  } catch (...) {
+    reset();
+    throw;
+  }
+  uint64_t next_even = 2;
+  for (const PointState& p : snapshot.points) next_even = std::max(next_even, (p.id + 2) & ~uint64_t{1});
+  map_->setMapPointIds(next_even, 2);
+  // Culled keyframes were already reported to tracking (it sent them culled).
+  for (size_t k = 0; k < snapshot.keyframes.size(); ++k) {
+    if (snapshot.graph[k].culled) reported_bad_.insert(snapshot.keyframes[k].id);
+  }
+  last_id_ = snapshot.newestKeyFrame();
+  ++loads_;
 }
 
 MapUpdatePacket MappingServer::process(const KeyFramePacket& packet) {
@@ -22,14 +54,14 @@ MapUpdatePacket MappingServer::process(const KeyFramePacket& packet) {
   }
   map::KeyFramePtr kf;
   {
-    std::lock_guard<std::mutex> lock(map_.mutex());
-    kf = unpackKeyFrame(packet, map_, cam_, scales_, replaced_);
+    std::lock_guard<std::mutex> lock(map_->mutex());
+    kf = unpackKeyFrame(packet, *map_, cam_, scales_, replaced_);
   }
   last_id_ = packet.id;
   erased_.clear();
   mapper_->processKeyFrame(kf);
   ++processed_;
-  std::lock_guard<std::mutex> lock(map_.mutex());
+  std::lock_guard<std::mutex> lock(map_->mutex());
   // Remember fusions so that later keyframes naming a fused point find its
   // survivor (tracking may have matched it before it heard of the fusion).
   for (const ErasedPoint& e : erased_) {
@@ -41,7 +73,7 @@ MapUpdatePacket MappingServer::process(const KeyFramePacket& packet) {
     replaced_.erase(fusion_order_.front().second);
     fusion_order_.pop_front();
   }
-  return collectMapUpdate(map_, *kf, erased_, reported_bad_);
+  return collectMapUpdate(*map_, *kf, erased_, reported_bad_);
 }
 
 MappingWorker::MappingWorker(MappingServer& server, UpdateSink sink)

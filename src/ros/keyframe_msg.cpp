@@ -235,6 +235,48 @@ mapping::KeyFramePacket packetFromMsg(const geoyolo_slam::Keyframe& m) {
   return p;
 }
 
+namespace {
+
+// The sync_point_* arrays, in MapUpdate and MapSnapshot alike.
+template <typename Msg>
+void fillPointStates(const std::vector<mapping::PointState>& points, Msg& m) {
+  for (const mapping::PointState& s : points) {
+    m.sync_point_ids.push_back(s.id);
+    m.sync_point_reference_ids.push_back(s.reference_kf);
+    m.sync_point_positions.insert(m.sync_point_positions.end(), {s.position.x(), s.position.y(), s.position.z()});
+    m.sync_point_normals.insert(m.sync_point_normals.end(), {s.normal.x(), s.normal.y(), s.normal.z()});
+    m.sync_point_distances.insert(m.sync_point_distances.end(), {s.min_distance, s.max_distance});
+    m.sync_point_descriptors.insert(m.sync_point_descriptors.end(), s.descriptor.begin(), s.descriptor.end());
+  }
+}
+
+template <typename Msg>
+std::vector<mapping::PointState> pointStatesFrom(const Msg& m, const char* what) {
+  const size_t np = m.sync_point_ids.size();
+  requireLength(m.sync_point_reference_ids.size(), np, "sync_point_reference_ids", what);
+  requireLength(m.sync_point_positions.size(), 3 * np, "sync_point_positions", what);
+  requireLength(m.sync_point_normals.size(), 3 * np, "sync_point_normals", what);
+  requireLength(m.sync_point_distances.size(), 2 * np, "sync_point_distances", what);
+  requireLength(m.sync_point_descriptors.size(), 32 * np, "sync_point_descriptors", what);
+  std::vector<mapping::PointState> out;
+  out.reserve(np);
+  for (size_t k = 0; k < np; ++k) {
+    mapping::PointState s;
+    s.id = m.sync_point_ids[k];
+    s.reference_kf = m.sync_point_reference_ids[k];
+    s.position = {m.sync_point_positions[3 * k], m.sync_point_positions[3 * k + 1], m.sync_point_positions[3 * k + 2]};
+    s.normal = {m.sync_point_normals[3 * k], m.sync_point_normals[3 * k + 1], m.sync_point_normals[3 * k + 2]};
+    s.min_distance = m.sync_point_distances[2 * k];
+    s.max_distance = m.sync_point_distances[2 * k + 1];
+    std::copy(m.sync_point_descriptors.begin() + static_cast<long>(32 * k),
+              m.sync_point_descriptors.begin() + static_cast<long>(32 * k + 32), s.descriptor.begin());
+    out.push_back(s);
+  }
+  return out;
+}
+
+}  // namespace
+
 geoyolo_slam::MapUpdate toMapUpdateMsg(const mapping::MapUpdatePacket& u, const std_msgs::Header& header) {
   geoyolo_slam::MapUpdate m;
   m.header = header;
@@ -249,14 +291,7 @@ geoyolo_slam::MapUpdate toMapUpdateMsg(const mapping::MapUpdatePacket& u, const 
     m.sync_feature_counts.push_back(static_cast<uint32_t>(k.point_ids.size()));
     m.sync_associations.insert(m.sync_associations.end(), k.point_ids.begin(), k.point_ids.end());
   }
-  for (const mapping::PointState& s : u.points) {
-    m.sync_point_ids.push_back(s.id);
-    m.sync_point_reference_ids.push_back(s.reference_kf);
-    m.sync_point_positions.insert(m.sync_point_positions.end(), {s.position.x(), s.position.y(), s.position.z()});
-    m.sync_point_normals.insert(m.sync_point_normals.end(), {s.normal.x(), s.normal.y(), s.normal.z()});
-    m.sync_point_distances.insert(m.sync_point_distances.end(), {s.min_distance, s.max_distance});
-    m.sync_point_descriptors.insert(m.sync_point_descriptors.end(), s.descriptor.begin(), s.descriptor.end());
-  }
+  fillPointStates(u.points, m);
   for (const mapping::ErasedPoint& e : u.erased_points) {
     m.erased_point_ids.push_back(e.id);
     m.erased_point_replacements.push_back(e.replacement);
@@ -289,24 +324,7 @@ mapping::MapUpdatePacket updateFromMsg(const geoyolo_slam::MapUpdate& m) {
     at += m.sync_feature_counts[k];
     u.keyframes.push_back(std::move(s));
   }
-  const size_t np = m.sync_point_ids.size();
-  requireLength(m.sync_point_reference_ids.size(), np, "sync_point_reference_ids", what);
-  requireLength(m.sync_point_positions.size(), 3 * np, "sync_point_positions", what);
-  requireLength(m.sync_point_normals.size(), 3 * np, "sync_point_normals", what);
-  requireLength(m.sync_point_distances.size(), 2 * np, "sync_point_distances", what);
-  requireLength(m.sync_point_descriptors.size(), 32 * np, "sync_point_descriptors", what);
-  for (size_t k = 0; k < np; ++k) {
-    mapping::PointState s;
-    s.id = m.sync_point_ids[k];
-    s.reference_kf = m.sync_point_reference_ids[k];
-    s.position = {m.sync_point_positions[3 * k], m.sync_point_positions[3 * k + 1], m.sync_point_positions[3 * k + 2]};
-    s.normal = {m.sync_point_normals[3 * k], m.sync_point_normals[3 * k + 1], m.sync_point_normals[3 * k + 2]};
-    s.min_distance = m.sync_point_distances[2 * k];
-    s.max_distance = m.sync_point_distances[2 * k + 1];
-    std::copy(m.sync_point_descriptors.begin() + static_cast<long>(32 * k),
-              m.sync_point_descriptors.begin() + static_cast<long>(32 * k + 32), s.descriptor.begin());
-    u.points.push_back(s);
-  }
+  u.points = pointStatesFrom(m, what);
   const size_t ne = m.erased_point_ids.size();
   requireLength(m.erased_point_replacements.size(), ne, "erased_point_replacements", what);
   requireLength(m.erased_point_visible.size(), ne, "erased_point_visible", what);
@@ -320,6 +338,75 @@ mapping::MapUpdatePacket updateFromMsg(const geoyolo_slam::MapUpdate& m) {
     u.connections.emplace_back(m.connection_keyframe_ids[k], m.connection_weights[k]);
   }
   return u;
+}
+
+geoyolo_slam::MapSnapshot toSnapshotMsg(const mapping::MapSnapshot& snap, const std_msgs::Header& header) {
+  geoyolo_slam::MapSnapshot m;
+  m.header = header;
+  m.keyframes.reserve(snap.keyframes.size());
+  for (size_t k = 0; k < snap.keyframes.size(); ++k) {
+    const mapping::KeyFramePacket& p = snap.keyframes[k];
+    std_msgs::Header h = header;
+    h.stamp.fromSec(p.stamp);
+    m.keyframes.push_back(toKeyframeMsg(p, h));
+    const mapping::MapSnapshot::Graph& g = snap.graph.at(k);
+    m.parent_ids.push_back(g.parent);
+    m.culled.push_back(g.culled ? 1 : 0);
+    m.to_parent.push_back(toPoseMsg(g.T_cp));
+    m.connection_counts.push_back(static_cast<uint32_t>(g.connections.size()));
+    for (const auto& [id, w] : g.connections) {
+      m.connection_keyframe_ids.push_back(id);
+      m.connection_weights.push_back(w);
+    }
+  }
+  fillPointStates(snap.points, m);
+  m.point_first_keyframe_ids = snap.first_keyframes;
+  for (const mapping::PointStatus& st : snap.statuses) {
+    m.status_visible.push_back(st.visible);
+    m.status_found.push_back(st.found);
+    m.status_moving_probabilities.push_back(st.moving_probability);
+    m.status_flags.push_back(st.flags);
+  }
+  return m;
+}
+
+mapping::MapSnapshot snapshotFromMsg(const geoyolo_slam::MapSnapshot& m) {
+  const char* what = "map snapshot message";
+  mapping::MapSnapshot snap;
+  const size_t nk = m.keyframes.size();
+  requireLength(m.parent_ids.size(), nk, "parent_ids", what);
+  requireLength(m.culled.size(), nk, "culled", what);
+  requireLength(m.to_parent.size(), nk, "to_parent", what);
+  requireLength(m.connection_counts.size(), nk, "connection_counts", what);
+  size_t edges = 0;
+  for (uint32_t c : m.connection_counts) edges += c;
+  requireLength(m.connection_keyframe_ids.size(), edges, "connection_keyframe_ids", what);
+  requireLength(m.connection_weights.size(), edges, "connection_weights", what);
+  size_t at = 0;
+  for (size_t k = 0; k < nk; ++k) {
+    snap.keyframes.push_back(packetFromMsg(m.keyframes[k]));
+    mapping::MapSnapshot::Graph g;
+    g.parent = m.parent_ids[k];
+    g.culled = m.culled[k] != 0;
+    g.T_cp = fromPoseMsg(m.to_parent[k]);
+    for (uint32_t e = 0; e < m.connection_counts[k]; ++e, ++at) {
+      g.connections.emplace_back(m.connection_keyframe_ids[at], m.connection_weights[at]);
+    }
+    snap.graph.push_back(std::move(g));
+  }
+  snap.points = pointStatesFrom(m, what);
+  const size_t np = snap.points.size();
+  requireLength(m.point_first_keyframe_ids.size(), np, "point_first_keyframe_ids", what);
+  requireLength(m.status_visible.size(), np, "status_visible", what);
+  requireLength(m.status_found.size(), np, "status_found", what);
+  requireLength(m.status_moving_probabilities.size(), np, "status_moving_probabilities", what);
+  requireLength(m.status_flags.size(), np, "status_flags", what);
+  snap.first_keyframes = m.point_first_keyframe_ids;
+  for (size_t k = 0; k < np; ++k) {
+    snap.statuses.push_back({snap.points[k].id, m.status_visible[k], m.status_found[k],
+                             m.status_moving_probabilities[k], m.status_flags[k]});
+  }
+  return snap;
 }
 
 sensor_msgs::PointCloud2 mapPointsCloud(const map::Map& map, const std_msgs::Header& header) {

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "geoyolo_slam/system/slam_system.h"
 
+#include <algorithm>
 #include <cstring>
 
 #include "geoyolo_slam/common/error.h"
@@ -15,7 +16,7 @@ SlamSystem::SlamSystem(const SlamConfig& config, MappingMode mode)
     map_.setMapPointIds(1, 2);  // local mapping's are even
     tracker_->setKeyFrameSink([this](const map::KeyFramePtr& kf) { sendKeyFrame(kf); },
                               [this] {
-                                if (last_answered_.load() < last_sent_.load()) return false;
+                                if (remoteMappingWaited()) return false;
                                 return !remote_lockstep_ ||
                                        frames_ >= last_keyframe_frame_ +
                                                       static_cast<size_t>(config_.tracking.lockstep_mapping_busy_frames);
@@ -79,8 +80,67 @@ void SlamSystem::sendKeyFrame(const map::KeyFramePtr& kf) {
     late_masks_.clear();
     last_packet_frame_ = kf->frameId();
   }
+  {
+    std::lock_guard<std::mutex> lock(health_mutex_);
+    if (!waiting_) waiting_since_ = std::chrono::steady_clock::now();
+    waiting_ = true;
+  }
   last_sent_ = kf->id();
   if (remote_sink_) remote_sink_(packet);
+}
+
+void SlamSystem::setRemoteMappingTimeout(double seconds) {
+  std::lock_guard<std::mutex> lock(health_mutex_);
+  remote_timeout_s_ = std::max(seconds, 0.0);
+}
+
+bool SlamSystem::remoteMappingWaited() {
+  if (last_answered_.load() >= last_sent_.load()) return false;
+  return !remoteMappingHealth().lost;
+}
+
+SlamSystem::RemoteMappingHealth SlamSystem::remoteMappingHealth() {
+  std::lock_guard<std::mutex> lock(health_mutex_);
+  const auto now = std::chrono::steady_clock::now();
+  if (!health_.lost && waiting_ && remote_timeout_s_ > 0 &&
+      std::chrono::duration<double>(now - waiting_since_).count() > remote_timeout_s_) {
+    health_.lost = true;
+    ++health_.losses;
+    health_.waiting_since = last_answered_.load() + 1;
+    lost_at_ = now;
+  }
+  RemoteMappingHealth h = health_;
+  if (h.lost) h.lost_s += std::chrono::duration<double>(now - lost_at_).count();
+  return h;
+}
+
+void SlamSystem::noteAnswer(uint64_t answered) {
+  std::lock_guard<std::mutex> lock(health_mutex_);
+  if (answered > last_answered_.load()) last_answered_ = answered;
+  // Any answer is progress: the deadline starts again for what still waits.
+  waiting_ = last_answered_.load() < last_sent_.load();
+  waiting_since_ = std::chrono::steady_clock::now();
+  if (health_.lost) {
+    health_.lost = false;
+    health_.lost_s += std::chrono::duration<double>(waiting_since_ - lost_at_).count();
+  }
+}
+
+mapping::MapSnapshot SlamSystem::mapSnapshot() {
+  if (mode_ != MappingMode::kRemote) throw Error("mapSnapshot needs MappingMode::kRemote");
+  mapping::MapSnapshot snap;
+  {
+    ScopedTimer t(&timing_, "tracking.map_snapshot");
+    std::lock_guard<std::mutex> lock(map_.mutex());
+    snap = mapping::takeMapSnapshot(map_);
+  }
+  {
+    std::lock_guard<std::mutex> lock(health_mutex_);
+    ++health_.resyncs;
+  }
+  last_sent_ = std::max(last_sent_.load(), snap.newestKeyFrame());
+  noteAnswer(snap.newestKeyFrame());
+  return snap;
 }
 
 size_t SlamSystem::applyMapUpdate(const mapping::MapUpdatePacket& update) {
@@ -91,7 +151,7 @@ size_t SlamSystem::applyMapUpdate(const mapping::MapUpdatePacket& update) {
     std::lock_guard<std::mutex> lock(map_.mutex());
     n = mapping::applyMapUpdate(update, map_);
   }
-  if (update.keyframe_id > last_answered_.load()) last_answered_ = update.keyframe_id;
+  noteAnswer(update.keyframe_id);
   return n;
 }
 

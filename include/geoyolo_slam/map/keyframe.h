@@ -69,6 +69,14 @@ class KeyFrame {
   void setAnchor() { anchor_ = true; }
   /// Pose of a (possibly culled) keyframe through its parent chain.
   Eigen::Isometry3d poseThroughTree() const;
+  /// A culled keyframe's pose relative to its parent (identity otherwise).
+  const Eigen::Isometry3d& poseToParent() const { return T_cp_; }
+  /// A replica rebuilt from a snapshot (mapping::loadMapSnapshot): this
+  /// keyframe's covisibility edges in their order, its spanning-tree parent
+  /// and its culled state exactly as the source had them. Touches no other
+  /// keyframe's edges; a live keyframe becomes its parent's child.
+  void restoreGraph(std::vector<std::pair<KeyFrame*, int>> ordered_edges, KeyFrame* parent, bool culled,
+                    const Eigen::Isometry3d& T_cp);
 
   std::vector<TrackedObject> objects;  ///< objects in view and their motion states at this keyframe
   bool not_erase = false;           ///< protected from culling while in use

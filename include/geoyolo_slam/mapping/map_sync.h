@@ -85,6 +85,36 @@ struct MapUpdatePacket {
   std::vector<std::pair<uint64_t, int>> connections;
 };
 
+/// The whole replica at one moment, for a local mapping node that starts
+/// mid-run (a respawned one, or one that missed a keyframe): it loads this
+/// and answers the keyframes that follow. Built from the packet types
+/// above, plus the graph that packets and updates only ever change.
+struct MapSnapshot {
+  struct Graph {
+    uint64_t parent = 0;  ///< spanning-tree parent, 0 none
+    bool culled = false;
+    Eigen::Isometry3d T_cp = Eigen::Isometry3d::Identity();  ///< culled: pose relative to the parent
+    std::vector<std::pair<uint64_t, int>> connections;        ///< covisibility (keyframe, weight), in order
+  };
+  /// Every keyframe, culled ones too, in id order: features, pose, anchor,
+  /// objects and associations (none for culled ones). new_points and
+  /// statuses are empty: the points are below.
+  std::vector<KeyFramePacket> keyframes;
+  std::vector<Graph> graph;  ///< per keyframe
+  std::vector<PointState> points;            ///< every active point
+  std::vector<PointStatus> statuses;         ///< per point: tracking's counters and belief
+  std::vector<uint64_t> first_keyframes;     ///< per point: the keyframe that made it
+  uint64_t newestKeyFrame() const { return keyframes.empty() ? 0 : keyframes.back().id; }
+};
+
+/// Tracking side: the snapshot of `map`. Under the map lock.
+MapSnapshot takeMapSnapshot(const map::Map& map);
+
+/// Local-mapping side: rebuilds the snapshot's map in `map`, which must be
+/// empty. Throws geoyolo::Error on an inconsistent snapshot (`map` is then
+/// left partly built: throw it away). Under the map lock.
+void loadMapSnapshot(const MapSnapshot& snapshot, map::Map& map, const camera::PinholeCamera& cam);
+
 /// Adds `kf` as an observation to the points its features match (points it
 /// created itself excepted), refreshes their descriptor, normal and range,
 /// and links it into the covisibility graph. Returns the points the keyframe

@@ -38,14 +38,31 @@ class MappingServer {
   /// as it was before it, the keyframe is not inserted).
   MapUpdatePacket process(const KeyFramePacket& packet);
 
-  map::Map& map() { return map_; }
+  /// Starts again from tracking's whole replica (a local mapping node that
+  /// was restarted mid-run, or that missed a keyframe): what this server
+  /// held is dropped, and the keyframes after the snapshot's newest are
+  /// answered as usual. Throws geoyolo::Error on a bad snapshot (the server
+  /// is then empty and answers nothing until a good one).
+  void load(const MapSnapshot& snapshot);
+  /// The newest keyframe processed or loaded: a packet after it must be the
+  /// next one (keyframe ids have no gaps), else this server missed one.
+  uint64_t lastKeyFrame() const { return last_id_; }
+  /// Whether `packet_id` can be answered: it follows lastKeyFrame() (or is
+  /// the first keyframe of a run). Else a snapshot is needed first.
+  bool follows(uint64_t packet_id) const { return packet_id == last_id_ + 1; }
+
+  map::Map& map() { return *map_; }
   const map::ScaleInfo& scales() const { return scales_; }
   size_t keyframes() const { return processed_; }
+  size_t loads() const { return loads_; }
 
  private:
+  void reset();
   camera::PinholeCamera cam_;
   map::ScaleInfo scales_;
-  map::Map map_;
+  LocalMappingParams params_;
+  TimingLog* timing_;
+  std::unique_ptr<map::Map> map_;
   std::unique_ptr<LocalMapper> mapper_;
   std::vector<ErasedPoint> erased_;
   std::unordered_map<uint64_t, uint64_t> replaced_;  ///< fused point id -> survivor id
@@ -56,7 +73,7 @@ class MappingServer {
   static constexpr uint64_t kForgetFusionsAfter = 100;
   std::unordered_set<uint64_t> reported_bad_;
   uint64_t last_id_ = 0;
-  size_t processed_ = 0;
+  size_t processed_ = 0, loads_ = 0;
 };
 
 /// A MappingServer on its own thread: keyframe packets queue up and are

@@ -3,6 +3,7 @@
 
 #include <geometry_msgs/Pose.h>
 #include <geoyolo_slam/Keyframe.h>
+#include <geoyolo_slam/MapSnapshot.h>
 #include <geoyolo_slam/MapUpdate.h>
 
 #include <Eigen/Geometry>
@@ -51,6 +52,12 @@ mapping::KeyFramePacket packetFromMsg(const geoyolo_slam::Keyframe& msg);
 geoyolo_slam::MapUpdate toMapUpdateMsg(const mapping::MapUpdatePacket& update, const std_msgs::Header& header);
 /// Throws geoyolo::Error naming the field when the arrays disagree in length.
 mapping::MapUpdatePacket updateFromMsg(const geoyolo_slam::MapUpdate& msg);
+
+/// Tracking node -> a local_mapping node that starts mid-run
+/// (geoyolo/tracking/map_snapshot).
+geoyolo_slam::MapSnapshot toSnapshotMsg(const mapping::MapSnapshot& snapshot, const std_msgs::Header& header);
+/// Throws geoyolo::Error naming the field when the arrays disagree in length.
+mapping::MapSnapshot snapshotFromMsg(const geoyolo_slam::MapSnapshot& msg);
 
 /// The sparse map as geoyolo/map_points (x, y, z, observations,
 /// moving_probability). The caller holds the map mutex.

@@ -2,9 +2,11 @@
 #pragma once
 
 #include <atomic>
+#include <chrono>
 #include <functional>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <vector>
 
 #include "geoyolo_slam/camera/pinhole_camera.h"
@@ -56,6 +58,24 @@ class SlamSystem {
   uint64_t lastKeyFrameSent() const { return last_sent_.load(); }
   uint64_t lastKeyFrameAnswered() const { return last_answered_.load(); }
 
+  /// kRemote: local mapping that answers nothing for `seconds` (0: never)
+  /// while keyframes wait counts as lost: tracking stops waiting for it
+  /// (keyframes are made as if it were idle, and still sent) until it
+  /// answers again or a restarted one loads mapSnapshot().
+  void setRemoteMappingTimeout(double seconds);
+  struct RemoteMappingHealth {
+    bool lost = false;
+    size_t losses = 0, resyncs = 0;
+    double lost_s = 0;           ///< seconds lost, the current loss included
+    uint64_t waiting_since = 0;  ///< the oldest keyframe unanswered when it was lost
+  };
+  /// kRemote: checks the timeout now (processFrame does too) and reports.
+  RemoteMappingHealth remoteMappingHealth();
+  /// kRemote: tracking's whole replica, for a local mapping node that starts
+  /// over (mapping::MappingServer::load); every keyframe in it counts as
+  /// answered. Call between frames (the tracking node's callback thread).
+  mapping::MapSnapshot mapSnapshot();
+
   io::Trajectory frameTrajectory();
   io::Trajectory keyframeTrajectory();
   /// Current camera-to-map pose of every keyframe ever made, culled ones
@@ -88,6 +108,13 @@ class SlamSystem {
   uint64_t last_packet_frame_ = 0;
   std::vector<uint64_t> late_masks_;  ///< keyframes that got masks since the last packet (map lock)
   std::atomic<uint64_t> last_sent_{0}, last_answered_{0};
+  bool remoteMappingWaited();  ///< a keyframe is unanswered and local mapping is not lost
+  void noteAnswer(uint64_t answered);
+  std::mutex health_mutex_;  ///< the fields below (answers come from any thread)
+  double remote_timeout_s_ = 0;
+  std::chrono::steady_clock::time_point waiting_since_, lost_at_;
+  bool waiting_ = false;
+  RemoteMappingHealth health_;
 };
 
 }  // namespace geoyolo::system

@@ -10,7 +10,7 @@ add_compile_options(-Wall -Wextra)
 
 find_package(catkin REQUIRED COMPONENTS
   roscpp rosbag std_msgs sensor_msgs geometry_msgs nav_msgs tf2_msgs tf2_ros message_filters nodelet pluginlib
-  visualization_msgs std_srvs roslib message_generation)
+  visualization_msgs std_srvs diagnostic_msgs roslib message_generation)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d dnn)
 find_package(yaml-cpp REQUIRED)
@@ -203,6 +203,7 @@ if(CATKIN_ENABLE_TESTING)
   add_dependencies(tests test_ros_graph)
   add_rostest(test/rostest/lockstep_dynamic.test DEPENDENCIES test_ros_graph)
   add_rostest(test/rostest/lockstep_split.test DEPENDENCIES test_ros_graph)
+  add_rostest(test/rostest/local_mapping_respawn.test DEPENDENCIES test_ros_graph)
   add_rostest(test/rostest/realtime_keyframe_masks.test DEPENDENCIES test_ros_graph)
   add_rostest(test/rostest/live_crowd.test DEPENDENCIES test_ros_graph)
   add_rostest_gtest(test_detection_node test/rostest/detection_node.test test/test_detection_node.cpp test/test_support.cpp)

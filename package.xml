@@ -28,6 +28,7 @@
   <depend>tf2_ros</depend>
   <depend>tf2_eigen</depend>
   <depend>std_srvs</depend>
+  <depend>diagnostic_msgs</depend>
   <depend>message_filters</depend>
   <depend>nodelet</depend>
   <depend>pluginlib</depend>

@@ -37,7 +37,9 @@
     <param name="depth_factor_16uc1" value="$(arg depth_factor_16uc1)"/>
     <param name="output_dir" value="$(arg output_dir)"/>
   </node>
-  <node if="$(arg split_mapping)" pkg="geoyolo_slam" type="local_mapping_node" name="geoyolo_local_mapping" output="screen">
+  <!-- respawn: a local mapping node that dies is started again and carries on from the tracking node's map. -->
+  <node if="$(arg split_mapping)" pkg="geoyolo_slam" type="local_mapping_node" name="geoyolo_local_mapping" output="screen"
+        respawn="true" respawn_delay="1">
     <param name="nice" value="$(arg mapping_nice)"/>
     <param name="config" value="$(arg config)"/>
     <param name="output_dir" value="$(arg output_dir)"/>

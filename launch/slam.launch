@@ -22,6 +22,8 @@
             player waiting for tracking only); false: every frame waits for its own masks (~masks:=sync)"/>
   <arg name="split_mapping" default="true"
        doc="tracking and local mapping as two nodes on map replicas (geoyolo/tracking/keyframe, geoyolo/map_update); false: one SLAM node"/>
+  <arg name="mapping_timeout_s" default="5.0"
+       doc="split_mapping: local mapping silent this long while keyframes wait counts as lost (tracking goes on alone; 0: never)"/>
   <arg name="mapping_mode" value="$(eval 'remote' if arg('split_mapping') else ('lockstep' if arg('lockstep') else 'threaded'))"/>
   <arg name="slam_name" value="$(eval 'geoyolo_tracking' if arg('split_mapping') else 'geoyolo_slam')"/>
   <arg name="masks" value="$(eval ('keyframes' if arg('keyframe_masks') else 'sync') if arg('detection') else 'none')"/>
@@ -39,11 +41,13 @@
     <param name="config" value="$(arg config)"/>
     <param name="mapping_mode" value="$(arg mapping_mode)"/>
     <param name="remote_lockstep" value="$(arg lockstep)"/>
+    <param name="mapping_timeout_s" value="$(arg mapping_timeout_s)"/>
     <param name="output_dir" value="$(arg output_dir)"/>
     <param name="masks" value="$(arg masks)"/>
   </node>
+  <!-- respawn: a local mapping node that dies is started again and carries on from the tracking node's map. -->
   <node if="$(eval arg('split_mapping') and not arg('nodelet'))" pkg="geoyolo_slam" type="local_mapping_node"
-        name="geoyolo_local_mapping" output="screen">
+        name="geoyolo_local_mapping" output="screen" respawn="true" respawn_delay="1">
     <param name="nice" value="$(arg mapping_nice)"/>
     <param name="config" value="$(arg config)"/>
     <param name="output_dir" value="$(arg output_dir)"/>
@@ -54,6 +58,7 @@
       <param name="config" value="$(arg config)"/>
       <param name="mapping_mode" value="$(arg mapping_mode)"/>
       <param name="remote_lockstep" value="$(arg lockstep)"/>
+      <param name="mapping_timeout_s" value="$(arg mapping_timeout_s)"/>
       <param name="output_dir" value="$(arg output_dir)"/>
       <param name="masks" value="$(arg masks)"/>
     </node>

@@ -1,7 +1,11 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 // rostest: plays a synthetic sequence to the SLAM node in lockstep and checks
 // the published trajectory (ATE bound) and the stamps of pose and path.
+#include <diagnostic_msgs/DiagnosticArray.h>
 #include <geometry_msgs/PoseStamped.h>
+#include <ros/network.h>
+#include <xmlrpcpp/XmlRpc.h>
+#include <csignal>
 #include <gtest/gtest.h>
 #include <unistd.h>
 #include <nav_msgs/Path.h>
@@ -35,6 +39,27 @@
 #include "geoyolo_slam/synth/scene.h"
 
 using namespace geoyolo;
+
+namespace {
+
+// The pid of a node of this graph, asked through its XML-RPC API (a pkill by
+// name could hit a node of another rostest running beside this one).
+int nodePid(const std::string& node) {
+  XmlRpc::XmlRpcValue args, result, payload;
+  args[0] = ros::this_node::getName();
+  args[1] = node;
+  if (!ros::master::execute("lookupNode", args, result, payload, true)) return -1;
+  std::string host;
+  uint32_t port = 0;
+  if (!ros::network::splitURI(static_cast<std::string>(payload), host, port)) return -1;
+  XmlRpc::XmlRpcClient client(host.c_str(), static_cast<int>(port), "/");
+  XmlRpc::XmlRpcValue a, r;
+  a[0] = ros::this_node::getName();
+  if (!client.execute("getPid", a, r) || r.getType() != XmlRpc::XmlRpcValue::TypeArray || r.size() < 3) return -1;
+  return static_cast<int>(r[2]);
+}
+
+}  // namespace
 
 
 TEST(RosGraph, LockstepSyntheticTrajectory) {
@@ -105,6 +130,23 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
         EXPECT_EQ(u->sync_point_descriptors.size(), 32 * u->sync_point_ids.size());
         replica_points += u->sync_point_ids.size();
       });
+  // kill_local_mapping_at >= 0: the local_mapping node is SIGKILLed at that
+  // frame (the launch file respawns it). The run must complete, the tracking
+  // node must report the loss on /diagnostics, and the new node must carry
+  // on from tracking's map.
+  int kill_at = -1;
+  pnh.param("kill_local_mapping_at", kill_at, -1);
+  int worst_level = 0;
+  std::string last_health;
+  auto diag_sub = nh.subscribe<diagnostic_msgs::DiagnosticArray>(
+      "/diagnostics", 50, [&](const diagnostic_msgs::DiagnosticArrayConstPtr& d) {
+        for (const auto& st : d->status) {
+          if (st.name.find("local mapping") == std::string::npos) continue;
+          worst_level = std::max(worst_level, static_cast<int>(st.level));
+          last_health = st.message;
+        }
+      });
+  uint64_t answered_before_kill = 0;
   auto cloud_sub = nh.subscribe<sensor_msgs::PointCloud2>("geoyolo/static_cloud", 2, [&](const sensor_msgs::PointCloud2ConstPtr& c) {
     EXPECT_EQ(c->header.frame_id, "map");
     cloud_points = static_cast<size_t>(c->width) * c->height;
@@ -226,6 +268,15 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
         ros::WallDuration(0.001).sleep();
       } while (ros::WallTime::now() < due);
     }
+    if (i == kill_at) {
+      ros::spinOnce();
+      answered_before_kill = answered_keyframes.empty() ? 0 : *answered_keyframes.rbegin();
+      const int pid = nodePid("/geoyolo_local_mapping");
+      ASSERT_GT(pid, 0) << "no pid for /geoyolo_local_mapping";
+      ASSERT_EQ(::kill(pid, SIGKILL), 0);
+      std::printf("local mapping (pid %d) killed at frame %d, keyframe %lu answered last\n", pid, i,
+                  static_cast<unsigned long>(answered_before_kill));
+    }
     rgb_pub.publish(ros_io::toImageMsg(bgr, "bgr8", stamp, "camera"));
     depth_pub.publish(ros_io::toImageMsg(depth, "32FC1", stamp, "camera"));
     if (live) continue;
@@ -261,8 +312,22 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
     std::printf("tracking sent %zu keyframes, local mapping answered %zu (%zu point states)\n", sent_keyframes.size(),
                 answered_keyframes.size(), replica_points);
     EXPECT_GE(sent_keyframes.size(), 4u);
-    EXPECT_EQ(answered_keyframes, sent_keyframes);
+    if (kill_at < 0) EXPECT_EQ(answered_keyframes, sent_keyframes);
     EXPECT_GT(replica_points, 1000u);
+  }
+  if (kill_at >= 0) {
+    const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(3.0);
+    while (ros::WallTime::now() < until && last_health.find("resynchronised") == std::string::npos) {
+      ros::spinOnce();
+      ros::WallDuration(0.05).sleep();
+    }
+    const uint64_t newest = answered_keyframes.empty() ? 0 : *answered_keyframes.rbegin();
+    std::printf("after the kill: worst health level %d, last '%s'; newest keyframe answered %lu\n", worst_level,
+                last_health.c_str(), static_cast<unsigned long>(newest));
+    EXPECT_EQ(worst_level, diagnostic_msgs::DiagnosticStatus::ERROR) << "the loss was reported";
+    EXPECT_NE(last_health.find("lost 1 time"), std::string::npos) << last_health;
+    EXPECT_NE(last_health.find("resynchronised from tracking's map 1 time"), std::string::npos) << last_health;
+    EXPECT_GT(newest, answered_before_kill + 1) << "the respawned node answered keyframes";
   }
   if (!check_dense) return;
   ASSERT_GE(keyframe_stamps.size(), 3u);

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "geoyolo_slam/ros/mapping_ros.h"
 
+#include <geoyolo_slam/GetMapSnapshot.h>
 #include <geoyolo_slam/MapUpdate.h>
 #include <sensor_msgs/PointCloud2.h>
 
@@ -40,11 +41,51 @@ MappingRos::~MappingRos() {
   }
 }
 
+bool MappingRos::resynchronise(const std::string& reason) {
+  const std::string service = ros::names::resolve("geoyolo/tracking/map_snapshot");
+  geoyolo_slam::GetMapSnapshot call;
+  call.request.reason = reason;
+  const ros::WallTime t0 = ros::WallTime::now();
+  if (!ros::service::waitForService(service, ros::Duration(2.0)) || !ros::service::call(service, call)) {
+    ROS_ERROR_THROTTLE(5.0, "geoyolo local mapping: %s, and the tracking node does not answer on %s: keyframes are "
+                       "refused until it does", reason.c_str(), service.c_str());
+    return false;
+  }
+  try {
+    ScopedTimer t(&timing_, "mapping.load_snapshot");
+    server_->load(snapshotFromMsg(call.response.snapshot));
+  } catch (const std::exception& e) {
+    ROS_ERROR("geoyolo local mapping: tracking's map could not be loaded: %s", e.what());
+    return false;
+  }
+  snapshot_newest_ = server_->lastKeyFrame();
+  ROS_WARN("geoyolo local mapping: %s: loaded tracking's map (%zu keyframes, %zu points, %.1f MB) in %.0f ms; "
+           "answering from keyframe %lu on", reason.c_str(), call.response.snapshot.keyframes.size(),
+           call.response.snapshot.sync_point_ids.size(),
+           ros::serialization::serializationLength(call.response.snapshot) / 1e6,
+           (ros::WallTime::now() - t0).toSec() * 1e3, static_cast<unsigned long>(snapshot_newest_ + 1));
+  return true;
+}
+
 void MappingRos::onKeyframe(const geoyolo_slam::KeyframeConstPtr& msg) {
   std::lock_guard<std::mutex> guard(mutex_);
   mapping::MapUpdatePacket update;
   try {
     const mapping::KeyFramePacket packet = packetFromMsg(*msg);
+    if (packet.id <= snapshot_newest_) {
+      ++skipped_;  // already in the map loaded from tracking
+      return;
+    }
+    if (!server_->follows(packet.id)) {
+      const std::string why = "keyframe " + std::to_string(packet.id) + " after " +
+                              (server_->lastKeyFrame() ? "keyframe " + std::to_string(server_->lastKeyFrame())
+                                                       : std::string("none (started mid-run)"));
+      if (!resynchronise(why)) throw Error(why + ", and no map from tracking");
+      if (packet.id <= snapshot_newest_) {
+        ++skipped_;
+        return;
+      }
+    }
     ScopedTimer t(&timing_, "mapping.keyframe_message");
     update = server_->process(packet);
   } catch (const std::exception& e) {
@@ -80,8 +121,8 @@ void MappingRos::writeOutputs() {
   io::ensureDirectory(output_dir_);
   const std::string path = (std::filesystem::path(output_dir_) / "mapping_timing.csv").string();
   io::writeFileAtomically(path, timing_.csv());
-  std::fprintf(stderr, "geoyolo local mapping: %zu keyframes processed (%zu refused); %s written\n",
-               server_->keyframes(), refused_, path.c_str());
+  std::fprintf(stderr, "geoyolo local mapping: %zu keyframes processed (%zu refused; %zu loads of tracking's map); %s "
+               "written\n", server_->keyframes(), refused_, server_->loads(), path.c_str());
 }
 
 }  // namespace geoyolo::ros_io

@@ -2,6 +2,7 @@
 // player_node: plays a TUM/Bonn folder or a TUM-layout bag as camera topics,
 // in real time or in lockstep with the SLAM (next frame only once the last
 // one is acknowledged on /geoyolo/tracked), and reports /geoyolo/run_state.
+#include <diagnostic_msgs/DiagnosticArray.h>
 #include <geoyolo_slam/RunState.h>
 #include <ros/ros.h>
 #include <sensor_msgs/CameraInfo.h>
@@ -11,6 +12,7 @@
 #include <atomic>
 #include <boost/make_shared.hpp>
 #include <filesystem>
+#include <map>
 #include <memory>
 
 #include "geoyolo_slam/common/error.h"
@@ -60,6 +62,25 @@ int main(int argc, char** argv) {
       if (t.name == masks_topic) return true;
     }
     return false;
+  };
+  // The graph's health on /diagnostics (the tracking node reports local
+  // mapping there): what went wrong during the run goes into run_state.
+  std::map<std::string, std::pair<bool, std::string>> health;  // status -> (ever not OK, latest message)
+  auto diag_sub = nh.subscribe<diagnostic_msgs::DiagnosticArray>(
+      "/diagnostics", 20, [&](const diagnostic_msgs::DiagnosticArrayConstPtr& d) {
+        for (const auto& st : d->status) {
+          if (st.hardware_id != "geoyolo") continue;
+          auto& h = health[st.name];
+          h.first = h.first || st.level != diagnostic_msgs::DiagnosticStatus::OK;
+          h.second = st.message;
+        }
+      });
+  auto healthText = [&] {
+    std::string text;
+    for (const auto& [name, h] : health) {
+      if (h.first) text += (text.empty() ? "" : "; ") + name + ": " + h.second;
+    }
+    return text;
   };
   auto ack_sub = nh.subscribe<std_msgs::Header>("geoyolo/tracked", 10,
                                                 [&](const std_msgs::HeaderConstPtr& h) { acked = h->stamp.toSec(); });
@@ -155,11 +176,22 @@ int main(int argc, char** argv) {
         ros::spinOnce();
       }
       if ((i + 1) % 30 == 0 || i + 1 == total) {
-        report(geoyolo_slam::RunState::PROGRESS, static_cast<uint32_t>(i + 1), static_cast<uint32_t>(total), "");
+        report(geoyolo_slam::RunState::PROGRESS, static_cast<uint32_t>(i + 1), static_cast<uint32_t>(total), healthText());
       }
     }
-    report(geoyolo_slam::RunState::COMPLETED, static_cast<uint32_t>(total), static_cast<uint32_t>(total), "");
-    ROS_INFO("geoyolo player: completed %zu frames", total);
+    // The last health reports (the tracking node sends one a second).
+    const double health_wait_s = diag_sub.getNumPublishers() > 0 ? 1.2 : 0.0;
+    for (const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(health_wait_s); ros::WallTime::now() < until;) {
+      ros::spinOnce();
+      ros::WallDuration(0.02).sleep();
+    }
+    const std::string problems = healthText();
+    report(geoyolo_slam::RunState::COMPLETED, static_cast<uint32_t>(total), static_cast<uint32_t>(total), problems);
+    if (problems.empty()) {
+      ROS_INFO("geoyolo player: completed %zu frames", total);
+    } else {
+      ROS_WARN("geoyolo player: completed %zu frames; %s", total, problems.c_str());
+    }
     ros::WallDuration(0.5).sleep();  // let the last messages go out
   } catch (const std::exception& e) {
     ROS_FATAL("geoyolo player: %s", e.what());

@@ -3,6 +3,7 @@
 
 #include "geoyolo_slam/ros/keyframe_msg.h"
 
+#include <diagnostic_msgs/DiagnosticArray.h>
 #include <geometry_msgs/TransformStamped.h>
 #include <sensor_msgs/PointCloud2.h>
 #include <sensor_msgs/point_cloud2_iterator.h>
@@ -87,6 +88,15 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
           remote_keyframe_pub_.publish(toKeyframeMsg(p, header));
         },
         remote_lockstep_);
+    double timeout_s = 5.0;
+    pnh_.param("mapping_timeout_s", timeout_s, 5.0);
+    if (!(timeout_s >= 0)) throw Error("~mapping_timeout_s must be 0 (never) or positive");
+    slam_->setRemoteMappingTimeout(timeout_s);
+    // On the frames' callback thread: a snapshot never falls between a
+    // keyframe and its packet.
+    snapshot_srv_ = nh_.advertiseService("geoyolo/tracking/map_snapshot", &SlamRos::onSnapshotRequest, this);
+    diagnostics_pub_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
+    health_timer_ = nh_.createWallTimer(ros::WallDuration(1.0), [this](const ros::WallTimerEvent&) { checkMappingHealth(); });
   } else {
     points_pub_ = nh_.advertise<sensor_msgs::PointCloud2>("geoyolo/map_points", 1, true);
     map_update_pub_ = nh_.advertise<geoyolo_slam::MapUpdate>("geoyolo/map_update", 20);
@@ -265,7 +275,7 @@ void SlamRos::onFrameWithMasks(const sensor_msgs::ImageConstPtr& rgb, const sens
   ack.stamp = rgb->header.stamp;
   ack.seq = static_cast<uint32_t>(frames_);
   ack.frame_id = state.data;
-  if (remote_ && remote_lockstep_ && r.keyframe) {
+  if (remote_ && remote_lockstep_ && r.keyframe && !slam_->remoteMappingHealth().lost) {
     // Lockstep with a local_mapping node: the next frame waits for its answer.
     std::lock_guard<std::mutex> lock(remote_mutex_);
     if (slam_->lastKeyFrameAnswered() < r.keyframe_id) {
@@ -286,11 +296,77 @@ void SlamRos::onMapUpdate(const geoyolo_slam::MapUpdateConstPtr& msg) {
                        static_cast<unsigned long>(msg->processed_keyframe_id), e.what());
     return;
   }
+  releaseHeldAck(false);
+}
+
+void SlamRos::releaseHeldAck(bool lost) {
   std::lock_guard<std::mutex> lock(remote_mutex_);
-  if (held_ack_keyframe_ != 0 && slam_->lastKeyFrameAnswered() >= held_ack_keyframe_) {
+  if (held_ack_keyframe_ != 0 && (lost || slam_->lastKeyFrameAnswered() >= held_ack_keyframe_)) {
     ack_pub_.publish(held_ack_);
     held_ack_keyframe_ = 0;
   }
+}
+
+bool SlamRos::onSnapshotRequest(geoyolo_slam::GetMapSnapshot::Request& req, geoyolo_slam::GetMapSnapshot::Response& res) {
+  const ros::WallTime t0 = ros::WallTime::now();
+  const mapping::MapSnapshot snap = slam_->mapSnapshot();
+  std_msgs::Header header;
+  header.stamp.fromSec(snap.keyframes.empty() ? 0.0 : snap.keyframes.back().stamp);
+  header.frame_id = map_frame_;
+  res.snapshot = toSnapshotMsg(snap, header);
+  const double mb = ros::serialization::serializationLength(res.snapshot) / 1e6;
+  ROS_INFO("geoyolo: local mapping asked for the map (%s): %zu keyframes, %zu points, %.1f MB in %.0f ms; keyframes "
+           "answered from %lu on", req.reason.c_str(), snap.keyframes.size(), snap.points.size(), mb,
+           (ros::WallTime::now() - t0).toSec() * 1e3, static_cast<unsigned long>(snap.newestKeyFrame() + 1));
+  releaseHeldAck(false);
+  checkMappingHealth();
+  return true;
+}
+
+std::string SlamRos::healthSummary(const system::SlamSystem::RemoteMappingHealth& h) const {
+  if (h.losses == 0 && h.resyncs == 0) return "answering";
+  char buf[200];
+  std::snprintf(buf, sizeof buf, "lost %zu time%s (%.1f s in all), resynchronised from tracking's map %zu time%s",
+                h.losses, h.losses == 1 ? "" : "s", h.lost_s, h.resyncs, h.resyncs == 1 ? "" : "s");
+  return buf;
+}
+
+void SlamRos::checkMappingHealth() {
+  const system::SlamSystem::RemoteMappingHealth h = slam_->remoteMappingHealth();
+  if (h.lost && !reported_health_.lost) {
+    ROS_WARN("geoyolo: local mapping has not answered keyframe %lu for %.1f s: tracking goes on alone on its replica "
+             "(a restarted local_mapping node resynchronises from it)",
+             static_cast<unsigned long>(h.waiting_since), slam_->remoteMappingTimeout());
+  } else if (!h.lost && reported_health_.lost) {
+    ROS_INFO("geoyolo: local mapping answers again (%s)", healthSummary(h).c_str());
+  } else if (h.resyncs > reported_health_.resyncs) {
+    ROS_INFO("geoyolo: local mapping resynchronised from tracking's map (%s)", healthSummary(h).c_str());
+  }
+  if (h.lost) releaseHeldAck(true);
+  reported_health_ = h;
+  diagnostic_msgs::DiagnosticArray diag;
+  diag.header.stamp = ros::Time::now();
+  diagnostic_msgs::DiagnosticStatus st;
+  st.name = ros::this_node::getName() + ": local mapping";
+  st.hardware_id = "geoyolo";
+  st.level = h.lost ? diagnostic_msgs::DiagnosticStatus::ERROR
+             : h.losses || h.resyncs ? diagnostic_msgs::DiagnosticStatus::WARN
+                                     : diagnostic_msgs::DiagnosticStatus::OK;
+  st.message = h.lost ? "not answering since keyframe " + std::to_string(h.waiting_since) + "; " + healthSummary(h)
+                      : healthSummary(h);
+  auto value = [&st](const std::string& k, const std::string& v) {
+    diagnostic_msgs::KeyValue kv;
+    kv.key = k;
+    kv.value = v;
+    st.values.push_back(kv);
+  };
+  value("keyframes sent", std::to_string(slam_->lastKeyFrameSent()));
+  value("keyframes answered", std::to_string(slam_->lastKeyFrameAnswered()));
+  value("losses", std::to_string(h.losses));
+  value("resyncs", std::to_string(h.resyncs));
+  value("seconds lost", std::to_string(h.lost_s));
+  diag.status.push_back(st);
+  diagnostics_pub_.publish(diag);
 }
 
 void SlamRos::publishKeyframe(const tracking::TrackingResult& r, const ros::Time& stamp, const cv::Mat& bgr,
@@ -364,9 +440,10 @@ void SlamRos::writeOutputs() {
   io::writeTumTrajectory((fs::path(output_dir_) / "keyframe_trajectory.txt").string(), slam_->keyframeTrajectory());
   io::writeFileAtomically((fs::path(output_dir_) / "timing.csv").string(), slam_->timing().csv());
   slam_->writeMapPoints((fs::path(output_dir_) / "map_points.ply").string());
-  std::fprintf(stderr, "geoyolo: %zu frames (%zu lost, %zu relocalizations, %zu new maps); trajectories and timing.csv "
-               "written to %s\n", frames_, slam_->tracker().framesLost(), slam_->tracker().relocalizations(),
-               slam_->tracker().restarts(), output_dir_.c_str());
+  std::fprintf(stderr, "geoyolo: %zu frames (%zu lost, %zu relocalizations, %zu new maps)%s%s; trajectories and "
+               "timing.csv written to %s\n", frames_, slam_->tracker().framesLost(), slam_->tracker().relocalizations(),
+               slam_->tracker().restarts(), remote_ ? "; local mapping " : "",
+               remote_ ? healthSummary(slam_->remoteMappingHealth()).c_str() : "", output_dir_.c_str());
 }
 
 }  // namespace geoyolo::ros_io

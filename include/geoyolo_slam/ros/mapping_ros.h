@@ -22,6 +22,11 @@ namespace geoyolo::ros_io {
 /// and the sparse map on geoyolo/map_points. Writes mapping_timing.csv to
 /// ~output_dir on shutdown.
 ///
+/// Starting mid-run (respawned after a crash, or after it missed or refused
+/// a keyframe): a keyframe that does not follow the last one it answered
+/// makes it ask the tracking node for its whole map replica
+/// (geoyolo/tracking/map_snapshot), load it and carry on from there.
+///
 /// Threading: one keyframe at a time (a mutex around the server, so a
 /// multi-threaded nodelet manager cannot interleave two).
 class MappingRos {
@@ -33,6 +38,8 @@ class MappingRos {
 
  private:
   void onKeyframe(const geoyolo_slam::KeyframeConstPtr& msg);
+  /// Loads tracking's map; false (logged) when the tracking node does not answer.
+  bool resynchronise(const std::string& reason);
 
   ros::NodeHandle nh_, pnh_;
   system::SlamConfig config_;
@@ -45,7 +52,8 @@ class MappingRos {
   ros::Time last_points_pub_;
   ros::Subscriber keyframe_sub_;
   ros::Publisher update_pub_, points_pub_;
-  size_t refused_ = 0;
+  size_t refused_ = 0, skipped_ = 0;
+  uint64_t snapshot_newest_ = 0;  ///< keyframes up to this one came in the last snapshot
   bool outputs_written_ = false;
 };
 

@@ -9,6 +9,7 @@
 #include <ros/ros.h>
 #include <sensor_msgs/Image.h>
 #include <tf2_ros/transform_broadcaster.h>
+#include <geoyolo_slam/GetMapSnapshot.h>
 #include <geoyolo_slam/MapUpdate.h>
 #include <geoyolo_slam/ObjectMasks.h>
 #include <std_msgs/Header.h>
@@ -60,12 +61,26 @@ class SlamRos {
   // back on geoyolo/map_update and update the map replica. With
   // ~remote_lockstep the acknowledgement of a keyframe's frame waits for the
   // answer (the lockstep player then waits too).
+  //
+  // Health (~mapping_timeout_s, 5 s): local mapping that answers nothing for
+  // that long while keyframes wait counts as lost. Tracking then goes on
+  // alone on its replica (keyframes made and sent, nothing waits for their
+  // answers), says so in its log and on /diagnostics, and a restarted
+  // local_mapping node (respawn) asks for the whole replica on
+  // geoyolo/tracking/map_snapshot and carries on from it.
   bool remote_ = false, remote_lockstep_ = false;
-  ros::Publisher remote_keyframe_pub_;
+  ros::Publisher remote_keyframe_pub_, diagnostics_pub_;
   ros::Subscriber map_update_sub_;
+  ros::ServiceServer snapshot_srv_;
+  ros::WallTimer health_timer_;
+  system::SlamSystem::RemoteMappingHealth reported_health_;
   std::mutex remote_mutex_;
   std_msgs::Header held_ack_;
   uint64_t held_ack_keyframe_ = 0;
+  bool onSnapshotRequest(geoyolo_slam::GetMapSnapshot::Request& req, geoyolo_slam::GetMapSnapshot::Response& res);
+  void checkMappingHealth();
+  void releaseHeldAck(bool lost);
+  std::string healthSummary(const system::SlamSystem::RemoteMappingHealth& h) const;
 
   ros::NodeHandle nh_, pnh_;
   std::unique_ptr<system::SlamSystem> slam_;

@@ -63,6 +63,10 @@ class SlamSystem {
   /// (keyframes are made as if it were idle, and still sent) until it
   /// answers again or a restarted one loads mapSnapshot().
   void setRemoteMappingTimeout(double seconds);
+  double remoteMappingTimeout() {
+    std::lock_guard<std::mutex> lock(health_mutex_);
+    return remote_timeout_s_;
+  }
   struct RemoteMappingHealth {
     bool lost = false;
     size_t losses = 0, resyncs = 0;

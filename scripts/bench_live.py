@@ -13,6 +13,7 @@ import json
 import os
 import re
 import shutil
+import signal
 import statistics
 import subprocess
 import sys
@@ -85,7 +86,34 @@ def node_cpu(root_pid):
     return out
 
 
-def run_sampling_cpu(cmd, log_path, env, timeout_s, seconds):
+def kill_node(root_pid, name):
+    """SIGKILLs the node named `name` among root_pid's descendants (as a
+    crash would end it); returns its pid or None."""
+    parent = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    parent[int(d)] = int(f.read().rsplit(")", 1)[1].split()[1])
+            except OSError:
+                pass
+    for pid in parent:
+        p = pid
+        while p in parent and p != root_pid and p > 1:
+            p = parent[p]
+        if p != root_pid:
+            continue
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as f:
+                if f"__name:={name}".encode() in f.read().split(b"\0"):
+                    os.kill(pid, signal.SIGKILL)
+                    return pid
+        except OSError:
+            pass
+    return None
+
+
+def run_sampling_cpu(cmd, log_path, env, timeout_s, seconds, kill_after=None):
     """Runs roslaunch with its output to log_path, sampling its nodes' CPU
     time; returns ({node: CPU seconds while the recording played}, seconds it
     played). The player's log line marks the start of playing (after its
@@ -97,8 +125,14 @@ def run_sampling_cpu(cmd, log_path, env, timeout_s, seconds):
         proc = subprocess.Popen(["stdbuf", "-oL", "-eL"] + cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
     start = stop = None
     end = time.monotonic() + timeout_s
+    killed = kill_after is None
     while proc.poll() is None:
         now = time.monotonic()
+        if not killed and start is not None and now >= start[0] + kill_after:
+            pid = kill_node(proc.pid, "geoyolo_local_mapping")
+            print(f"  local mapping {'(pid %d) killed' % pid if pid else 'not found: not killed'} "
+                  f"{kill_after:.0f} s into the run", flush=True)
+            killed = True
         if now > end:
             proc.terminate()
             proc.wait()
@@ -152,6 +186,8 @@ def main():
     ap.add_argument("--bonn-gt", action="store_true", help="groundtruth holds Bonn marker poses")
     ap.add_argument("--out", default="", help="keep each run's outputs here (default: a temporary folder)")
     ap.add_argument("--timeout-s", type=float, default=600)
+    ap.add_argument("--kill-local-mapping-after", type=float, default=None, metavar="S",
+                    help="SIGKILL the local mapping node S seconds into each run (it respawns and resynchronises)")
     ap.add_argument("--arg", action="append", default=[], dest="launch_args",
                     help="an extra name:=value launch argument (repeatable; default: none)")
     a = ap.parse_args()
@@ -182,7 +218,7 @@ def main():
                f"config:={os.path.abspath(a.config)}", f"model:={os.path.abspath(a.model)}", "rviz:=false",
                f"output_dir:={out}"] + a.launch_args
         try:
-            cpu, played = run_sampling_cpu(cmd, out + ".log", env, a.timeout_s, seconds)
+            cpu, played = run_sampling_cpu(cmd, out + ".log", env, a.timeout_s, seconds, a.kill_local_mapping_after)
         except subprocess.TimeoutExpired:
             fail(f"run {k + 1} took longer than {a.timeout_s} s (log: {out}.log)")
         traj = os.path.join(out, "trajectory.txt")
@@ -209,6 +245,8 @@ def main():
         late = int(m.group(1)) if m else 0
         m = re.search(r"\((\d+) lost, (\d+) relocalizations, (\d+) new maps\)", log)
         lost, relocs, new_maps = (int(g) for g in m.groups()) if m else (None, None, None)
+        m = re.search(r"new maps\); local mapping ([^;]*);", log)
+        mapping_health = m.group(1) if m else None
         rows.append({
             "ate": ate,
             "tracked": count_poses(traj),
@@ -229,6 +267,8 @@ def main():
               f"{r['masks']} keyframe masks (+{r['late']} after the dense timeout), tracking {r['track_med']:.1f} ms, "
               f"{fmt(r['lost'])} lost, {fmt(r['relocs'])} relocalizations, {fmt(r['new_maps'])} new maps",
               flush=True)
+        if mapping_health and mapping_health != "answering":
+            print(f"  local mapping: {mapping_health}", flush=True)
         print("  CPU while playing, % of one core: " + (", ".join(
             f"{n.replace('geoyolo_', '')} {c:.0f}" for n, c in sorted(r["cpu"].items(), key=lambda x: -x[1]))
             or "not measured (the player's start line was not seen)"), flush=True)

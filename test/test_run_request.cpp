@@ -109,5 +109,10 @@ TEST(RunRequest, DescribesRunStates) {
   EXPECT_EQ(rviz_panel::describeRunState(2, 300, 300, "", {"/o/trajectory.txt"}),
             "completed: 300 / 300 frames; outputs in /o");
   EXPECT_EQ(rviz_panel::describeRunState(3, 10, 300, "corrupt bag", {}), "failed: corrupt bag");
+  // What the graph's health reports said (a local mapping node that died).
+  EXPECT_EQ(rviz_panel::describeRunState(1, 120, 300, "/geoyolo_tracking: local mapping: not answering", {}),
+            "running: 120 / 300 frames; /geoyolo_tracking: local mapping: not answering");
+  EXPECT_EQ(rviz_panel::describeRunState(2, 300, 300, "/geoyolo_tracking: local mapping: lost 1 time", {"/o/t.txt"}),
+            "completed: 300 / 300 frames; outputs in /o; /geoyolo_tracking: local mapping: lost 1 time");
   EXPECT_EQ(rviz_panel::describeRunState(9, 0, 0, "", {}), "unknown run state 9");
 }

@@ -93,12 +93,12 @@ std::string describeRunState(uint8_t state, uint32_t frames_done, uint32_t frame
   switch (state) {
     case 0:
       return "started: " + (frames_total ? std::to_string(frames_total) + " frames" : std::string("playing"));
-    case 1:
-      return "running: " + frames;
+    case 1:  // the message: what went wrong in the graph so far (the player's health report)
+      return "running: " + frames + (message.empty() ? "" : "; " + message);
     case 2: {
       std::string s = "completed: " + frames;
       if (!output_paths.empty()) s += "; outputs in " + fs::path(output_paths.front()).parent_path().string();
-      return s;
+      return s + (message.empty() ? "" : "; " + message);
     }
     case 3:
       return "failed: " + (message.empty() ? std::string("see the log") : message);

@@ -34,7 +34,9 @@ std::string outputDirOf(const RunRequest& request, const std::string& home);
 std::vector<std::string> roslaunchArguments(const RunRequest& request, const std::string& config_dir,
                                             const std::string& home);
 
-/// One line for the panel's status from a geoyolo_slam/RunState message.
+/// One line for the panel's status from a geoyolo_slam/RunState message: its
+/// message is the cause of a failure, or what went wrong in the graph so far
+/// (the player's health report: a local mapping node that died).
 std::string describeRunState(uint8_t state, uint32_t frames_done, uint32_t frames_total, const std::string& message,
                              const std::vector<std::string>& output_paths);
 

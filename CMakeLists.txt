@@ -105,7 +105,7 @@ target_link_libraries(geoyolo_learn_orb_pattern geoyolo_core)
 # ---------------------------------------------------------------------------
 # ROS layer: thin tools and nodes.
 add_library(geoyolo_ros src/ros/tum_bag_writer.cpp src/ros/bag_frame_source.cpp src/ros/masks_msg.cpp
-  src/ros/keyframe_msg.cpp)
+  src/ros/keyframe_msg.cpp src/ros/camera_info.cpp)
 target_include_directories(geoyolo_ros PUBLIC include ${catkin_INCLUDE_DIRS})
 target_link_libraries(geoyolo_ros geoyolo_core ${catkin_LIBRARIES})
 add_dependencies(geoyolo_ros ${PROJECT_NAME}_generate_messages_cpp ${catkin_EXPORTED_TARGETS})

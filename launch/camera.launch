@@ -9,6 +9,8 @@
   <arg name="config" doc="camera YAML with this camera's intrinsics (config/*.yaml as a template)"/>
   <arg name="rgb" default="/camera/rgb/image_rect_color"/>
   <arg name="depth" default="/camera/depth_registered/image_raw"/>
+  <arg name="camera_info" default="$(eval arg('rgb').rsplit('/', 1)[0] + '/camera_info')"
+       doc="the colour camera's camera_info: its intrinsics replace the config's (a warning when they disagree)"/>
   <arg name="depth_factor_16uc1" default="1000.0" doc="raw units per metre of a 16UC1 depth topic (REP 118: mm)"/>
   <arg name="rviz" default="true"/>
   <arg name="measure" default="$(arg rviz)" doc="measure node: clicked points snap to the static cloud, distances logged and drawn"/>
@@ -32,6 +34,7 @@
     <remap from="camera/rgb/image_color" to="$(arg rgb)"/>
     <param name="masks" value="$(eval ('keyframes' if arg('keyframe_masks') else 'sync') if arg('detection') else 'none')"/>
     <remap from="camera/depth/image" to="$(arg depth)"/>
+    <remap from="camera/rgb/camera_info" to="$(arg camera_info)"/>
     <param name="config" value="$(arg config)"/>
     <param name="mapping_mode" value="$(eval 'remote' if arg('split_mapping') else 'threaded')"/>
     <param name="depth_factor_16uc1" value="$(arg depth_factor_16uc1)"/>
@@ -40,12 +43,14 @@
   <!-- respawn: a local mapping node that dies is started again and carries on from the tracking node's map. -->
   <node if="$(arg split_mapping)" pkg="geoyolo_slam" type="local_mapping_node" name="geoyolo_local_mapping" output="screen"
         respawn="true" respawn_delay="1">
+    <remap from="camera/rgb/camera_info" to="$(arg camera_info)"/>
     <param name="nice" value="$(arg mapping_nice)"/>
     <param name="config" value="$(arg config)"/>
     <param name="output_dir" value="$(arg output_dir)"/>
   </node>
   <arg name="dense" default="true"/>
   <node if="$(arg dense)" pkg="geoyolo_slam" type="dense_mapping_node" name="geoyolo_dense_mapping" output="screen">
+    <remap from="camera/rgb/camera_info" to="$(arg camera_info)"/>
     <param name="nice" value="$(arg background_nice)"/>
     <param name="config" value="$(arg config)"/>
     <param name="output_dir" value="$(arg output_dir)"/>

@@ -11,6 +11,7 @@
 #include <nav_msgs/Path.h>
 #include <ros/ros.h>
 #include <std_srvs/Trigger.h>
+#include <sensor_msgs/CameraInfo.h>
 #include <sensor_msgs/Image.h>
 #include <std_msgs/Header.h>
 
@@ -29,7 +30,9 @@
 #include <set>
 
 #include "geoyolo_slam/eval/trajectory_eval.h"
+#include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/ros/bag_frame_source.h"
+#include "geoyolo_slam/ros/camera_info.h"
 #include "geoyolo_slam/ros/masks_msg.h"
 #include <geoyolo_slam/Keyframe.h>
 #include <geoyolo_slam/MapUpdate.h>
@@ -154,6 +157,21 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
 
   auto rgb_pub = nh.advertise<sensor_msgs::Image>("camera/rgb/image_color", 2);
   auto depth_pub = nh.advertise<sensor_msgs::Image>("camera/depth/image", 2);
+  // The renderer's intrinsics, latched, as the player sends them: the nodes
+  // take them at start (here they agree with config/synthetic.yaml).
+  auto info_pub = nh.advertise<sensor_msgs::CameraInfo>("camera/rgb/camera_info", 1, true);
+  {
+    const synth::PinholeIntrinsics k{};
+    sensor_msgs::CameraInfo info;
+    info.header.frame_id = "camera";
+    info.width = static_cast<uint32_t>(k.width), info.height = static_cast<uint32_t>(k.height);
+    info.distortion_model = "plumb_bob";
+    info.D.assign(5, 0.0);
+    info.K = {k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1};
+    info.R = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+    info.P = {k.fx, 0, k.cx, 0, 0, k.fy, k.cy, 0, 0, 0, 1, 0};
+    info_pub.publish(info);
+  }
   io::Trajectory poses;
   nav_msgs::Path last_path;
   double acked = -1;
@@ -366,6 +384,41 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
   for (std::string l; std::getline(ply, l) && l != "end_header";)
     if (l.rfind("element vertex ", 0) == 0) vertices = std::stoul(l.substr(15));
   EXPECT_EQ(vertices, cloud_points) << "the saved cloud is the published one";
+}
+
+// The intrinsics a node starts with: a camera_info replaces the config's
+// (each node calls resolveCamera when it starts); none in time, an
+// uncalibrated one or ~camera_info_wait_s 0 keep the config's; one that
+// cannot be a camera's is refused.
+TEST(RosGraph, CameraInfoReplacesTheConfigsIntrinsics) {
+  ros::NodeHandle nh;
+  io::CameraConfig config;
+  config.fx = 525, config.fy = 525, config.cx = 319.5, config.cy = 239.5;
+  const std::string ns = "/geoyolo_test_camera_info_" + std::to_string(::getpid());
+  auto publishInfo = [&](const std::string& topic, double fx, double cx) {
+    auto pub = nh.advertise<sensor_msgs::CameraInfo>(topic, 1, true);
+    sensor_msgs::CameraInfo info;
+    info.width = 640, info.height = 480;
+    info.K = {fx, 0, cx, 0, fx, 250.0, 0, 0, 1};
+    info.D.assign(5, 0.0);
+    pub.publish(info);
+    return pub;
+  };
+  const auto good = publishInfo(ns + "/good", 600.0, 330.0);
+  const io::CameraConfig got = ros_io::resolveCamera(nh, ns + "/good", config, 10.0, "test");
+  EXPECT_EQ(got.fx, 600.0);
+  EXPECT_EQ(got.fy, 600.0);
+  EXPECT_EQ(got.cx, 330.0);
+  EXPECT_EQ(got.cy, 250.0);
+  const ros::WallTime t0 = ros::WallTime::now();
+  const io::CameraConfig none = ros_io::resolveCamera(nh, ns + "/nobody", config, 0.5, "test");
+  EXPECT_EQ(none.fx, 525.0);
+  EXPECT_GE((ros::WallTime::now() - t0).toSec(), 0.45) << "it waited for one";
+  EXPECT_EQ(ros_io::resolveCamera(nh, ns + "/good", config, 0.0, "test").fx, 525.0) << "wait 0: not read";
+  const auto uncalibrated = publishInfo(ns + "/uncalibrated", 0.0, 0.0);
+  EXPECT_EQ(ros_io::resolveCamera(nh, ns + "/uncalibrated", config, 10.0, "test").fx, 525.0);
+  const auto bad = publishInfo(ns + "/bad", 600.0, 99999.0);
+  EXPECT_THROW(ros_io::resolveCamera(nh, ns + "/bad", config, 10.0, "test"), Error);
 }
 
 // Bad input at start: a node without its configuration ends with exit code

@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "geoyolo_slam/ros/bag_frame_source.h"
+#include "geoyolo_slam/ros/camera_info.h"
 
 #include <sensor_msgs/Image.h>
 #include <tf2_msgs/TFMessage.h>
@@ -102,13 +103,7 @@ BagFrameSource::BagFrameSource(const std::string& path, double max_dt, const Tum
       } else if (m.getTopic() == layout.depth_topic && m.isType<sensor_msgs::Image>()) {
         depth_.push_back(m);
       } else if (!camera_ && m.getTopic() == layout.rgb_info_topic && m.isType<sensor_msgs::CameraInfo>()) {
-        const auto info = m.instantiate<sensor_msgs::CameraInfo>();
-        io::RecordedCamera c;
-        c.source = path + " " + layout.rgb_info_topic;
-        c.width = static_cast<int>(info->width), c.height = static_cast<int>(info->height);
-        c.fx = info->K[0], c.cx = info->K[2], c.fy = info->K[4], c.cy = info->K[5];
-        for (size_t k = 0; k < std::min(info->D.size(), c.distortion.size()); ++k) c.distortion[k] = info->D[k];
-        if (c.fx > 0) camera_ = c;  // an all-zero K means "uncalibrated" (sensor_msgs/CameraInfo)
+        camera_ = recordedCameraOf(*m.instantiate<sensor_msgs::CameraInfo>(), path + " " + layout.rgb_info_topic);
       } else if (m.getTopic() == layout.tf_topic && m.isType<tf2_msgs::TFMessage>()) {
         const auto tf = m.instantiate<tf2_msgs::TFMessage>();
         for (const auto& t : tf->transforms) {

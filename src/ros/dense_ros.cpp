@@ -9,6 +9,7 @@
 #include "geoyolo_slam/dense/dense_config.h"
 #include "geoyolo_slam/io/camera_config.h"
 #include "geoyolo_slam/ros/bag_frame_source.h"
+#include "geoyolo_slam/ros/camera_info.h"
 #include "geoyolo_slam/ros/keyframe_msg.h"
 #include "geoyolo_slam/ros/map_msgs.h"
 
@@ -17,7 +18,8 @@ namespace geoyolo::ros_io {
 DenseRos::DenseRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
   std::string config_path;
   if (!pnh_.getParam("config", config_path)) throw Error("parameter ~config (camera + dense YAML) is not set");
-  const io::CameraConfig camera = io::loadCameraConfig(config_path);
+  const io::CameraConfig camera = resolveCamera(nh_, "camera/rgb/camera_info", io::loadCameraConfig(config_path),
+                                                cameraInfoWait(pnh_), "dense");
   mapper_ = std::make_unique<dense::DenseMapper>(dense::intrinsicsOf(camera), dense::loadDenseParams(config_path));
   pnh_.param<std::string>("map_frame", map_frame_, "map");
   pnh_.param<std::string>("output_dir", output_dir_, "");

@@ -9,6 +9,7 @@
 
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/io/atomic_file.h"
+#include "geoyolo_slam/ros/camera_info.h"
 #include "geoyolo_slam/ros/keyframe_msg.h"
 
 namespace geoyolo::ros_io {
@@ -17,6 +18,7 @@ MappingRos::MappingRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(
   std::string config_path;
   if (!pnh_.getParam("config", config_path)) throw Error("parameter ~config (camera/SLAM YAML) is not set");
   config_ = system::loadSlamConfig(config_path);
+  config_.camera = resolveCamera(nh_, "camera/rgb/camera_info", config_.camera, cameraInfoWait(pnh_), "local mapping");
   pnh_.param<std::string>("map_frame", map_frame_, "map");
   pnh_.param<std::string>("output_dir", output_dir_, "");
   // Checked now, not after the last frame: a run must not end with nowhere to write.

@@ -50,7 +50,9 @@ int main(int argc, char** argv) {
 
   auto rgb_pub = nh.advertise<sensor_msgs::Image>("camera/rgb/image_color", 2);
   auto depth_pub = nh.advertise<sensor_msgs::Image>("camera/depth/image", 2);
-  auto info_pub = nh.advertise<sensor_msgs::CameraInfo>("camera/rgb/camera_info", 2);
+  // Latched: the nodes read the intrinsics from it when they start, before
+  // the first frame (ros_io::resolveCamera).
+  auto info_pub = nh.advertise<sensor_msgs::CameraInfo>("camera/rgb/camera_info", 2, true);
   auto state_pub = nh.advertise<geoyolo_slam::RunState>("geoyolo/run_state", 10, true);
   std::atomic<double> acked{-1.0};
   // The detection node is up once the masks topic is advertised.
@@ -98,8 +100,14 @@ int main(int argc, char** argv) {
     if (dataset.empty()) throw geoyolo::Error("parameter ~dataset (TUM/Bonn folder or .bag) is not set");
     if (config_path.empty()) throw geoyolo::Error("parameter ~config (camera YAML) is not set");
     if (!(rate > 0)) throw geoyolo::Error("parameter ~rate must be positive");
-    const auto config = geoyolo::system::loadSlamConfig(config_path);
+    auto config = geoyolo::system::loadSlamConfig(config_path);
     const auto source = geoyolo::ros_io::openFrameSource(dataset, config.camera);
+    // A bag's own camera_info describes its images: it is what the nodes get.
+    if (const geoyolo::io::RecordedCamera* recorded = source->recordedCamera()) {
+      const std::string warning = geoyolo::io::adoptRecordedCamera(config.camera, *recorded);
+      if (!warning.empty()) ROS_WARN("geoyolo player: %s", warning.c_str());
+    }
+    info_pub.publish(geoyolo::ros_io::cameraInfoMsg(config.camera, ros::Time::now(), frame_id));
     const size_t total = max_frames >= 0 ? std::min(source->size(), static_cast<size_t>(max_frames)) : source->size();
     struct Prepared {
       double stamp = 0;

@@ -17,6 +17,7 @@
 #include "geoyolo_slam/io/atomic_file.h"
 #include "geoyolo_slam/io/depth.h"
 #include "geoyolo_slam/ros/bag_frame_source.h"
+#include "geoyolo_slam/ros/camera_info.h"
 #include "geoyolo_slam/ros/masks_msg.h"
 
 namespace geoyolo::ros_io {
@@ -30,6 +31,8 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
     throw Error("~mapping_mode must be threaded, lockstep or remote, not " + mode);
   }
   remote_ = mode == "remote";
+  config_.camera = resolveCamera(nh_, "camera/rgb/camera_info", config_.camera, cameraInfoWait(pnh_),
+                                 remote_ ? "tracking" : "SLAM");
   pnh_.param("remote_lockstep", remote_lockstep_, false);
   pnh_.param<std::string>("map_frame", map_frame_, "map");
   pnh_.param<std::string>("camera_frame", camera_frame_, "camera");

@@ -22,13 +22,19 @@
             player waiting for tracking only); false: every frame waits for its own masks (~masks:=sync)"/>
   <arg name="split_mapping" default="true"
        doc="tracking and local mapping as two nodes on map replicas (geoyolo/tracking/keyframe, geoyolo/map_update); false: one SLAM node"/>
+  <arg name="host" default="all"
+       doc="which part of the graph runs here: all; camera (player, tracking, local mapping, rviz); compute (detection,
+            dense mapping: the GPU box). Two machines sharing one master (ROS_MASTER_URI, ROS_IP): host:=camera on the
+            first, host:=compute with the same arguments on the second (roslaunch --wait). nodelet:=true runs everything here"/>
+  <arg name="here_camera" value="$(eval arg('host') in ('all', 'camera'))"/>
+  <arg name="here_compute" value="$(eval arg('host') in ('all', 'compute'))"/>
   <arg name="mapping_timeout_s" default="5.0"
        doc="split_mapping: local mapping silent this long while keyframes wait counts as lost (tracking goes on alone; 0: never)"/>
   <arg name="mapping_mode" value="$(eval 'remote' if arg('split_mapping') else ('lockstep' if arg('lockstep') else 'threaded'))"/>
   <arg name="slam_name" value="$(eval 'geoyolo_tracking' if arg('split_mapping') else 'geoyolo_slam')"/>
   <arg name="masks" value="$(eval ('keyframes' if arg('keyframe_masks') else 'sync') if arg('detection') else 'none')"/>
 
-  <node if="$(eval arg('detection') and not arg('nodelet'))" pkg="geoyolo_slam" type="detection_node"
+  <node if="$(eval arg('detection') and not arg('nodelet') and arg('here_compute'))" pkg="geoyolo_slam" type="detection_node"
         name="geoyolo_detection" output="screen">
     <param name="nice" value="$(arg background_nice)"/>
     <param name="model" value="$(arg model)"/>
@@ -37,7 +43,8 @@
     <param name="keyframes_only" value="$(arg keyframe_masks)"/>
   </node>
 
-  <node unless="$(arg nodelet)" pkg="geoyolo_slam" type="slam_node" name="$(arg slam_name)" output="screen">
+  <node if="$(eval not arg('nodelet') and arg('here_camera'))" pkg="geoyolo_slam" type="slam_node" name="$(arg slam_name)"
+        output="screen">
     <param name="config" value="$(arg config)"/>
     <param name="mapping_mode" value="$(arg mapping_mode)"/>
     <param name="remote_lockstep" value="$(arg lockstep)"/>
@@ -46,7 +53,7 @@
     <param name="masks" value="$(arg masks)"/>
   </node>
   <!-- respawn: a local mapping node that dies is started again and carries on from the tracking node's map. -->
-  <node if="$(eval arg('split_mapping') and not arg('nodelet'))" pkg="geoyolo_slam" type="local_mapping_node"
+  <node if="$(eval arg('split_mapping') and not arg('nodelet') and arg('here_camera'))" pkg="geoyolo_slam" type="local_mapping_node"
         name="geoyolo_local_mapping" output="screen" respawn="true" respawn_delay="1">
     <param name="nice" value="$(arg mapping_nice)"/>
     <param name="config" value="$(arg config)"/>
@@ -80,14 +87,14 @@
       <param name="output_dir" value="$(arg output_dir)"/>
     </node>
   </group>
-  <node if="$(eval arg('dense') and not arg('nodelet'))" pkg="geoyolo_slam" type="dense_mapping_node"
+  <node if="$(eval arg('dense') and not arg('nodelet') and arg('here_compute'))" pkg="geoyolo_slam" type="dense_mapping_node"
         name="geoyolo_dense_mapping" output="screen">
     <param name="nice" value="$(arg background_nice)"/>
     <param name="config" value="$(arg config)"/>
     <param name="output_dir" value="$(arg output_dir)"/>
   </node>
 
-  <node pkg="geoyolo_slam" type="player_node" name="geoyolo_player" output="screen" required="true">
+  <node if="$(arg here_camera)" pkg="geoyolo_slam" type="player_node" name="geoyolo_player" output="screen" required="true">
     <param name="dataset" value="$(arg source)"/>
     <param name="config" value="$(arg config)"/>
     <param name="lockstep" value="$(arg lockstep)"/>
@@ -97,8 +104,8 @@
   </node>
 
   <!-- Point picking and measurement: rviz's Publish Point tool on the static cloud. -->
-  <node if="$(arg measure)" pkg="geoyolo_slam" type="measure_node" name="geoyolo_measure" output="screen">
+  <node if="$(eval arg('measure') and arg('here_camera'))" pkg="geoyolo_slam" type="measure_node" name="geoyolo_measure" output="screen">
     <param name="output_file" value="$(eval arg('output_dir') + '/measurements.csv' if arg('output_dir') else '')"/>
   </node>
-  <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find geoyolo_slam)/rviz/geoyolo.rviz"/>
+  <node if="$(eval arg('rviz') and arg('here_camera'))" pkg="rviz" type="rviz" name="rviz" args="-d $(find geoyolo_slam)/rviz/geoyolo.rviz"/>
 </launch>

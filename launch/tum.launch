@@ -16,6 +16,7 @@
        doc="true: keyframes are segmented, tracking never waits and applies their masks late; false: every frame waits for its own masks (~masks:=sync)"/>
   <arg name="dense" default="true" doc="dense static map (geoyolo/static_cloud, static_cloud.ply in output_dir)"/>
   <arg name="split_mapping" default="true" doc="tracking and local mapping as separate nodes (false: one SLAM node)"/>
+  <arg name="host" default="all" doc="all; camera or compute: the graph on two machines (see slam.launch)"/>
   <include file="$(find geoyolo_slam)/launch/slam.launch">
     <arg name="source" value="$(eval arg('bag') if arg('bag') else arg('dataset'))"/>
     <arg name="config" value="$(arg config)"/>
@@ -31,5 +32,6 @@
     <arg name="keyframe_masks" value="$(arg keyframe_masks)"/>
     <arg name="dense" value="$(arg dense)"/>
     <arg name="split_mapping" value="$(arg split_mapping)"/>
+    <arg name="host" value="$(arg host)"/>
   </include>
 </launch>

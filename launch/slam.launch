@@ -26,6 +26,8 @@
        doc="which part of the graph runs here: all; camera (player, tracking, local mapping, rviz); compute (detection,
             dense mapping: the GPU box). Two machines sharing one master (ROS_MASTER_URI, ROS_IP): host:=camera on the
             first, host:=compute with the same arguments on the second (roslaunch --wait). nodelet:=true runs everything here"/>
+  <arg name="keyframe_images" default="$(eval 'raw' if arg('host') == 'all' else 'compressed')"
+       doc="images of geoyolo/keyframe (to dense mapping): raw, or compressed (JPEG colour, PNG depth: about 7x fewer bytes)"/>
   <arg name="here_camera" value="$(eval arg('host') in ('all', 'camera'))"/>
   <arg name="here_compute" value="$(eval arg('host') in ('all', 'compute'))"/>
   <arg name="mapping_timeout_s" default="5.0"
@@ -49,6 +51,7 @@
     <param name="mapping_mode" value="$(arg mapping_mode)"/>
     <param name="remote_lockstep" value="$(arg lockstep)"/>
     <param name="mapping_timeout_s" value="$(arg mapping_timeout_s)"/>
+    <param name="keyframe_images" value="$(arg keyframe_images)"/>
     <param name="output_dir" value="$(arg output_dir)"/>
     <param name="masks" value="$(arg masks)"/>
   </node>
@@ -66,6 +69,7 @@
       <param name="mapping_mode" value="$(arg mapping_mode)"/>
       <param name="remote_lockstep" value="$(arg lockstep)"/>
       <param name="mapping_timeout_s" value="$(arg mapping_timeout_s)"/>
+      <param name="keyframe_images" value="$(arg keyframe_images)"/>
       <param name="output_dir" value="$(arg output_dir)"/>
       <param name="masks" value="$(arg masks)"/>
     </node>

@@ -17,6 +17,8 @@
   <arg name="dense" default="true" doc="dense static map (geoyolo/static_cloud, static_cloud.ply in output_dir)"/>
   <arg name="split_mapping" default="true" doc="tracking and local mapping as separate nodes (false: one SLAM node)"/>
   <arg name="host" default="all" doc="all; camera or compute: the graph on two machines (see slam.launch)"/>
+  <arg name="keyframe_images" default="$(eval 'raw' if arg('host') == 'all' else 'compressed')"
+       doc="raw or compressed images on geoyolo/keyframe (see slam.launch)"/>
   <include file="$(find geoyolo_slam)/launch/slam.launch">
     <arg name="source" value="$(eval arg('bag') if arg('bag') else arg('dataset'))"/>
     <arg name="config" value="$(arg config)"/>
@@ -33,5 +35,6 @@
     <arg name="dense" value="$(arg dense)"/>
     <arg name="split_mapping" value="$(arg split_mapping)"/>
     <arg name="host" value="$(arg host)"/>
+    <arg name="keyframe_images" value="$(arg keyframe_images)"/>
   </include>
 </launch>

@@ -10,6 +10,12 @@ uint8 anchor               # 1: the first keyframe of the map or of a new one af
 sensor_msgs/Image rgb      # bgr8
 sensor_msgs/Image depth    # 32FC1 metres, after depth completion inside masks
 sensor_msgs/Image labels   # 16UC1 instance labels; empty (0 x 0) when no masks
+# ~keyframe_images:=compressed (a link between hosts): the three images above
+# are empty and these carry them instead, as sensor_msgs/CompressedImage:
+# colour "jpeg" (bgr8), depth "png 16UC1 mm" (0 = none), labels "png 16UC1".
+sensor_msgs/CompressedImage rgb_compressed
+sensor_msgs/CompressedImage depth_compressed
+sensor_msgs/CompressedImage labels_compressed
 ObjectState[] objects      # motion states of the labelled objects
 # Features, one entry per keypoint:
 float32[] keypoints        # u, v (undistorted), octave, angle: 4 floats each

@@ -80,11 +80,12 @@ def env_for(addr):
     return env
 
 
-def run_once(mode, link, a, launch, source_arg, out):
+def run_once(mode, link, images, a, launch, source_arg, out):
     """One run; returns the row of the table."""
     os.makedirs(out, exist_ok=True)
     common = [f"{source_arg}:={os.path.abspath(a.dataset)}", f"config:={os.path.abspath(a.config)}",
-              f"model:={os.path.abspath(a.model)}", "rviz:=false", f"lockstep:={'false' if a.live else 'true'}"]
+              f"model:={os.path.abspath(a.model)}", "rviz:=false", f"lockstep:={'false' if a.live else 'true'}",
+              f"keyframe_images:={images}"]
     procs = []
     log_a = os.path.join(out, "host_a.log")
     if mode == "one host":
@@ -121,7 +122,7 @@ def run_once(mode, link, a, launch, source_arg, out):
             p.wait(timeout=60)
         except (ProcessLookupError, subprocess.TimeoutExpired):
             os.killpg(p.pid, signal.SIGKILL)
-    row = {"mode": mode, "rate": link.rate_mbit, "ate": None}
+    row = {"mode": mode, "rate": link.rate_mbit, "images": images, "ate": None}
     traj = os.path.join(out, "trajectory.txt")
     gt = os.path.join(a.dataset, "groundtruth.txt")
     if os.path.exists(traj) and os.path.exists(gt):
@@ -154,6 +155,8 @@ def main():
     ap.add_argument("--bonn-gt", action="store_true")
     ap.add_argument("--rates", default="0,100,20",
                     help="link limits in Mbit/s to run, comma-separated; 0: unlimited (default 0,100,20)")
+    ap.add_argument("--images", default="compressed,raw",
+                    help="keyframe images on the link, comma-separated: compressed, raw (default both)")
     ap.add_argument("--live", action="store_true", help="play at 1x (default: lockstep)")
     ap.add_argument("--out", default="")
     ap.add_argument("--timeout-s", type=float, default=900)
@@ -171,29 +174,32 @@ def main():
     base = a.out or tempfile.mkdtemp(prefix="geoyolo_two_host_")
     rows = []
     tag = str(os.getpid() % 10000)
-    runs = [("one host", 0)] + [("two hosts", r) for r in rates]
-    for k, (mode, rate) in enumerate(runs):
+    images = a.images.split(",")
+    if any(i not in ("raw", "compressed") for i in images):
+        fail(f"--images {a.images}: compressed and / or raw")
+    runs = [("one host", 0, "raw")] + [("two hosts", r, i) for r in rates for i in images]
+    for k, (mode, rate, im) in enumerate(runs):
         out = os.path.join(base, f"run{k + 1}")
         try:
             with Link(tag, rate) as link:
-                rows.append(run_once(mode, link, a, launch, source_arg, out))
+                rows.append(run_once(mode, link, im, a, launch, source_arg, out))
         except RuntimeError as e:
             fail(str(e))
         r = rows[-1]
-        print(f"{mode}{f', {rate} Mbit/s' if rate else ''}: ATE {r['ate'] if r['ate'] is not None else float('nan'):.4f} m, "
+        print(f"{mode}{f', {rate} Mbit/s' if rate else ''}, {im} keyframe images: ATE {r['ate'] if r['ate'] is not None else float('nan'):.4f} m, "
               f"{r['tracked']} frames tracked, {r['masks']} keyframe masks (delay {r['delay']:.0f} frames), "
               f"dense map {'written' if r['cloud'] else 'MISSING'} (logs: {out})", flush=True)
     total = live.count_frames(a.dataset)
     print(f"\n{a.dataset}, {'1x' if a.live else 'lockstep'} ({launch}); host A: player, tracking, local mapping; "
           f"host B: detection, dense mapping; outputs in {base}\n")
-    print("| graph | link | ATE RMSE m | frames tracked | keyframe masks | mask delay frames (median) | "
-          "A -> B MB/s | B -> A MB/s |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| graph | link | keyframe images | ATE RMSE m | frames tracked | keyframe masks | "
+          "mask delay frames (median) | A -> B MB/s | B -> A MB/s |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         ate = f"{r['ate']:.4f}" if r["ate"] is not None else "-"
         mb = lambda v: "-" if v is None else f"{v:.2f}"  # noqa: E731
         link = "-" if r["mode"] == "one host" else (f"{r['rate']} Mbit/s" if r["rate"] else "veth, unlimited")
-        print(f"| {r['mode']} | {link} | {ate} | {r['tracked']} / {total or '?'} | {r['masks']} | {r['delay']:.0f} | "
+        print(f"| {r['mode']} | {link} | {r['images']} | {ate} | {r['tracked']} / {total or '?'} | {r['masks']} | {r['delay']:.0f} | "
               f"{mb(r['a_to_b'])} | {mb(r['b_to_a'])} |")
 
 

@@ -12,9 +12,13 @@
 #include <cstring>
 #include <filesystem>
 #include <map>
+#include <opencv2/imgproc.hpp>
 
 #include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/mapping/mapping_server.h"
 #include "geoyolo_slam/ros/bag_frame_source.h"
+#include "geoyolo_slam/ros/keyframe_msg.h"
+#include "geoyolo_slam/system/slam_system.h"
 #include "geoyolo_slam/ros/tum_bag_writer.h"
 #include "geoyolo_slam/synth/sequence.h"
 #include "test_support.h"
@@ -173,4 +177,92 @@ TEST(ToBag, CameraInfoOfTheBagWinsOverAGuessedConfig) {
   const io::CameraConfig synthetic = io::loadCameraConfig(test::configPath("synthetic.yaml"));
   ros_io::writeTumBag(reader, synthetic, dir + "/synthetic.bag");
   EXPECT_EQ(commandOutput("/usr/bin/python3 " + script + " " + dir + "/synthetic.bag " + GEOYOLO_CONFIG_DIR), "");
+}
+
+// The keyframe images as they cross to the dense node: raw, and compressed
+// for a link between hosts (JPEG colour, PNG depth in millimetres, labels).
+TEST(Messages, KeyframeImagesComeBackRawAndCompressed) {
+  const std::string dir = test::makeTempDir("kf_images");
+  const io::TumDatasetReader reader = syntheticReader(dir, 1, io::loadCameraConfig(test::configPath("synthetic.yaml")));
+  const io::RgbdFrame f = reader.load(0);
+  cv::Mat labels(f.bgr.size(), CV_16UC1, cv::Scalar(0));
+  cv::rectangle(labels, {100, 100, 80, 120}, cv::Scalar(3), cv::FILLED);
+  size_t raw_bytes = 0;
+  for (const bool compressed : {false, true}) {
+    geoyolo_slam::Keyframe m;
+    m.header.stamp = ros::Time(f.stamp);
+    ros_io::setKeyframeImages(m, f.bgr, f.depth_m, labels, compressed);
+    const size_t bytes = ros::serialization::serializationLength(m);
+    if (!compressed) raw_bytes = bytes;
+    const ros_io::KeyframeImages back = ros_io::keyframeImagesOf(m);
+    ASSERT_EQ(back.bgr.size(), f.bgr.size());
+    EXPECT_EQ(cv::countNonZero(back.labels != labels), 0) << "labels are exact";
+    double max_depth_error = 0;
+    for (int v = 0; v < f.depth_m.rows; ++v)
+      for (int u = 0; u < f.depth_m.cols; ++u)
+        max_depth_error = std::max(max_depth_error, std::abs(double(back.depth_m.at<float>(v, u)) - f.depth_m.at<float>(v, u)));
+    EXPECT_LE(max_depth_error, compressed ? 0.0005 + 1e-6 : 0.0) << "depth to the millimetre";
+    cv::Mat diff;
+    cv::absdiff(back.bgr, f.bgr, diff);
+    const double mean_colour_error = cv::mean(diff.reshape(1))[0];
+    EXPECT_LT(mean_colour_error, compressed ? 3.0 : 1e-9);
+    std::printf("keyframe images %s: %zu bytes, depth error up to %.4f m, colour %.2f grey levels\n",
+                compressed ? "compressed" : "raw", bytes, max_depth_error, mean_colour_error);
+    if (compressed) {
+      EXPECT_LT(bytes * 4, raw_bytes) << "compressed is at least 4x smaller";
+      geoyolo_slam::Keyframe bad = m;
+      bad.depth_compressed.format = "png 16UC1 cm";
+      EXPECT_THROW(ros_io::keyframeImagesOf(bad), Error);
+      bad = m;
+      bad.rgb_compressed.data.resize(100);
+      EXPECT_THROW(ros_io::keyframeImagesOf(bad), Error);
+    }
+  }
+}
+
+// Tracking's whole replica through the MapSnapshot message, as a respawned
+// local mapping node receives it.
+TEST(Messages, AMapSnapshotCrossesWhole) {
+  const system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
+  const std::string dir = test::makeTempDir("snapshot_msg");
+  const io::TumDatasetReader reader = syntheticReader(dir, 45, config.camera);
+  system::SlamSystem tracking(config, system::MappingMode::kRemote);
+  mapping::MappingServer server(tracking.camera(), config.orb, config.mapping);
+  tracking.setRemoteMapping([&](const mapping::KeyFramePacket& p) { tracking.applyMapUpdate(server.process(p)); }, true);
+  for (size_t i = 0; i < reader.size(); ++i) {
+    const io::RgbdFrame f = reader.load(i);
+    tracking.processFrame(f.bgr, f.depth_m, f.stamp);
+  }
+  const mapping::MapSnapshot a = tracking.mapSnapshot();
+  ASSERT_GE(a.keyframes.size(), 2u);
+  std_msgs::Header h;
+  h.frame_id = "map";
+  const geoyolo_slam::MapSnapshot msg = ros_io::toSnapshotMsg(a, h);
+  const mapping::MapSnapshot b = ros_io::snapshotFromMsg(msg);
+  ASSERT_EQ(b.keyframes.size(), a.keyframes.size());
+  ASSERT_EQ(b.points.size(), a.points.size());
+  for (size_t k = 0; k < a.keyframes.size(); ++k) {
+    EXPECT_EQ(b.keyframes[k].id, a.keyframes[k].id);
+    EXPECT_EQ(b.keyframes[k].point_ids, a.keyframes[k].point_ids);
+    EXPECT_EQ(b.keyframes[k].anchor, a.keyframes[k].anchor);
+    EXPECT_LT((b.keyframes[k].T_cw.matrix() - a.keyframes[k].T_cw.matrix()).norm(), 1e-9);
+    EXPECT_EQ(b.graph[k].parent, a.graph[k].parent);
+    EXPECT_EQ(b.graph[k].culled, a.graph[k].culled);
+    EXPECT_EQ(b.graph[k].connections, a.graph[k].connections);
+  }
+  for (size_t k = 0; k < a.points.size(); ++k) {
+    EXPECT_EQ(b.points[k].position, a.points[k].position);
+    EXPECT_EQ(b.points[k].descriptor, a.points[k].descriptor);
+    EXPECT_EQ(b.statuses[k].visible, a.statuses[k].visible);
+    EXPECT_EQ(b.statuses[k].moving_probability, a.statuses[k].moving_probability);
+    EXPECT_EQ(b.first_keyframes[k], a.first_keyframes[k]);
+  }
+  mapping::MappingServer restarted(tracking.camera(), config.orb, config.mapping);
+  restarted.load(b);
+  EXPECT_EQ(restarted.map().mapPoints().size(), a.points.size());
+  geoyolo_slam::MapSnapshot bad = msg;
+  bad.status_flags.pop_back();
+  EXPECT_THROW(ros_io::snapshotFromMsg(bad), Error);
+  std::printf("map snapshot: %zu keyframes, %zu points, %u bytes as a message\n", a.keyframes.size(), a.points.size(),
+              ros::serialization::serializationLength(msg));
 }

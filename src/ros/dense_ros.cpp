@@ -77,19 +77,10 @@ void DenseRos::onKeyframe(const geoyolo_slam::KeyframeConstPtr& msg) {
     in.id = msg->id;
     in.stamp = msg->header.stamp.toSec();
     in.T_wc = fromPoseMsg(msg->pose);
-    const auto& rgb = msg->rgb;
-    in.bgr = colourToBgr(rgb.encoding, static_cast<int>(rgb.width), static_cast<int>(rgb.height), rgb.step,
-                         rgb.data.data(), "geoyolo/keyframe rgb");
-    const auto& d = msg->depth;
-    in.depth_m = depthToMetres(d.encoding, static_cast<int>(d.width), static_cast<int>(d.height), d.step, d.data.data(),
-                               "geoyolo/keyframe depth");
-    if (msg->labels.width > 0) {
-      const auto& l = msg->labels;
-      if (l.encoding != "16UC1" || l.step < 2 * l.width || l.data.size() < l.step * l.height)
-        throw Error("labels must be 16UC1, not " + l.encoding);
-      in.labels = cv::Mat(static_cast<int>(l.height), static_cast<int>(l.width), CV_16UC1,
-                          const_cast<uint8_t*>(l.data.data()), l.step).clone();
-    }
+    KeyframeImages images = keyframeImagesOf(*msg);
+    in.bgr = std::move(images.bgr);
+    in.depth_m = std::move(images.depth_m);
+    in.labels = std::move(images.labels);
     in.objects = objectsFromMsg(*msg);
   } catch (const std::exception& e) {
     ++rejected_;

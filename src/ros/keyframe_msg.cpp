@@ -4,6 +4,7 @@
 #include <sensor_msgs/point_cloud2_iterator.h>
 
 #include <algorithm>
+#include <opencv2/imgcodecs.hpp>
 #include <cmath>
 
 #include "geoyolo_slam/common/error.h"
@@ -75,16 +76,12 @@ void fillFeatures(const map::FeatureSet& f, geoyolo_slam::Keyframe& m) {
 
 }  // namespace
 
-geoyolo_slam::Keyframe toKeyframeMsg(const map::KeyFrame& kf, const Eigen::Isometry3d& T_wc, const cv::Mat& bgr,
-                                     const cv::Mat& depth_m, const cv::Mat& labels,
+geoyolo_slam::Keyframe toKeyframeMsg(const map::KeyFrame& kf, const Eigen::Isometry3d& T_wc,
                                      const std::vector<map::TrackedObject>& objects, const std_msgs::Header& header) {
   geoyolo_slam::Keyframe m;
   m.header = header;
   m.id = kf.id();
   m.pose = toPoseMsg(T_wc);
-  m.rgb = toImageMsg(bgr, "bgr8", header.stamp, header.frame_id);
-  m.depth = toImageMsg(depth_m, "32FC1", header.stamp, header.frame_id);
-  if (!labels.empty()) m.labels = toImageMsg(labels, "16UC1", header.stamp, header.frame_id);
   m.objects = objectStates(objects);
   fillFeatures(kf.features(), m);
   m.map_point_ids.resize(kf.mapPoints().size());
@@ -93,6 +90,66 @@ geoyolo_slam::Keyframe toKeyframeMsg(const map::KeyFrame& kf, const Eigen::Isome
     m.map_point_ids[i] = mp ? static_cast<int64_t>(mp->id()) : -1;
   }
   return m;
+}
+
+void setKeyframeImages(geoyolo_slam::Keyframe& m, const cv::Mat& bgr, const cv::Mat& depth_m, const cv::Mat& labels,
+                       bool compressed) {
+  const std_msgs::Header& header = m.header;
+  if (compressed) {
+    auto pack = [&header](sensor_msgs::CompressedImage& out, const char* format, const char* ext, const cv::Mat& im,
+                          const std::vector<int>& params) {
+      out.header = header;
+      out.format = format;
+      if (!cv::imencode(ext, im, out.data, params)) throw Error(std::string("keyframe image: cannot encode ") + format);
+    };
+    pack(m.rgb_compressed, "jpeg", ".jpg", bgr, {cv::IMWRITE_JPEG_QUALITY, 90});
+    cv::Mat mm;
+    depth_m.convertTo(mm, CV_16U, 1000.0);  // saturates beyond 65.5 m; NaN and 0 give 0
+    pack(m.depth_compressed, "png 16UC1 mm", ".png", mm, {cv::IMWRITE_PNG_COMPRESSION, 1});
+    if (!labels.empty()) pack(m.labels_compressed, "png 16UC1", ".png", labels, {cv::IMWRITE_PNG_COMPRESSION, 1});
+  } else {
+    m.rgb = toImageMsg(bgr, "bgr8", header.stamp, header.frame_id);
+    m.depth = toImageMsg(depth_m, "32FC1", header.stamp, header.frame_id);
+    if (!labels.empty()) m.labels = toImageMsg(labels, "16UC1", header.stamp, header.frame_id);
+  }
+}
+
+KeyframeImages keyframeImagesOf(const geoyolo_slam::Keyframe& msg) {
+  KeyframeImages out;
+  if (!msg.rgb_compressed.data.empty()) {
+    auto unpack = [](const sensor_msgs::CompressedImage& c, const char* format, int flags) {
+      if (c.format != format) throw Error("keyframe image: format '" + c.format + "', expected '" + format + "'");
+      cv::Mat im = cv::imdecode(c.data, flags);
+      if (im.empty()) throw Error(std::string("keyframe image: the ") + format + " data does not decode");
+      return im;
+    };
+    out.bgr = unpack(msg.rgb_compressed, "jpeg", cv::IMREAD_COLOR);
+    const cv::Mat mm = unpack(msg.depth_compressed, "png 16UC1 mm", cv::IMREAD_UNCHANGED);
+    if (mm.type() != CV_16U) throw Error("keyframe image: compressed depth is not 16-bit");
+    mm.convertTo(out.depth_m, CV_32F, 1e-3);
+    if (!msg.labels_compressed.data.empty()) {
+      out.labels = unpack(msg.labels_compressed, "png 16UC1", cv::IMREAD_UNCHANGED);
+      if (out.labels.type() != CV_16U) throw Error("keyframe image: compressed labels are not 16-bit");
+    }
+  } else {
+    const auto& rgb = msg.rgb;
+    out.bgr = colourToBgr(rgb.encoding, static_cast<int>(rgb.width), static_cast<int>(rgb.height), rgb.step,
+                          rgb.data.data(), "geoyolo/keyframe rgb");
+    const auto& d = msg.depth;
+    out.depth_m = depthToMetres(d.encoding, static_cast<int>(d.width), static_cast<int>(d.height), d.step,
+                                d.data.data(), "geoyolo/keyframe depth");
+    if (msg.labels.width > 0) {
+      const auto& l = msg.labels;
+      if (l.encoding != "16UC1" || l.step < 2 * l.width || l.data.size() < l.step * l.height)
+        throw Error("labels must be 16UC1, not " + l.encoding);
+      out.labels = cv::Mat(static_cast<int>(l.height), static_cast<int>(l.width), CV_16UC1,
+                           const_cast<uint8_t*>(l.data.data()), l.step).clone();
+    }
+  }
+  if (out.depth_m.size() != out.bgr.size() || (!out.labels.empty() && out.labels.size() != out.bgr.size())) {
+    throw Error("keyframe images of different sizes");
+  }
+  return out;
 }
 
 std::vector<map::TrackedObject> objectsFromMsg(const geoyolo_slam::Keyframe& msg) {

@@ -42,6 +42,11 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
   pnh_.param("depth_factor_16uc1", depth_factor_16u_, 1000.0);
   pnh_.param("map_points_period_s", map_points_period_s_, 1.0);
   pnh_.param("publish_tracking_image", publish_image_, true);
+  std::string keyframe_images = "raw";
+  pnh_.param<std::string>("keyframe_images", keyframe_images, "raw");
+  if (keyframe_images != "raw" && keyframe_images != "compressed")
+    throw Error("~keyframe_images must be raw or compressed, not " + keyframe_images);
+  compress_keyframes_ = keyframe_images == "compressed";
   int queue = 2;
   pnh_.param("queue_size", queue, 2);
 
@@ -386,10 +391,13 @@ void SlamRos::publishKeyframe(const tracking::TrackingResult& r, const ros::Time
     std::lock_guard<std::mutex> lock(slam_->map().mutex());
     const map::KeyFramePtr kf = slam_->map().keyframeById(r.keyframe_id);
     if (!kf) return;
-    if (want_kf) kf_msg = toKeyframeMsg(*kf, r.T_wc, bgr, depth_m, labels, r.objects, header);
+    if (want_kf) kf_msg = toKeyframeMsg(*kf, r.T_wc, r.objects, header);
     if (want_update) update = toMapUpdateMsg(slam_->map(), kf.get(), header);
   }
-  if (want_kf) keyframe_pub_.publish(kf_msg);
+  if (want_kf) {
+    setKeyframeImages(kf_msg, bgr, depth_m, labels, compress_keyframes_);
+    keyframe_pub_.publish(kf_msg);
+  }
   if (want_update) map_update_pub_.publish(update);
 }
 

@@ -22,11 +22,23 @@ geometry_msgs::Pose toPoseMsg(const Eigen::Isometry3d& T);
 /// Throws geoyolo::Error on a non-finite pose or a zero quaternion.
 Eigen::Isometry3d fromPoseMsg(const geometry_msgs::Pose& p);
 
-/// The keyframe message of DESIGN.md 11. The caller holds the map mutex (the
-/// keyframe's features and map points are read). `labels` may be empty.
-geoyolo_slam::Keyframe toKeyframeMsg(const map::KeyFrame& kf, const Eigen::Isometry3d& T_wc, const cv::Mat& bgr,
-                                     const cv::Mat& depth_m, const cv::Mat& labels,
+/// The keyframe message of DESIGN.md 11, without its images. The caller
+/// holds the map mutex (the keyframe's features and map points are read).
+geoyolo_slam::Keyframe toKeyframeMsg(const map::KeyFrame& kf, const Eigen::Isometry3d& T_wc,
                                      const std::vector<map::TrackedObject>& objects, const std_msgs::Header& header);
+/// The keyframe message's images (no lock needed: call it outside the map
+/// lock). `labels` may be empty. `compressed`: JPEG colour and PNG depth
+/// (millimetres) and labels in the *_compressed fields, about 7x fewer bytes
+/// (a link between hosts); else raw bgr8 / 32FC1 / 16UC1.
+void setKeyframeImages(geoyolo_slam::Keyframe& msg, const cv::Mat& bgr, const cv::Mat& depth_m, const cv::Mat& labels,
+                       bool compressed);
+/// The keyframe's images, raw or compressed: bgr (CV_8UC3), depth in metres
+/// (CV_32F, 0 = none) and labels (CV_16U, empty when none). Throws
+/// geoyolo::Error for an encoding or format it does not take.
+struct KeyframeImages {
+  cv::Mat bgr, depth_m, labels;
+};
+KeyframeImages keyframeImagesOf(const geoyolo_slam::Keyframe& msg);
 std::vector<map::TrackedObject> objectsFromMsg(const geoyolo_slam::Keyframe& msg);
 
 /// Every keyframe's current pose (culled ones through the spanning tree) and

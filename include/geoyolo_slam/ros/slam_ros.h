@@ -89,6 +89,7 @@ class SlamRos {
   double depth_factor_16u_ = 1000.0;
   double map_points_period_s_ = 1.0;
   bool publish_image_ = true;
+  bool compress_keyframes_ = false;  ///< ~keyframe_images:=compressed: JPEG / PNG on geoyolo/keyframe
   bool outputs_written_ = false;
 
   message_filters::Subscriber<sensor_msgs::Image> rgb_sub_, depth_sub_;

@@ -40,6 +40,18 @@ PointStatus statusOf(const map::MapPoint& mp) {
   return s;
 }
 
+PointState pointStateOf(const map::MapPoint& mp) {
+  PointState ps;
+  ps.id = mp.id();
+  ps.reference_kf = mp.referenceKeyFrame() ? mp.referenceKeyFrame()->id() : 0;
+  ps.position = mp.position();
+  ps.normal = mp.normal();
+  ps.min_distance = mp.rawMinDistance();
+  ps.max_distance = mp.rawMaxDistance();
+  std::memcpy(ps.descriptor.data(), mp.descriptor(), 32);
+  return ps;
+}
+
 void applyStatus(const PointStatus& s, map::MapPoint& mp) {
   mp.setTrackingCounts(s.visible, s.found);
   mp.setMovingBelief(s.moving_probability, (s.flags & PointStatus::kExcluded) != 0);
@@ -176,15 +188,7 @@ MapUpdatePacket collectMapUpdate(const map::Map& map, const map::KeyFrame& kf, s
       if (!mp || mp->isBad()) continue;
       s.point_ids[i] = static_cast<int64_t>(mp->id());
       if (!listed.insert(mp->id()).second) continue;
-      PointState ps;
-      ps.id = mp->id();
-      ps.reference_kf = mp->referenceKeyFrame() ? mp->referenceKeyFrame()->id() : 0;
-      ps.position = mp->position();
-      ps.normal = mp->normal();
-      ps.min_distance = mp->rawMinDistance();
-      ps.max_distance = mp->rawMaxDistance();
-      std::memcpy(ps.descriptor.data(), mp->descriptor(), 32);
-      u.points.push_back(ps);
+      u.points.push_back(pointStateOf(*mp));
     }
     u.keyframes.push_back(std::move(s));
   }
@@ -220,15 +224,7 @@ MapSnapshot takeMapSnapshot(const map::Map& map) {
   }
   for (const map::MapPointPtr& mp : map.mapPoints()) {
     if (mp->isBad()) continue;
-    PointState ps;
-    ps.id = mp->id();
-    ps.reference_kf = mp->referenceKeyFrame() ? mp->referenceKeyFrame()->id() : 0;
-    ps.position = mp->position();
-    ps.normal = mp->normal();
-    ps.min_distance = mp->rawMinDistance();
-    ps.max_distance = mp->rawMaxDistance();
-    std::memcpy(ps.descriptor.data(), mp->descriptor(), 32);
-    snap.points.push_back(ps);
+    snap.points.push_back(pointStateOf(*mp));
     snap.statuses.push_back(statusOf(*mp));
     snap.first_keyframes.push_back(mp->firstKeyFrameId());
   }

@@ -19,6 +19,7 @@
   <arg name="host" default="all" doc="all; camera or compute: the graph on two machines (see slam.launch)"/>
   <arg name="keyframe_images" default="$(eval 'raw' if arg('host') == 'all' else 'compressed')"
        doc="raw or compressed images on geoyolo/keyframe (see slam.launch)"/>
+  <arg name="segment_jpeg" default="false" doc="keyframe images to the detection node as JPEG (see slam.launch)"/>
   <include file="$(find geoyolo_slam)/launch/slam.launch">
     <arg name="source" value="$(eval arg('bag') if arg('bag') else arg('dataset'))"/>
     <arg name="config" value="$(arg config)"/>
@@ -36,5 +37,6 @@
     <arg name="split_mapping" value="$(arg split_mapping)"/>
     <arg name="host" value="$(arg host)"/>
     <arg name="keyframe_images" value="$(arg keyframe_images)"/>
+    <arg name="segment_jpeg" value="$(arg segment_jpeg)"/>
   </include>
 </launch>

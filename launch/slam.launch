@@ -28,6 +28,8 @@
             first, host:=compute with the same arguments on the second (roslaunch --wait). nodelet:=true runs everything here"/>
   <arg name="keyframe_images" default="$(eval 'raw' if arg('host') == 'all' else 'compressed')"
        doc="images of geoyolo/keyframe (to dense mapping): raw, or compressed (JPEG colour, PNG depth: about 7x fewer bytes)"/>
+  <arg name="segment_jpeg" default="false"
+       doc="keyframe images to the detection node as JPEG (geoyolo/keyframe_image/compressed): 0.9 MB -> ~0.1 MB, masks a little worse"/>
   <arg name="here_camera" value="$(eval arg('host') in ('all', 'camera'))"/>
   <arg name="here_compute" value="$(eval arg('host') in ('all', 'compute'))"/>
   <arg name="mapping_timeout_s" default="5.0"
@@ -52,6 +54,7 @@
     <param name="remote_lockstep" value="$(arg lockstep)"/>
     <param name="mapping_timeout_s" value="$(arg mapping_timeout_s)"/>
     <param name="keyframe_images" value="$(arg keyframe_images)"/>
+    <param name="segment_jpeg" value="$(arg segment_jpeg)"/>
     <param name="output_dir" value="$(arg output_dir)"/>
     <param name="masks" value="$(arg masks)"/>
   </node>
@@ -70,6 +73,7 @@
       <param name="remote_lockstep" value="$(arg lockstep)"/>
       <param name="mapping_timeout_s" value="$(arg mapping_timeout_s)"/>
       <param name="keyframe_images" value="$(arg keyframe_images)"/>
+      <param name="segment_jpeg" value="$(arg segment_jpeg)"/>
       <param name="output_dir" value="$(arg output_dir)"/>
       <param name="masks" value="$(arg masks)"/>
     </node>

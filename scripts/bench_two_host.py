@@ -85,7 +85,7 @@ def run_once(mode, link, images, a, launch, source_arg, out):
     os.makedirs(out, exist_ok=True)
     common = [f"{source_arg}:={os.path.abspath(a.dataset)}", f"config:={os.path.abspath(a.config)}",
               f"model:={os.path.abspath(a.model)}", "rviz:=false", f"lockstep:={'false' if a.live else 'true'}",
-              f"keyframe_images:={images}"]
+              f"keyframe_images:={images}", f"segment_jpeg:={'true' if a.segment_jpeg else 'false'}"]
     procs = []
     log_a = os.path.join(out, "host_a.log")
     if mode == "one host":
@@ -157,6 +157,8 @@ def main():
                     help="link limits in Mbit/s to run, comma-separated; 0: unlimited (default 0,100,20)")
     ap.add_argument("--images", default="compressed,raw",
                     help="keyframe images on the link, comma-separated: compressed, raw (default both)")
+    ap.add_argument("--segment-jpeg", action="store_true",
+                    help="keyframe images to the detection node as JPEG (segment_jpeg:=true)")
     ap.add_argument("--live", action="store_true", help="play at 1x (default: lockstep)")
     ap.add_argument("--out", default="")
     ap.add_argument("--timeout-s", type=float, default=900)

@@ -7,6 +7,7 @@
 
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/ros/bag_frame_source.h"
+#include "geoyolo_slam/ros/keyframe_msg.h"
 #include "geoyolo_slam/ros/masks_msg.h"
 
 namespace geoyolo::ros_io {
@@ -49,31 +50,46 @@ DetectionRos::DetectionRos(ros::NodeHandle nh, ros::NodeHandle pnh) {
   pnh.param("queue_size", queue, 1);
   if (queue < 1) throw Error("parameter ~queue_size must be >= 1");
   sub_ = nh.subscribe(input_, static_cast<uint32_t>(queue), &DetectionRos::onImage, this);
+  if (keyframes_only_) {
+    compressed_sub_ = nh.subscribe(input_ + "/compressed", static_cast<uint32_t>(queue), &DetectionRos::onCompressed, this);
+  }
   ROS_INFO("geoyolo detection: %s at %d, %s -> %s", params.model_path.c_str(), segmenter_->params().input_size,
            sub_.getTopic().c_str(), masks_pub_.getTopic().c_str());
 }
 
 void DetectionRos::onImage(const sensor_msgs::ImageConstPtr& img) {
   try {
-    const cv::Mat bgr = colourToBgr(img->encoding, static_cast<int>(img->width), static_cast<int>(img->height),
-                                    img->step, img->data.data(), input_);
-    const detection::Segmentation seg = segmenter_->segment(bgr);
-    geoyolo_slam::ObjectMasks msg = toMasksMsg(seg, img->header);
-    msg.latency_ms = static_cast<float>((ros::Time::now() - img->header.stamp).toSec() * 1000.0);
-    masks_pub_.publish(msg);
-    if (overlay_ && overlay_pub_.getNumSubscribers() > 0) {
-      cv::Mat out = bgr.clone();
-      for (const auto& in : seg.instances) {
-        const cv::Scalar c((in.id * 67) % 255, (in.id * 151) % 255, 200);
-        out.setTo(c, seg.labels == in.id);
-        cv::rectangle(out, in.box, c, 2);
-        cv::putText(out, in.class_name, in.box.tl() + cv::Point(2, 14), cv::FONT_HERSHEY_SIMPLEX, 0.5, c, 1);
-      }
-      cv::addWeighted(bgr, 0.5, out, 0.5, 0, out);
-      overlay_pub_.publish(toImageMsg(out, "bgr8", img->header.stamp, img->header.frame_id));
-    }
+    segmentAndPublish(colourToBgr(img->encoding, static_cast<int>(img->width), static_cast<int>(img->height),
+                                  img->step, img->data.data(), input_),
+                      img->header);
   } catch (const std::exception& e) {
     ROS_ERROR_THROTTLE(5.0, "geoyolo detection: frame dropped: %s", e.what());
+  }
+}
+
+void DetectionRos::onCompressed(const sensor_msgs::CompressedImageConstPtr& img) {
+  try {
+    segmentAndPublish(bgrOfJpeg(*img), img->header);
+  } catch (const std::exception& e) {
+    ROS_ERROR_THROTTLE(5.0, "geoyolo detection: frame dropped: %s", e.what());
+  }
+}
+
+void DetectionRos::segmentAndPublish(const cv::Mat& bgr, const std_msgs::Header& header) {
+  const detection::Segmentation seg = segmenter_->segment(bgr);
+  geoyolo_slam::ObjectMasks msg = toMasksMsg(seg, header);
+  msg.latency_ms = static_cast<float>((ros::Time::now() - header.stamp).toSec() * 1000.0);
+  masks_pub_.publish(msg);
+  if (overlay_ && overlay_pub_.getNumSubscribers() > 0) {
+    cv::Mat out = bgr.clone();
+    for (const auto& in : seg.instances) {
+      const cv::Scalar c((in.id * 67) % 255, (in.id * 151) % 255, 200);
+      out.setTo(c, seg.labels == in.id);
+      cv::rectangle(out, in.box, c, 2);
+      cv::putText(out, in.class_name, in.box.tl() + cv::Point(2, 14), cv::FONT_HERSHEY_SIMPLEX, 0.5, c, 1);
+    }
+    cv::addWeighted(bgr, 0.5, out, 0.5, 0, out);
+    overlay_pub_.publish(toImageMsg(out, "bgr8", header.stamp, header.frame_id));
   }
 }
 

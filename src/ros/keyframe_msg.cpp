@@ -92,21 +92,41 @@ geoyolo_slam::Keyframe toKeyframeMsg(const map::KeyFrame& kf, const Eigen::Isome
   return m;
 }
 
+namespace {
+
+void compress(sensor_msgs::CompressedImage& out, const std_msgs::Header& header, const char* format, const char* ext,
+              const cv::Mat& im, const std::vector<int>& params) {
+  out.header = header;
+  out.format = format;
+  if (!cv::imencode(ext, im, out.data, params)) throw Error(std::string("keyframe image: cannot encode ") + format);
+}
+
+cv::Mat decompress(const sensor_msgs::CompressedImage& c, const char* format, int flags) {
+  if (c.format != format) throw Error("keyframe image: format '" + c.format + "', expected '" + format + "'");
+  cv::Mat im = cv::imdecode(c.data, flags);
+  if (im.empty()) throw Error(std::string("keyframe image: the ") + format + " data does not decode");
+  return im;
+}
+
+}  // namespace
+
+sensor_msgs::CompressedImage jpegOf(const cv::Mat& bgr, const std_msgs::Header& header) {
+  sensor_msgs::CompressedImage out;
+  compress(out, header, "jpeg", ".jpg", bgr, {cv::IMWRITE_JPEG_QUALITY, 90});
+  return out;
+}
+
+cv::Mat bgrOfJpeg(const sensor_msgs::CompressedImage& msg) { return decompress(msg, "jpeg", cv::IMREAD_COLOR); }
+
 void setKeyframeImages(geoyolo_slam::Keyframe& m, const cv::Mat& bgr, const cv::Mat& depth_m, const cv::Mat& labels,
                        bool compressed) {
   const std_msgs::Header& header = m.header;
   if (compressed) {
-    auto pack = [&header](sensor_msgs::CompressedImage& out, const char* format, const char* ext, const cv::Mat& im,
-                          const std::vector<int>& params) {
-      out.header = header;
-      out.format = format;
-      if (!cv::imencode(ext, im, out.data, params)) throw Error(std::string("keyframe image: cannot encode ") + format);
-    };
-    pack(m.rgb_compressed, "jpeg", ".jpg", bgr, {cv::IMWRITE_JPEG_QUALITY, 90});
+    m.rgb_compressed = jpegOf(bgr, header);
     cv::Mat mm;
     depth_m.convertTo(mm, CV_16U, 1000.0);  // saturates beyond 65.5 m; NaN and 0 give 0
-    pack(m.depth_compressed, "png 16UC1 mm", ".png", mm, {cv::IMWRITE_PNG_COMPRESSION, 1});
-    if (!labels.empty()) pack(m.labels_compressed, "png 16UC1", ".png", labels, {cv::IMWRITE_PNG_COMPRESSION, 1});
+    compress(m.depth_compressed, header, "png 16UC1 mm", ".png", mm, {cv::IMWRITE_PNG_COMPRESSION, 1});
+    if (!labels.empty()) compress(m.labels_compressed, header, "png 16UC1", ".png", labels, {cv::IMWRITE_PNG_COMPRESSION, 1});
   } else {
     m.rgb = toImageMsg(bgr, "bgr8", header.stamp, header.frame_id);
     m.depth = toImageMsg(depth_m, "32FC1", header.stamp, header.frame_id);
@@ -117,18 +137,12 @@ void setKeyframeImages(geoyolo_slam::Keyframe& m, const cv::Mat& bgr, const cv::
 KeyframeImages keyframeImagesOf(const geoyolo_slam::Keyframe& msg) {
   KeyframeImages out;
   if (!msg.rgb_compressed.data.empty()) {
-    auto unpack = [](const sensor_msgs::CompressedImage& c, const char* format, int flags) {
-      if (c.format != format) throw Error("keyframe image: format '" + c.format + "', expected '" + format + "'");
-      cv::Mat im = cv::imdecode(c.data, flags);
-      if (im.empty()) throw Error(std::string("keyframe image: the ") + format + " data does not decode");
-      return im;
-    };
-    out.bgr = unpack(msg.rgb_compressed, "jpeg", cv::IMREAD_COLOR);
-    const cv::Mat mm = unpack(msg.depth_compressed, "png 16UC1 mm", cv::IMREAD_UNCHANGED);
+    out.bgr = bgrOfJpeg(msg.rgb_compressed);
+    const cv::Mat mm = decompress(msg.depth_compressed, "png 16UC1 mm", cv::IMREAD_UNCHANGED);
     if (mm.type() != CV_16U) throw Error("keyframe image: compressed depth is not 16-bit");
     mm.convertTo(out.depth_m, CV_32F, 1e-3);
     if (!msg.labels_compressed.data.empty()) {
-      out.labels = unpack(msg.labels_compressed, "png 16UC1", cv::IMREAD_UNCHANGED);
+      out.labels = decompress(msg.labels_compressed, "png 16UC1", cv::IMREAD_UNCHANGED);
       if (out.labels.type() != CV_16U) throw Error("keyframe image: compressed labels are not 16-bit");
     }
   } else {

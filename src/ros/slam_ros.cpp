@@ -118,12 +118,24 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
   using boost::placeholders::_1;
   using boost::placeholders::_2;
   if (mask_mode_ == "keyframes") {
-    keyframe_image_pub_ = nh_.advertise<sensor_msgs::Image>("geoyolo/keyframe_image", 10);
     masks_sub_ = nh_.subscribe("geoyolo/masks", 30, &SlamRos::onKeyframeMasks, this);
-    // The keyframe's own image message goes to the detection node (same stamp and frame id).
-    pipeline_->setSegmentRequest([this](double, const cv::Mat&) {
-      if (current_rgb_) keyframe_image_pub_.publish(current_rgb_);
-    });
+    bool jpeg = false;
+    pnh_.param("segment_jpeg", jpeg, false);
+    if (jpeg) {
+      // To a detection node on another host: JPEG, a tenth of the bytes (the
+      // masks of a JPEG differ a little: crowd 0-299 in lockstep 0.0160 m
+      // against 0.0138 raw).
+      keyframe_image_pub_ = nh_.advertise<sensor_msgs::CompressedImage>("geoyolo/keyframe_image/compressed", 10);
+      pipeline_->setSegmentRequest([this](double, const cv::Mat& bgr) {
+        if (current_rgb_) keyframe_image_pub_.publish(jpegOf(bgr, current_rgb_->header));
+      });
+    } else {
+      keyframe_image_pub_ = nh_.advertise<sensor_msgs::Image>("geoyolo/keyframe_image", 10);
+      // The keyframe's own image message goes to the detection node (same stamp and frame id).
+      pipeline_->setSegmentRequest([this](double, const cv::Mat&) {
+        if (current_rgb_) keyframe_image_pub_.publish(current_rgb_);
+      });
+    }
   } else if (mask_mode_ != "none") {
     masks_sub_ = nh_.subscribe("geoyolo/masks", 30, &SlamRos::onMasks, this);
   }

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <ros/ros.h>
+#include <sensor_msgs/CompressedImage.h>
 #include <sensor_msgs/Image.h>
 
 #include <memory>
@@ -30,12 +31,14 @@ class DetectionRos {
 
  private:
   void onImage(const sensor_msgs::ImageConstPtr& img);
+  void onCompressed(const sensor_msgs::CompressedImageConstPtr& img);
+  void segmentAndPublish(const cv::Mat& bgr, const std_msgs::Header& header);
 
   std::unique_ptr<detection::YoloSegmenter> segmenter_;
   bool overlay_ = true, keyframes_only_ = false;
   std::string input_;
   ros::Publisher masks_pub_, overlay_pub_;
-  ros::Subscriber sub_;
+  ros::Subscriber sub_, compressed_sub_;  ///< keyframes_only: raw or JPEG (tracking on another host)
 };
 
 }  // namespace geoyolo::ros_io

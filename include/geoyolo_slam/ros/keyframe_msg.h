@@ -10,6 +10,7 @@
 #include <map>
 #include <vector>
 
+#include <sensor_msgs/CompressedImage.h>
 #include <sensor_msgs/PointCloud2.h>
 
 #include "geoyolo_slam/map/map.h"
@@ -32,6 +33,11 @@ geoyolo_slam::Keyframe toKeyframeMsg(const map::KeyFrame& kf, const Eigen::Isome
 /// (a link between hosts); else raw bgr8 / 32FC1 / 16UC1.
 void setKeyframeImages(geoyolo_slam::Keyframe& msg, const cv::Mat& bgr, const cv::Mat& depth_m, const cv::Mat& labels,
                        bool compressed);
+/// One colour image as JPEG (quality 90) and back: the keyframe images that
+/// cross between hosts. Decoding throws geoyolo::Error for another format or
+/// data that does not decode.
+sensor_msgs::CompressedImage jpegOf(const cv::Mat& bgr, const std_msgs::Header& header);
+cv::Mat bgrOfJpeg(const sensor_msgs::CompressedImage& msg);
 /// The keyframe's images, raw or compressed: bgr (CV_8UC3), depth in metres
 /// (CV_32F, 0 = none) and labels (CV_16U, empty when none). Throws
 /// geoyolo::Error for an encoding or format it does not take.

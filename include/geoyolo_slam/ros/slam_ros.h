@@ -90,6 +90,8 @@ class SlamRos {
   double map_points_period_s_ = 1.0;
   bool publish_image_ = true;
   bool compress_keyframes_ = false;  ///< ~keyframe_images:=compressed: JPEG / PNG on geoyolo/keyframe
+  // ~segment_jpeg: keyframe images to the detection node as JPEG on
+  // geoyolo/keyframe_image/compressed (default: raw on geoyolo/keyframe_image).
   bool outputs_written_ = false;
 
   message_filters::Subscriber<sensor_msgs::Image> rgb_sub_, depth_sub_;

@@ -40,6 +40,27 @@ PointStatus statusOf(const map::MapPoint& mp) {
   return s;
 }
 
+// Checks a packet's arrays and pose (throwing geoyolo::Error prefixed by
+// `what`) and makes its keyframe, in no map yet and without points.
+map::KeyFramePtr keyFrameOfPacket(const KeyFramePacket& p, const camera::PinholeCamera& cam, const std::string& what) {
+  const map::FeatureSet& in = p.features;
+  const size_t n = in.keypoints.size();
+  if (in.points.size() != n || in.depth.size() != n || p.point_ids.size() != n ||
+      static_cast<size_t>(in.descriptors.rows) != n || (n > 0 && in.descriptors.cols != 32) ||
+      in.instance.size() != n || in.excluded.size() != n) {
+    throw Error(what + "keyframe " + std::to_string(p.id) + ": feature arrays of different lengths (" +
+                std::to_string(n) + " keypoints)");
+  }
+  if (!p.T_cw.matrix().allFinite()) throw Error(what + "keyframe " + std::to_string(p.id) + ": pose is not finite");
+  map::FeatureSet features = in;
+  features.restoreDerived(cam);
+  auto kf = std::make_shared<map::KeyFrame>(p.id, p.frame_id, p.stamp, std::move(features),
+                                            std::vector<map::MapPointPtr>(n), p.T_cw);
+  kf->objects = p.objects;
+  if (p.anchor) kf->setAnchor();
+  return kf;
+}
+
 PointState pointStateOf(const map::MapPoint& mp) {
   PointState ps;
   ps.id = mp.id();
@@ -103,15 +124,8 @@ KeyFramePacket packKeyFrame(const map::KeyFrame& kf, const map::Map& map, uint64
 map::KeyFramePtr unpackKeyFrame(const KeyFramePacket& packet, map::Map& map, const camera::PinholeCamera& cam,
                                 const map::ScaleInfo& scales,
                                 const std::unordered_map<uint64_t, uint64_t>& replaced) {
-  const map::FeatureSet& in = packet.features;
-  const size_t n = in.keypoints.size();
-  if (in.points.size() != n || in.depth.size() != n || packet.point_ids.size() != n ||
-      static_cast<size_t>(in.descriptors.rows) != n || (n > 0 && in.descriptors.cols != 32) ||
-      in.instance.size() != n || in.excluded.size() != n) {
-    throw Error("keyframe " + std::to_string(packet.id) + ": feature arrays of different lengths (" +
-                std::to_string(n) + " keypoints)");
-  }
-  if (!packet.T_cw.matrix().allFinite()) throw Error("keyframe " + std::to_string(packet.id) + ": pose is not finite");
+  const map::KeyFramePtr kf = keyFrameOfPacket(packet, cam, "");
+  const size_t n = packet.point_ids.size();
   if (map.keyframeById(packet.id)) throw Error("keyframe " + std::to_string(packet.id) + " arrived twice");
   std::unordered_set<uint32_t> new_features;
   for (const NewPoint& np : packet.new_points) {
@@ -122,12 +136,6 @@ map::KeyFramePtr unpackKeyFrame(const KeyFramePacket& packet, map::Map& map, con
   for (const auto& s : packet.statuses) {
     if (const map::MapPointPtr mp = map.mapPointById(s.id)) applyStatus(s, *mp);
   }
-  map::FeatureSet features = in;
-  features.restoreDerived(cam);
-  auto kf = std::make_shared<map::KeyFrame>(packet.id, packet.frame_id, packet.stamp, std::move(features),
-                                            std::vector<map::MapPointPtr>(n), packet.T_cw);
-  kf->objects = packet.objects;
-  if (packet.anchor) kf->setAnchor();
   map.addKeyFrame(kf);
   std::unordered_map<uint64_t, size_t> status_of;
   for (size_t k = 0; k < packet.statuses.size(); ++k) status_of[packet.statuses[k].id] = k;
@@ -241,23 +249,9 @@ void loadMapSnapshot(const MapSnapshot& snap, map::Map& map, const camera::Pinho
   }
   uint64_t last = 0;
   for (const KeyFramePacket& p : snap.keyframes) {
-    const map::FeatureSet& in = p.features;
-    const size_t n = in.keypoints.size();
     if (p.id <= last) throw Error("map snapshot: keyframe " + std::to_string(p.id) + " out of order");
     last = p.id;
-    if (in.points.size() != n || in.depth.size() != n || p.point_ids.size() != n ||
-        static_cast<size_t>(in.descriptors.rows) != n || (n > 0 && in.descriptors.cols != 32) ||
-        in.instance.size() != n || in.excluded.size() != n) {
-      throw Error("map snapshot: keyframe " + std::to_string(p.id) + ": feature arrays of different lengths");
-    }
-    if (!p.T_cw.matrix().allFinite()) throw Error("map snapshot: keyframe " + std::to_string(p.id) + ": pose is not finite");
-    map::FeatureSet features = in;
-    features.restoreDerived(cam);
-    auto kf = std::make_shared<map::KeyFrame>(p.id, p.frame_id, p.stamp, std::move(features),
-                                              std::vector<map::MapPointPtr>(n), p.T_cw);
-    kf->objects = p.objects;
-    if (p.anchor) kf->setAnchor();
-    map.addKeyFrame(kf);
+    map.addKeyFrame(keyFrameOfPacket(p, cam, "map snapshot: "));
   }
   auto keyframe = [&](uint64_t id, const char* what) -> map::KeyFrame* {
     if (id == 0) return nullptr;

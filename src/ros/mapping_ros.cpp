@@ -123,8 +123,9 @@ void MappingRos::writeOutputs() {
   io::ensureDirectory(output_dir_);
   const std::string path = (std::filesystem::path(output_dir_) / "mapping_timing.csv").string();
   io::writeFileAtomically(path, timing_.csv());
-  std::fprintf(stderr, "geoyolo local mapping: %zu keyframes processed (%zu refused; %zu loads of tracking's map); %s "
-               "written\n", server_->keyframes(), refused_, server_->loads(), path.c_str());
+  std::fprintf(stderr, "geoyolo local mapping: %zu keyframes processed (%zu refused; %zu loads of tracking's map, %zu "
+               "keyframes already in them skipped); %s written\n", server_->keyframes(), refused_, server_->loads(),
+               skipped_, path.c_str());
 }
 
 }  // namespace geoyolo::ros_io

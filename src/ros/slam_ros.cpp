@@ -353,10 +353,17 @@ std::string SlamRos::healthSummary(const system::SlamSystem::RemoteMappingHealth
 
 void SlamRos::checkMappingHealth() {
   const system::SlamSystem::RemoteMappingHealth h = slam_->remoteMappingHealth();
+  // A loss that began and ended between two reports (noticed by the
+  // lockstep wait, answered by a quick respawn's snapshot) is still reported:
+  // this report is an ERROR, once.
+  const bool lost_between = !h.lost && h.losses > reported_health_.losses && !reported_health_.lost;
   if (h.lost && !reported_health_.lost) {
     ROS_WARN("geoyolo: local mapping has not answered keyframe %lu for %.1f s: tracking goes on alone on its replica "
              "(a restarted local_mapping node resynchronises from it)",
              static_cast<unsigned long>(h.waiting_since), slam_->remoteMappingTimeout());
+  } else if (lost_between) {
+    ROS_WARN("geoyolo: local mapping did not answer keyframe %lu for %.1f s, and answers again (%s)",
+             static_cast<unsigned long>(h.waiting_since), slam_->remoteMappingTimeout(), healthSummary(h).c_str());
   } else if (!h.lost && reported_health_.lost) {
     ROS_INFO("geoyolo: local mapping answers again (%s)", healthSummary(h).c_str());
   } else if (h.resyncs > reported_health_.resyncs) {
@@ -369,7 +376,7 @@ void SlamRos::checkMappingHealth() {
   diagnostic_msgs::DiagnosticStatus st;
   st.name = ros::this_node::getName() + ": local mapping";
   st.hardware_id = "geoyolo";
-  st.level = h.lost ? diagnostic_msgs::DiagnosticStatus::ERROR
+  st.level = h.lost || lost_between ? diagnostic_msgs::DiagnosticStatus::ERROR
              : h.losses || h.resyncs ? diagnostic_msgs::DiagnosticStatus::WARN
                                      : diagnostic_msgs::DiagnosticStatus::OK;
   st.message = h.lost ? "not answering since keyframe " + std::to_string(h.waiting_since) + "; " + healthSummary(h)

@@ -25,6 +25,9 @@ orb:
   fast_threshold_low: 7
 tracking:
   close_depth_m: 3.0       # depth trusted like stereo below this (ORB-SLAM's ThDepth)
+  motion_prior_sigma_m: 0.02    # constant-velocity prior in pose optimization, per frame (0 and 0: none):
+  motion_prior_sigma_deg: 1.0   # damps the sideways-shift-and-turn jitter when people hide the near scene
+  motion_prior_smoothing: 0.3   # weight of the last motion in the prior's velocity
   min_init_features: 300   # static features with depth (people left out) to start the map
   min_inliers: 30
   restart_after_lost_frames: 5 # lost this long and not relocalized: a new map at the last pose (0: never)

@@ -119,6 +119,9 @@ TEST(Config, ValuesOutsideTheirRangeAreErrors) {
   EXPECT_ERROR_WITH(system::loadSlamConfig(editedConfig(dir, "alpha", "alpha: 0.9", "alpha: 1.0")), "'alpha' is 1");
   EXPECT_ERROR_WITH(system::loadSlamConfig(editedConfig(dir, "mode", "mode: full", "mode: fulll")),
                     "dynamics: unknown dynamics mode");
+  EXPECT_ERROR_WITH(system::loadSlamConfig(editedConfig(dir, "prior", "motion_prior_sigma_deg: 1.0", "motion_prior_sigma_deg: 0")),
+                    "motion_prior_sigma_m and motion_prior_sigma_deg are set together");
+  EXPECT_EQ(system::loadSlamConfig(configPath("bonn.yaml")).tracking.motion_prior_sigma_m, 0.02);
   // The same values in range load.
   const system::SlamConfig ok =
       system::loadSlamConfig(editedConfig(dir, "ok", "min_inliers: 30", "min_inliers: 6"));

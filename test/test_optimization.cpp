@@ -2,6 +2,8 @@
 // Pose-only optimization and local bundle adjustment on constructed problems.
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <cstdio>
 #include <limits>
 #include <random>
 
@@ -47,8 +49,9 @@ Eigen::Isometry3d pose(double rx, double ry, double rz, double tx, double ty, do
 // A frame observing random world points from T_cw with pixel noise; a share
 // of the matches are wrong (random positions).
 map::Frame makeFrame(const camera::PinholeCamera& cam, const Eigen::Isometry3d& T_cw, int n, double noise_px,
-                     double outlier_share, std::mt19937& rng, std::vector<char>& is_outlier) {
-  std::uniform_real_distribution<double> ux(0, 640), uy(0, 480), uz(1.0, 4.0), u01(0, 1);
+                     double outlier_share, std::mt19937& rng, std::vector<char>& is_outlier, double z_min = 1.0,
+                     double z_max = 4.0, bool with_depth = true) {
+  std::uniform_real_distribution<double> ux(0, 640), uy(0, 480), uz(z_min, z_max), u01(0, 1);
   std::normal_distribution<double> g(0, noise_px);
   map::Frame f;
   f.T_cw = T_cw;
@@ -69,7 +72,7 @@ map::Frame makeFrame(const camera::PinholeCamera& cam, const Eigen::Isometry3d& 
     f.features.keypoints.push_back(kp);
     f.features.points.push_back(kp.pt);
     f.features.depth.push_back(static_cast<float>(zo));
-    f.features.u_right.push_back(static_cast<float>(kp.pt.x - cam.bf() / zo + g(rng)));
+    f.features.u_right.push_back(with_depth ? static_cast<float>(kp.pt.x - cam.bf() / zo + g(rng)) : -1.0f);
     f.map_points.push_back(std::make_shared<map::MapPoint>(i + 1, pw, nullptr));
     f.outlier.push_back(0);
   }
@@ -116,6 +119,49 @@ TEST(PoseOptimization, NonFiniteInputNeverYieldsANaNPose) {
   EXPECT_EQ(optimization::optimizePose(g, cam, scales), 0);
 }
 
+TEST(PoseOptimization, AMotionPriorHoldsWhatFarPointsLeaveFreeAndYieldsToManyNearOnes) {
+  // Far points without depth (a wall 6-8 m away, people hiding the rest):
+  // a sideways shift and a turn look alike, and 1 px noise moves the pose
+  // along that direction. A constant-velocity prior 5 mm / 0.1 deg from the
+  // truth holds it there.
+  const camera::PinholeCamera cam(testCamera());
+  const map::ScaleInfo scales = testScales();
+  const Eigen::Isometry3d truth = pose(0.02, -0.05, 0.01, 0.1, -0.05, 0.3);
+  const Eigen::Isometry3d predicted = pose(0.0017, -0.0005, 0.0, 0.004, 0.003, 0.0) * truth;
+  optimization::PosePrior prior;
+  prior.T_cw = predicted;
+  const double sr = 1.0 * M_PI / 180.0;
+  prior.inv_sigma2_rotation = 1.0 / (sr * sr);
+  prior.inv_sigma2_translation = 1.0 / (0.02 * 0.02);
+  double free_err = 0, held_err = 0;
+  const int trials = 20;
+  for (int k = 0; k < trials; ++k) {
+    std::mt19937 rng(100 + k);
+    std::vector<char> is_outlier;
+    map::Frame f = makeFrame(cam, truth, 40, 1.0, 0.0, rng, is_outlier, 6.0, 8.0, false);
+    map::Frame g = f;
+    f.T_cw = g.T_cw = predicted;
+    optimization::optimizePose(f, cam, scales);
+    optimization::optimizePose(g, cam, scales, &prior);
+    free_err += (truth.inverse() * f.T_cw).translation().norm() / trials;
+    held_err += (truth.inverse() * g.T_cw).translation().norm() / trials;
+  }
+  std::printf("far points only: mean translation error %.1f mm free, %.1f mm with the prior\n", 1e3 * free_err,
+              1e3 * held_err);
+  EXPECT_LT(held_err, 0.65 * free_err);  // measured: 19.2 mm free, 11.1 mm held
+  EXPECT_LT(held_err, 0.015);
+
+  // 400 near points with depth: the features decide, a prior 3 cm and
+  // 1 deg off moves the pose by under 3 mm.
+  std::mt19937 rng(7);
+  std::vector<char> is_outlier;
+  map::Frame f = makeFrame(cam, truth, 400, 0.5, 0.0, rng, is_outlier);
+  prior.T_cw = pose(0.0, 0.017, 0.0, 0.03, 0.0, 0.0) * truth;
+  f.T_cw = prior.T_cw;
+  EXPECT_GT(optimization::optimizePose(f, cam, scales, &prior), 380);
+  EXPECT_LT((truth.inverse() * f.T_cw).translation().norm(), 0.003);
+}
+
 TEST(ReprojectionJacobians, MatchNumericDifferencesOfTheResidual) {
   // The analytic Jacobians shared by the pose optimizer and local BA: of the
   // whitened (u, v, u_right) residual with respect to a left perturbation of
@@ -155,7 +201,9 @@ TEST(ReprojectionJacobians, MatchNumericDifferencesOfTheResidual) {
       const Eigen::Vector3d num = (residual(T, X + e) - residual(T, X - e)) / (2 * h);
       EXPECT_LT((num - J_point.col(k)).norm(), 1e-5 * (1 + num.norm())) << "point column " << k;
     }
-    if (!stereo) EXPECT_TRUE(J_pose.row(2).isZero()) << "a monocular observation has no third row";
+    if (!stereo) {
+      EXPECT_TRUE(J_pose.row(2).isZero()) << "a monocular observation has no third row";
+    }
   }
 }
 

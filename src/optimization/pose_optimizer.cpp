@@ -56,9 +56,27 @@ double huber(double e2, double delta2, bool robust) {
   return 2.0 * std::sqrt(delta2 * e2) - delta2;
 }
 
+// The prior's residual (rotation vector, translation) of T against the
+// prior pose; its Jacobian for the left perturbation is the identity to
+// first order.
+Eigen::Matrix<double, 6, 1> priorResidual(const PosePrior& p, const Eigen::Isometry3d& T) {
+  const Eigen::Isometry3d E = T * p.T_cw.inverse();
+  const Eigen::AngleAxisd aa(E.rotation());
+  Eigen::Matrix<double, 6, 1> e;
+  e.head<3>() = aa.angle() * aa.axis();
+  e.tail<3>() = E.translation();
+  return e;
+}
+
+double priorCost(const PosePrior* p, const Eigen::Isometry3d& T) {
+  if (!p) return 0;
+  const Eigen::Matrix<double, 6, 1> e = priorResidual(*p, T);
+  return e.head<3>().squaredNorm() * p->inv_sigma2_rotation + e.tail<3>().squaredNorm() * p->inv_sigma2_translation;
+}
+
 double totalCost(const std::vector<PoseTerm>& terms, const std::vector<char>& active, const camera::PinholeCamera& cam,
-                 const Eigen::Isometry3d& T, bool robust) {
-  double cost = 0;
+                 const Eigen::Isometry3d& T, bool robust, const PosePrior* prior) {
+  double cost = priorCost(prior, T);
   for (size_t k = 0; k < terms.size(); ++k) {
     if (!active[k]) continue;
     Eigen::Vector3d pc, r;
@@ -76,9 +94,17 @@ double totalCost(const std::vector<PoseTerm>& terms, const std::vector<char>& ac
 // reweighted least squares (the weight rho'(s) of each term).
 void normalEquations(const std::vector<PoseTerm>& terms, const std::vector<char>& active,
                      const camera::PinholeCamera& cam, const Eigen::Isometry3d& T, bool robust,
-                     Eigen::Matrix<double, 6, 6>& H, Eigen::Matrix<double, 6, 1>& g) {
+                     const PosePrior* prior, Eigen::Matrix<double, 6, 6>& H, Eigen::Matrix<double, 6, 1>& g) {
   H.setZero();
   g.setZero();
+  if (prior) {
+    const Eigen::Matrix<double, 6, 1> e = priorResidual(*prior, T);
+    for (int k = 0; k < 6; ++k) {
+      const double w = k < 3 ? prior->inv_sigma2_rotation : prior->inv_sigma2_translation;
+      H(k, k) += w;
+      g(k) += w * e(k);
+    }
+  }
   for (size_t k = 0; k < terms.size(); ++k) {
     if (!active[k]) continue;
     const PoseTerm& t = terms[k];
@@ -109,13 +135,14 @@ Eigen::Isometry3d applyStep(const Eigen::Matrix<double, 6, 1>& d, const Eigen::I
 // Levenberg-Marquardt on the 6 pose parameters (g2o's schedule for
 // ORB-SLAM's pose optimization: at most 10 iterations per round).
 Eigen::Isometry3d solveRound(const std::vector<PoseTerm>& terms, const std::vector<char>& active,
-                             const camera::PinholeCamera& cam, Eigen::Isometry3d T, bool robust) {
-  double cost = totalCost(terms, active, cam, T, robust);
+                             const camera::PinholeCamera& cam, Eigen::Isometry3d T, bool robust,
+                             const PosePrior* prior) {
+  double cost = totalCost(terms, active, cam, T, robust, prior);
   double lambda = 1e-4;
   Eigen::Matrix<double, 6, 6> H;
   Eigen::Matrix<double, 6, 1> g;
   for (int it = 0; it < kIterationsPerRound; ++it) {
-    normalEquations(terms, active, cam, T, robust, H, g);
+    normalEquations(terms, active, cam, T, robust, prior, H, g);
     bool accepted = false;
     for (int attempt = 0; attempt < 8 && !accepted; ++attempt) {
       Eigen::Matrix<double, 6, 6> A = H;
@@ -123,7 +150,7 @@ Eigen::Isometry3d solveRound(const std::vector<PoseTerm>& terms, const std::vect
       const Eigen::Matrix<double, 6, 1> d = A.ldlt().solve(-g);
       if (!d.allFinite()) return T;
       const Eigen::Isometry3d trial = applyStep(d, T);
-      const double trial_cost = totalCost(terms, active, cam, trial, robust);
+      const double trial_cost = totalCost(terms, active, cam, trial, robust, prior);
       if (trial_cost < cost) {
         const bool converged = d.squaredNorm() < 1e-16 || cost - trial_cost < 1e-9 * cost;
         T = trial;
@@ -142,7 +169,8 @@ Eigen::Isometry3d solveRound(const std::vector<PoseTerm>& terms, const std::vect
 
 }  // namespace
 
-int optimizePose(map::Frame& frame, const camera::PinholeCamera& cam, const map::ScaleInfo& scales) {
+int optimizePose(map::Frame& frame, const camera::PinholeCamera& cam, const map::ScaleInfo& scales,
+                 const PosePrior* prior) {
   if (!frame.T_cw.matrix().allFinite()) {
     std::fill(frame.outlier.begin(), frame.outlier.end(), 0);
     return 0;
@@ -174,7 +202,7 @@ int optimizePose(map::Frame& frame, const camera::PinholeCamera& cam, const map:
   std::vector<char> inlier(terms.size(), 1);
   for (int round = 0; round < kRounds; ++round) {
     if (std::count(inlier.begin(), inlier.end(), 1) < 3) break;
-    T = solveRound(terms, inlier, cam, T, round < kRounds - 1);
+    T = solveRound(terms, inlier, cam, T, round < kRounds - 1, prior);
     for (size_t k = 0; k < terms.size(); ++k) {
       inlier[k] = chi2(terms[k], cam, T) <= (terms[k].stereo ? kChi2Stereo : kChi2Mono);
     }

@@ -34,6 +34,12 @@ SlamConfig loadSlamConfig(const std::string& path) {
   tr.read("min_inliers_after_reloc", t.min_inliers_after_reloc, 6, kManyFrames);
   tr.read("provisional_points_frames", t.provisional_points_frames, 0, kManyFrames);
   tr.read("close_depth_m", t.close_depth_m, 0.1, 100.0);
+  tr.read("motion_prior_sigma_m", t.motion_prior_sigma_m, 0.0, 10.0);
+  tr.read("motion_prior_sigma_deg", t.motion_prior_sigma_deg, 0.0, 90.0);
+  tr.read("motion_prior_smoothing", t.motion_prior_smoothing, 0.01, 1.0);
+  if ((t.motion_prior_sigma_m > 0) != (t.motion_prior_sigma_deg > 0)) {
+    throw Error(path + ": tracking.motion_prior_sigma_m and motion_prior_sigma_deg are set together (both 0: no prior)");
+  }
   tr.read("max_frames_between_keyframes", t.max_frames_between_keyframes, 1, kManyFrames);
   tr.read("min_frames_between_keyframes", t.min_frames_between_keyframes, 0, t.max_frames_between_keyframes);
   tr.read("keyframe_ref_ratio", t.keyframe_ref_ratio, 0.05f, 1.0f);

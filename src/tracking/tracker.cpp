@@ -151,11 +151,15 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
   }
 
   int inliers = 0;
+  has_prior_ = false;
   if (state_ == TrackingState::kOk || state_ == TrackingState::kRelocalized) {
     ScopedTimer t(timing_, "tracking.pose");
     updateLastFrame();
     if (velocity_valid_ && f.id > last_reloc_frame_ + 1) ok = trackWithMotionModel(f);
-    if (!ok) ok = trackReferenceKeyFrame(f);
+    if (!ok) {
+      has_prior_ = false;  // the motion model failed: its prediction is no guide
+      ok = trackReferenceKeyFrame(f);
+    }
     temporary_points_.clear();
   }
   if (ok) {
@@ -176,8 +180,17 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
   if (ok) {
     lost_in_row_ = 0;
     state_ = (f.id == last_reloc_frame_) ? TrackingState::kRelocalized : TrackingState::kOk;
+    const bool continued = velocity_valid_;
     velocity_ = f.T_cw * last_.T_cw.inverse();
     velocity_valid_ = state_ == TrackingState::kOk || last_.id + 1 == f.id;
+    {
+      const Eigen::AngleAxisd aa(velocity_.rotation());
+      Eigen::Matrix<double, 6, 1> v;
+      v.head<3>() = aa.angle() * aa.axis();
+      v.tail<3>() = velocity_.translation();
+      const double a = continued ? params_.motion_prior_smoothing : 1.0;
+      smoothed_velocity_ = (1.0 - a) * smoothed_velocity_ + a * v;
+    }
     if (f.reference == nullptr) f.reference = reference_;
     if (needNewKeyFrame(f, inliers)) {
       {
@@ -288,13 +301,24 @@ void Tracker::updateLastFrame() {
 
 bool Tracker::trackWithMotionModel(map::Frame& f) {
   f.T_cw = velocity_ * last_.T_cw;
+  if (params_.motion_prior_sigma_m > 0 && params_.motion_prior_sigma_deg > 0) {
+    has_prior_ = true;
+    Eigen::Isometry3d v = Eigen::Isometry3d::Identity();
+    const double angle = smoothed_velocity_.head<3>().norm();
+    if (angle > 1e-12) v.linear() = Eigen::AngleAxisd(angle, smoothed_velocity_.head<3>() / angle).toRotationMatrix();
+    v.translation() = smoothed_velocity_.tail<3>();
+    prior_.T_cw = v * last_.T_cw;
+    const double sr = params_.motion_prior_sigma_deg * M_PI / 180.0;
+    prior_.inv_sigma2_rotation = 1.0 / (sr * sr);
+    prior_.inv_sigma2_translation = 1.0 / (params_.motion_prior_sigma_m * params_.motion_prior_sigma_m);
+  }
   int matches = matching::searchByProjection(f, last_, params_.motion_search_radius_px, cam_, scales_);
   if (matches < 20) {
     std::fill(f.map_points.begin(), f.map_points.end(), nullptr);
     matches = matching::searchByProjection(f, last_, 2 * params_.motion_search_radius_px, cam_, scales_);
   }
   if (matches < 20) return false;
-  optimization::optimizePose(f, cam_, scales_);
+  optimization::optimizePose(f, cam_, scales_, motionPrior());
   return dropOutlierMatches(f) >= 10;
 }
 
@@ -388,7 +412,7 @@ bool Tracker::trackLocalMap(map::Frame& f, int& inliers) {
   }
   const float radius = (f.id < last_reloc_frame_ + 2) ? 5.0f : params_.local_map_radius_px;
   matching::searchLocalPoints(f, candidates, radius, scales_);
-  optimization::optimizePose(f, cam_, scales_);
+  optimization::optimizePose(f, cam_, scales_, motionPrior());
   inliers = 0;
   for (size_t i = 0; i < f.size(); ++i) {
     const map::MapPointPtr& mp = f.map_points[i];

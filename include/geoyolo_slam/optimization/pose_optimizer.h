@@ -18,6 +18,17 @@ namespace geoyolo::optimization {
 /// fit again). Map points are fixed.
 /// Updates frame.T_cw and frame.outlier; returns the number of inliers. A
 /// solution that is not finite is rejected: T_cw stays, 0 is returned.
-int optimizePose(map::Frame& frame, const camera::PinholeCamera& cam, const map::ScaleInfo& scales);
+/// A Gaussian prior on the pose (a constant-velocity prediction): the
+/// residual log(T_cw T_prior^-1) = (rotation, translation) weighted by
+/// 1/sigma^2 per axis. It holds the pose where the features leave it free
+/// (far static points only: a sideways shift and a turn that look alike).
+struct PosePrior {
+  Eigen::Isometry3d T_cw = Eigen::Isometry3d::Identity();
+  double inv_sigma2_rotation = 0;     ///< 1/rad^2
+  double inv_sigma2_translation = 0;  ///< 1/m^2
+};
+
+int optimizePose(map::Frame& frame, const camera::PinholeCamera& cam, const map::ScaleInfo& scales,
+                 const PosePrior* prior = nullptr);
 
 }  // namespace geoyolo::optimization

@@ -16,6 +16,7 @@
 #include "geoyolo_slam/io/trajectory_io.h"
 #include "geoyolo_slam/map/frame.h"
 #include "geoyolo_slam/map/map.h"
+#include "geoyolo_slam/optimization/pose_optimizer.h"
 
 namespace geoyolo::tracking {
 
@@ -42,6 +43,13 @@ struct TrackingParams {
   int min_inliers = 30;                 ///< local-map inliers for a tracked frame
   int min_inliers_after_reloc = 50;
   double close_depth_m = 3.0;           ///< "close" points: depth trusted like stereo
+  /// Constant-velocity prior in pose optimization (sigma per frame of the
+  /// deviation from the prediction; 0: none, ORB-SLAM's choice).
+  double motion_prior_sigma_m = 0.0;
+  double motion_prior_sigma_deg = 0.0;
+  /// Weight of the newest frame-to-frame motion in the smoothed velocity
+  /// that predicts the prior's pose (1: the last motion alone).
+  double motion_prior_smoothing = 0.3;
   int max_frames_between_keyframes = 30;
   int min_frames_between_keyframes = 0;
   /// Lockstep mode runs local mapping inline, so it is always idle when asked;
@@ -203,6 +211,15 @@ class Tracker {
   std::vector<map::KeyFramePtr> recent_keyframes_;
   Eigen::Isometry3d velocity_ = Eigen::Isometry3d::Identity();
   bool velocity_valid_ = false;
+  /// The constant-velocity prediction of the frame being tracked, when the
+  /// motion model tracked it (motion_prior_sigma_*).
+  bool has_prior_ = false;
+  optimization::PosePrior prior_;
+  /// The frame-to-frame motion smoothed over recent frames (rotation vector,
+  /// translation): the prior's prediction, so that one frame's error is not
+  /// extrapolated into the next frame's prior.
+  Eigen::Matrix<double, 6, 1> smoothed_velocity_ = Eigen::Matrix<double, 6, 1>::Zero();
+  const optimization::PosePrior* motionPrior() const { return has_prior_ ? &prior_ : nullptr; }
   uint64_t last_reloc_frame_ = 0;
   std::vector<map::KeyFrame*> local_keyframes_;
   std::vector<map::MapPointPtr> local_points_;

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cstdlib>
+#include <deque>
 #include <filesystem>
 #include <fstream>
 #include <opencv2/dnn.hpp>
@@ -16,8 +17,12 @@
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/detection/mask_source.h"
 #include "geoyolo_slam/detection/yolo_segmenter.h"
+#include "geoyolo_slam/eval/trajectory_eval.h"
 #include "geoyolo_slam/io/tum_dataset.h"
 #include "geoyolo_slam/synth/sequence.h"
+#include "geoyolo_slam/system/frame_pipeline.h"
+#include "geoyolo_slam/system/slam_config.h"
+#include "geoyolo_slam/system/slam_system.h"
 #include "geoyolo_slam/io/depth.h"
 #include "test_support.h"
 
@@ -337,4 +342,54 @@ TEST(MaskSources, FolderRoundTrip) {
     EXPECT_NEAR(back.instances[i].score, seg.instances[i].score, 1e-4);
   }
   EXPECT_THROW(folder.masksFor(img, "missing.png"), Error);
+}
+
+TEST(BonnCrowd, TheHardFramesInTheLiveTimingWithYoloMasks) {
+  // Regression on real frames: Bonn crowd 300-499 (three people close to
+  // the camera from the first frame), the per-frame chain of the live graph
+  // (keyframes segmented by YOLO-320, their masks 5 frames late), local
+  // mapping inline. Measured: ATE 0.0186 m over 189 of 200 frames (0.0209 m
+  // without the motion prior of bonn.yaml). The bound leaves room for the
+  // spread of this stretch: a small change anywhere moves it by 10-20 %
+  // (0.016 to 0.022 m over mask delays 3-7).
+  GEOYOLO_REQUIRE_SHARED("data/rgbd_bonn_crowd_300_499/rgb.txt");
+  GEOYOLO_REQUIRE_SHARED("models/yolov8n-seg-320.onnx");
+  system::SlamConfig config = system::loadSlamConfig(test::configPath("bonn.yaml"));
+  const auto timing = system::MaskTiming::kKeyframesLate;
+  system::FramePipeline::configure(config, timing);
+  system::SlamSystem slam(config, system::MappingMode::kLockstep);
+  system::FramePipeline pipeline(slam, {timing, 30});
+  const io::TumDatasetReader reader(test::sharedDir() + "/data/rgbd_bonn_crowd_300_499",
+                                    {config.camera.max_association_dt_s, config.camera.depth});
+  ASSERT_EQ(reader.size(), 200u);
+  detection::SegmenterParams sp;
+  sp.model_path = model(320);
+  sp.input_size = 320;
+  detection::YoloSegmenter yolo(sp);
+  const size_t delay = 5;
+  std::deque<std::pair<size_t, std::pair<double, detection::Segmentation>>> due;
+  size_t index = 0, tracked = 0;
+  pipeline.setSegmentRequest([&](double stamp, const cv::Mat& bgr) {
+    due.push_back({index + delay, {stamp, yolo.segment(bgr)}});
+  });
+  for (size_t i = 0; i <= reader.size(); ++i) {
+    while (!due.empty() && (due.front().first <= i || i == reader.size())) {
+      pipeline.addKeyframeMasks(due.front().second.first, due.front().second.second, nullptr);
+      due.pop_front();
+    }
+    if (i == reader.size()) break;
+    io::RgbdFrame f = reader.load(i);
+    index = i;
+    tracked += pipeline.processFrame(f.bgr, f.depth_m, f.stamp, nullptr).tracked;
+  }
+  pipeline.flush();
+  slam.finish();
+  const auto traj = slam.frameTrajectory();
+  const auto e = eval::evaluateTrajectory(eval::bonnMarkerToCamera(reader.groundtruth()), traj, {});
+  std::printf("Bonn crowd 300-499, keyframe masks %zu frames late: ATE %.4f m over %zu frames, %zu keyframes, "
+              "%zu with masks\n", delay, e.ate.rmse, traj.size(), pipeline.stats().keyframes,
+              pipeline.stats().masks_applied);
+  EXPECT_GE(traj.size(), 170u);
+  EXPECT_LT(e.ate.rmse, 0.025);
+  EXPECT_EQ(pipeline.stats().masks_unmatched, 0u);
 }

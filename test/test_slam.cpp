@@ -7,6 +7,7 @@
 #include <cmath>
 #include <condition_variable>
 #include <deque>
+#include <functional>
 #include <mutex>
 #include <thread>
 
@@ -45,13 +46,19 @@ struct RunOutcome {
   size_t keyframes = 0;
 };
 
-RunOutcome runSynthetic(const std::string& scenario, int frames, system::MappingMode mode) {
+/// `edit` changes the config; frames for which `dropped` is true are never
+/// given to the system (a live graph busy when they came).
+RunOutcome runSynthetic(const std::string& scenario, int frames, system::MappingMode mode,
+                        const std::function<void(system::SlamConfig&)>& edit = {},
+                        const std::function<bool(int)>& dropped = {}) {
   const synth::SyntheticScene scene = sceneNamed(scenario);
-  const system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
+  system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
+  if (edit) edit(config);
   system::SlamSystem slam(config, mode);
   io::Trajectory gt;
   RunOutcome out;
   for (int i = 0; i < frames; ++i) {
+    if (dropped && dropped(i)) continue;
     const double t = i / 30.0;
     const synth::RenderedView v = synth::renderView(scene.boxesAt(t), scene.cameraPose(t), synth::PinholeIntrinsics{});
     cv::Mat bgr, depth;
@@ -83,6 +90,28 @@ TEST(Slam, RotatingCameraWithStillPeopleInThreadedMode) {
   EXPECT_GE(r.tracked, r.frames - 1);
   EXPECT_GE(r.ate, 0.0);
   EXPECT_LT(r.ate, 0.02);
+}
+
+TEST(Slam, AMotionPriorSpansTheFramesALiveGraphDropped) {
+  // A live graph busy with detection drops frames: gaps of 1 to 4 frames
+  // between the frames it tracks. The constant-velocity prior must predict
+  // over the real gap (the stamps), not one frame: a strong prior (5 mm,
+  // 0.25 deg per frame) keeps the accuracy of the run without it. Measured:
+  // 0.0051 m without, 0.0053 m with it; predicting one frame whatever the
+  // gap: 0.0100 m.
+  auto dropped = [](int i) { return i % 7 == 2 || i % 7 == 3 || i % 11 == 5 || (i % 13 >= 9 && i > 40); };
+  auto prior = [](system::SlamConfig& c) {
+    c.tracking.motion_prior_sigma_m = 0.005;
+    c.tracking.motion_prior_sigma_deg = 0.25;
+  };
+  const RunOutcome without = runSynthetic("empty_halfsphere", 150, system::MappingMode::kLockstep, {}, dropped);
+  const RunOutcome with = runSynthetic("empty_halfsphere", 150, system::MappingMode::kLockstep, prior, dropped);
+  std::printf("%zu of 150 frames given: ATE %.4f m without the prior, %.4f m with it\n", with.frames, without.ate,
+              with.ate);
+  EXPECT_EQ(with.tracked, with.frames);
+  EXPECT_GE(with.ate, 0.0);
+  EXPECT_LT(with.ate, 1.3 * without.ate + 0.001);
+  EXPECT_LT(with.ate, 0.01);
 }
 
 TEST(Slam, AllZeroDepthNeverInitialisesAndNeverCrashes) {

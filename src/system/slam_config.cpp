@@ -87,6 +87,7 @@ SlamConfig loadSlamConfig(const std::string& path) {
   mp.read("ba_max_fixed_keyframes", c.mapping.ba.max_fixed_keyframes, 0, kManyFrames);
   mp.finish();
   c.mapping.close_depth_m = c.tracking.close_depth_m;
+  if (c.camera.fps > 0) c.tracking.frame_interval_s = 1.0 / c.camera.fps;
 
   // The dense section has its own loader (dense::loadDenseParams): its keys
   // are checked there.

@@ -15,6 +15,12 @@
 
 namespace geoyolo::tracking {
 
+namespace {
+// A frame further than this (in camera frames) from the last tracked one
+// gets no motion prior: the velocity says little over such a gap.
+constexpr double kMaxPriorGapFrames = 10.0;
+}  // namespace
+
 std::string toString(TrackingState s) {
   switch (s) {
     case TrackingState::kNotInitialized: return "not_initialized";
@@ -180,16 +186,21 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
   if (ok) {
     lost_in_row_ = 0;
     state_ = (f.id == last_reloc_frame_) ? TrackingState::kRelocalized : TrackingState::kOk;
-    const bool continued = velocity_valid_;
     velocity_ = f.T_cw * last_.T_cw.inverse();
     velocity_valid_ = state_ == TrackingState::kOk || last_.id + 1 == f.id;
-    {
+    const double gap_frames = (f.stamp - last_.stamp) / params_.frame_interval_s;
+    if (velocity_valid_ && gap_frames > 0.2 && gap_frames <= kMaxPriorGapFrames) {
+      // The motion per camera frame, smoothed: the prior's prediction.
       const Eigen::AngleAxisd aa(velocity_.rotation());
       Eigen::Matrix<double, 6, 1> v;
       v.head<3>() = aa.angle() * aa.axis();
       v.tail<3>() = velocity_.translation();
-      const double a = continued ? params_.motion_prior_smoothing : 1.0;
+      v /= gap_frames;
+      const double a = smoothed_valid_ ? params_.motion_prior_smoothing : 1.0;
       smoothed_velocity_ = (1.0 - a) * smoothed_velocity_ + a * v;
+      smoothed_valid_ = true;
+    } else {
+      smoothed_valid_ = false;
     }
     if (f.reference == nullptr) f.reference = reference_;
     if (needNewKeyFrame(f, inliers)) {
@@ -221,7 +232,10 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
     result.objects = f.objects;
     last_ = std::move(f);
   } else {
-    if (state_ != TrackingState::kLost) velocity_valid_ = false;
+    if (state_ != TrackingState::kLost) {
+      velocity_valid_ = false;
+      smoothed_valid_ = false;
+    }
     state_ = TrackingState::kLost;
     ++frames_lost_;
     ++lost_in_row_;
@@ -268,6 +282,7 @@ bool Tracker::startMap(map::Frame& f, bool after_loss) {
     // the new map's keyframes only.
     ++restarts_;
     velocity_valid_ = false;
+    smoothed_valid_ = false;
     window_.clear();
     masked_keyframes_.clear();
   }
@@ -302,15 +317,22 @@ void Tracker::updateLastFrame() {
 bool Tracker::trackWithMotionModel(map::Frame& f) {
   f.T_cw = velocity_ * last_.T_cw;
   if (params_.motion_prior_sigma_m > 0 && params_.motion_prior_sigma_deg > 0) {
-    has_prior_ = true;
-    Eigen::Isometry3d v = Eigen::Isometry3d::Identity();
-    const double angle = smoothed_velocity_.head<3>().norm();
-    if (angle > 1e-12) v.linear() = Eigen::AngleAxisd(angle, smoothed_velocity_.head<3>() / angle).toRotationMatrix();
-    v.translation() = smoothed_velocity_.tail<3>();
-    prior_.T_cw = v * last_.T_cw;
-    const double sr = params_.motion_prior_sigma_deg * M_PI / 180.0;
-    prior_.inv_sigma2_rotation = 1.0 / (sr * sr);
-    prior_.inv_sigma2_translation = 1.0 / (params_.motion_prior_sigma_m * params_.motion_prior_sigma_m);
+    // In frames of the camera's rate: a live graph drops frames while busy,
+    // so the prediction spans the real gap and the prior loosens with it.
+    const double frames = (f.stamp - last_.stamp) / params_.frame_interval_s;
+    if (smoothed_valid_ && frames > 0.2 && frames <= kMaxPriorGapFrames) {
+      has_prior_ = true;
+      const Eigen::Matrix<double, 6, 1> twist = smoothed_velocity_ * frames;
+      Eigen::Isometry3d v = Eigen::Isometry3d::Identity();
+      const double angle = twist.head<3>().norm();
+      if (angle > 1e-12) v.linear() = Eigen::AngleAxisd(angle, twist.head<3>() / angle).toRotationMatrix();
+      v.translation() = twist.tail<3>();
+      prior_.T_cw = v * last_.T_cw;
+      const double sr = params_.motion_prior_sigma_deg * M_PI / 180.0 * std::max(frames, 1.0);
+      const double st = params_.motion_prior_sigma_m * std::max(frames, 1.0);
+      prior_.inv_sigma2_rotation = 1.0 / (sr * sr);
+      prior_.inv_sigma2_translation = 1.0 / (st * st);
+    }
   }
   int matches = matching::searchByProjection(f, last_, params_.motion_search_radius_px, cam_, scales_);
   if (matches < 20) {

@@ -50,6 +50,7 @@ struct TrackingParams {
   /// Weight of the newest frame-to-frame motion in the smoothed velocity
   /// that predicts the prior's pose (1: the last motion alone).
   double motion_prior_smoothing = 0.3;
+  double frame_interval_s = 1.0 / 30.0;  ///< the camera's (1 / fps): the prior's unit of time
   int max_frames_between_keyframes = 30;
   int min_frames_between_keyframes = 0;
   /// Lockstep mode runs local mapping inline, so it is always idle when asked;
@@ -215,10 +216,12 @@ class Tracker {
   /// motion model tracked it (motion_prior_sigma_*).
   bool has_prior_ = false;
   optimization::PosePrior prior_;
-  /// The frame-to-frame motion smoothed over recent frames (rotation vector,
-  /// translation): the prior's prediction, so that one frame's error is not
-  /// extrapolated into the next frame's prior.
+  /// The motion per camera frame (rotation vector, translation; frames the
+  /// graph dropped counted by their stamps), smoothed over recent frames: the
+  /// prior's prediction, so that one frame's error is not extrapolated into
+  /// the next frame's prior.
   Eigen::Matrix<double, 6, 1> smoothed_velocity_ = Eigen::Matrix<double, 6, 1>::Zero();
+  bool smoothed_valid_ = false;
   const optimization::PosePrior* motionPrior() const { return has_prior_ ? &prior_ : nullptr; }
   uint64_t last_reloc_frame_ = 0;
   std::vector<map::KeyFrame*> local_keyframes_;

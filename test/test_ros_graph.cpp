@@ -133,8 +133,9 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
         EXPECT_EQ(u->sync_point_descriptors.size(), 32 * u->sync_point_ids.size());
         replica_points += u->sync_point_ids.size();
       });
-  // kill_local_mapping_at >= 0: the local_mapping node is SIGKILLed at that
-  // frame (the launch file respawns it). The run must complete, the tracking
+  // kill_local_mapping_at >= 0: the local_mapping node hangs at that frame
+  // (SIGSTOP) and is SIGKILLed once the loss is reported (the launch file
+  // respawns it). The run must complete, the tracking
   // node must report the loss on /diagnostics, and the new node must carry
   // on from tracking's map.
   int kill_at = -1;
@@ -150,6 +151,7 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
         }
       });
   uint64_t answered_before_kill = 0;
+  int hung_pid = -1;
   auto cloud_sub = nh.subscribe<sensor_msgs::PointCloud2>("geoyolo/static_cloud", 2, [&](const sensor_msgs::PointCloud2ConstPtr& c) {
     EXPECT_EQ(c->header.frame_id, "map");
     cloud_points = static_cast<size_t>(c->width) * c->height;
@@ -287,13 +289,23 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
       } while (ros::WallTime::now() < due);
     }
     if (i == kill_at) {
+      // Hung first (SIGSTOP): alive but silent, so that a keyframe surely
+      // waits unanswered whatever the machine's speed; killed once tracking
+      // has reported the loss. (Killed at once, a loaded machine made no
+      // keyframe before the respawn, and nothing was lost.)
       ros::spinOnce();
       answered_before_kill = answered_keyframes.empty() ? 0 : *answered_keyframes.rbegin();
-      const int pid = nodePid("/geoyolo_local_mapping");
-      ASSERT_GT(pid, 0) << "no pid for /geoyolo_local_mapping";
-      ASSERT_EQ(::kill(pid, SIGKILL), 0);
-      std::printf("local mapping (pid %d) killed at frame %d, keyframe %lu answered last\n", pid, i,
+      hung_pid = nodePid("/geoyolo_local_mapping");
+      ASSERT_GT(hung_pid, 0) << "no pid for /geoyolo_local_mapping";
+      ASSERT_EQ(::kill(hung_pid, SIGSTOP), 0);
+      std::printf("local mapping (pid %d) stopped at frame %d, keyframe %lu answered last\n", hung_pid, i,
                   static_cast<unsigned long>(answered_before_kill));
+    }
+    if (hung_pid > 0 && (worst_level == diagnostic_msgs::DiagnosticStatus::ERROR || i + 1 == frames)) {
+      ASSERT_EQ(::kill(hung_pid, SIGKILL), 0);
+      std::printf("local mapping (pid %d) killed at frame %d, after %s\n", hung_pid, i,
+                  worst_level == diagnostic_msgs::DiagnosticStatus::ERROR ? "the loss was reported" : "the last frame");
+      hung_pid = -1;
     }
     rgb_pub.publish(ros_io::toImageMsg(bgr, "bgr8", stamp, "camera"));
     depth_pub.publish(ros_io::toImageMsg(depth, "32FC1", stamp, "camera"));

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <list>
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
@@ -40,11 +41,20 @@ const TestPattern& learnedTestPattern() {
   return pattern;
 }
 
+// The x86-64 baseline has no popcnt instruction: without a clone for it,
+// __builtin_popcountll is libgcc's table routine, 2 % of a run's samples in
+// `perf` (matching calls this millions of times). The loader picks the clone
+// for the CPU it runs on (GCC function multiversioning), so the build stays
+// portable.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+__attribute__((target_clones("popcnt", "default")))
+#endif
 int descriptorDistance(const uint8_t* a, const uint8_t* b) {
-  const uint64_t* pa = reinterpret_cast<const uint64_t*>(a);
-  const uint64_t* pb = reinterpret_cast<const uint64_t*>(b);
+  uint64_t wa[4], wb[4];
+  std::memcpy(wa, a, sizeof wa);
+  std::memcpy(wb, b, sizeof wb);
   int d = 0;
-  for (int i = 0; i < 4; ++i) d += __builtin_popcountll(pa[i] ^ pb[i]);
+  for (int i = 0; i < 4; ++i) d += __builtin_popcountll(wa[i] ^ wb[i]);
   return d;
 }
 

@@ -9,7 +9,7 @@ endif()
 add_compile_options(-Wall -Wextra)
 
 find_package(catkin REQUIRED COMPONENTS
-  roscpp rosbag std_msgs sensor_msgs geometry_msgs nav_msgs tf2_msgs tf2_ros message_filters nodelet pluginlib
+  roscpp rosbag rosbag_storage rostime roscpp_serialization std_msgs sensor_msgs geometry_msgs nav_msgs tf2_msgs tf2_ros message_filters nodelet pluginlib
   visualization_msgs std_srvs diagnostic_msgs roslib message_generation)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d dnn)
@@ -18,8 +18,8 @@ find_package(Ceres REQUIRED)
 find_package(PCL 1.10 REQUIRED COMPONENTS common io filters kdtree search octree)
 find_package(octomap REQUIRED)
 
-add_message_files(FILES ObjectInstance.msg ObjectMasks.msg RunState.msg ObjectState.msg Keyframe.msg MapUpdate.msg
-  MapSnapshot.msg)
+add_message_files(FILES ObjectInstance.msg ObjectMasks.msg RunState.msg ObjectState.msg Keyframe.msg DenseKeyframe.msg
+  MapUpdate.msg MapSnapshot.msg)
 add_service_files(FILES GetMapSnapshot.srv)
 generate_messages(DEPENDENCIES std_msgs sensor_msgs geometry_msgs)
 
@@ -44,9 +44,10 @@ add_library(geoyolo_core
   src/common/timing.cpp
   src/common/yaml_read.cpp
   src/camera/pinhole_camera.cpp
+  src/camera/camera_config.cpp
   src/features/orb_extractor.cpp
   src/features/pattern_learning.cpp
-  src/map/features.cpp
+  src/features/feature_set.cpp
   src/map/map_point.cpp
   src/map/keyframe.cpp
   src/map/map.cpp
@@ -69,7 +70,7 @@ add_library(geoyolo_core
 target_include_directories(geoyolo_core PUBLIC include ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(geoyolo_core PUBLIC Eigen3::Eigen ${OpenCV_LIBS} yaml-cpp Ceres::ceres)
 
-# Dense static mapping (DESIGN.md 8): PCL + OctoMap, still ROS-free.
+# Dense static mapping (docs/architecture.md 8): PCL + OctoMap, still ROS-free.
 add_library(geoyolo_dense
   src/dense/restoration.cpp
   src/dense/dense_mapper.cpp
@@ -104,14 +105,19 @@ target_link_libraries(geoyolo_learn_orb_pattern geoyolo_core)
 
 # ---------------------------------------------------------------------------
 # ROS layer: thin tools and nodes.
-add_library(geoyolo_ros src/ros/tum_bag_writer.cpp src/ros/bag_frame_source.cpp src/ros/masks_msg.cpp
-  src/ros/keyframe_msg.cpp src/ros/camera_info.cpp)
+# Bags and sensor_msgs conversions without roscpp: rosbag's storage library
+# only, so that geoyolo_run reads bags without the ROS node libraries.
+add_library(geoyolo_bag src/ros/sensor_conversions.cpp src/ros/bag_frame_source.cpp src/ros/tum_bag_writer.cpp)
+target_include_directories(geoyolo_bag PUBLIC include ${catkin_INCLUDE_DIRS})
+target_link_libraries(geoyolo_bag geoyolo_core ${rosbag_storage_LIBRARIES} ${rostime_LIBRARIES}
+  ${roscpp_serialization_LIBRARIES})
+add_library(geoyolo_ros src/ros/masks_msg.cpp src/ros/keyframe_msg.cpp src/ros/camera_info.cpp)
 target_include_directories(geoyolo_ros PUBLIC include ${catkin_INCLUDE_DIRS})
-target_link_libraries(geoyolo_ros geoyolo_core ${catkin_LIBRARIES})
+target_link_libraries(geoyolo_ros geoyolo_bag geoyolo_core ${catkin_LIBRARIES})
 add_dependencies(geoyolo_ros ${PROJECT_NAME}_generate_messages_cpp ${catkin_EXPORTED_TARGETS})
 
 add_executable(geoyolo_to_bag src/ros/to_bag_main.cpp)
-target_link_libraries(geoyolo_to_bag geoyolo_ros)
+target_link_libraries(geoyolo_to_bag geoyolo_bag)
 add_library(geoyolo_slam_ros src/ros/slam_ros.cpp)
 target_link_libraries(geoyolo_slam_ros geoyolo_ros)
 add_library(geoyolo_mapping_ros src/ros/mapping_ros.cpp)
@@ -138,7 +144,7 @@ add_executable(player_node src/ros/player_node.cpp)
 target_link_libraries(player_node geoyolo_ros)
 add_dependencies(player_node ${PROJECT_NAME}_generate_messages_cpp)
 
-# rviz panel "GeoYOLO run" (DESIGN.md 9, run control). Its request logic is
+# rviz panel "GeoYOLO run" (docs/architecture.md 9, run control). Its request logic is
 # a library of its own, free of Qt and ROS, tested alone.
 add_library(geoyolo_run_request src/rviz/run_request.cpp)
 target_include_directories(geoyolo_run_request PUBLIC include)
@@ -158,9 +164,9 @@ endif()
 
 # The single-process runner reads folders (core) and bags (ROS layer).
 add_executable(geoyolo_run src/tools/run_main.cpp)
-target_link_libraries(geoyolo_run geoyolo_ros geoyolo_dense)
+target_link_libraries(geoyolo_run geoyolo_bag geoyolo_dense)
 
-install(TARGETS geoyolo_core geoyolo_ros geoyolo_slam_ros geoyolo_mapping_ros geoyolo_dense_ros geoyolo_detection_ros geoyolo_nodelets slam_node local_mapping_node player_node detection_node
+install(TARGETS geoyolo_core geoyolo_bag geoyolo_ros geoyolo_slam_ros geoyolo_mapping_ros geoyolo_dense_ros geoyolo_detection_ros geoyolo_nodelets slam_node local_mapping_node player_node detection_node
   dense_mapping_node measure_node map_viewer_node
   geoyolo_evaluate geoyolo_synth geoyolo_run geoyolo_to_bag geoyolo_learn_orb_pattern geoyolo_bench_orb geoyolo_detect
   geoyolo_bench_dense geoyolo_bench_inpaint geoyolo_bench_pick geoyolo_convert_cloud geoyolo_dense
@@ -190,6 +196,12 @@ if(CATKIN_ENABLE_TESTING)
     target_link_libraries(${t} geoyolo_core ${OpenCV_LIBS} gtest_main)
     target_compile_definitions(${t} PRIVATE ${test_defs})
   endforeach()
+  # The layer order of the sources (no library: it reads the include lines).
+  catkin_add_gtest(test_layers test/test_layers.cpp)
+  target_link_libraries(test_layers gtest_main)
+  target_compile_definitions(test_layers PRIVATE GEOYOLO_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                             GEOYOLO_BIN_DIR="${CATKIN_DEVEL_PREFIX}/lib/${PROJECT_NAME}")
+  add_dependencies(test_layers geoyolo_run)  # it reads the runner's libraries
   catkin_add_gtest(test_dense test/test_dense.cpp test/test_support.cpp)
   target_link_libraries(test_dense geoyolo_dense ${OpenCV_LIBS} gtest_main)
   target_compile_definitions(test_dense PRIVATE ${test_defs})

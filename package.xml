@@ -17,6 +17,9 @@
 
   <depend>roscpp</depend>
   <depend>rosbag</depend>
+  <depend>rosbag_storage</depend>
+  <depend>rostime</depend>
+  <depend>roscpp_serialization</depend>
   <depend>std_msgs</depend>
   <depend>sensor_msgs</depend>
   <depend>geometry_msgs</depend>

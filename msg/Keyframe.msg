@@ -1,21 +1,12 @@
-# A keyframe as tracking made it (DESIGN.md 11): tracking -> local mapping, dense mapping.
-# On geoyolo/keyframe (to dense mapping) it carries the images; on
-# geoyolo/tracking/keyframe (to the local_mapping node) the images are empty
-# and the map-replica fields below are filled (mapping/map_sync.h).
+# A keyframe as tracking made it, for local mapping's map replica
+# (docs/architecture.md 11, mapping/replica_protocol.h): tracking -> the
+# local_mapping node on geoyolo/tracking/keyframe, and the keyframes of a
+# MapSnapshot. The dense map gets its own message (DenseKeyframe).
 std_msgs/Header header     # stamp = the image's stamp; frame_id = the map frame
 uint64 id
 uint64 frame_index         # tracking's frame counter when it was made
 geometry_msgs/Pose pose    # camera in the map frame at insertion (T_map_camera)
 uint8 anchor               # 1: the first keyframe of the map or of a new one after a loss (fixed in BA)
-sensor_msgs/Image rgb      # bgr8
-sensor_msgs/Image depth    # 32FC1 metres, after depth completion inside masks
-sensor_msgs/Image labels   # 16UC1 instance labels; empty (0 x 0) when no masks
-# ~keyframe_images:=compressed (a link between hosts): the three images above
-# are empty and these carry them instead, as sensor_msgs/CompressedImage:
-# colour "jpeg" (bgr8), depth "png 16UC1 mm" (0 = none), labels "png 16UC1".
-sensor_msgs/CompressedImage rgb_compressed
-sensor_msgs/CompressedImage depth_compressed
-sensor_msgs/CompressedImage labels_compressed
 ObjectState[] objects      # motion states of the labelled objects
 # Features, one entry per keypoint:
 float32[] keypoints        # u, v (undistorted), octave, angle: 4 floats each

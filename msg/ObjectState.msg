@@ -1,4 +1,4 @@
-# Motion state of one segmented object in a keyframe (DESIGN.md 5).
+# Motion state of one segmented object in a keyframe (docs/architecture.md 5).
 uint8 UNKNOWN=0
 uint8 STATIC=1
 uint8 MOVING=2

@@ -1,4 +1,4 @@
-# Progress of a run, for operator tools (DESIGN.md section 11).
+# Progress of a run, for operator tools (docs/architecture.md 11).
 uint8 STARTED=0
 uint8 PROGRESS=1
 uint8 COMPLETED=2

@@ -43,10 +43,10 @@ struct View {
   std::vector<map::TrackedObject> objects;
 };
 
-const synth::PinholeIntrinsics kK;
+const camera::Intrinsics kK;
 
-dense::Intrinsics denseK() {
-  dense::Intrinsics k;
+camera::Intrinsics denseK() {
+  camera::Intrinsics k;
   k.width = kK.width, k.height = kK.height, k.fx = kK.fx, k.fy = kK.fy, k.cx = kK.cx, k.cy = kK.cy;
   return k;
 }
@@ -851,7 +851,7 @@ TEST_F(SyntheticRun, AnUnwritableOutputFolderIsFoundBeforeTheFirstFrame) {
   EXPECT_EQ(log.find("frame 25/"), std::string::npos) << "no frame was processed: " << log;
 }
 
-// Point picking (DESIGN.md 9): a click snaps to the nearest map point within
+// Point picking (docs/architecture.md 9): a click snaps to the nearest map point within
 // the radius, and the distances are those between the snapped points.
 TEST(PointPicking, SnapsToTheNearestCloudPointAndMeasuresBetweenPicks) {
   dense::PointPicker::Cloud grid;  // a 1 x 1 m plane at z = 1, 2 cm spacing

@@ -211,7 +211,7 @@ TEST(DepthCompletion, RealTumFrameWithYoloMasks) {
   GEOYOLO_REQUIRE_SHARED("data/tum_single_frame/TUM_depth.png");
   const cv::Mat img = cv::imread(test::sharedDir() + "/data/tum_single_frame/TUM_color.png");
   const cv::Mat raw = cv::imread(test::sharedDir() + "/data/tum_single_frame/TUM_depth.png", cv::IMREAD_UNCHANGED);
-  cv::Mat depth = io::decodeDepth(raw, io::DepthSpec{}, "TUM_depth.png");
+  cv::Mat depth = io::decodeDepth(raw, camera::DepthSpec{}, "TUM_depth.png");
   const auto seg = segmenter640().segment(img);
   ASSERT_FALSE(seg.instances.empty());
   const auto stats = detection::completeDepthInMasks(depth, seg.labels);

@@ -15,7 +15,7 @@
 #include <string>
 #include <vector>
 
-#include "geoyolo_slam/ros/bag_frame_source.h"
+#include "geoyolo_slam/ros/sensor_conversions.h"
 #include "test_support.h"
 #include "ros_test_support.h"
 

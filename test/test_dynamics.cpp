@@ -24,7 +24,7 @@ using namespace geoyolo;
 
 namespace {
 camera::PinholeCamera testCamera() {
-  io::CameraConfig c;
+  camera::CameraConfig c;
   c.fx = c.fy = 525, c.cx = 319.5, c.cy = 239.5;
   return camera::PinholeCamera(c);
 }
@@ -37,7 +37,7 @@ Eigen::Isometry3d sideways(double x) {
 
 // One feature of `label` at camera point pc (pyramid level 0, depth, no
 // right coordinate), on the occlusion edge with `edge_label` when non-zero.
-void addFeature(map::FeatureSet& fs, const camera::PinholeCamera& cam, const Eigen::Vector3d& pc,
+void addFeature(features::FeatureSet& fs, const camera::PinholeCamera& cam, const Eigen::Vector3d& pc,
                 const cv::Mat& desc, uint16_t label, uint16_t edge_label = 0) {
   const Eigen::Vector2d uv = cam.project(pc);
   fs.keypoints.emplace_back(static_cast<float>(uv.x()), static_cast<float>(uv.y()), 31.f, 0.f, 1.f, 0);
@@ -134,9 +134,9 @@ TEST(MovingProbability, BayesSequenceMatchesHandComputedValues) {
   map::MapPoint mp(1, Eigen::Vector3d::Zero(), nullptr);
   EXPECT_DOUBLE_EQ(mp.movingProbability(), 0.5);
   EXPECT_FALSE(mp.isExcluded());
-  mp.observeMotion(true, 0.9, 0.9, 0.5);
+  dynamics::observeMotion(mp, true, 0.9, 0.9, 0.5);
   EXPECT_TRUE(mp.isExcluded());
-  mp.observeMotion(false, 0.9, 0.9, 0.5);
+  dynamics::observeMotion(mp, false, 0.9, 0.9, 0.5);
   EXPECT_FALSE(mp.isExcluded()) << "0.9 -> 0.5 after one static observation";
 }
 
@@ -147,7 +147,7 @@ TEST(DynamicWindow, FallsBackToAnEarlierFrameWhenTheKeyframeHasNoMatches) {
   // 40 features of object 7 seen from the window frame (pose identity) and,
   // after the camera moved 15 cm, from the current frame; the object itself
   // moved 25 cm sideways in between.
-  map::FeatureSet window, current, keyframe;
+  features::FeatureSet window, current, keyframe;
   const Eigen::Isometry3d T_window = Eigen::Isometry3d::Identity(), T_cur = sideways(0.15);
   for (int i = 0; i < 40; ++i) {
     const Eigen::Vector3d p = cam.backProject(ux(rng), uy(rng), uz(rng));
@@ -165,7 +165,7 @@ TEST(DynamicWindow, FallsBackToAnEarlierFrameWhenTheKeyframeHasNoMatches) {
   EXPECT_TRUE(d.moving);
   EXPECT_GT(d.outlier_ratio, 0.9);
   // The same object at rest: judged static from the same window frame.
-  map::FeatureSet still = current;
+  features::FeatureSet still = current;
   for (size_t i = 0; i < still.size(); ++i) {
     const Eigen::Vector3d p = cam.backProject(window.points[i].x, window.points[i].y, window.depth[i]);
     const Eigen::Vector2d uv = cam.project(T_cur * p);
@@ -185,7 +185,7 @@ TEST(OcclusionEdges, FeaturesBetweenTwoMasksCarryBothLabels) {
   cv::Mat labels(240, 640, CV_16U, cv::Scalar(0));
   labels(cv::Rect(0, 0, 320, 200)).setTo(1);
   labels(cv::Rect(320, 0, 320, 200)).setTo(2);
-  map::FeatureSet fs;
+  features::FeatureSet fs;
   for (const cv::Point2f p : {cv::Point2f(300, 100), cv::Point2f(318, 100), cv::Point2f(322, 100),
                               cv::Point2f(100, 202), cv::Point2f(100, 230)}) {
     fs.keypoints.emplace_back(p, 31.f);
@@ -206,7 +206,7 @@ TEST(OcclusionEdges, CornersMovingWithTheObjectInFrontDoNotMakeAStillOneMove) {
   const auto cam = testCamera();
   std::mt19937 rng(8);
   std::uniform_real_distribution<double> ux(100, 540), uy(100, 380), uz(2.0, 3.0);
-  map::FeatureSet ref, cur;
+  features::FeatureSet ref, cur;
   const Eigen::Isometry3d T_ref = Eigen::Isometry3d::Identity(), T_cur = sideways(0.15);
   for (int i = 0; i < 55; ++i) {
     const bool edge = i >= 30;
@@ -221,7 +221,7 @@ TEST(OcclusionEdges, CornersMovingWithTheObjectInFrontDoNotMakeAStillOneMove) {
   const auto d = dynamics::checkObject(cur, T_cur, 7, views, cam, scale, params);
   EXPECT_EQ(d.matches, 30u);
   EXPECT_FALSE(d.moving);
-  map::FeatureSet cur_blind = cur, ref_blind = ref;
+  features::FeatureSet cur_blind = cur, ref_blind = ref;
   cur_blind.boundary.clear();
   ref_blind.boundary.clear();
   const auto blind = dynamics::checkObject(cur_blind, T_cur, 7, {{&ref_blind, T_ref, 7}}, cam, scale, params);
@@ -390,7 +390,7 @@ TEST(JointCheck, WrongMatchesOnASmallObjectNeitherPassNorDecide) {
     for (int b = 0; b < 32; ++b) d.at<uint8_t>(b) = static_cast<uint8_t>(byte(rng));
     descs.push_back(d);
   }
-  auto build = [&](int wrong, map::FeatureSet& ref, map::FeatureSet& cur) {
+  auto build = [&](int wrong, features::FeatureSet& ref, features::FeatureSet& cur) {
     ref = {}, cur = {};
     for (int i = 0; i < 5; ++i) {
       addFeature(ref, cam, points[static_cast<size_t>(i)], descs[static_cast<size_t>(i)], 3);
@@ -402,7 +402,7 @@ TEST(JointCheck, WrongMatchesOnASmallObjectNeitherPassNorDecide) {
   dynamics::MotionCheckParams params;
   params.min_matches = 4;
   params.min_moving_outliers = 3;
-  map::FeatureSet ref, cur;
+  features::FeatureSet ref, cur;
   build(2, ref, cur);  // 2 of 5 wrong: ratio 0.4 > 0.35 but only 2 outliers
   EXPECT_EQ(dynamics::checkObject(cur, T_cur, 3, {{&ref, T_ref, 3}}, cam, scale, params).view, -1)
       << "two outliers are not enough for a moving verdict";
@@ -450,7 +450,7 @@ TEST(DynamicScenes, RealTimeModeDoesNotStackKeyframesWhileMasksAreDue) {
   const int frames = 150;
   for (int i = 0; i < frames; ++i) {
     const double t = i / 30.0;
-    const synth::RenderedView v = synth::renderView(scene.boxesAt(t), scene.cameraPose(t), synth::PinholeIntrinsics{});
+    const synth::RenderedView v = synth::renderView(scene.boxesAt(t), scene.cameraPose(t), camera::Intrinsics{});
     cv::Mat bgr, depth;
     synth::applySensorModel(v, synth::SensorModel{}, 3, static_cast<uint32_t>(i), bgr, depth);
     const auto r = slam.processFrame(bgr, depth, 10.0 + t);  // masks never come: released after 15 frames

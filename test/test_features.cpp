@@ -16,7 +16,7 @@ using namespace geoyolo;
 namespace {
 cv::Mat syntheticGrey(double t = 0.5) {
   const synth::SyntheticScene scene(synth::SceneContent::kSitting, synth::CameraMotion::kXyz, 3);
-  const synth::RenderedView v = synth::renderView(scene.boxesAt(t), scene.cameraPose(t), synth::PinholeIntrinsics{});
+  const synth::RenderedView v = synth::renderView(scene.boxesAt(t), scene.cameraPose(t), camera::Intrinsics{});
   cv::Mat bgr, depth, grey;
   synth::applySensorModel(v, synth::SensorModel{}, 3, 0, bgr, depth);
   cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
@@ -123,7 +123,7 @@ TEST(OrbExtractor, DescriptorsSurviveARotatedImage) {
 }
 
 TEST(Matcher, EpipolarDistanceOnConstructedGeometry) {
-  io::CameraConfig c;
+  camera::CameraConfig c;
   c.fx = c.fy = 500, c.cx = 320, c.cy = 240;
   const camera::PinholeCamera cam(c);
   Eigen::Isometry3d T21 = Eigen::Isometry3d::Identity();

@@ -37,18 +37,18 @@ using geoyolo::test::writeText;
 
 TEST(CameraConfig, LoadsEveryShippedConfig) {
   for (const char* name : {"tum_fr1.yaml", "tum_fr2.yaml", "tum_fr3.yaml", "bonn.yaml", "synthetic.yaml"}) {
-    const io::CameraConfig c = io::loadCameraConfig(configPath(name));
+    const camera::CameraConfig c = io::loadCameraConfig(configPath(name));
     EXPECT_EQ(c.width, 640) << name;
     EXPECT_EQ(c.height, 480) << name;
     EXPECT_GT(c.fx, 500) << name;
-    EXPECT_EQ(c.depth.encoding, io::DepthEncoding::kUInt16Scaled) << name;
+    EXPECT_EQ(c.depth.encoding, camera::DepthEncoding::kUInt16Scaled) << name;
     EXPECT_DOUBLE_EQ(c.depth.factor, 5000.0) << name;
   }
-  const io::CameraConfig fr3 = io::loadCameraConfig(configPath("tum_fr3.yaml"));
+  const camera::CameraConfig fr3 = io::loadCameraConfig(configPath("tum_fr3.yaml"));
   EXPECT_DOUBLE_EQ(fr3.fx, 535.4);
   EXPECT_DOUBLE_EQ(fr3.cy, 247.6);
   EXPECT_FALSE(fr3.hasDistortion());
-  const io::CameraConfig bonn = io::loadCameraConfig(configPath("bonn.yaml"));
+  const camera::CameraConfig bonn = io::loadCameraConfig(configPath("bonn.yaml"));
   EXPECT_TRUE(bonn.hasDistortion());
   EXPECT_DOUBLE_EQ(bonn.distortion[0], 0.039903);
   EXPECT_EQ(bonn.groundtruth_frame, "bonn_marker");
@@ -66,18 +66,31 @@ TEST(CameraConfig, ErrorsNameFileAndKey) {
 
 namespace {
 
-// A shipped config with one line replaced (or a line added under a section).
-std::string editedConfig(const std::string& dir, const std::string& name, const std::string& from,
-                         const std::string& to) {
-  std::ifstream in(configPath("bonn.yaml"));
+std::string readAll(const std::string& path) {
+  std::ifstream in(path);
   std::stringstream text;
   text << in.rdbuf();
-  std::string s = text.str();
-  const size_t at = s.find(from);
+  return text.str();
+}
+
+// A shipped config, bonn.yaml over its base algorithm.yaml, copied to dir as
+// NAME.yaml over NAME_base.yaml with `from` replaced by `to`: in bonn.yaml
+// when it is there, else in the base.
+std::string editedConfig(const std::string& dir, const std::string& name, const std::string& from,
+                         const std::string& to) {
+  std::string top = readAll(configPath("bonn.yaml"));
+  std::string base = readAll(configPath("algorithm.yaml"));
+  const std::string base_line = "base: algorithm.yaml";
+  const size_t b = top.find(base_line);
+  EXPECT_NE(b, std::string::npos) << "bonn.yaml names no base";
+  if (b != std::string::npos) top.replace(b, base_line.size(), "base: " + name + "_base.yaml");
+  std::string& edited = top.find(from) != std::string::npos ? top : base;
+  const size_t at = edited.find(from);
   EXPECT_NE(at, std::string::npos) << from;
-  if (at != std::string::npos) s.replace(at, from.size(), to);
+  if (at != std::string::npos) edited.replace(at, from.size(), to);
+  writeText(dir + "/" + name + "_base.yaml", base);
   const std::string path = dir + "/" + name + ".yaml";
-  writeText(path, s);
+  writeText(path, top);
   return path;
 }
 
@@ -128,6 +141,59 @@ TEST(Config, ValuesOutsideTheirRangeAreErrors) {
   EXPECT_EQ(ok.tracking.min_inliers, 6);
 }
 
+// The algorithm section was copied into five configs: a change had to be
+// made five times. Now each dataset's config holds its camera and what
+// differs, over config/algorithm.yaml.
+TEST(Config, DatasetConfigsHoldTheirCameraAndWhatDiffersOverOneAlgorithmFile) {
+  const system::SlamConfig base_only = system::loadSlamConfig(configPath("tum_fr3.yaml"));
+  for (const char* name : {"bonn.yaml", "synthetic.yaml", "tum_fr1.yaml", "tum_fr2.yaml", "tum_fr3.yaml"}) {
+    const std::string text = readAll(configPath(name));
+    EXPECT_NE(text.find("\nbase: algorithm.yaml"), std::string::npos) << name;
+    EXPECT_EQ(text.find("\norb:"), std::string::npos) << name << " repeats the algorithm settings";
+    EXPECT_EQ(text.find("\ndynamics:"), std::string::npos) << name << " repeats the algorithm settings";
+    EXPECT_NO_THROW(system::loadSlamConfig(configPath(name))) << name;
+  }
+  // What a dataset sets replaces the base; the rest comes from the base.
+  const system::SlamConfig bonn = system::loadSlamConfig(configPath("bonn.yaml"));
+  const system::SlamConfig synthetic = system::loadSlamConfig(configPath("synthetic.yaml"));
+  EXPECT_EQ(base_only.tracking.motion_prior_sigma_m, 0.0);
+  EXPECT_EQ(bonn.tracking.motion_prior_sigma_m, 0.02);
+  EXPECT_EQ(synthetic.tracking.close_depth_m, 4.0);
+  EXPECT_EQ(base_only.tracking.close_depth_m, 3.0);
+  EXPECT_EQ(bonn.orb.n_features, base_only.orb.n_features);
+  EXPECT_EQ(bonn.tracking.dynamics.alpha, base_only.tracking.dynamics.alpha);
+  EXPECT_EQ(bonn.camera.fx, 542.822841);
+}
+
+TEST(Config, ErrorsNameTheFileThatSetTheKeyAndBasesMustExistWithoutCycles) {
+  const std::string dir = makeTempDir("cfg_base");
+  // A typo in the base is reported in the base, one in the top file in the top file.
+  EXPECT_ERROR_WITH(system::loadSlamConfig(editedConfig(dir, "bt", "n_features:", "n_featurs:")),
+                    dir + "/bt_base.yaml orb: unknown key 'n_featurs'");
+  EXPECT_ERROR_WITH(system::loadSlamConfig(editedConfig(dir, "tt", "tracking:\n", "tracking:\n  min_inlier: 5\n")),
+                    dir + "/tt.yaml tracking: unknown key 'min_inlier' (did you mean 'min_inliers'?)");
+  EXPECT_ERROR_WITH(
+      system::loadSlamConfig(editedConfig(dir, "tr", "motion_prior_sigma_m: 0.02", "motion_prior_sigma_m: 20")),
+                    dir + "/tr.yaml tracking: 'motion_prior_sigma_m' is 20, outside 0 .. 10");
+  // A key set in the top file over a bad one in the base: the top file's
+  // value counts. Sections left out (orb, dynamics, ...) read their defaults.
+  writeText(dir + "/over_base.yaml", "tracking:\n  min_inliers: 0\n");
+  writeText(dir + "/over.yaml",
+            "base: over_base.yaml\ncamera: {width: 640, height: 480, fx: 500, fy: 500, cx: 320, cy: 240}\n"
+            "tracking:\n  min_inliers: 12\n");
+  EXPECT_EQ(system::loadSlamConfig(dir + "/over.yaml").tracking.min_inliers, 12);
+  // A missing base, a cycle, a base that is not a file name.
+  writeText(dir + "/nobase.yaml", "base: missing.yaml\n");
+  EXPECT_ERROR_WITH(system::loadSlamConfig(dir + "/nobase.yaml"), "base config not found: " + dir + "/missing.yaml");
+  writeText(dir + "/a.yaml", "base: b.yaml\n");
+  writeText(dir + "/b.yaml", "base: a.yaml\n");
+  EXPECT_ERROR_WITH(system::loadSlamConfig(dir + "/a.yaml"), "'base' chain comes back to itself");
+  writeText(dir + "/list.yaml", "base: [a.yaml, b.yaml]\n");
+  EXPECT_ERROR_WITH(system::loadSlamConfig(dir + "/list.yaml"), "'base' names one config file");
+  writeText(dir + "/scalar.yaml", "base: algorithm.yaml\ntracking: 3\n");
+  EXPECT_ERROR_WITH(system::loadSlamConfig(dir + "/scalar.yaml"), "tracking: the section must be a mapping of keys");
+}
+
 TEST(Depth, Decodes16BitWithFactor) {
   cv::Mat raw(2, 3, CV_16UC1);
   raw.at<uint16_t>(0, 0) = 5000;
@@ -136,14 +202,14 @@ TEST(Depth, Decodes16BitWithFactor) {
   raw.at<uint16_t>(1, 0) = 1000;
   raw.at<uint16_t>(1, 1) = 65535;
   raw.at<uint16_t>(1, 2) = 1;
-  io::DepthSpec tum;  // 16UC1 / 5000
+  camera::DepthSpec tum;  // 16UC1 / 5000
   const cv::Mat m = io::decodeDepth(raw, tum, "t");
   ASSERT_EQ(m.type(), CV_32FC1);
   EXPECT_FLOAT_EQ(m.at<float>(0, 0), 1.0f);
   EXPECT_FLOAT_EQ(m.at<float>(0, 1), 0.0f);
   EXPECT_NEAR(m.at<float>(0, 2), 2.469f, 1e-6);
   EXPECT_NEAR(m.at<float>(1, 1), 13.107f, 1e-4);
-  io::DepthSpec mm{io::DepthEncoding::kUInt16Scaled, 1000.0, 5.0};
+  camera::DepthSpec mm{camera::DepthEncoding::kUInt16Scaled, 1000.0, 5.0};
   const cv::Mat m2 = io::decodeDepth(raw, mm, "t");
   EXPECT_FLOAT_EQ(m2.at<float>(1, 0), 1.0f);
   EXPECT_FLOAT_EQ(m2.at<float>(1, 1), 0.0f) << "beyond max_depth_m must be invalid";
@@ -158,7 +224,7 @@ TEST(Depth, Decodes32FMetresAndInvalidatesNaN) {
   raw.at<float>(0, 1) = std::nanf("");
   raw.at<float>(0, 2) = -1.0f;
   raw.at<float>(0, 3) = INFINITY;
-  const cv::Mat m = io::decodeDepth(raw, {io::DepthEncoding::kFloat32Metres, 1.0, 0.0}, "t");
+  const cv::Mat m = io::decodeDepth(raw, {camera::DepthEncoding::kFloat32Metres, 1.0, 0.0}, "t");
   EXPECT_FLOAT_EQ(m.at<float>(0, 0), 1.25f);
   EXPECT_FLOAT_EQ(m.at<float>(0, 1), 0.0f);
   EXPECT_FLOAT_EQ(m.at<float>(0, 2), 0.0f);
@@ -167,14 +233,14 @@ TEST(Depth, Decodes32FMetresAndInvalidatesNaN) {
 
 TEST(Depth, RejectsTypeThatContradictsTheDeclaredEncoding) {
   const cv::Mat metres(4, 4, CV_32FC1, cv::Scalar(1.0));
-  EXPECT_ERROR_WITH(io::decodeDepth(metres, io::DepthSpec{}, "frame.png"),
+  EXPECT_ERROR_WITH(io::decodeDepth(metres, camera::DepthSpec{}, "frame.png"),
                     "frame.png is CV_32FC1 but the config declares 16UC1");
   const cv::Mat raw16(4, 4, CV_16UC1, cv::Scalar(5000));
-  EXPECT_ERROR_WITH(io::decodeDepth(raw16, {io::DepthEncoding::kFloat32Metres, 1, 0}, "bag"),
+  EXPECT_ERROR_WITH(io::decodeDepth(raw16, {camera::DepthEncoding::kFloat32Metres, 1, 0}, "bag"),
                     "declares 32FC1");
   const cv::Mat colour(4, 4, CV_8UC3);
-  EXPECT_ERROR_WITH(io::decodeDepth(colour, io::DepthSpec{}, "x.png"), "CV_8UC3");
-  EXPECT_ERROR_WITH(io::decodeDepth(cv::Mat(), io::DepthSpec{}, "x.png"), "empty");
+  EXPECT_ERROR_WITH(io::decodeDepth(colour, camera::DepthSpec{}, "x.png"), "CV_8UC3");
+  EXPECT_ERROR_WITH(io::decodeDepth(cv::Mat(), camera::DepthSpec{}, "x.png"), "empty");
 }
 
 TEST(Association, NearestUniqueWithinTolerance) {
@@ -195,7 +261,7 @@ TEST(Association, NearestUniqueWithinTolerance) {
 
 TEST(TumDataset, ReadsBonnCrowdAndStreamsFrames) {
   GEOYOLO_REQUIRE_SHARED("data/rgbd_bonn_crowd_300/rgb.txt");
-  const io::CameraConfig bonn = io::loadCameraConfig(configPath("bonn.yaml"));
+  const camera::CameraConfig bonn = io::loadCameraConfig(configPath("bonn.yaml"));
   io::TumDatasetReader reader(sharedDir() + "/data/rgbd_bonn_crowd_300",
                               {bonn.max_association_dt_s, bonn.depth});
   EXPECT_EQ(reader.size(), 300u);
@@ -229,7 +295,7 @@ TEST(TumDataset, SingleTumFrameDepthIs16BitPng) {
   GEOYOLO_REQUIRE_SHARED("data/tum_single_frame/TUM_depth.png");
   const cv::Mat raw = cv::imread(sharedDir() + "/data/tum_single_frame/TUM_depth.png", cv::IMREAD_UNCHANGED);
   ASSERT_EQ(raw.type(), CV_16UC1);
-  const cv::Mat z = io::decodeDepth(raw, io::DepthSpec{}, "TUM_depth.png");
+  const cv::Mat z = io::decodeDepth(raw, camera::DepthSpec{}, "TUM_depth.png");
   double lo, hi;
   cv::minMaxLoc(z, &lo, &hi, nullptr, nullptr, z > 0);
   EXPECT_GT(lo, 0.2);

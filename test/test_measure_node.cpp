@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
-// rostest of the measure node (DESIGN.md 9): a click in another frame is
+// rostest of the measure node (docs/architecture.md 9): a click in another frame is
 // brought into the map frame through tf and snaps to the static cloud; the
 // distances, markers, the reset service, the CSV and bad clicks.
 #include <geometry_msgs/PointStamped.h>

@@ -18,14 +18,14 @@ using namespace geoyolo;
 
 namespace {
 
-io::CameraConfig testCamera() {
-  io::CameraConfig c;
+camera::CameraConfig testCamera() {
+  camera::CameraConfig c;
   c.width = 640, c.height = 480, c.fx = 525, c.fy = 525, c.cx = 319.5, c.cy = 239.5;
   return c;
 }
 
-map::ScaleInfo testScales() {
-  map::ScaleInfo s;
+features::ScaleInfo testScales() {
+  features::ScaleInfo s;
   s.levels = 8;
   s.scale_factor = 1.2f;
   s.log_scale_factor = std::log(1.2f);
@@ -83,7 +83,7 @@ map::Frame makeFrame(const camera::PinholeCamera& cam, const Eigen::Isometry3d& 
 
 TEST(PoseOptimization, RecoversKnownPoseWithThirtyPercentOutliers) {
   const camera::PinholeCamera cam(testCamera());
-  const map::ScaleInfo scales = testScales();
+  const features::ScaleInfo scales = testScales();
   std::mt19937 rng(5);
   const Eigen::Isometry3d truth = pose(0.1, -0.2, 0.05, 0.3, -0.1, 0.2);
   std::vector<char> is_outlier;
@@ -103,7 +103,7 @@ TEST(PoseOptimization, NonFiniteInputNeverYieldsANaNPose) {
   // Map points with NaN positions (a corrupted map) or a NaN initial pose:
   // the optimizer must keep a finite pose and report no inliers.
   const camera::PinholeCamera cam(testCamera());
-  const map::ScaleInfo scales = testScales();
+  const features::ScaleInfo scales = testScales();
   std::mt19937 rng(6);
   const Eigen::Isometry3d truth = pose(0.1, 0.0, 0.0, 0.1, 0.0, 0.0);
   std::vector<char> is_outlier;
@@ -125,7 +125,7 @@ TEST(PoseOptimization, AMotionPriorHoldsWhatFarPointsLeaveFreeAndYieldsToManyNea
   // along that direction. A constant-velocity prior 5 mm / 0.1 deg from the
   // truth holds it there.
   const camera::PinholeCamera cam(testCamera());
-  const map::ScaleInfo scales = testScales();
+  const features::ScaleInfo scales = testScales();
   const Eigen::Isometry3d truth = pose(0.02, -0.05, 0.01, 0.1, -0.05, 0.3);
   const Eigen::Isometry3d predicted = pose(0.0017, -0.0005, 0.0, 0.004, 0.003, 0.0) * truth;
   optimization::PosePrior prior;
@@ -209,7 +209,7 @@ TEST(ReprojectionJacobians, MatchNumericDifferencesOfTheResidual) {
 
 TEST(LocalBundleAdjustment, ReducesErrorOfAPerturbedProblem) {
   const camera::PinholeCamera cam(testCamera());
-  const map::ScaleInfo scales = testScales();
+  const features::ScaleInfo scales = testScales();
   std::mt19937 rng(11);
   std::normal_distribution<double> g(0, 0.3), perturb(0, 0.02);
   std::uniform_real_distribution<double> ux(20, 620), uy(20, 460), uz(1.5, 4.0);
@@ -224,7 +224,7 @@ TEST(LocalBundleAdjustment, ReducesErrorOfAPerturbedProblem) {
   std::vector<map::MapPointPtr> mps;
   for (size_t i = 0; i < points.size(); ++i) mps.push_back(std::make_shared<map::MapPoint>(i + 1, points[i], nullptr));
   for (size_t k = 0; k < truth.size(); ++k) {
-    map::FeatureSet f;
+    features::FeatureSet f;
     std::vector<map::MapPointPtr> seen;
     for (size_t i = 0; i < points.size(); ++i) {
       const Eigen::Vector3d pc = truth[k] * points[i];

@@ -31,9 +31,10 @@
 
 #include "geoyolo_slam/eval/trajectory_eval.h"
 #include "geoyolo_slam/common/error.h"
-#include "geoyolo_slam/ros/bag_frame_source.h"
+#include "geoyolo_slam/ros/sensor_conversions.h"
 #include "geoyolo_slam/ros/camera_info.h"
 #include "geoyolo_slam/ros/masks_msg.h"
+#include <geoyolo_slam/DenseKeyframe.h>
 #include <geoyolo_slam/Keyframe.h>
 #include <geoyolo_slam/MapUpdate.h>
 #include <geoyolo_slam/ObjectMasks.h>
@@ -98,14 +99,15 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
   std::vector<double> keyframe_stamps;
   std::map<uint16_t, std::array<int, 3>> states;  // label -> unknown, static, moving (keyframes)
   size_t updates = 0, cloud_points = 0;
-  auto kf_sub = nh.subscribe<geoyolo_slam::Keyframe>("geoyolo/keyframe", 100, [&](const geoyolo_slam::KeyframeConstPtr& k) {
-    keyframe_stamps.push_back(k->header.stamp.toSec());
-    EXPECT_EQ(k->rgb.encoding, "bgr8");
-    EXPECT_EQ(k->depth.encoding, "32FC1");
-    EXPECT_EQ(k->descriptors.size(), 32 * k->depths.size());
-    EXPECT_EQ(k->keypoints.size(), 4 * k->depths.size());
-    for (const auto& o : k->objects) ++states[o.label][o.state];
-  });
+  // The dense map's keyframes (their own message: images, pose, objects).
+  auto kf_sub = nh.subscribe<geoyolo_slam::DenseKeyframe>(
+      "geoyolo/keyframe", 100, [&](const geoyolo_slam::DenseKeyframeConstPtr& k) {
+        keyframe_stamps.push_back(k->header.stamp.toSec());
+        EXPECT_EQ(k->rgb.encoding, "bgr8");
+        EXPECT_EQ(k->depth.encoding, "32FC1");
+        EXPECT_EQ(k->rgb.width * k->rgb.height, k->depth.width * k->depth.height);
+        for (const auto& o : k->objects) ++states[o.label][o.state];
+      });
   auto update_sub = nh.subscribe<geoyolo_slam::MapUpdate>("geoyolo/map_update", 100, [&](const geoyolo_slam::MapUpdateConstPtr& u) {
     EXPECT_EQ(u->keyframe_ids.size(), u->keyframe_poses.size());
     EXPECT_EQ(u->point_positions.size(), 3 * u->point_ids.size());
@@ -121,14 +123,15 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
   auto tracking_kf_sub = nh.subscribe<geoyolo_slam::Keyframe>(
       "geoyolo/tracking/keyframe", 1000, [&](const geoyolo_slam::KeyframeConstPtr& k) {
         sent_keyframes.insert(k->id);
-        EXPECT_EQ(k->rgb.data.size(), 0u) << "no images to local mapping";
+        EXPECT_EQ(k->descriptors.size(), 32 * k->depths.size());
+        EXPECT_EQ(k->keypoints.size(), 4 * k->depths.size());
         EXPECT_EQ(k->map_point_ids.size(), k->depths.size());
         EXPECT_EQ(k->new_point_positions.size(), 3 * k->new_point_ids.size());
         EXPECT_EQ(k->status_flags.size(), k->status_point_ids.size());
       });
   auto replica_update_sub = nh.subscribe<geoyolo_slam::MapUpdate>(
       "geoyolo/map_update", 1000, [&](const geoyolo_slam::MapUpdateConstPtr& u) {
-        if (u->processed_keyframe_id == 0) return;
+        EXPECT_NE(u->processed_keyframe_id, 0u) << "an update names the keyframe it answers";
         answered_keyframes.insert(u->processed_keyframe_id);
         EXPECT_EQ(u->sync_point_descriptors.size(), 32 * u->sync_point_ids.size());
         replica_points += u->sync_point_ids.size();
@@ -163,7 +166,7 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
   // take them at start (here they agree with config/synthetic.yaml).
   auto info_pub = nh.advertise<sensor_msgs::CameraInfo>("camera/rgb/camera_info", 1, true);
   {
-    const synth::PinholeIntrinsics k{};
+    const camera::Intrinsics k{};
     sensor_msgs::CameraInfo info;
     info.header.frame_id = "camera";
     info.width = static_cast<uint32_t>(k.width), info.height = static_cast<uint32_t>(k.height);
@@ -238,7 +241,7 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
     cv::parallel_for_(cv::Range(0, frames), [&](const cv::Range& r) {
       for (int i = r.start; i < r.end; ++i)
         views[static_cast<size_t>(i)] =
-            synth::renderView(scene.boxesAt(i / 30.0), scene.cameraPose(i / 30.0), synth::PinholeIntrinsics{});
+            synth::renderView(scene.boxesAt(i / 30.0), scene.cameraPose(i / 30.0), camera::Intrinsics{});
     });
   }
   io::Trajectory gt;
@@ -248,7 +251,7 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
     const double t = i / 30.0;
     const ros::Time stamp(1700000000.0 + t);
     const synth::RenderedView v = live ? views[static_cast<size_t>(i)]
-                                       : synth::renderView(scene.boxesAt(t), scene.cameraPose(t), synth::PinholeIntrinsics{});
+                                       : synth::renderView(scene.boxesAt(t), scene.cameraPose(t), camera::Intrinsics{});
     cv::Mat bgr, depth;
     synth::applySensorModel(v, synth::SensorModel{}, 1, static_cast<uint32_t>(i), bgr, depth);
     depth.setTo(std::numeric_limits<float>::quiet_NaN(), depth == 0);
@@ -404,7 +407,7 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
 // cannot be a camera's is refused.
 TEST(RosGraph, CameraInfoReplacesTheConfigsIntrinsics) {
   ros::NodeHandle nh;
-  io::CameraConfig config;
+  camera::CameraConfig config;
   config.fx = 525, config.fy = 525, config.cx = 319.5, config.cy = 239.5;
   const std::string ns = "/geoyolo_test_camera_info_" + std::to_string(::getpid());
   auto publishInfo = [&](const std::string& topic, double fx, double cx) {
@@ -417,13 +420,13 @@ TEST(RosGraph, CameraInfoReplacesTheConfigsIntrinsics) {
     return pub;
   };
   const auto good = publishInfo(ns + "/good", 600.0, 330.0);
-  const io::CameraConfig got = ros_io::resolveCamera(nh, ns + "/good", config, 10.0, "test");
+  const camera::CameraConfig got = ros_io::resolveCamera(nh, ns + "/good", config, 10.0, "test");
   EXPECT_EQ(got.fx, 600.0);
   EXPECT_EQ(got.fy, 600.0);
   EXPECT_EQ(got.cx, 330.0);
   EXPECT_EQ(got.cy, 250.0);
   const ros::WallTime t0 = ros::WallTime::now();
-  const io::CameraConfig none = ros_io::resolveCamera(nh, ns + "/nobody", config, 0.5, "test");
+  const camera::CameraConfig none = ros_io::resolveCamera(nh, ns + "/nobody", config, 0.5, "test");
   EXPECT_EQ(none.fx, 525.0);
   EXPECT_GE((ros::WallTime::now() - t0).toSec(), 0.45) << "it waited for one";
   EXPECT_EQ(ros_io::resolveCamera(nh, ns + "/good", config, 0.0, "test").fx, 525.0) << "wait 0: not read";

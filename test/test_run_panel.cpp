@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
-// rostest of the rviz run panel (DESIGN.md 9, run control), offscreen: it
+// rostest of the rviz run panel (docs/architecture.md 9, run control), offscreen: it
 // follows a run's progress and the measure node's picks, refuses bad
 // requests with a message, and starts, follows and ends a real run.
 #include <geometry_msgs/PointStamped.h>

@@ -36,7 +36,7 @@ synth::SyntheticScene sceneNamed(const std::string& scenario, uint32_t seed = 1)
 /// Renders frame i of a scenario (30 fps) with the sensor model.
 void renderFrame(const synth::SyntheticScene& scene, int i, cv::Mat& bgr, cv::Mat& depth) {
   const double t = i / 30.0;
-  const synth::RenderedView v = synth::renderView(scene.boxesAt(t), scene.cameraPose(t), synth::PinholeIntrinsics{});
+  const synth::RenderedView v = synth::renderView(scene.boxesAt(t), scene.cameraPose(t), camera::Intrinsics{});
   synth::applySensorModel(v, synth::SensorModel{}, 1, static_cast<uint32_t>(i), bgr, depth);
 }
 
@@ -60,7 +60,7 @@ RunOutcome runSynthetic(const std::string& scenario, int frames, system::Mapping
   for (int i = 0; i < frames; ++i) {
     if (dropped && dropped(i)) continue;
     const double t = i / 30.0;
-    const synth::RenderedView v = synth::renderView(scene.boxesAt(t), scene.cameraPose(t), synth::PinholeIntrinsics{});
+    const synth::RenderedView v = synth::renderView(scene.boxesAt(t), scene.cameraPose(t), camera::Intrinsics{});
     cv::Mat bgr, depth;
     synth::applySensorModel(v, synth::SensorModel{}, 1, static_cast<uint32_t>(i), bgr, depth);
     const auto r = slam.processFrame(bgr, depth, 100.0 + t);
@@ -324,7 +324,7 @@ TEST(Slam, InRealTimeANewMapAfterALossWaitsForItsFramesMasks) {
 }
 
 TEST(MapPointCulling, RecentPointRules) {
-  map::FeatureSet none;
+  features::FeatureSet none;
   none.keypoints.resize(2);
   auto kf1 = std::make_shared<map::KeyFrame>(1, 1, 0.0, none, std::vector<map::MapPointPtr>(2), Eigen::Isometry3d::Identity());
   auto kf2 = std::make_shared<map::KeyFrame>(2, 5, 0.2, none, std::vector<map::MapPointPtr>(2), Eigen::Isometry3d::Identity());

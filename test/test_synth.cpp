@@ -26,7 +26,7 @@ SyntheticScene walkingScene(synth::CameraMotion motion = synth::CameraMotion::kX
   return SyntheticScene(synth::SceneContent::kWalking, motion, 1);
 }
 
-Eigen::Vector3d rayWorld(const Eigen::Isometry3d& T_wc, const synth::PinholeIntrinsics& K, int u, int v) {
+Eigen::Vector3d rayWorld(const Eigen::Isometry3d& T_wc, const camera::Intrinsics& K, int u, int v) {
   return T_wc.rotation() * Eigen::Vector3d((u - K.cx) / K.fx, (v - K.cy) / K.fy, 1.0);
 }
 
@@ -47,7 +47,7 @@ TEST(Scenario, ParsesNamesAndRejectsUnknown) {
 
 TEST(Renderer, DepthLiesOnTheFloorAndBackWallPlanes) {
   const SyntheticScene scene = walkingScene();
-  const synth::PinholeIntrinsics K;
+  const camera::Intrinsics K;
   for (double t : {0.0, 2.5, 7.0}) {
     const Eigen::Isometry3d T = scene.cameraPose(t);
     const synth::RenderedView v = synth::renderView(scene.boxesAt(t), T, K);
@@ -82,14 +82,14 @@ TEST(Renderer, DepthLiesOnTheFloorAndBackWallPlanes) {
 
 TEST(Renderer, SensorDepthBackProjectsOntoTheFloorWithinKinectNoise) {
   const SyntheticScene scene(synth::SceneContent::kEmpty, synth::CameraMotion::kRpy, 4);
-  const synth::PinholeIntrinsics K;
+  const camera::Intrinsics K;
   const double t = 1.3;
   const Eigen::Isometry3d T = scene.cameraPose(t);
   const synth::RenderedView v = synth::renderView(scene.boxesAt(t), T, K);
   cv::Mat bgr, depth;
   synth::applySensorModel(v, synth::SensorModel{}, 4, 39, bgr, depth);
   // Through the 16-bit PNG encoding, as written to disk.
-  const cv::Mat decoded = io::decodeDepth(io::encodeDepth16(depth, 5000.0), io::DepthSpec{}, "synthetic");
+  const cv::Mat decoded = io::decodeDepth(io::encodeDepth16(depth, 5000.0), camera::DepthSpec{}, "synthetic");
   int n = 0, within = 0;
   double sum_sq_norm = 0;
   for (int r = 0; r < K.height; r += 2) {
@@ -115,7 +115,7 @@ TEST(Renderer, SensorDepthBackProjectsOntoTheFloorWithinKinectNoise) {
 
 TEST(Renderer, HolesConcentrateAtObjectBordersAndFarRange) {
   const SyntheticScene scene = walkingScene();
-  const synth::PinholeIntrinsics K;
+  const camera::Intrinsics K;
   const synth::RenderedView v = synth::renderView(scene.boxesAt(1.0), scene.cameraPose(1.0), K);
   cv::Mat bgr, depth;
   synth::applySensorModel(v, synth::SensorModel{}, 1, 30, bgr, depth);
@@ -143,7 +143,7 @@ TEST(Renderer, HolesConcentrateAtObjectBordersAndFarRange) {
 
 TEST(Renderer, MasksCoverTheProjectedObjects) {
   const SyntheticScene scene = walkingScene(synth::CameraMotion::kStatic);
-  const synth::PinholeIntrinsics K;
+  const camera::Intrinsics K;
   int checked = 0;
   for (double t = 0.0; t < 10.0; t += 0.5) {
     const Eigen::Isometry3d T = scene.cameraPose(t);
@@ -227,7 +227,7 @@ TEST(Scene, MotionFlagsFollowTheScript) {
 
 TEST(Renderer, TextureGivesOrbFeaturesEverywhere) {
   const SyntheticScene scene = walkingScene();
-  const synth::PinholeIntrinsics K;
+  const camera::Intrinsics K;
   const synth::RenderedView v = synth::renderView(scene.boxesAt(0.0), scene.cameraPose(0.0), K);
   cv::Mat bgr, depth, grey;
   synth::applySensorModel(v, synth::SensorModel{}, 1, 0, bgr, depth);
@@ -253,7 +253,7 @@ TEST(Sequence, WritesTumLayoutThatReadsBack) {
   const auto summary = synth::generateSequence(o);
   EXPECT_EQ(summary.frames, 6);
   EXPECT_GT(summary.mean_valid_depth_fraction, 0.8);
-  const io::CameraConfig cam = io::loadCameraConfig(test::configPath("synthetic.yaml"));
+  const camera::CameraConfig cam = io::loadCameraConfig(test::configPath("synthetic.yaml"));
   io::TumDatasetReader reader(dir, {cam.max_association_dt_s, cam.depth});
   ASSERT_EQ(reader.size(), 6u);
   ASSERT_EQ(reader.groundtruth().size(), 6u);

@@ -28,7 +28,7 @@ using namespace geoyolo;
 namespace {
 
 // A synthetic sequence of `frames` frames in dir/seq, read with `cam`'s settings.
-io::TumDatasetReader syntheticReader(const std::string& dir, int frames, const io::CameraConfig& cam) {
+io::TumDatasetReader syntheticReader(const std::string& dir, int frames, const camera::CameraConfig& cam) {
   synth::SequenceOptions o;
   o.frames = frames;
   o.out_dir = dir + "/seq";
@@ -40,7 +40,7 @@ io::TumDatasetReader syntheticReader(const std::string& dir, int frames, const i
 
 TEST(ToBag, SyntheticSequenceInTumLayout) {
   const std::string dir = test::makeTempDir("bag");
-  const io::CameraConfig cam = io::loadCameraConfig(test::configPath("synthetic.yaml"));
+  const camera::CameraConfig cam = io::loadCameraConfig(test::configPath("synthetic.yaml"));
   const io::TumDatasetReader reader = syntheticReader(dir, 5, cam);
   const std::string bag_path = dir + "/seq.bag";
   const auto s = ros_io::writeTumBag(reader, cam, bag_path);
@@ -104,7 +104,7 @@ TEST(ToBag, SyntheticSequenceInTumLayout) {
 
 TEST(ToBag, UnwritablePathAndWrongImageSize) {
   const std::string dir = test::makeTempDir("bagbad");
-  io::CameraConfig cam = io::loadCameraConfig(test::configPath("synthetic.yaml"));
+  camera::CameraConfig cam = io::loadCameraConfig(test::configPath("synthetic.yaml"));
   const io::TumDatasetReader reader = syntheticReader(dir, 2, cam);
   EXPECT_THROW(ros_io::writeTumBag(reader, cam, "/proc/geoyolo/x.bag"), Error);
   cam.width = 320;
@@ -139,42 +139,42 @@ std::string commandOutput(const std::string& command) {
 // wrapper picks the config whose camera matches the bag's.
 TEST(ToBag, CameraInfoOfTheBagWinsOverAGuessedConfig) {
   const std::string dir = test::makeTempDir("baginfo");
-  const io::CameraConfig bonn = io::loadCameraConfig(test::configPath("bonn.yaml"));
+  const camera::CameraConfig bonn = io::loadCameraConfig(test::configPath("bonn.yaml"));
   const io::TumDatasetReader reader = syntheticReader(dir, 2, bonn);
   const std::string bag = dir + "/crowd.bag";
   ros_io::writeTumBag(reader, bonn, bag);
 
   const ros_io::BagFrameSource source(bag, 0.02);
-  const io::RecordedCamera* recorded = source.recordedCamera();
+  const camera::RecordedCamera* recorded = source.recordedCamera();
   ASSERT_NE(recorded, nullptr);
   EXPECT_DOUBLE_EQ(recorded->fx, bonn.fx);
   EXPECT_DOUBLE_EQ(recorded->cy, bonn.cy);
   EXPECT_DOUBLE_EQ(recorded->distortion[0], bonn.distortion[0]);
-  io::CameraConfig guessed = io::loadCameraConfig(test::configPath("tum_fr3.yaml"));
-  const std::string warning = io::adoptRecordedCamera(guessed, *recorded);
+  camera::CameraConfig guessed = io::loadCameraConfig(test::configPath("tum_fr3.yaml"));
+  const std::string warning = camera::adoptRecordedCamera(guessed, *recorded);
   EXPECT_NE(warning.find("disagrees with config 'tum_fr3'"), std::string::npos) << warning;
   EXPECT_NE(warning.find("fx 542.82"), std::string::npos) << warning;
   EXPECT_DOUBLE_EQ(guessed.fx, bonn.fx);
   EXPECT_DOUBLE_EQ(guessed.distortion[0], bonn.distortion[0]);
-  EXPECT_EQ(io::adoptRecordedCamera(guessed, *recorded), "") << "the same camera again: no warning";
+  EXPECT_EQ(camera::adoptRecordedCamera(guessed, *recorded), "") << "the same camera again: no warning";
 
   // The driver defaults keep the config's calibration.
-  io::RecordedCamera openni = *recorded;
+  camera::RecordedCamera openni = *recorded;
   openni.fx = openni.fy = 525.0, openni.cx = 319.5, openni.cy = 239.5;
   openni.distortion = {};
-  io::CameraConfig fr1 = io::loadCameraConfig(test::configPath("tum_fr1.yaml"));
-  EXPECT_NE(io::adoptRecordedCamera(fr1, openni).find("uncalibrated OpenNI defaults"), std::string::npos);
+  camera::CameraConfig fr1 = io::loadCameraConfig(test::configPath("tum_fr1.yaml"));
+  EXPECT_NE(camera::adoptRecordedCamera(fr1, openni).find("uncalibrated OpenNI defaults"), std::string::npos);
   EXPECT_DOUBLE_EQ(fr1.fx, 517.306408);
   // Recorded intrinsics that are no camera's are an error, not adopted.
-  io::RecordedCamera bad = *recorded;
+  camera::RecordedCamera bad = *recorded;
   bad.cx = 99999;
-  EXPECT_THROW(io::adoptRecordedCamera(fr1, bad), Error);
+  EXPECT_THROW(camera::adoptRecordedCamera(fr1, bad), Error);
 
   const std::string script = std::string(GEOYOLO_SCRIPTS_DIR) + "/config_for_bag.py";
   const std::string chosen = commandOutput("/usr/bin/python3 " + script + " " + bag + " " + GEOYOLO_CONFIG_DIR);
   EXPECT_NE(chosen.find("/bonn.yaml"), std::string::npos) << chosen;
   // A synthetic sequence's camera is the OpenNI default: the name decides.
-  const io::CameraConfig synthetic = io::loadCameraConfig(test::configPath("synthetic.yaml"));
+  const camera::CameraConfig synthetic = io::loadCameraConfig(test::configPath("synthetic.yaml"));
   ros_io::writeTumBag(reader, synthetic, dir + "/synthetic.bag");
   EXPECT_EQ(commandOutput("/usr/bin/python3 " + script + " " + dir + "/synthetic.bag " + GEOYOLO_CONFIG_DIR), "");
 }
@@ -189,7 +189,7 @@ TEST(Messages, KeyframeImagesComeBackRawAndCompressed) {
   cv::rectangle(labels, {100, 100, 80, 120}, cv::Scalar(3), cv::FILLED);
   size_t raw_bytes = 0;
   for (const bool compressed : {false, true}) {
-    geoyolo_slam::Keyframe m;
+    geoyolo_slam::DenseKeyframe m;
     m.header.stamp = ros::Time(f.stamp);
     ros_io::setKeyframeImages(m, f.bgr, f.depth_m, labels, compressed);
     const size_t bytes = ros::serialization::serializationLength(m);
@@ -210,7 +210,7 @@ TEST(Messages, KeyframeImagesComeBackRawAndCompressed) {
                 compressed ? "compressed" : "raw", bytes, max_depth_error, mean_colour_error);
     if (compressed) {
       EXPECT_LT(bytes * 4, raw_bytes) << "compressed is at least 4x smaller";
-      geoyolo_slam::Keyframe bad = m;
+      geoyolo_slam::DenseKeyframe bad = m;
       bad.depth_compressed.format = "png 16UC1 cm";
       EXPECT_THROW(ros_io::keyframeImagesOf(bad), Error);
       bad = m;

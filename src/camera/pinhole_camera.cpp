@@ -5,7 +5,7 @@
 
 namespace geoyolo::camera {
 
-PinholeCamera::PinholeCamera(const io::CameraConfig& c)
+PinholeCamera::PinholeCamera(const camera::CameraConfig& c)
     : fx_(c.fx), fy_(c.fy), cx_(c.cx), cy_(c.cy), bf_(0.0), width_(c.width), height_(c.height) {
   // 4 cm virtual baseline, close to the Kinect's projector-camera baseline.
   bf_ = 0.04 * c.fx;

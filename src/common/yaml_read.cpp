@@ -7,8 +7,8 @@
 namespace geoyolo::yaml {
 
 const std::vector<std::string>& knownSections() {
-  static const std::vector<std::string> names = {"camera", "depth",    "dataset", "orb",
-                                                 "tracking", "dynamics", "mapping", "dense"};
+  static const std::vector<std::string> names = {"camera",   "depth",    "dataset", "orb",  "tracking",
+                                                 "dynamics", "mapping", "dense",   "base"};
   return names;
 }
 
@@ -49,7 +49,11 @@ std::string nearestName(const std::string& name, const std::vector<std::string>&
   return best;
 }
 
-YAML::Node loadConfigFile(const std::string& path) {
+namespace {
+
+constexpr int kMaxBaseDepth = 8;
+
+YAML::Node loadOneFile(const std::string& path) {
   if (!std::filesystem::is_regular_file(path)) throw Error("config file not found: " + path);
   YAML::Node root;
   try {
@@ -65,15 +69,74 @@ YAML::Node loadConfigFile(const std::string& path) {
     if (std::find(known.begin(), known.end(), name) == known.end()) {
       throw Error(unknownMessage(path, "section", name, known));
     }
+    if (name == "base") {
+      if (!kv.second.IsScalar()) throw Error(path + ": 'base' names one config file");
+    } else if (!kv.second.IsNull() && !kv.second.IsMap()) {
+      throw Error(path + " " + name + ": the section must be a mapping of keys");
+    }
   }
   return root;
 }
 
-Section::Section(const YAML::Node& root, const std::string& name, const std::string& path)
-    : where_(path + " " + name) {
-  if (root && root.IsMap()) node_ = root[name];
-  if (node_ && node_.IsNull()) node_ = YAML::Node();  // `orb:` with nothing under it
-  if (node_ && !node_.IsMap()) throw Error(where_ + ": the section must be a mapping of keys");
+// The file's bases first, then its own keys over them.
+void mergeInto(ConfigFile& out, const std::string& path, std::vector<std::string>& chain) {
+  const std::string canonical = std::filesystem::weakly_canonical(path).string();
+  if (std::find(chain.begin(), chain.end(), canonical) != chain.end()) {
+    throw Error(path + ": its 'base' chain comes back to itself");
+  }
+  if (static_cast<int>(chain.size()) >= kMaxBaseDepth) throw Error(path + ": more than 8 bases deep");
+  chain.push_back(canonical);
+  const YAML::Node root = loadOneFile(path);
+  if (!root.IsMap()) return;
+  if (root["base"]) {
+    const std::filesystem::path base(root["base"].as<std::string>());
+    const std::filesystem::path resolved = base.is_absolute() ? base : std::filesystem::path(path).parent_path() / base;
+    if (!std::filesystem::is_regular_file(resolved)) {
+      throw Error(path + ": base config not found: " + resolved.string());
+    }
+    mergeInto(out, resolved.string(), chain);
+  }
+  for (const auto& section : root) {
+    const std::string name = section.first.as<std::string>();
+    if (name == "base") continue;
+    // (No assignment to a Node that refers to one: yaml-cpp would overwrite what it refers to.)
+    if (!out.root[name].IsMap()) out.root[name] = YAML::Node(YAML::NodeType::Map);
+    YAML::Node merged = out.root[name];
+    if (section.second.IsNull()) continue;
+    for (const auto& kv : section.second) {
+      const std::string key = kv.first.as<std::string>();
+      merged[key] = kv.second;
+      out.origin[name + "/" + key] = path;
+    }
+  }
+}
+
+}  // namespace
+
+const std::string& ConfigFile::fileOf(const std::string& section, const std::string& key) const {
+  const auto it = origin.find(section + "/" + key);
+  return it == origin.end() ? path : it->second;
+}
+
+ConfigFile loadConfigFile(const std::string& path) {
+  ConfigFile file;
+  file.path = path;
+  file.root = YAML::Node(YAML::NodeType::Map);
+  std::vector<std::string> chain;
+  mergeInto(file, path, chain);
+  return file;
+}
+
+Section::Section(const ConfigFile& file, const std::string& name)
+    : file_(&file), name_(name), where_(file.path + " " + name) {
+  const YAML::Node& root = file.root;
+  if (!root.IsMap()) return;
+  // A section the file leaves out (a zombie node: assigning it would throw)
+  // or leaves empty (`orb:` with nothing under it) reads its defaults.
+  const YAML::Node section = root[name];
+  if (!section || section.IsNull()) return;
+  if (!section.IsMap()) throw Error(where_ + ": the section must be a mapping of keys");
+  node_.reset(section);
 }
 
 bool Section::has(const char* key) {
@@ -87,7 +150,7 @@ void Section::finish() const {
   for (const auto& kv : node_) {
     const std::string key = kv.first.as<std::string>();
     if (std::find(known_.begin(), known_.end(), key) == known_.end()) {
-      throw Error(unknownMessage(where_, "key", key, known_));
+      throw Error(unknownMessage(whereKey(key), "key", key, known_));
     }
   }
 }

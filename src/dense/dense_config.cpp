@@ -7,8 +7,8 @@ namespace geoyolo::dense {
 
 DenseParams loadDenseParams(const std::string& yaml_path) {
   DenseParams p;
-  const YAML::Node root = yaml::loadConfigFile(yaml_path);
-  yaml::Section d(root, "dense", yaml_path);
+  const yaml::ConfigFile file = yaml::loadConfigFile(yaml_path);
+  yaml::Section d(file, "dense");
   const std::string& w = d.where();
   d.read("remove_moving", p.remove_moving);
   d.read("restore", p.restore);
@@ -41,23 +41,10 @@ DenseParams loadDenseParams(const std::string& yaml_path) {
   return p;
 }
 
-Intrinsics intrinsicsOf(const io::CameraConfig& c) {
-  Intrinsics k;
+camera::Intrinsics intrinsicsOf(const camera::CameraConfig& c) {
+  camera::Intrinsics k;
   k.width = c.width, k.height = c.height, k.fx = c.fx, k.fy = c.fy, k.cx = c.cx, k.cy = c.cy;
   return k;
-}
-
-DenseKeyFrameInput keyFrameInput(const tracking::TrackingResult& r, double stamp, const cv::Mat& bgr,
-                                 const cv::Mat& depth_m, const cv::Mat& labels) {
-  DenseKeyFrameInput in;
-  in.id = r.keyframe_id;
-  in.stamp = stamp;
-  in.T_wc = r.T_wc;
-  in.bgr = bgr;
-  in.depth_m = depth_m;
-  in.labels = labels;
-  in.objects = r.objects;
-  return in;
 }
 
 }  // namespace geoyolo::dense

@@ -25,7 +25,7 @@ bool insideBox(const synth::Box& box, const Eigen::Vector3d& p, double margin) {
 
 DenseMetrics evaluateSyntheticMap(const Cloud& cloud, const synth::SyntheticScene& scene,
                                   const std::vector<double>& frame_times, const std::vector<double>& keyframe_times,
-                                  const synth::PinholeIntrinsics& K, const DenseEvalOptions& o) {
+                                  const camera::Intrinsics& K, const DenseEvalOptions& o) {
   DenseMetrics m;
   m.points = cloud.size();
   std::set<uint16_t> moving;

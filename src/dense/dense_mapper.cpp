@@ -59,7 +59,7 @@ void commit(const std::string& tmp, const std::string& path) {
 
 }  // namespace
 
-DenseMapper::DenseMapper(const Intrinsics& K, const DenseParams& params)
+DenseMapper::DenseMapper(const camera::Intrinsics& K, const DenseParams& params)
     : K_(K), params_(params), frozen_(std::make_shared<Cloud>()), cached_(std::make_shared<Cloud>()) {
   if (params_.voxel_m <= 0 || params_.octomap_resolution_m <= 0 || params_.pixel_step < 1)
     throw Error("dense mapping: voxel_m, octomap_resolution_m and pixel_step must be positive");

@@ -192,7 +192,7 @@ size_t interpolateHoles(cv::Mat& bgr, cv::Mat& depth_m, const cv::Mat& hole, dou
 
 RestoredImage restoreKeyFrame(const cv::Mat& bgr, const cv::Mat& depth_m, const cv::Mat& removed,
                               const Eigen::Isometry3d& T_wc, const std::vector<RestorationSource>& sources,
-                              const Intrinsics& K, const RestorationParams& params) {
+                              const camera::Intrinsics& K, const RestorationParams& params) {
   checkImages(bgr, depth_m, removed, "keyframe");
   RestoredImage r;
   r.bgr = bgr.clone();

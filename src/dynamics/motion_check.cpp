@@ -52,7 +52,7 @@ namespace {
 
 /// Mutual-best descriptor matches (<= kDistLow bits, ratio 0.8) between the
 /// current features `own` and the reference view's features of the object.
-void matchObject(const map::FeatureSet& cur, const std::vector<size_t>& own, const map::FeatureSet& rf,
+void matchObject(const features::FeatureSet& cur, const std::vector<size_t>& own, const features::FeatureSet& rf,
                  uint16_t ref_label, const std::vector<float>& level_scale, const MotionCheckParams& params,
                  std::vector<Correspondence>& matches) {
   matches.clear();
@@ -93,7 +93,7 @@ void matchObject(const map::FeatureSet& cur, const std::vector<size_t>& own, con
 
 }  // namespace
 
-ObjectDecision checkObject(const map::FeatureSet& cur, const Eigen::Isometry3d& T_cw, uint16_t label,
+ObjectDecision checkObject(const features::FeatureSet& cur, const Eigen::Isometry3d& T_cw, uint16_t label,
                            const std::vector<ReferenceView>& views, const camera::PinholeCamera& cam,
                            const std::vector<float>& level_scale, const MotionCheckParams& params,
                            bool keep_residuals) {
@@ -137,6 +137,11 @@ double updateMovingProbability(double belief, bool observed_dynamic, double alph
   const double num = p_given_dynamic * belief;
   const double den = num + p_given_static * (1.0 - belief);
   return den > 0 ? num / den : belief;
+}
+
+void observeMotion(map::MapPoint& point, bool observed_dynamic, double alpha, double beta, double threshold) {
+  const double belief = updateMovingProbability(point.movingProbability(), observed_dynamic, alpha, beta);
+  point.setMovingBelief(belief, belief > threshold);
 }
 
 }  // namespace geoyolo::dynamics

@@ -338,8 +338,8 @@ void OrbExtractor::extract(const cv::Mat& grey, std::vector<cv::KeyPoint>& keypo
   }
 }
 
-map::ScaleInfo OrbExtractor::scaleInfo() const {
-  map::ScaleInfo s;
+features::ScaleInfo OrbExtractor::scaleInfo() const {
+  features::ScaleInfo s;
   s.levels = params_.n_levels;
   s.scale_factor = static_cast<float>(params_.scale_factor);
   s.log_scale_factor = static_cast<float>(std::log(params_.scale_factor));

@@ -12,19 +12,19 @@ std::string cvTypeName(int type) {
   return std::string("CV_") + depths[CV_MAT_DEPTH(type)] + "C" + std::to_string(CV_MAT_CN(type));
 }
 
-cv::Mat decodeDepth(const cv::Mat& raw, const DepthSpec& spec, const std::string& source) {
+cv::Mat decodeDepth(const cv::Mat& raw, const camera::DepthSpec& spec, const std::string& source) {
   if (raw.empty()) throw Error("depth image " + source + " is empty");
-  const int expected = spec.encoding == DepthEncoding::kUInt16Scaled ? CV_16UC1 : CV_32FC1;
+  const int expected = spec.encoding == camera::DepthEncoding::kUInt16Scaled ? CV_16UC1 : CV_32FC1;
   if (raw.type() != expected) {
     throw Error("depth image " + source + " is " + cvTypeName(raw.type()) +
                 " but the config declares " + toString(spec.encoding) +
-                (spec.encoding == DepthEncoding::kUInt16Scaled
+                (spec.encoding == camera::DepthEncoding::kUInt16Scaled
                      ? " (factor " + std::to_string(static_cast<int>(spec.factor)) + ")"
                      : std::string(" (metres)")));
   }
   const float max_m = spec.max_depth_m > 0 ? static_cast<float>(spec.max_depth_m) : INFINITY;
   cv::Mat out(raw.size(), CV_32FC1);
-  if (spec.encoding == DepthEncoding::kUInt16Scaled) {
+  if (spec.encoding == camera::DepthEncoding::kUInt16Scaled) {
     const float scale = static_cast<float>(1.0 / spec.factor);
     for (int r = 0; r < raw.rows; ++r) {
       const uint16_t* in = raw.ptr<uint16_t>(r);

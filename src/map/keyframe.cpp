@@ -7,7 +7,7 @@ namespace geoyolo::map {
 
 bool KeyFrameIdLess::operator()(const KeyFrame* a, const KeyFrame* b) const { return a->id() < b->id(); }
 
-KeyFrame::KeyFrame(uint64_t id, uint64_t frame_id, double stamp, FeatureSet features,
+KeyFrame::KeyFrame(uint64_t id, uint64_t frame_id, double stamp, features::FeatureSet features,
                    std::vector<MapPointPtr> map_points, const Eigen::Isometry3d& T_cw)
     : id_(id), frame_id_(frame_id), stamp_(stamp), features_(std::move(features)),
       map_points_(std::move(map_points)), T_cw_(T_cw), anchor_(id == 1) {}

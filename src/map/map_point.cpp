@@ -4,7 +4,6 @@
 #include <algorithm>
 #include <cmath>
 
-#include "geoyolo_slam/dynamics/motion_check.h"
 #include "geoyolo_slam/features/orb_extractor.h"
 #include "geoyolo_slam/map/keyframe.h"
 
@@ -71,7 +70,7 @@ void MapPoint::computeDistinctiveDescriptor() {
   std::copy(descs[best], descs[best] + 32, descriptor_.ptr<uint8_t>());
 }
 
-void MapPoint::updateNormalAndDepth(const ScaleInfo& scales) {
+void MapPoint::updateNormalAndDepth(const features::ScaleInfo& scales) {
   if (observations_.empty() || !reference_) return;
   Eigen::Vector3d normal = Eigen::Vector3d::Zero();
   for (const auto& [kf, idx] : observations_) normal += (position_ - kf->cameraCenter()).normalized();
@@ -84,22 +83,17 @@ void MapPoint::updateNormalAndDepth(const ScaleInfo& scales) {
   min_distance_ = max_distance_ / scales.scale[static_cast<size_t>(scales.levels - 1)];
 }
 
-void MapPoint::observeMotion(bool dynamic, double alpha, double beta, double threshold) {
-  moving_probability_ = dynamics::updateMovingProbability(moving_probability_, dynamic, alpha, beta);
-  excluded_ = moving_probability_ > threshold;
-}
-
 void MapPoint::setDescriptor(const uint8_t* d) {
   descriptor_.create(1, 32, CV_8U);
   std::copy(d, d + 32, descriptor_.ptr<uint8_t>());
 }
 
-void MapPoint::setDistanceRange(float distance, int level, const ScaleInfo& scales) {
+void MapPoint::setDistanceRange(float distance, int level, const features::ScaleInfo& scales) {
   max_distance_ = distance * scales.scale[static_cast<size_t>(level)];
   min_distance_ = max_distance_ / scales.scale[static_cast<size_t>(scales.levels - 1)];
 }
 
-int MapPoint::predictLevel(float distance, const ScaleInfo& scales) const {
+int MapPoint::predictLevel(float distance, const features::ScaleInfo& scales) const {
   const float ratio = max_distance_ / std::max(distance, 1e-6f);
   const int level = static_cast<int>(std::ceil(std::log(ratio) / scales.log_scale_factor));
   return std::clamp(level, 0, scales.levels - 1);

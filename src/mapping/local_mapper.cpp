@@ -33,7 +33,7 @@ bool triangulate(const Eigen::Vector3d& x1, const Eigen::Vector3d& x2, const Eig
 
 // Observation of p_w in a keyframe within chi-square bounds.
 bool consistent(const map::KeyFrame& kf, size_t idx, const Eigen::Vector3d& p_w, const camera::PinholeCamera& cam,
-                const map::ScaleInfo& scales) {
+                const features::ScaleInfo& scales) {
   const Eigen::Vector3d pc = kf.pose() * p_w;
   if (pc.z() <= 0) return false;
   const Eigen::Vector2d uv = cam.project(pc);
@@ -54,7 +54,7 @@ bool shouldCullRecentPoint(const map::MapPoint& mp, uint64_t current_keyframe_id
   return mp.foundRatio() < 0.25f || (age >= 2 && mp.numObservations() <= 1);
 }
 
-LocalMapper::LocalMapper(map::Map& map, const camera::PinholeCamera& cam, const map::ScaleInfo& scales,
+LocalMapper::LocalMapper(map::Map& map, const camera::PinholeCamera& cam, const features::ScaleInfo& scales,
                          const LocalMappingParams& params, TimingLog* timing)
     : map_(map), cam_(cam), scales_(scales), params_(params), timing_(timing) {}
 

@@ -10,7 +10,7 @@
 
 namespace geoyolo::mapping {
 
-std::vector<map::MapPointPtr> connectKeyFrame(const map::KeyFramePtr& kf, const map::ScaleInfo& scales) {
+std::vector<map::MapPointPtr> connectKeyFrame(const map::KeyFramePtr& kf, const features::ScaleInfo& scales) {
   std::vector<map::MapPointPtr> created;
   for (size_t i = 0; i < kf->mapPoints().size(); ++i) {
     const map::MapPointPtr& mp = kf->mapPoint(i);
@@ -43,7 +43,7 @@ PointStatus statusOf(const map::MapPoint& mp) {
 // Checks a packet's arrays and pose (throwing geoyolo::Error prefixed by
 // `what`) and makes its keyframe, in no map yet and without points.
 map::KeyFramePtr keyFrameOfPacket(const KeyFramePacket& p, const camera::PinholeCamera& cam, const std::string& what) {
-  const map::FeatureSet& in = p.features;
+  const features::FeatureSet& in = p.features;
   const size_t n = in.keypoints.size();
   if (in.points.size() != n || in.depth.size() != n || p.point_ids.size() != n ||
       static_cast<size_t>(in.descriptors.rows) != n || (n > 0 && in.descriptors.cols != 32) ||
@@ -52,7 +52,7 @@ map::KeyFramePtr keyFrameOfPacket(const KeyFramePacket& p, const camera::Pinhole
                 std::to_string(n) + " keypoints)");
   }
   if (!p.T_cw.matrix().allFinite()) throw Error(what + "keyframe " + std::to_string(p.id) + ": pose is not finite");
-  map::FeatureSet features = in;
+  features::FeatureSet features = in;
   features.restoreDerived(cam);
   auto kf = std::make_shared<map::KeyFrame>(p.id, p.frame_id, p.stamp, std::move(features),
                                             std::vector<map::MapPointPtr>(n), p.T_cw);
@@ -122,7 +122,7 @@ KeyFramePacket packKeyFrame(const map::KeyFrame& kf, const map::Map& map, uint64
 }
 
 map::KeyFramePtr unpackKeyFrame(const KeyFramePacket& packet, map::Map& map, const camera::PinholeCamera& cam,
-                                const map::ScaleInfo& scales,
+                                const features::ScaleInfo& scales,
                                 const std::unordered_map<uint64_t, uint64_t>& replaced) {
   const map::KeyFramePtr kf = keyFrameOfPacket(packet, cam, "");
   const size_t n = packet.point_ids.size();

@@ -61,7 +61,7 @@ class RotationHistogram {
 }  // namespace
 
 bool predictProjection(const map::MapPoint& mp, const Eigen::Isometry3d& T_cw,
-                       const camera::PinholeCamera& cam, const map::ScaleInfo& scales,
+                       const camera::PinholeCamera& cam, const features::ScaleInfo& scales,
                        float min_view_cos, ProjectedPoint& out) {
   const Eigen::Vector3d& pw = mp.position();
   const Eigen::Vector3d pc = T_cw * pw;
@@ -83,7 +83,7 @@ bool predictProjection(const map::MapPoint& mp, const Eigen::Isometry3d& T_cw,
 }
 
 int searchByProjection(map::Frame& current, const map::Frame& last, float radius,
-                       const camera::PinholeCamera& cam, const map::ScaleInfo& scales) {
+                       const camera::PinholeCamera& cam, const features::ScaleInfo& scales) {
   int matches = 0;
   RotationHistogram hist;
   std::vector<size_t> candidates;
@@ -122,7 +122,7 @@ int searchByProjection(map::Frame& current, const map::Frame& last, float radius
 }
 
 int searchLocalPoints(map::Frame& frame, const std::vector<ProjectedPoint>& points, float radius,
-                      const map::ScaleInfo& scales) {
+                      const features::ScaleInfo& scales) {
   int matches = 0;
   std::vector<size_t> candidates;
   for (const ProjectedPoint& p : points) {
@@ -209,7 +209,7 @@ double epipolarDistance(const Eigen::Matrix3d& F21, const Eigen::Vector2d& x1, c
 
 std::vector<std::pair<size_t, size_t>> searchForTriangulation(const map::KeyFrame& k1, const map::KeyFrame& k2,
                                                               const camera::PinholeCamera& cam,
-                                                              const map::ScaleInfo& scales) {
+                                                              const features::ScaleInfo& scales) {
   const Eigen::Isometry3d T_21 = k2.pose() * k1.pose().inverse();
   const Eigen::Matrix3d F21 = fundamental(T_21, cam);
   const auto& f1 = k1.features();
@@ -259,7 +259,7 @@ std::vector<std::pair<size_t, size_t>> searchForTriangulation(const map::KeyFram
 }
 
 int fuse(const map::KeyFramePtr& kf, const std::vector<map::MapPointPtr>& points,
-         const camera::PinholeCamera& cam, const map::ScaleInfo& scales, float radius) {
+         const camera::PinholeCamera& cam, const features::ScaleInfo& scales, float radius) {
   int fused = 0;
   std::vector<size_t> candidates;
   const auto& f = kf->features();

@@ -12,6 +12,7 @@
 
 #include <Eigen/Geometry>
 
+#include "geoyolo_slam/common/rotation.h"
 #include "geoyolo_slam/optimization/reprojection_error.h"
 
 namespace geoyolo::optimization {
@@ -57,12 +58,6 @@ Eigen::Vector3d cameraPoint(const double* pose, const double* point) {
          Eigen::Map<const Eigen::Vector3d>(pose + 9);
 }
 
-Eigen::Matrix3d expRotation(const Eigen::Vector3d& w) {
-  const double angle = w.norm();
-  if (angle < 1e-15) return Eigen::Matrix3d::Identity();
-  return Eigen::AngleAxisd(angle, w / angle).toRotationMatrix();
-}
-
 // The pose update T <- exp(delta) T on the 12 stored parameters, delta =
 // (rotation, translation): the left perturbation of the pose optimizer.
 // The cost function gives its Jacobian with respect to delta in the first 6
@@ -73,7 +68,7 @@ class LeftPerturbedPose final : public ceres::Manifold {
   int AmbientSize() const override { return kPoseSize; }
   int TangentSize() const override { return 6; }
   bool Plus(const double* x, const double* delta, double* out) const override {
-    const Eigen::Matrix3d dR = expRotation(Eigen::Map<const Eigen::Vector3d>(delta));
+    const Eigen::Matrix3d dR = rotationFromVector(Eigen::Map<const Eigen::Vector3d>(delta));
     const Eigen::Matrix3d R = dR * Eigen::Map<const RowMajor3>(x);
     Eigen::Map<RowMajor3> R_out(out);
     Eigen::Map<Eigen::Vector3d> t_out(out + 9);
@@ -89,9 +84,8 @@ class LeftPerturbedPose final : public ceres::Manifold {
   }
   bool Minus(const double* y, const double* x, double* delta) const override {
     const Eigen::Matrix3d dR = Eigen::Map<const RowMajor3>(y) * Eigen::Map<const RowMajor3>(x).transpose();
-    const Eigen::AngleAxisd aa(dR);
     Eigen::Map<Eigen::Vector3d> w(delta), dt(delta + 3);
-    w = aa.angle() * aa.axis();
+    w = rotationVector(dR);
     dt = Eigen::Map<const Eigen::Vector3d>(y + 9) - dR * Eigen::Map<const Eigen::Vector3d>(x + 9);
     return true;
   }
@@ -149,7 +143,7 @@ double observationChi2(const BaObservation& o, const double* pose, const double*
 }  // namespace
 
 LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, const camera::PinholeCamera& cam,
-                                   const map::ScaleInfo& scales, const LocalBaParams& params) {
+                                   const features::ScaleInfo& scales, const LocalBaParams& params) {
   LocalBaStats stats;
   std::vector<map::KeyFrame*> keyframes;  // local first, then fixed
   std::vector<char> fixed;

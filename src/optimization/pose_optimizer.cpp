@@ -6,6 +6,7 @@
 
 #include <Eigen/Dense>
 
+#include "geoyolo_slam/common/rotation.h"
 #include "geoyolo_slam/optimization/reprojection_error.h"
 
 namespace geoyolo::optimization {
@@ -60,12 +61,7 @@ double huber(double e2, double delta2, bool robust) {
 // prior pose; its Jacobian for the left perturbation is the identity to
 // first order.
 Eigen::Matrix<double, 6, 1> priorResidual(const PosePrior& p, const Eigen::Isometry3d& T) {
-  const Eigen::Isometry3d E = T * p.T_cw.inverse();
-  const Eigen::AngleAxisd aa(E.rotation());
-  Eigen::Matrix<double, 6, 1> e;
-  e.head<3>() = aa.angle() * aa.axis();
-  e.tail<3>() = E.translation();
-  return e;
+  return stepOfPose(T * p.T_cw.inverse());
 }
 
 double priorCost(const PosePrior* p, const Eigen::Isometry3d& T) {
@@ -121,12 +117,7 @@ void normalEquations(const std::vector<PoseTerm>& terms, const std::vector<char>
 }
 
 Eigen::Isometry3d applyStep(const Eigen::Matrix<double, 6, 1>& d, const Eigen::Isometry3d& T) {
-  Eigen::Isometry3d step = Eigen::Isometry3d::Identity();
-  const Eigen::Vector3d w = d.head<3>();
-  const double angle = w.norm();
-  if (angle > 1e-15) step.linear() = Eigen::AngleAxisd(angle, w / angle).toRotationMatrix();
-  step.translation() = d.tail<3>();
-  Eigen::Isometry3d out = step * T;
+  Eigen::Isometry3d out = poseFromStep(d) * T;
   // Keep the rotation orthonormal over many small updates.
   out.linear() = Eigen::Quaterniond(out.rotation()).normalized().toRotationMatrix();
   return out;
@@ -169,7 +160,7 @@ Eigen::Isometry3d solveRound(const std::vector<PoseTerm>& terms, const std::vect
 
 }  // namespace
 
-int optimizePose(map::Frame& frame, const camera::PinholeCamera& cam, const map::ScaleInfo& scales,
+int optimizePose(map::Frame& frame, const camera::PinholeCamera& cam, const features::ScaleInfo& scales,
                  const PosePrior* prior) {
   if (!frame.T_cw.matrix().allFinite()) {
     std::fill(frame.outlier.begin(), frame.outlier.end(), 0);

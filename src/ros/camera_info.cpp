@@ -7,24 +7,15 @@
 #include <cstdio>
 
 #include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/ros/sensor_conversions.h"
 
 namespace geoyolo::ros_io {
 
-std::optional<io::RecordedCamera> recordedCameraOf(const sensor_msgs::CameraInfo& info, const std::string& source) {
-  io::RecordedCamera c;
-  c.source = source;
-  c.width = static_cast<int>(info.width), c.height = static_cast<int>(info.height);
-  c.fx = info.K[0], c.cx = info.K[2], c.fy = info.K[4], c.cy = info.K[5];
-  for (size_t k = 0; k < std::min(info.D.size(), c.distortion.size()); ++k) c.distortion[k] = info.D[k];
-  if (!(c.fx > 0)) return std::nullopt;
-  return c;
-}
-
-io::CameraConfig resolveCamera(ros::NodeHandle nh, const std::string& topic, io::CameraConfig config, double wait_s,
-                               const std::string& who) {
+camera::CameraConfig resolveCamera(ros::NodeHandle nh, const std::string& topic, camera::CameraConfig config,
+                                   double wait_s, const std::string& who) {
   const std::string resolved = nh.resolveName(topic);
   char intrinsics[160];
-  auto describe = [&intrinsics](const io::CameraConfig& c) {
+  auto describe = [&intrinsics](const camera::CameraConfig& c) {
     std::snprintf(intrinsics, sizeof intrinsics, "%dx%d, fx %.2f fy %.2f cx %.2f cy %.2f", c.width, c.height, c.fx,
                   c.fy, c.cx, c.cy);
     return intrinsics;
@@ -40,16 +31,16 @@ io::CameraConfig resolveCamera(ros::NodeHandle nh, const std::string& topic, io:
              resolved.c_str(), wait_s, describe(config));
     return config;
   }
-  const std::optional<io::RecordedCamera> recorded = recordedCameraOf(*info, resolved);
+  const std::optional<camera::RecordedCamera> recorded = recordedCameraOf(*info, resolved);
   if (!recorded) {
     ROS_WARN("geoyolo %s: %s says the camera is uncalibrated (K = 0): the config's intrinsics (%s)", who.c_str(),
              resolved.c_str(), describe(config));
     return config;
   }
-  const std::string warning = io::adoptRecordedCamera(config, *recorded);
+  const std::string warning = camera::adoptRecordedCamera(config, *recorded);
   if (!warning.empty()) ROS_WARN("geoyolo %s: %s", who.c_str(), warning.c_str());
   ROS_INFO("geoyolo %s: intrinsics %s (%s)", who.c_str(), describe(config),
-           io::isOpenNiDefault(*recorded) && !warning.empty() ? "the config's" : resolved.c_str());
+           camera::isOpenNiDefault(*recorded) && !warning.empty() ? "the config's" : resolved.c_str());
   return config;
 }
 

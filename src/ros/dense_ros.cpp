@@ -8,7 +8,6 @@
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/dense/dense_config.h"
 #include "geoyolo_slam/io/camera_config.h"
-#include "geoyolo_slam/ros/bag_frame_source.h"
 #include "geoyolo_slam/ros/camera_info.h"
 #include "geoyolo_slam/ros/keyframe_msg.h"
 #include "geoyolo_slam/ros/map_msgs.h"
@@ -18,7 +17,7 @@ namespace geoyolo::ros_io {
 DenseRos::DenseRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
   std::string config_path;
   if (!pnh_.getParam("config", config_path)) throw Error("parameter ~config (camera + dense YAML) is not set");
-  const io::CameraConfig camera = resolveCamera(nh_, "camera/rgb/camera_info", io::loadCameraConfig(config_path),
+  const camera::CameraConfig camera = resolveCamera(nh_, "camera/rgb/camera_info", io::loadCameraConfig(config_path),
                                                 cameraInfoWait(pnh_), "dense");
   mapper_ = std::make_unique<dense::DenseMapper>(dense::intrinsicsOf(camera), dense::loadDenseParams(config_path));
   pnh_.param<std::string>("map_frame", map_frame_, "map");
@@ -69,7 +68,7 @@ DenseRos::~DenseRos() {
   }
 }
 
-void DenseRos::onKeyframe(const geoyolo_slam::KeyframeConstPtr& msg) {
+void DenseRos::onKeyframe(const geoyolo_slam::DenseKeyframeConstPtr& msg) {
   std::lock_guard<std::mutex> lock(mutex_);
   ++received_;
   dense::DenseKeyFrameInput in;
@@ -81,7 +80,7 @@ void DenseRos::onKeyframe(const geoyolo_slam::KeyframeConstPtr& msg) {
     in.bgr = std::move(images.bgr);
     in.depth_m = std::move(images.depth_m);
     in.labels = std::move(images.labels);
-    in.objects = objectsFromMsg(*msg);
+    in.objects = objectsFromMsg(msg->objects);
   } catch (const std::exception& e) {
     ++rejected_;
     ROS_WARN("geoyolo dense: keyframe %lu ignored: %s", static_cast<unsigned long>(msg->id), e.what());

@@ -6,7 +6,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "geoyolo_slam/common/error.h"
-#include "geoyolo_slam/ros/bag_frame_source.h"
+#include "geoyolo_slam/ros/sensor_conversions.h"
 #include "geoyolo_slam/ros/keyframe_msg.h"
 #include "geoyolo_slam/ros/masks_msg.h"
 

@@ -10,7 +10,7 @@
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/map/keyframe.h"
 #include "geoyolo_slam/map/map_point.h"
-#include "geoyolo_slam/ros/bag_frame_source.h"
+#include "geoyolo_slam/ros/sensor_conversions.h"
 
 namespace geoyolo::ros_io {
 
@@ -57,7 +57,7 @@ std::vector<geoyolo_slam::ObjectState> objectStates(const std::vector<map::Track
 }
 
 // Keypoints (undistorted u, v, octave, angle; raw x, y), depths, descriptors.
-void fillFeatures(const map::FeatureSet& f, geoyolo_slam::Keyframe& m) {
+void fillFeatures(const features::FeatureSet& f, geoyolo_slam::Keyframe& m) {
   const size_t n = f.size();
   m.keypoints.resize(4 * n);
   m.raw_keypoints.resize(2 * n);
@@ -76,19 +76,14 @@ void fillFeatures(const map::FeatureSet& f, geoyolo_slam::Keyframe& m) {
 
 }  // namespace
 
-geoyolo_slam::Keyframe toKeyframeMsg(const map::KeyFrame& kf, const Eigen::Isometry3d& T_wc,
-                                     const std::vector<map::TrackedObject>& objects, const std_msgs::Header& header) {
-  geoyolo_slam::Keyframe m;
+geoyolo_slam::DenseKeyframe toDenseKeyframeMsg(uint64_t id, const Eigen::Isometry3d& T_wc,
+                                               const std::vector<map::TrackedObject>& objects,
+                                               const std_msgs::Header& header) {
+  geoyolo_slam::DenseKeyframe m;
   m.header = header;
-  m.id = kf.id();
+  m.id = id;
   m.pose = toPoseMsg(T_wc);
   m.objects = objectStates(objects);
-  fillFeatures(kf.features(), m);
-  m.map_point_ids.resize(kf.mapPoints().size());
-  for (size_t i = 0; i < m.map_point_ids.size(); ++i) {
-    const map::MapPointPtr& mp = kf.mapPoint(i);
-    m.map_point_ids[i] = mp ? static_cast<int64_t>(mp->id()) : -1;
-  }
   return m;
 }
 
@@ -118,7 +113,7 @@ sensor_msgs::CompressedImage jpegOf(const cv::Mat& bgr, const std_msgs::Header& 
 
 cv::Mat bgrOfJpeg(const sensor_msgs::CompressedImage& msg) { return decompress(msg, "jpeg", cv::IMREAD_COLOR); }
 
-void setKeyframeImages(geoyolo_slam::Keyframe& m, const cv::Mat& bgr, const cv::Mat& depth_m, const cv::Mat& labels,
+void setKeyframeImages(geoyolo_slam::DenseKeyframe& m, const cv::Mat& bgr, const cv::Mat& depth_m, const cv::Mat& labels,
                        bool compressed) {
   const std_msgs::Header& header = m.header;
   if (compressed) {
@@ -134,7 +129,7 @@ void setKeyframeImages(geoyolo_slam::Keyframe& m, const cv::Mat& bgr, const cv::
   }
 }
 
-KeyframeImages keyframeImagesOf(const geoyolo_slam::Keyframe& msg) {
+KeyframeImages keyframeImagesOf(const geoyolo_slam::DenseKeyframe& msg) {
   KeyframeImages out;
   if (!msg.rgb_compressed.data.empty()) {
     out.bgr = bgrOfJpeg(msg.rgb_compressed);
@@ -166,9 +161,9 @@ KeyframeImages keyframeImagesOf(const geoyolo_slam::Keyframe& msg) {
   return out;
 }
 
-std::vector<map::TrackedObject> objectsFromMsg(const geoyolo_slam::Keyframe& msg) {
+std::vector<map::TrackedObject> objectsFromMsg(const std::vector<geoyolo_slam::ObjectState>& states) {
   std::vector<map::TrackedObject> out;
-  for (const auto& s : msg.objects) {
+  for (const auto& s : states) {
     map::TrackedObject o;
     o.label = s.label;
     o.track_id = s.track_id;
@@ -185,6 +180,7 @@ std::vector<map::TrackedObject> objectsFromMsg(const geoyolo_slam::Keyframe& msg
 geoyolo_slam::MapUpdate toMapUpdateMsg(const map::Map& map, const map::KeyFrame* newest, const std_msgs::Header& header) {
   geoyolo_slam::MapUpdate m;
   m.header = header;
+  if (newest) m.processed_keyframe_id = newest->id();
   for (const map::KeyFramePtr& kf : map.allKeyFrames()) {
     m.keyframe_ids.push_back(kf->id());
     m.keyframe_poses.push_back(toPoseMsg(kf->poseThroughTree().inverse()));
@@ -276,7 +272,7 @@ mapping::KeyFramePacket packetFromMsg(const geoyolo_slam::Keyframe& m) {
   requireLength(m.status_found.size(), ns, "status_found", what);
   requireLength(m.status_moving_probabilities.size(), ns, "status_moving_probabilities", what);
   requireLength(m.status_flags.size(), ns, "status_flags", what);
-  map::FeatureSet& f = p.features;
+  features::FeatureSet& f = p.features;
   f.keypoints.resize(n);
   f.points.resize(n);
   for (size_t i = 0; i < n; ++i) {
@@ -302,7 +298,7 @@ mapping::KeyFramePacket packetFromMsg(const geoyolo_slam::Keyframe& m) {
     p.statuses.push_back({m.status_point_ids[k], m.status_visible[k], m.status_found[k],
                           m.status_moving_probabilities[k], m.status_flags[k]});
   }
-  p.objects = objectsFromMsg(m);
+  p.objects = objectsFromMsg(m.objects);
   return p;
 }
 

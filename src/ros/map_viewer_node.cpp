@@ -1,6 +1,6 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 // map_viewer_node: a finished run's static cloud, OctoMap and trajectory in
-// rviz (DESIGN.md 9: files, point picking on a saved map).
+// rviz (docs/architecture.md 9: files, point picking on a saved map).
 #include "geoyolo_slam/ros/map_viewer_ros.h"
 #include "geoyolo_slam/ros/node_main.h"
 

@@ -4,7 +4,7 @@
 #include <cstring>
 
 #include "geoyolo_slam/common/error.h"
-#include "geoyolo_slam/ros/bag_frame_source.h"
+#include "geoyolo_slam/ros/sensor_conversions.h"
 
 namespace geoyolo::ros_io {
 

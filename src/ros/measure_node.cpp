@@ -1,6 +1,6 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 // measure_node: point picking and distance measurement on the static cloud
-// in rviz (DESIGN.md 9).
+// in rviz (docs/architecture.md 9).
 #include "geoyolo_slam/ros/measure_ros.h"
 #include "geoyolo_slam/ros/node_main.h"
 

@@ -18,6 +18,7 @@
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/io/frame_source.h"
 #include "geoyolo_slam/ros/bag_frame_source.h"
+#include "geoyolo_slam/ros/sensor_conversions.h"
 #include "geoyolo_slam/ros/node_main.h"
 #include "geoyolo_slam/system/slam_config.h"
 
@@ -103,8 +104,8 @@ int main(int argc, char** argv) {
     auto config = geoyolo::system::loadSlamConfig(config_path);
     const auto source = geoyolo::ros_io::openFrameSource(dataset, config.camera);
     // A bag's own camera_info describes its images: it is what the nodes get.
-    if (const geoyolo::io::RecordedCamera* recorded = source->recordedCamera()) {
-      const std::string warning = geoyolo::io::adoptRecordedCamera(config.camera, *recorded);
+    if (const geoyolo::camera::RecordedCamera* recorded = source->recordedCamera()) {
+      const std::string warning = geoyolo::camera::adoptRecordedCamera(config.camera, *recorded);
       if (!warning.empty()) ROS_WARN("geoyolo player: %s", warning.c_str());
     }
     info_pub.publish(geoyolo::ros_io::cameraInfoMsg(config.camera, ros::Time::now(), frame_id));

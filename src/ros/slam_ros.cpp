@@ -16,7 +16,7 @@
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/io/atomic_file.h"
 #include "geoyolo_slam/io/depth.h"
-#include "geoyolo_slam/ros/bag_frame_source.h"
+#include "geoyolo_slam/ros/sensor_conversions.h"
 #include "geoyolo_slam/ros/camera_info.h"
 #include "geoyolo_slam/ros/masks_msg.h"
 
@@ -82,7 +82,7 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
   image_pub_ = nh_.advertise<sensor_msgs::Image>("geoyolo/tracking_image", 1);
   ack_pub_ = nh_.advertise<std_msgs::Header>("geoyolo/tracked", 10);
   // Keyframes carry their images: a deep queue so that lockstep runs lose none.
-  keyframe_pub_ = nh_.advertise<geoyolo_slam::Keyframe>("geoyolo/keyframe", 100);
+  keyframe_pub_ = nh_.advertise<geoyolo_slam::DenseKeyframe>("geoyolo/keyframe", 100);
   if (remote_) {
     // The local_mapping node owns geoyolo/map_update and geoyolo/map_points.
     remote_keyframe_pub_ = nh_.advertise<geoyolo_slam::Keyframe>("geoyolo/tracking/keyframe", 1000);
@@ -235,7 +235,8 @@ void SlamRos::onFrameWithMasks(const sensor_msgs::ImageConstPtr& rgb, const sens
     if (depth->encoding == "16UC1" || depth->encoding == "mono16") {
       const cv::Mat raw(static_cast<int>(depth->height), static_cast<int>(depth->width), CV_16UC1,
                         const_cast<uint8_t*>(depth->data.data()), depth->step);
-      depth_m = io::decodeDepth(raw, {io::DepthEncoding::kUInt16Scaled, depth_factor_16u_, 0.0}, depth_sub_.getTopic());
+      depth_m = io::decodeDepth(raw, {camera::DepthEncoding::kUInt16Scaled, depth_factor_16u_, 0.0},
+                                depth_sub_.getTopic());
     } else {
       depth_m = depthToMetres(depth->encoding, static_cast<int>(depth->width), static_cast<int>(depth->height),
                               depth->step, depth->data.data(), depth_sub_.getTopic());
@@ -308,7 +309,6 @@ void SlamRos::onFrameWithMasks(const sensor_msgs::ImageConstPtr& rgb, const sens
 }
 
 void SlamRos::onMapUpdate(const geoyolo_slam::MapUpdateConstPtr& msg) {
-  if (msg->processed_keyframe_id == 0) return;  // not from a local_mapping node
   try {
     slam_->applyMapUpdate(updateFromMsg(*msg));
   } catch (const std::exception& e) {
@@ -404,13 +404,13 @@ void SlamRos::publishKeyframe(const tracking::TrackingResult& r, const ros::Time
   std_msgs::Header header;
   header.stamp = stamp;
   header.frame_id = map_frame_;
-  geoyolo_slam::Keyframe kf_msg;
+  geoyolo_slam::DenseKeyframe kf_msg;
   geoyolo_slam::MapUpdate update;
   {
     std::lock_guard<std::mutex> lock(slam_->map().mutex());
     const map::KeyFramePtr kf = slam_->map().keyframeById(r.keyframe_id);
     if (!kf) return;
-    if (want_kf) kf_msg = toKeyframeMsg(*kf, r.T_wc, r.objects, header);
+    if (want_kf) kf_msg = toDenseKeyframeMsg(kf->id(), r.T_wc, r.objects, header);
     if (want_update) update = toMapUpdateMsg(slam_->map(), kf.get(), header);
   }
   if (want_kf) {

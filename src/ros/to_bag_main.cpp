@@ -33,7 +33,7 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "usage: geoyolo_to_bag <dataset-folder> <out.bag> --config camera.yaml\n");
       return 2;
     }
-    const geoyolo::io::CameraConfig cam = geoyolo::io::loadCameraConfig(config);
+    const geoyolo::camera::CameraConfig cam = geoyolo::io::loadCameraConfig(config);
     geoyolo::io::TumDatasetReader::Options opt;
     opt.max_association_dt_s = cam.max_association_dt_s;
     opt.depth = cam.depth;

@@ -14,7 +14,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "geoyolo_slam/common/error.h"
-#include "geoyolo_slam/ros/bag_frame_source.h"
+#include "geoyolo_slam/ros/sensor_conversions.h"
 
 namespace geoyolo::ros_io {
 
@@ -22,7 +22,7 @@ namespace {
 
 }  // namespace
 
-BagWriteSummary writeTumBag(const io::TumDatasetReader& dataset, const io::CameraConfig& camera,
+BagWriteSummary writeTumBag(const io::TumDatasetReader& dataset, const camera::CameraConfig& camera,
                             const std::string& bag_path, const TumBagLayout& layout) {
   const std::string tmp = bag_path + ".partial";
   BagWriteSummary summary;

@@ -22,7 +22,7 @@ class QPushButton;
 
 namespace geoyolo::rviz_panel {
 
-/// rviz panel "GeoYOLO run" (DESIGN.md 9, run control): choose a dataset
+/// rviz panel "GeoYOLO run" (docs/architecture.md 9, run control): choose a dataset
 /// folder or bag, a camera config and optionally the YOLO model, start a run
 /// (roslaunch slam.launch as a child process, rviz stays open when it ends),
 /// see its progress (geoyolo/run_state, geoyolo/tracking_state), stop it

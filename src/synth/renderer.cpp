@@ -42,7 +42,7 @@ Eigen::Vector3f shadeTexture(const Material& m, uint32_t face, float u, float v)
 }  // namespace
 
 RenderedView renderView(const std::vector<Box>& boxes, const Eigen::Isometry3d& T_wc,
-                        const PinholeIntrinsics& K) {
+                        const camera::Intrinsics& K) {
   const int W = K.width, H = K.height;
   RenderedView out;
   out.bgr.create(H, W, CV_8UC3);

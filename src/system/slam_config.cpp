@@ -15,9 +15,9 @@ constexpr float kFarPx = 1000.0f;          // search radii in pixels
 SlamConfig loadSlamConfig(const std::string& path) {
   SlamConfig c;
   c.camera = io::loadCameraConfig(path);  // validates the file and the camera sections
-  const YAML::Node root = yaml::loadConfigFile(path);
+  const yaml::ConfigFile file = yaml::loadConfigFile(path);
 
-  yaml::Section orb(root, "orb", path);
+  yaml::Section orb(file, "orb");
   orb.read("n_features", c.orb.n_features, 50, kManyFrames);
   orb.read("scale_factor", c.orb.scale_factor, 1.01, 4.0);
   orb.read("n_levels", c.orb.n_levels, 1, 16);
@@ -25,7 +25,7 @@ SlamConfig loadSlamConfig(const std::string& path) {
   orb.read("fast_threshold_low", c.orb.fast_threshold_low, 1, c.orb.fast_threshold_high);
   orb.finish();
 
-  yaml::Section tr(root, "tracking", path);
+  yaml::Section tr(file, "tracking");
   auto& t = c.tracking;
   tr.read("min_init_features", t.min_init_features, 10, kManyFrames);
   tr.read("motion_search_radius_px", t.motion_search_radius_px, 1.0f, kFarPx);
@@ -49,7 +49,7 @@ SlamConfig loadSlamConfig(const std::string& path) {
   tr.read("restart_after_lost_frames", t.restart_after_lost_frames, 0, kManyFrames);
   tr.finish();
 
-  yaml::Section dy(root, "dynamics", path);
+  yaml::Section dy(file, "dynamics");
   std::string mode = tracking::toString(t.dynamics_mode);
   dy.read("mode", mode);
   try {
@@ -77,7 +77,7 @@ SlamConfig loadSlamConfig(const std::string& path) {
   dy.read("mask_margin_px", d.mask_margin_px, 0, 100);
   dy.finish();
 
-  yaml::Section mp(root, "mapping", path);
+  yaml::Section mp(file, "mapping");
   mp.read("triangulation_neighbours", c.mapping.triangulation_neighbours, 1, 1000);
   mp.read("fusion_radius_px", c.mapping.fusion_radius_px, 0.5f, kFarPx);
   mp.read("redundancy_ratio", c.mapping.redundancy_ratio, 0.05, 1.0);

@@ -23,6 +23,8 @@
 #include "geoyolo_slam/eval/trajectory_eval.h"
 #include "geoyolo_slam/io/atomic_file.h"
 #include "geoyolo_slam/io/frame_source.h"
+#include "geoyolo_slam/system/dense_feed.h"
+#include "geoyolo_slam/system/frame_pipeline.h"
 #include "geoyolo_slam/system/slam_system.h"
 
 namespace fs = std::filesystem;
@@ -91,7 +93,7 @@ int main(int argc, char** argv) {
     synth::CameraMotion motion;
     synth::parseScenario(info["scenario"].as<std::string>(), content, motion);
     const synth::SyntheticScene scene(content, motion, info["seed"].as<uint32_t>());
-    synth::PinholeIntrinsics K;
+    camera::Intrinsics K;
     K.width = info["width"].as<int>(), K.height = info["height"].as<int>();
     K.fx = info["fx"].as<double>(), K.fy = info["fy"].as<double>(), K.cx = info["cx"].as<double>(),
     K.cy = info["cy"].as<double>();
@@ -103,7 +105,12 @@ int main(int argc, char** argv) {
     ro.depth = config.camera.depth;
     const io::TumFolderSource reader(folder, ro);
     detection::OracleMaskSource oracle(folder);
+    // The runner's and the nodes' per-frame chain, with masks on every frame.
+    system::FramePipeline::Params chain;
+    chain.timing = system::MaskTiming::kEveryFrame;
+    system::FramePipeline::configure(config, chain.timing);
     system::SlamSystem slam(config, system::MappingMode::kLockstep);
+    system::FramePipeline pipeline(slam, chain);
 
     struct Variant {
       const char* name;
@@ -121,7 +128,7 @@ int main(int argc, char** argv) {
     variants[2].params.carve_cloud = false;
     variants[3] = {"removed + restored + carved", base, nullptr};
     variants[3].params.carve_cloud = true;
-    const dense::Intrinsics DK = dense::intrinsicsOf(config.camera);
+    const camera::Intrinsics DK = dense::intrinsicsOf(config.camera);
     for (Variant& v : variants) v.mapper = std::make_unique<dense::DenseMapper>(DK, v.params);
 
     const size_t n = max_frames >= 0 ? std::min(reader.size(), static_cast<size_t>(max_frames)) : reader.size();
@@ -131,29 +138,31 @@ int main(int argc, char** argv) {
     std::vector<double> restore_ms, fuse_ms;
     std::map<double, Eigen::Isometry3d> gt;
     for (const auto& p : reader.groundtruth()) gt[p.stamp] = p.pose;
+    // Each keyframe (with its masks and completed depth) to every variant.
+    pipeline.setKeyframeSink([&](const system::KeyframeOutput& k) {
+      keyframe_times.push_back(k.stamp - t0);
+      dense::DenseKeyFrameInput in = system::denseKeyFrameInput(k);
+      if (poses == "groundtruth") {
+        const auto it = gt.lower_bound(k.stamp - 1e-4);
+        if (it == gt.end() || std::abs(it->first - k.stamp) > 1e-3)
+          throw Error(folder + ": no groundtruth pose at " + std::to_string(k.stamp));
+        in.T_wc = it->second;
+      }
+      for (size_t v = 0; v < variants.size(); ++v) {
+        const auto rep = variants[v].mapper->addKeyFrame(in);
+        if (!rep.accepted) std::fprintf(stderr, "warning: %s\n", rep.message.c_str());
+        if (v == 3) restore_ms.push_back(rep.restore_ms), fuse_ms.push_back(rep.fuse_ms);
+        if (poses == "slam") variants[v].mapper->updatePoses(slam.keyframePoses());
+      }
+    });
     const auto wall0 = std::chrono::steady_clock::now();
     for (size_t i = 0; i < n; ++i) {
       io::RgbdFrame frame = reader.load(i);
-      detection::Segmentation seg = oracle.masksFor(frame.bgr, frame.rgb_path);
-      detection::completeDepthInMasks(frame.depth_m, seg.labels);
-      const auto r = slam.processFrame(frame.bgr, frame.depth_m, frame.stamp, &seg);
+      const detection::Segmentation seg = oracle.masksFor(frame.bgr, frame.rgb_path);
       frame_times.push_back(frame.stamp - t0);
-      if (!r.keyframe) continue;
-      keyframe_times.push_back(frame.stamp - t0);
-      dense::DenseKeyFrameInput in = dense::keyFrameInput(r, frame.stamp, frame.bgr, frame.depth_m, seg.labels);
-      if (poses == "groundtruth") {
-        const auto it = gt.lower_bound(frame.stamp - 1e-4);
-        if (it == gt.end() || std::abs(it->first - frame.stamp) > 1e-3)
-          throw Error(folder + ": no groundtruth pose at " + std::to_string(frame.stamp));
-        in.T_wc = it->second;
-      }
-      for (size_t k = 0; k < variants.size(); ++k) {
-        const auto rep = variants[k].mapper->addKeyFrame(in);
-        if (!rep.accepted) std::fprintf(stderr, "warning: %s\n", rep.message.c_str());
-        if (k == 3) restore_ms.push_back(rep.restore_ms), fuse_ms.push_back(rep.fuse_ms);
-        if (poses == "slam") variants[k].mapper->updatePoses(slam.keyframePoses());
-      }
+      pipeline.processFrame(frame.bgr, frame.depth_m, frame.stamp, &seg);
     }
+    pipeline.flush();
     slam.finish();
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
 

@@ -1,6 +1,6 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
-// geoyolo_bench_inpaint: plain vs edge-aware bilinear interpolation (DESIGN.md
-// 8.2) on real frames whose hidden pixels are known. Holes are cut into
+// geoyolo_bench_inpaint: plain vs edge-aware bilinear interpolation (docs/architecture.md
+// 8) on real frames whose hidden pixels are known. Holes are cut into
 // frames where the detector finds no person: random ellipses, and the
 // (dilated) person masks YOLO finds in the dataset's other frames. Prints the
 // mean absolute colour and depth error of the filled pixels.

@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
-// geoyolo_bench_pick: the operator tools' response times (DESIGN.md 9 reports
+// geoyolo_bench_pick: the operator tools' response times (docs/architecture.md 9 reports
 // a point's coordinates in 172 ms and a 5 GB cloud opened in 6 s): loading a
 // cloud file, building the picking index, and one pick, for saved maps and
 // for generated clouds of a chosen size (written as binary PCD first).

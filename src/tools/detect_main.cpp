@@ -146,7 +146,7 @@ int main(int argc, char** argv) {
       instances += seg.instances.size();
       if (!depth_files[f].empty()) {
         const cv::Mat raw = cv::imread(depth_files[f], cv::IMREAD_UNCHANGED);
-        cv::Mat depth = io::decodeDepth(raw, io::DepthSpec{}, depth_files[f]);
+        cv::Mat depth = io::decodeDepth(raw, camera::DepthSpec{}, depth_files[f]);
         ScopedTimer timer(&timing, "depth completion");
         const detection::DepthCompletionStats s = detection::completeDepthInMasks(depth, seg.labels);
         timer.stop();

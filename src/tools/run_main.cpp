@@ -22,6 +22,7 @@
 #include "geoyolo_slam/io/frame_source.h"
 #include "geoyolo_slam/ros/bag_frame_source.h"
 #include "geoyolo_slam/mapping/mapping_server.h"
+#include "geoyolo_slam/system/dense_feed.h"
 #include "geoyolo_slam/system/frame_pipeline.h"
 #include "geoyolo_slam/system/slam_system.h"
 
@@ -166,10 +167,10 @@ int main(int argc, char** argv) {
     const auto source = geoyolo::ros_io::openFrameSource(folder, config.camera);
     const geoyolo::io::FrameSource& reader = *source;
     std::string camera_from = "config";
-    if (const geoyolo::io::RecordedCamera* recorded = reader.recordedCamera()) {
-      const std::string warning = geoyolo::io::adoptRecordedCamera(config.camera, *recorded);
+    if (const geoyolo::camera::RecordedCamera* recorded = reader.recordedCamera()) {
+      const std::string warning = geoyolo::camera::adoptRecordedCamera(config.camera, *recorded);
       if (!warning.empty()) std::fprintf(stderr, "geoyolo_run: warning: %s\n", warning.c_str());
-      if (!geoyolo::io::isOpenNiDefault(*recorded) || warning.empty()) camera_from = recorded->source;
+      if (!geoyolo::camera::isOpenNiDefault(*recorded) || warning.empty()) camera_from = recorded->source;
     }
     geoyolo::io::ensureWritableDirectory(out_dir);  // before the first frame, not after the last
     if (reader.unmatchedRgb() > 0) {
@@ -246,7 +247,7 @@ int main(int argc, char** argv) {
     if (dense) {
       pipeline.setKeyframeSink([&](const geoyolo::system::KeyframeOutput& k) {
         geoyolo::ScopedTimer t(&slam.timing(), "dense.keyframe");
-        const auto rep = dense->addKeyFrame(geoyolo::dense::keyFrameInput(k.result, k.stamp, k.bgr, k.depth_m, k.labels));
+        const auto rep = dense->addKeyFrame(geoyolo::system::denseKeyFrameInput(k));
         if (!rep.accepted && ++dense_skipped <= 5) std::fprintf(stderr, "geoyolo_run: warning: dense map: %s\n", rep.message.c_str());
         slam.timing().add("dense.restore", rep.restore_ms);
         slam.timing().add("dense.fuse", rep.fuse_ms);

@@ -9,6 +9,7 @@
 #include <unordered_map>
 
 #include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/common/rotation.h"
 #include "geoyolo_slam/features/orb_extractor.h"
 #include "geoyolo_slam/matching/orb_matcher.h"
 #include "geoyolo_slam/optimization/pose_optimizer.h"
@@ -34,7 +35,7 @@ std::string toString(TrackingState s) {
 namespace {
 
 // Keypoints with depth, nearest first (ORB-SLAM's order for new RGB-D points).
-std::vector<std::pair<float, size_t>> featuresByDepth(const map::FeatureSet& fs) {
+std::vector<std::pair<float, size_t>> featuresByDepth(const features::FeatureSet& fs) {
   std::vector<std::pair<float, size_t>> by_depth;
   for (size_t i = 0; i < fs.size(); ++i) {
     if (fs.hasDepth(i)) by_depth.emplace_back(fs.depth[i], i);
@@ -46,7 +47,7 @@ std::vector<std::pair<float, size_t>> featuresByDepth(const map::FeatureSet& fs)
 }  // namespace
 
 map::MapPointPtr Tracker::newMapPoint(const map::KeyFramePtr& kf, size_t i, const Eigen::Isometry3d& T_wc) {
-  const map::FeatureSet& fs = kf->features();
+  const features::FeatureSet& fs = kf->features();
   const Eigen::Vector3d p = T_wc * cam_.backProject(fs.points[i].x, fs.points[i].y, fs.depth[i]);
   auto mp = std::make_shared<map::MapPoint>(map_.newMapPointId(), p, kf.get());
   mp->addObservation(kf.get(), i);
@@ -191,11 +192,7 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
     const double gap_frames = (f.stamp - last_.stamp) / params_.frame_interval_s;
     if (velocity_valid_ && gap_frames > 0.2 && gap_frames <= kMaxPriorGapFrames) {
       // The motion per camera frame, smoothed: the prior's prediction.
-      const Eigen::AngleAxisd aa(velocity_.rotation());
-      Eigen::Matrix<double, 6, 1> v;
-      v.head<3>() = aa.angle() * aa.axis();
-      v.tail<3>() = velocity_.translation();
-      v /= gap_frames;
+      const Vector6d v = stepOfPose(velocity_) / gap_frames;
       const double a = smoothed_valid_ ? params_.motion_prior_smoothing : 1.0;
       smoothed_velocity_ = (1.0 - a) * smoothed_velocity_ + a * v;
       smoothed_valid_ = true;
@@ -322,12 +319,7 @@ bool Tracker::trackWithMotionModel(map::Frame& f) {
     const double frames = (f.stamp - last_.stamp) / params_.frame_interval_s;
     if (smoothed_valid_ && frames > 0.2 && frames <= kMaxPriorGapFrames) {
       has_prior_ = true;
-      const Eigen::Matrix<double, 6, 1> twist = smoothed_velocity_ * frames;
-      Eigen::Isometry3d v = Eigen::Isometry3d::Identity();
-      const double angle = twist.head<3>().norm();
-      if (angle > 1e-12) v.linear() = Eigen::AngleAxisd(angle, twist.head<3>() / angle).toRotationMatrix();
-      v.translation() = twist.tail<3>();
-      prior_.T_cw = v * last_.T_cw;
+      prior_.T_cw = poseFromStep(smoothed_velocity_ * frames) * last_.T_cw;
       const double sr = params_.motion_prior_sigma_deg * M_PI / 180.0 * std::max(frames, 1.0);
       const double st = params_.motion_prior_sigma_m * std::max(frames, 1.0);
       prior_.inv_sigma2_rotation = 1.0 / (sr * sr);
@@ -696,7 +688,7 @@ uint64_t Tracker::applyKeyFrameMasks(double stamp, const detection::Segmentation
                                            (o.state == map::MotionState::kUnknown && prior));
   }
   std::vector<uint8_t>& excluded = kf->excludedFeatures();
-  const map::FeatureSet& fs = kf->features();
+  const features::FeatureSet& fs = kf->features();
   for (size_t i = 0; i < fs.size(); ++i) {
     const uint16_t l = fs.instance[i], b = fs.boundaryLabel(i);
     const bool d = (l && dynamic[l]) || (b && dynamic[b]);
@@ -705,9 +697,9 @@ uint64_t Tracker::applyKeyFrameMasks(double stamp, const detection::Segmentation
     if (!mp || mp->isBad()) continue;
     if (!masks_used) continue;
     if (semantic) {
-      if (d) mp->observeMotion(true, P.alpha, P.beta, P.moving_threshold);
+      if (d) dynamics::observeMotion(*mp, true, P.alpha, P.beta, P.moving_threshold);
     } else {
-      mp->observeMotion(d, P.alpha, P.beta, P.moving_threshold);
+      dynamics::observeMotion(*mp, d, P.alpha, P.beta, P.moving_threshold);
     }
   }
   releaseProvisional(*kf);
@@ -746,7 +738,7 @@ void Tracker::applyExclusion(map::Frame& f) const {
 }
 
 void Tracker::decideMotionStates(map::Frame& f) {
-  // Reference views, best first (DESIGN.md 5.2): the last keyframe, then the
+  // Reference views, best first (docs/architecture.md 5.2): the last keyframe, then the
   // window's frames, oldest first: a longer baseline shows slow motion
   // better; views closer than min_gap_frames in time are not used.
   std::vector<ObjectView> views;
@@ -762,7 +754,7 @@ void Tracker::decideMotionStates(map::Frame& f) {
   decideObjects(f.features, f.T_cw, views, f.objects, f.id);
 }
 
-void Tracker::decideObjects(const map::FeatureSet& features, const Eigen::Isometry3d& T_cw,
+void Tracker::decideObjects(const features::FeatureSet& features, const Eigen::Isometry3d& T_cw,
                             const std::vector<ObjectView>& views, std::vector<map::TrackedObject>& objects,
                             uint64_t observed_frame) {
   const dynamics::MotionCheckParams& P = params_.dynamics;
@@ -794,7 +786,8 @@ void Tracker::updateMovingBeliefs(map::Frame& f, const cv::Mat& labels, const cv
   for (size_t i = 0; i < f.size(); ++i) {
     const map::MapPointPtr& mp = f.map_points[i];
     if (!mp || mp->numObservations() == 0) continue;
-    mp->observeMotion(mode == DynamicsMode::kGeometryOnly && f.outlier[i], P.alpha, P.beta, P.moving_threshold);
+    dynamics::observeMotion(*mp, mode == DynamicsMode::kGeometryOnly && f.outlier[i], P.alpha, P.beta,
+                            P.moving_threshold);
   }
   if (mode != DynamicsMode::kFull || labels.empty()) return;
   // Local-map points that now lie on a moving object (same depth as the
@@ -812,7 +805,7 @@ void Tracker::updateMovingBeliefs(map::Frame& f, const cv::Mat& labels, const cv
     if (!l || !moving[l]) continue;
     const float z = depth_m.at<float>(v, u);
     if (z <= 0 || std::abs(z - pc.z()) > 3 * dynamics::depthSigma(z) + 0.05) continue;
-    mp->observeMotion(true, P.alpha, P.beta, P.moving_threshold);
+    dynamics::observeMotion(*mp, true, P.alpha, P.beta, P.moving_threshold);
   }
 }
 

@@ -5,7 +5,7 @@
 #include <opencv2/core.hpp>
 #include <vector>
 
-#include "geoyolo_slam/io/camera_config.h"
+#include "geoyolo_slam/camera/camera_config.h"
 
 namespace geoyolo::camera {
 
@@ -14,7 +14,7 @@ namespace geoyolo::camera {
 /// rest of the system never sees distortion.
 class PinholeCamera {
  public:
-  explicit PinholeCamera(const io::CameraConfig& config);
+  explicit PinholeCamera(const camera::CameraConfig& config);
 
   Eigen::Vector2d project(const Eigen::Vector3d& p_c) const {
     return {fx_ * p_c.x() / p_c.z() + cx_, fy_ * p_c.y() / p_c.z() + cy_};

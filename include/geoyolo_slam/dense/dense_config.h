@@ -5,7 +5,6 @@
 
 #include "geoyolo_slam/dense/dense_mapper.h"
 #include "geoyolo_slam/io/camera_config.h"
-#include "geoyolo_slam/tracking/tracker.h"
 
 namespace geoyolo::dense {
 
@@ -13,11 +12,6 @@ namespace geoyolo::dense {
 /// key left out). Throws geoyolo::Error naming the file and key on bad values.
 DenseParams loadDenseParams(const std::string& yaml_path);
 
-Intrinsics intrinsicsOf(const io::CameraConfig& camera);
-
-/// The dense mapper's input for a frame the tracker made a keyframe: its id,
-/// pose and objects' motion states, with the images the tracker saw.
-DenseKeyFrameInput keyFrameInput(const tracking::TrackingResult& r, double stamp, const cv::Mat& bgr,
-                                 const cv::Mat& depth_m, const cv::Mat& labels);
+camera::Intrinsics intrinsicsOf(const camera::CameraConfig& camera);
 
 }  // namespace geoyolo::dense

@@ -38,6 +38,6 @@ bool insideBox(const synth::Box& box, const Eigen::Vector3d& p, double margin);
 /// are the views whose hidden background completeness is measured.
 DenseMetrics evaluateSyntheticMap(const Cloud& cloud_world, const synth::SyntheticScene& scene,
                                   const std::vector<double>& frame_times, const std::vector<double>& keyframe_times,
-                                  const synth::PinholeIntrinsics& K, const DenseEvalOptions& options = {});
+                                  const camera::Intrinsics& K, const DenseEvalOptions& options = {});
 
 }  // namespace geoyolo::dense

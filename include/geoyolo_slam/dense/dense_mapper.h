@@ -73,7 +73,7 @@ struct PoseUpdateReport {
   std::vector<uint64_t> unknown_ids;  ///< poses for keyframes the mapper never received
 };
 
-/// The dense static map (DESIGN.md 8): per keyframe, moving pixels removed
+/// The dense static map (docs/architecture.md 8): per keyframe, moving pixels removed
 /// and restored, back-projected into a keyframe-local cloud kept with its
 /// pose; the map is the union of those clouds under the current (optimized)
 /// poses, voxel-downsampled and outlier-filtered, with an OctoMap whose free
@@ -84,7 +84,7 @@ struct PoseUpdateReport {
 /// lock one mutex.
 class DenseMapper {
  public:
-  DenseMapper(const Intrinsics& K, const DenseParams& params);
+  DenseMapper(const camera::Intrinsics& K, const DenseParams& params);
   ~DenseMapper();
 
   /// Restores and fuses one keyframe. Bad input (wrong types, no valid depth,
@@ -131,7 +131,7 @@ class DenseMapper {
   void rebuildOctreeIfStale();
   void insertIntoOctree(const Entry& e);
 
-  Intrinsics K_;
+  camera::Intrinsics K_;
   DenseParams params_;
   mutable std::mutex mutex_;
   std::map<uint64_t, Entry> entries_;

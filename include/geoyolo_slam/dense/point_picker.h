@@ -12,7 +12,7 @@
 
 namespace geoyolo::dense {
 
-/// One picked point of a measurement (DESIGN.md 9: point picking and
+/// One picked point of a measurement (docs/architecture.md 9: point picking and
 /// measurement). Distances are in metres in the map frame.
 struct Pick {
   int index = 0;                   ///< 1-based, in the order of the clicks

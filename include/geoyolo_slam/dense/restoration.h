@@ -11,12 +11,11 @@
 
 namespace geoyolo::dense {
 
-/// Pinhole intrinsics of the images the dense mapper receives. Images are
-/// used as delivered (no undistortion): the TUM/Bonn distortion moves points
-/// by well under a voxel inside the 4 m range the map keeps.
-using Intrinsics = camera::Intrinsics;
+// The dense mapper's images are used as delivered, with the pinhole
+// camera::Intrinsics (no undistortion): the TUM/Bonn distortion moves points
+// by well under a voxel inside the 4 m range the map keeps.
 
-/// Background restoration (DESIGN.md 8.1, 8.2).
+/// Background restoration (docs/architecture.md 8).
 struct RestorationParams {
   bool multi_view = true;        ///< 8.1: warp static pixels of earlier keyframes into the holes
   bool interpolate = true;       ///< 8.2: fill what remains from the four nearest valid pixels
@@ -62,7 +61,7 @@ cv::Mat removedMask(const cv::Mat& labels, const std::vector<map::TrackedObject>
 /// Throws geoyolo::Error on images of mismatched size or type.
 RestoredImage restoreKeyFrame(const cv::Mat& bgr, const cv::Mat& depth_m, const cv::Mat& removed,
                               const Eigen::Isometry3d& T_wc, const std::vector<RestorationSource>& sources,
-                              const Intrinsics& K, const RestorationParams& params);
+                              const camera::Intrinsics& K, const RestorationParams& params);
 
 /// Improved bilinear interpolation (8.2) of the pixels where `hole` is
 /// nonzero. For a hole pixel (x, y) the nearest valid pixels to the left

@@ -9,7 +9,7 @@
 
 namespace geoyolo::detection {
 
-/// Semantic prior of a class (DESIGN.md 4.1): it only says which objects may
+/// Semantic prior of a class (docs/architecture.md 4.1): it only says which objects may
 /// move; whether one does is decided from geometry.
 enum class ClassGroup : uint8_t { kStatic = 0, kMovable = 1, kPriorDynamic = 2 };
 std::string toString(ClassGroup g);
@@ -48,7 +48,7 @@ class ClassGroups {
   std::set<std::string> prior_dynamic_, movable_;
 };
 
-/// Depth completion inside masks (DESIGN.md 4.2): every zero-depth pixel of
+/// Depth completion inside masks (docs/architecture.md 4.2): every zero-depth pixel of
 /// an instance takes the median of the valid depths of the same instance in
 /// a window that grows from initial_window_px by step_px up to max_window_px
 /// (odd sizes, centred) until it holds at least min_samples. Only original

@@ -26,7 +26,7 @@ struct SegmenterTimings {
   double preprocess = 0, inference = 0, decode = 0;
 };
 
-/// YOLOv8-seg through OpenCV DNN (DESIGN.md 4.1): letterbox to the model's
+/// YOLOv8-seg through OpenCV DNN (docs/architecture.md 4.1): letterbox to the model's
 /// square input (pad 114, RGB, 0..1), `output0` = 4 box + 80 class + 32 mask
 /// coefficients per anchor, `output1` = 32 prototypes at 1/4 of the input;
 /// class-wise NMS; mask = sigmoid(coefficients . prototypes), cropped to the

@@ -6,11 +6,12 @@
 #include <vector>
 
 #include "geoyolo_slam/camera/pinhole_camera.h"
-#include "geoyolo_slam/map/features.h"
+#include "geoyolo_slam/features/feature_set.h"
+#include "geoyolo_slam/map/map_point.h"
 
 namespace geoyolo::dynamics {
 
-/// Thresholds of the joint outlier check (DESIGN.md 5.1), in units of the
+/// Thresholds of the joint outlier check (docs/architecture.md 5.1), in units of the
 /// expected noise: pixels / pyramid-level sigma for the epipolar distance,
 /// Kinect depth sigma(z) = 0.0012 + 0.0019 (z - 0.4)^2 for the depth residual.
 struct MotionCheckParams {
@@ -75,7 +76,7 @@ double outlierRatio(const std::vector<Correspondence>& matches, const Eigen::Iso
 /// A view to check an object against: its features, pose and the label the
 /// same object has there (0 = not in view).
 struct ReferenceView {
-  const map::FeatureSet* features = nullptr;
+  const features::FeatureSet* features = nullptr;
   Eigen::Isometry3d T_cw = Eigen::Isometry3d::Identity();
   uint16_t label = 0;
 };
@@ -92,7 +93,7 @@ struct ObjectDecision {
   std::vector<Residuals> residuals;  ///< of the deciding view's matches, when asked for
 };
 
-/// The following dynamic window (DESIGN.md 5.2): the object's features in
+/// The following dynamic window (docs/architecture.md 5.2): the object's features in
 /// the current view (label in `current`) are matched by descriptor (<= 50
 /// bits, ratio 0.8, mutual best when params.mutual_matches) to the same
 /// object's features in each reference view in turn; the first view with
@@ -100,13 +101,18 @@ struct ObjectDecision {
 /// moving verdict also needs params.min_moving_outliers outliers; a view
 /// short of them decides nothing and marks the decision suspicious).
 /// level_scale: pyramid scale per octave.
-ObjectDecision checkObject(const map::FeatureSet& current, const Eigen::Isometry3d& T_cw, uint16_t label,
+ObjectDecision checkObject(const features::FeatureSet& current, const Eigen::Isometry3d& T_cw, uint16_t label,
                            const std::vector<ReferenceView>& views, const camera::PinholeCamera& cam,
                            const std::vector<float>& level_scale, const MotionCheckParams& params,
                            bool keep_residuals = false);
 
-/// Bayesian update of a point's belief of being dynamic (DESIGN.md 6):
+/// Bayesian update of a point's belief of being dynamic (docs/architecture.md 6):
 /// bel' = eta p(z | m) bel with p(d|d) = alpha, p(s|s) = beta.
 double updateMovingProbability(double belief, bool observed_dynamic, double alpha, double beta);
+
+/// One keyframe observation of a map point: its belief by the rule above,
+/// and excluded from tracking, BA and the dense map while the belief
+/// exceeds threshold.
+void observeMotion(map::MapPoint& point, bool observed_dynamic, double alpha, double beta, double threshold);
 
 }  // namespace geoyolo::dynamics

@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #pragma once
 
-#include "geoyolo_slam/map/features.h"
+#include "geoyolo_slam/features/feature_set.h"
 
 #include <array>
 #include <opencv2/core.hpp>
@@ -62,7 +62,7 @@ class OrbExtractor {
   const std::vector<float>& levelSigma2() const { return sigma2_; }
   const std::vector<float>& invLevelSigma2() const { return inv_sigma2_; }
   /// The pyramid constants every frame of a run shares.
-  map::ScaleInfo scaleInfo() const;
+  features::ScaleInfo scaleInfo() const;
 
   static constexpr int kPatchSize = 31;
   static constexpr int kHalfPatch = 15;

@@ -4,7 +4,7 @@
 #include <opencv2/core.hpp>
 #include <string>
 
-#include "geoyolo_slam/io/camera_config.h"
+#include "geoyolo_slam/camera/camera_config.h"
 
 namespace geoyolo::io {
 
@@ -14,7 +14,7 @@ namespace geoyolo::io {
 /// CV_32FC1 for kFloat32Metres): mixing the TUM PNG scale (1/5000) with the
 /// rosbag one (metres) is the most common RGB-D user error, so a mismatch
 /// throws geoyolo::Error naming `source` instead of guessing.
-cv::Mat decodeDepth(const cv::Mat& raw, const DepthSpec& spec, const std::string& source);
+cv::Mat decodeDepth(const cv::Mat& raw, const camera::DepthSpec& spec, const std::string& source);
 
 /// Inverse of decodeDepth for kUInt16Scaled: metres -> 16-bit units, rounded,
 /// saturated at 65535 (values out of range become 0 = invalid).

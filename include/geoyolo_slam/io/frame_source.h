@@ -3,7 +3,7 @@
 
 #include <string>
 
-#include "geoyolo_slam/io/camera_config.h"
+#include "geoyolo_slam/camera/camera_config.h"
 #include "geoyolo_slam/io/trajectory_io.h"
 #include "geoyolo_slam/io/tum_dataset.h"
 
@@ -23,7 +23,7 @@ class FrameSource {
   virtual size_t unmatchedRgb() const = 0;
   virtual std::string name() const = 0;
   /// The intrinsics recorded with the frames (a bag's camera_info), or null.
-  virtual const RecordedCamera* recordedCamera() const { return nullptr; }
+  virtual const camera::RecordedCamera* recordedCamera() const { return nullptr; }
 };
 
 class TumFolderSource : public FrameSource {

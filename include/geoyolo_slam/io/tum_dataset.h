@@ -44,7 +44,7 @@ class TumDatasetReader {
  public:
   struct Options {
     double max_association_dt_s = 0.02;
-    DepthSpec depth;  ///< declared encoding of the depth files
+    camera::DepthSpec depth;  ///< declared encoding of the depth files
   };
 
   /// Throws geoyolo::Error naming the file for a missing folder, a missing or

@@ -6,7 +6,7 @@
 #include <string>
 #include <vector>
 
-#include "geoyolo_slam/map/features.h"
+#include "geoyolo_slam/features/feature_set.h"
 #include "geoyolo_slam/map/keyframe.h"
 #include "geoyolo_slam/map/map_point.h"
 #include "geoyolo_slam/map/tracked_object.h"
@@ -18,7 +18,7 @@ namespace geoyolo::map {
 struct Frame {
   uint64_t id = 0;
   double stamp = 0.0;
-  FeatureSet features;
+  features::FeatureSet features;
   std::vector<MapPointPtr> map_points;
   std::vector<char> outlier;
   Eigen::Isometry3d T_cw = Eigen::Isometry3d::Identity();  ///< world -> camera

@@ -8,7 +8,7 @@
 #include <set>
 #include <vector>
 
-#include "geoyolo_slam/map/features.h"
+#include "geoyolo_slam/features/feature_set.h"
 #include "geoyolo_slam/map/map_point.h"
 #include "geoyolo_slam/map/tracked_object.h"
 
@@ -19,13 +19,13 @@ namespace geoyolo::map {
 /// Map::mutex() like MapPoint.
 class KeyFrame {
  public:
-  KeyFrame(uint64_t id, uint64_t frame_id, double stamp, FeatureSet features,
+  KeyFrame(uint64_t id, uint64_t frame_id, double stamp, features::FeatureSet features,
            std::vector<MapPointPtr> map_points, const Eigen::Isometry3d& T_cw);
 
   uint64_t id() const { return id_; }
   uint64_t frameId() const { return frame_id_; }
   double stamp() const { return stamp_; }
-  const FeatureSet& features() const { return features_; }
+  const features::FeatureSet& features() const { return features_; }
   /// Instance labels and exclusion flags of the features, for masks that
   /// arrive after the keyframe was made (real-time mode); under the map lock.
   void assignInstances(const cv::Mat& labels, int margin_px = 0) { features_.assignInstances(labels, margin_px); }
@@ -91,7 +91,7 @@ class KeyFrame {
 
   uint64_t id_, frame_id_;
   double stamp_;
-  FeatureSet features_;
+  features::FeatureSet features_;
   std::vector<MapPointPtr> map_points_;
   Eigen::Isometry3d T_cw_;
   std::map<KeyFrame*, int, KeyFrameIdLess> weights_;

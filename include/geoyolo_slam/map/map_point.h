@@ -7,7 +7,7 @@
 #include <memory>
 #include <opencv2/core.hpp>
 
-#include "geoyolo_slam/map/features.h"
+#include "geoyolo_slam/features/feature_set.h"
 
 namespace geoyolo::map {
 
@@ -47,15 +47,15 @@ class MapPoint {
   /// For temporary points (not in the map) that have no observations.
   void setDescriptor(const uint8_t* d);
   /// Distance range for a point without observations, seen at `level` from `distance`.
-  void setDistanceRange(float distance, int level, const ScaleInfo& scales);
+  void setDistanceRange(float distance, int level, const features::ScaleInfo& scales);
 
   /// Mean viewing direction and the distance range [min, max] within which
   /// the point is detectable at some pyramid level (scale invariance).
-  void updateNormalAndDepth(const ScaleInfo& scales);
+  void updateNormalAndDepth(const features::ScaleInfo& scales);
   const Eigen::Vector3d& normal() const { return normal_; }
   float minDistance() const { return 0.8f * min_distance_; }
   float maxDistance() const { return 1.2f * max_distance_; }
-  int predictLevel(float distance, const ScaleInfo& scales) const;
+  int predictLevel(float distance, const features::ScaleInfo& scales) const;
 
   bool isBad() const { return bad_; }
   /// Removes the point's observations from their keyframes and flags it bad.
@@ -69,11 +69,11 @@ class MapPoint {
   void increaseFound(int n = 1) { found_ += n; }
   float foundRatio() const { return static_cast<float>(found_) / static_cast<float>(visible_); }
 
-  /// Belief that the point is on a moving object (DESIGN.md 6), 0.5 at birth.
+  /// Belief that the point is on a moving object (docs/architecture.md 6), 0.5 at birth.
   double movingProbability() const { return moving_probability_; }
-  /// Bayesian update with one keyframe observation; the point is excluded
-  /// from tracking, BA and the dense map while the belief exceeds threshold.
-  void observeMotion(bool dynamic, double alpha, double beta, double threshold);
+  // The belief is updated by dynamics::observeMotion (the rule lives with
+  // the motion check, not in the map); while it exceeds the threshold the
+  // point is excluded from tracking, BA and the dense map.
   bool isExcluded() const { return excluded_ || provisional_; }
   /// Real-time mode: a point made by a keyframe whose masks have not come
   /// yet is kept out of tracking and BA until they do (or time runs out).

@@ -7,7 +7,7 @@
 
 namespace geoyolo::map {
 
-/// True motion state of an object (DESIGN.md 5), decided at keyframes.
+/// True motion state of an object (docs/architecture.md 5), decided at keyframes.
 enum class MotionState : uint8_t { kUnknown = 0, kStatic = 1, kMoving = 2 };
 
 /// A segmented object followed across frames (class + IoU of the box with

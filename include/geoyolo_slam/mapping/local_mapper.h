@@ -13,16 +13,10 @@
 #include "geoyolo_slam/camera/pinhole_camera.h"
 #include "geoyolo_slam/common/timing.h"
 #include "geoyolo_slam/map/map.h"
+#include "geoyolo_slam/mapping/replica_protocol.h"
 #include "geoyolo_slam/optimization/local_bundle_adjustment.h"
 
 namespace geoyolo::mapping {
-
-/// A point local mapping erased: culled, or fused into `replacement`, which
-/// then also took its tracking counters.
-struct ErasedPoint {
-  uint64_t id = 0, replacement = 0;  ///< 0: none
-  int visible = 0, found = 0;
-};
 
 struct LocalMappingParams {
   int triangulation_neighbours = 10;
@@ -49,7 +43,7 @@ bool shouldCullRecentPoint(const map::MapPoint& point, uint64_t current_keyframe
 /// small lock, the map is changed under Map::mutex().
 class LocalMapper {
  public:
-  LocalMapper(map::Map& map, const camera::PinholeCamera& cam, const map::ScaleInfo& scales,
+  LocalMapper(map::Map& map, const camera::PinholeCamera& cam, const features::ScaleInfo& scales,
               const LocalMappingParams& params, TimingLog* timing = nullptr);
   ~LocalMapper();
 
@@ -75,7 +69,7 @@ class LocalMapper {
 
   map::Map& map_;
   const camera::PinholeCamera& cam_;
-  const map::ScaleInfo& scales_;
+  const features::ScaleInfo& scales_;
   LocalMappingParams params_;
   TimingLog* timing_;
   std::list<map::MapPointPtr> recent_points_;

@@ -52,14 +52,14 @@ class MappingServer {
   bool follows(uint64_t packet_id) const { return packet_id == last_id_ + 1; }
 
   map::Map& map() { return *map_; }
-  const map::ScaleInfo& scales() const { return scales_; }
+  const features::ScaleInfo& scales() const { return scales_; }
   size_t keyframes() const { return processed_; }
   size_t loads() const { return loads_; }
 
  private:
   void reset();
   camera::PinholeCamera cam_;
-  map::ScaleInfo scales_;
+  features::ScaleInfo scales_;
   LocalMappingParams params_;
   TimingLog* timing_;
   std::unique_ptr<map::Map> map_;

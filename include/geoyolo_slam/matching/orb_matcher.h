@@ -27,19 +27,19 @@ struct ProjectedPoint {
 /// Checks frustum, scale range and viewing angle (cos >= min_view_cos) of a
 /// map point in a frame with pose T_cw, and predicts its projection.
 bool predictProjection(const map::MapPoint& mp, const Eigen::Isometry3d& T_cw,
-                       const camera::PinholeCamera& cam, const map::ScaleInfo& scales,
+                       const camera::PinholeCamera& cam, const features::ScaleInfo& scales,
                        float min_view_cos, ProjectedPoint& out);
 
 /// Tracking against the last frame: projects its matched map points with
 /// current.T_cw, searches within radius * scale(level) and keeps the best
 /// descriptor match (<= kDistHigh) with rotation consistency.
 int searchByProjection(map::Frame& current, const map::Frame& last, float radius,
-                       const camera::PinholeCamera& cam, const map::ScaleInfo& scales);
+                       const camera::PinholeCamera& cam, const features::ScaleInfo& scales);
 
 /// Tracking against the local map: matches predicted points that the frame
 /// has no match for yet (ratio test 0.8 between the two best candidates).
 int searchLocalPoints(map::Frame& frame, const std::vector<ProjectedPoint>& points, float radius,
-                      const map::ScaleInfo& scales);
+                      const features::ScaleInfo& scales);
 
 /// Appearance-only matching (no pose prior) of a keyframe's map points
 /// against all frame features: best / second best ratio < ratio, rotation
@@ -47,7 +47,7 @@ int searchLocalPoints(map::Frame& frame, const std::vector<ProjectedPoint>& poin
 /// Returns the number of matches written into frame.map_points.
 int searchByDescriptors(const map::KeyFrame& kf, map::Frame& frame, float ratio);
 
-/// Epipolar distance (pixels) of x2 from the line F21 x1 (DESIGN.md 5.1).
+/// Epipolar distance (pixels) of x2 from the line F21 x1 (docs/architecture.md 5.1).
 double epipolarDistance(const Eigen::Matrix3d& F21, const Eigen::Vector2d& x1, const Eigen::Vector2d& x2);
 /// F21 = K^-T [t21]x R21 K^-1 for the relative pose T_21 (camera 1 -> camera 2).
 Eigen::Matrix3d fundamental(const Eigen::Isometry3d& T_21, const camera::PinholeCamera& cam);
@@ -56,12 +56,12 @@ Eigen::Matrix3d fundamental(const Eigen::Isometry3d& T_21, const camera::Pinhole
 /// epipolar geometry, for triangulation of new map points.
 std::vector<std::pair<size_t, size_t>> searchForTriangulation(const map::KeyFrame& k1, const map::KeyFrame& k2,
                                                               const camera::PinholeCamera& cam,
-                                                              const map::ScaleInfo& scales);
+                                                              const features::ScaleInfo& scales);
 
 /// Projects map points into kf; each one either fuses with the point kf
 /// already has at the matched keypoint (the one with fewer observations is
 /// replaced) or becomes a new observation. Returns the number fused/added.
 int fuse(const map::KeyFramePtr& kf, const std::vector<map::MapPointPtr>& points,
-         const camera::PinholeCamera& cam, const map::ScaleInfo& scales, float radius);
+         const camera::PinholeCamera& cam, const features::ScaleInfo& scales, float radius);
 
 }  // namespace geoyolo::matching

@@ -40,6 +40,6 @@ struct LocalBaStats {
 /// Locking: the problem is gathered and the result written back under
 /// map.mutex(); the solve itself runs without the lock, so tracking goes on.
 LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, const camera::PinholeCamera& cam,
-                                   const map::ScaleInfo& scales, const LocalBaParams& params = {});
+                                   const features::ScaleInfo& scales, const LocalBaParams& params = {});
 
 }  // namespace geoyolo::optimization

@@ -28,7 +28,7 @@ struct PosePrior {
   double inv_sigma2_translation = 0;  ///< 1/m^2
 };
 
-int optimizePose(map::Frame& frame, const camera::PinholeCamera& cam, const map::ScaleInfo& scales,
+int optimizePose(map::Frame& frame, const camera::PinholeCamera& cam, const features::ScaleInfo& scales,
                  const PosePrior* prior = nullptr);
 
 }  // namespace geoyolo::optimization

@@ -5,8 +5,6 @@
 #include <optional>
 #include <rosbag/bag.h>
 #include <rosbag/view.h>
-#include <sensor_msgs/CameraInfo.h>
-#include <sensor_msgs/Image.h>
 #include <string>
 #include <vector>
 
@@ -33,7 +31,7 @@ class BagFrameSource : public io::FrameSource {
   size_t unmatchedRgb() const override { return rgb_.size() - pairs_.size(); }
   std::string name() const override { return path_; }
   /// The first camera_info on the colour camera's info topic, if the bag has one.
-  const io::RecordedCamera* recordedCamera() const override { return camera_ ? &*camera_ : nullptr; }
+  const camera::RecordedCamera* recordedCamera() const override { return camera_ ? &*camera_ : nullptr; }
 
  private:
   std::string path_;
@@ -43,26 +41,11 @@ class BagFrameSource : public io::FrameSource {
   std::vector<rosbag::MessageInstance> rgb_, depth_;
   std::vector<std::pair<size_t, size_t>> pairs_;
   io::Trajectory groundtruth_;
-  std::optional<io::RecordedCamera> camera_;
+  std::optional<camera::RecordedCamera> camera_;
 };
 
-/// Converts sensor_msgs image bytes to OpenCV: colour to BGR8, depth to
-/// CV_32F metres (16UC1 read as millimetres). Throws naming `what` for an
-/// unsupported encoding or inconsistent size.
-cv::Mat colourToBgr(const std::string& encoding, int width, int height, size_t step, const uint8_t* data,
-                    const std::string& what);
 /// A TUM/Bonn folder or a TUM-layout bag, by what `path` is, read with the
 /// config's association tolerance and depth encoding.
-std::unique_ptr<io::FrameSource> openFrameSource(const std::string& path, const io::CameraConfig& camera);
-
-/// camera_info of a config (plumb_bob, K, R = I, P).
-sensor_msgs::CameraInfo cameraInfoMsg(const io::CameraConfig& camera, const ros::Time& stamp, const std::string& frame_id);
-
-/// An OpenCV image as a sensor_msgs/Image (rows copied, no padding).
-sensor_msgs::Image toImageMsg(const cv::Mat& image, const std::string& encoding, const ros::Time& stamp,
-                              const std::string& frame_id);
-
-cv::Mat depthToMetres(const std::string& encoding, int width, int height, size_t step, const uint8_t* data,
-                      const std::string& what);
+std::unique_ptr<io::FrameSource> openFrameSource(const std::string& path, const camera::CameraConfig& camera);
 
 }  // namespace geoyolo::ros_io

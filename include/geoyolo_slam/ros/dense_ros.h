@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #pragma once
 
-#include <geoyolo_slam/Keyframe.h>
+#include <geoyolo_slam/DenseKeyframe.h>
 #include <geoyolo_slam/MapUpdate.h>
 #include <ros/callback_queue.h>
 #include <ros/ros.h>
@@ -15,7 +15,7 @@
 
 namespace geoyolo::ros_io {
 
-/// The dense_mapping node (DESIGN.md 8, 11): geoyolo/keyframe and
+/// The dense_mapping node (docs/architecture.md 8, 11): geoyolo/keyframe and
 /// geoyolo/map_update in; geoyolo/static_cloud (PointCloud2, map frame,
 /// rate-limited) and geoyolo/occupied_voxels (OctoMap as a cube-list marker)
 /// out; static_cloud.ply/.pcd and static_map.bt written to ~output_dir on
@@ -35,7 +35,7 @@ class DenseRos {
   void writeOutputs();
 
  private:
-  void onKeyframe(const geoyolo_slam::KeyframeConstPtr& msg);
+  void onKeyframe(const geoyolo_slam::DenseKeyframeConstPtr& msg);
   void onMapUpdate(const geoyolo_slam::MapUpdateConstPtr& msg);
   void onTimer(const ros::TimerEvent&);
   bool onSave(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res);

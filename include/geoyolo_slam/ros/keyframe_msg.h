@@ -2,6 +2,7 @@
 #pragma once
 
 #include <geometry_msgs/Pose.h>
+#include <geoyolo_slam/DenseKeyframe.h>
 #include <geoyolo_slam/Keyframe.h>
 #include <geoyolo_slam/MapSnapshot.h>
 #include <geoyolo_slam/MapUpdate.h>
@@ -15,7 +16,7 @@
 
 #include "geoyolo_slam/map/map.h"
 #include "geoyolo_slam/map/tracked_object.h"
-#include "geoyolo_slam/mapping/map_sync.h"
+#include "geoyolo_slam/mapping/replica_protocol.h"
 
 namespace geoyolo::ros_io {
 
@@ -23,15 +24,16 @@ geometry_msgs::Pose toPoseMsg(const Eigen::Isometry3d& T);
 /// Throws geoyolo::Error on a non-finite pose or a zero quaternion.
 Eigen::Isometry3d fromPoseMsg(const geometry_msgs::Pose& p);
 
-/// The keyframe message of DESIGN.md 11, without its images. The caller
-/// holds the map mutex (the keyframe's features and map points are read).
-geoyolo_slam::Keyframe toKeyframeMsg(const map::KeyFrame& kf, const Eigen::Isometry3d& T_wc,
-                                     const std::vector<map::TrackedObject>& objects, const std_msgs::Header& header);
-/// The keyframe message's images (no lock needed: call it outside the map
+/// Tracking -> dense mapping (geoyolo/keyframe): the keyframe's id, pose
+/// and objects' motion states, without its images.
+geoyolo_slam::DenseKeyframe toDenseKeyframeMsg(uint64_t id, const Eigen::Isometry3d& T_wc,
+                                               const std::vector<map::TrackedObject>& objects,
+                                               const std_msgs::Header& header);
+/// The dense keyframe message's images (no lock needed: call it outside the map
 /// lock). `labels` may be empty. `compressed`: JPEG colour and PNG depth
 /// (millimetres) and labels in the *_compressed fields, about 7x fewer bytes
 /// (a link between hosts); else raw bgr8 / 32FC1 / 16UC1.
-void setKeyframeImages(geoyolo_slam::Keyframe& msg, const cv::Mat& bgr, const cv::Mat& depth_m, const cv::Mat& labels,
+void setKeyframeImages(geoyolo_slam::DenseKeyframe& msg, const cv::Mat& bgr, const cv::Mat& depth_m, const cv::Mat& labels,
                        bool compressed);
 /// One colour image as JPEG (quality 90) and back: the keyframe images that
 /// cross between hosts. Decoding throws geoyolo::Error for another format or
@@ -44,8 +46,9 @@ cv::Mat bgrOfJpeg(const sensor_msgs::CompressedImage& msg);
 struct KeyframeImages {
   cv::Mat bgr, depth_m, labels;
 };
-KeyframeImages keyframeImagesOf(const geoyolo_slam::Keyframe& msg);
-std::vector<map::TrackedObject> objectsFromMsg(const geoyolo_slam::Keyframe& msg);
+KeyframeImages keyframeImagesOf(const geoyolo_slam::DenseKeyframe& msg);
+/// The motion states of a keyframe message (either kind).
+std::vector<map::TrackedObject> objectsFromMsg(const std::vector<geoyolo_slam::ObjectState>& states);
 
 /// Every keyframe's current pose (culled ones through the spanning tree) and
 /// the newest keyframe's map points. The caller holds the map mutex.

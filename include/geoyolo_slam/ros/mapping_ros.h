@@ -14,7 +14,7 @@
 
 namespace geoyolo::ros_io {
 
-/// The ROS face of local mapping on its own map replica (DESIGN.md 11): the
+/// The ROS face of local mapping on its own map replica (docs/architecture.md 11): the
 /// local_mapping node / LocalMappingNodelet. Takes the tracking node's
 /// keyframes on geoyolo/tracking/keyframe (in order, none dropped), runs
 /// point creation, fusion, culling and local BA, and publishes what changed

@@ -14,7 +14,7 @@
 
 namespace geoyolo::ros_io {
 
-/// The measure node (DESIGN.md 9, point picking and measurement): rviz's
+/// The measure node (docs/architecture.md 9, point picking and measurement): rviz's
 /// "Publish Point" tool publishes `clicked_point`; each click snaps to the
 /// nearest point of `geoyolo/static_cloud` within ~snap_radius_m, is logged
 /// with its x, y, z in the map frame and its distance to the previous pick

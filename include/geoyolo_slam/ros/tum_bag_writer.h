@@ -31,7 +31,7 @@ struct BagWriteSummary {
 /// Bag time = dataset timestamps. The bag is written to a temporary name and
 /// renamed at the end, so an interrupted conversion leaves no truncated bag.
 /// Throws geoyolo::Error naming the file on any failure.
-BagWriteSummary writeTumBag(const io::TumDatasetReader& dataset, const io::CameraConfig& camera,
+BagWriteSummary writeTumBag(const io::TumDatasetReader& dataset, const camera::CameraConfig& camera,
                             const std::string& bag_path, const TumBagLayout& layout = {});
 
 }  // namespace geoyolo::ros_io

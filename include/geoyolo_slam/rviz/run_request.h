@@ -7,7 +7,7 @@
 
 namespace geoyolo::rviz_panel {
 
-/// What the run panel asks for (DESIGN.md 9, run control): one run of
+/// What the run panel asks for (docs/architecture.md 9, run control): one run of
 /// slam.launch over a dataset folder or bag. Kept free of Qt and ROS so that
 /// it is tested alone.
 struct RunRequest {

@@ -10,8 +10,6 @@
 
 namespace geoyolo::synth {
 
-using PinholeIntrinsics = camera::Intrinsics;
-
 /// Noise-free render of one view.
 struct RenderedView {
   cv::Mat bgr;        ///< CV_8UC3, shaded and textured, before sensor noise
@@ -24,9 +22,9 @@ struct RenderedView {
 /// culled per 16x16 pixel tile by their projected bounding rectangle, so a
 /// pixel tests only the few boxes that can cover it.
 RenderedView renderView(const std::vector<Box>& boxes, const Eigen::Isometry3d& T_wc,
-                        const PinholeIntrinsics& K);
+                        const camera::Intrinsics& K);
 
-/// Kinect-like sensor model (DESIGN.md 3): depth noise sigma(z) = 0.0012 +
+/// Kinect-like sensor model (docs/architecture.md 3): depth noise sigma(z) = 0.0012 +
 /// 0.0019 (z - 0.4)^2 m (Nguyen et al. 2012), holes at depth discontinuities
 /// and grazing angles, random dropouts, nothing beyond max_depth_m or closer
 /// than 0.4 m; colour gets slight blur and Gaussian noise. Deterministic in

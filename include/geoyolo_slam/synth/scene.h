@@ -33,7 +33,7 @@ struct InstanceInfo {
   uint16_t id = 0;
   std::string class_name;  ///< "person", "box", "chair"
   int coco_class_id = -1;  ///< COCO index as YOLO reports it, -1 when COCO has none
-  std::string group;       ///< prior_dynamic / movable / static (DESIGN.md 4.1)
+  std::string group;       ///< prior_dynamic / movable / static (docs/architecture.md 4.1)
   std::string motion;      ///< scripted behaviour, e.g. "walking", "carried", "still"
 };
 

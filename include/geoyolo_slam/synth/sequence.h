@@ -17,7 +17,7 @@ struct SequenceOptions {
   double fps = 30.0;
   double start_stamp = 1700000000.0;  ///< first rgb timestamp, seconds
   double depth_stamp_offset_s = 0.002;  ///< depth.txt stamps lag rgb.txt, as on a Kinect
-  PinholeIntrinsics intrinsics;  ///< config/synthetic.yaml holds the same values
+  camera::Intrinsics intrinsics;  ///< config/synthetic.yaml holds the same values
   SensorModel sensor;
 };
 

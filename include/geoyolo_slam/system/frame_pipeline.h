@@ -13,7 +13,7 @@
 
 namespace geoyolo::system {
 
-/// When instance masks reach tracking (DESIGN.md 2, 5).
+/// When instance masks reach tracking (docs/architecture.md 2, 5).
 enum class MaskTiming {
   kNone,          ///< no masks: static-world tracking, keyframes handed on at once
   kEveryFrame,    ///< each frame is tracked with its own masks (the caller waits for detection)

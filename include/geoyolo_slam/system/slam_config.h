@@ -11,10 +11,10 @@
 namespace geoyolo::system {
 
 /// Every parameter of a run, loaded from one YAML (config/<dataset>.yaml):
-/// `camera`, `depth`, `dataset` (io::CameraConfig) plus `orb`, `tracking`
+/// `camera`, `depth`, `dataset` (camera::CameraConfig) plus `orb`, `tracking`
 /// and `mapping`. Keys left out keep the defaults of the structs.
 struct SlamConfig {
-  io::CameraConfig camera;
+  camera::CameraConfig camera;
   features::OrbParams orb;
   tracking::TrackingParams tracking;
   mapping::LocalMappingParams mapping;

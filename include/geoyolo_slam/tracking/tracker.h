@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "geoyolo_slam/camera/pinhole_camera.h"
+#include "geoyolo_slam/common/rotation.h"
 #include "geoyolo_slam/common/timing.h"
 #include "geoyolo_slam/detection/segmentation.h"
 #include "geoyolo_slam/dynamics/motion_check.h"
@@ -110,7 +111,7 @@ class Tracker {
   TrackingResult track(const cv::Mat& image, const cv::Mat& depth_m, double stamp,
                        const detection::Segmentation* masks = nullptr);
 
-  /// Real-time mode (DESIGN.md 5, 6): the masks of an earlier keyframe,
+  /// Real-time mode (docs/architecture.md 5, 6): the masks of an earlier keyframe,
   /// found by its stamp among the recent ones. Its objects are followed from
   /// the previous masked keyframe (class + box IoU) and checked against the
   /// earlier masked keyframes (joint depth/epipolar test, window search); the
@@ -129,7 +130,7 @@ class Tracker {
   void setMotionCheckObserver(MotionCheckObserver observer) { observer_ = std::move(observer); }
 
   TrackingState state() const { return state_; }
-  const map::ScaleInfo& scales() const { return scales_; }
+  const features::ScaleInfo& scales() const { return scales_; }
   const map::Frame& lastFrame() const { return last_; }
 
   /// Camera-to-world pose of every tracked frame, through its reference
@@ -166,7 +167,7 @@ class Tracker {
   int dropOutlierMatches(map::Frame& f) const;
   /// A map point from keypoint i's depth, observed by kf, added to the map.
   map::MapPointPtr newMapPoint(const map::KeyFramePtr& kf, size_t i, const Eigen::Isometry3d& T_wc);
-  // Dynamic objects (DESIGN.md 5, 6).
+  // Dynamic objects (docs/architecture.md 5, 6).
   void followObjects(map::Frame& f, const detection::Segmentation& masks);
   /// Objects of `masks` (seen in frame `frame_id`), each with the track id
   /// and state of the same object in `previous` (class, IoU > 0.3 with its box
@@ -182,14 +183,14 @@ class Tracker {
   void decideMotionStates(map::Frame& f);
   /// A view to check objects against: features, pose and its objects (for the labels by track id).
   struct ObjectView {
-    const map::FeatureSet* features;
+    const features::FeatureSet* features;
     Eigen::Isometry3d T_cw;
     const std::vector<map::TrackedObject>* objects;
   };
   /// Decides the motion state of each object seen in `features` at T_cw
   /// against the views in order (the first with enough matches decides);
   /// the observer, if any, hears of it as frame observed_frame (0: not told).
-  void decideObjects(const map::FeatureSet& features, const Eigen::Isometry3d& T_cw,
+  void decideObjects(const features::FeatureSet& features, const Eigen::Isometry3d& T_cw,
                      const std::vector<ObjectView>& views, std::vector<map::TrackedObject>& objects,
                      uint64_t observed_frame);
   void updateMovingBeliefs(map::Frame& f, const cv::Mat& labels, const cv::Mat& depth_m);
@@ -199,7 +200,7 @@ class Tracker {
   TrackingParams params_;
   TimingLog* timing_;
   features::OrbExtractor extractor_;
-  map::ScaleInfo scales_;
+  features::ScaleInfo scales_;
   KeyFrameSink sink_;
   MotionCheckObserver observer_;
   IdleQuery mapping_idle_;
@@ -220,7 +221,7 @@ class Tracker {
   /// graph dropped counted by their stamps), smoothed over recent frames: the
   /// prior's prediction, so that one frame's error is not extrapolated into
   /// the next frame's prior.
-  Eigen::Matrix<double, 6, 1> smoothed_velocity_ = Eigen::Matrix<double, 6, 1>::Zero();
+  Vector6d smoothed_velocity_ = Vector6d::Zero();
   bool smoothed_valid_ = false;
   const optimization::PosePrior* motionPrior() const { return has_prior_ ? &prior_ : nullptr; }
   uint64_t last_reloc_frame_ = 0;

@@ -1,10 +1,10 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
-#include "geoyolo_slam/map/features.h"
+#include "geoyolo_slam/features/feature_set.h"
 
 #include <algorithm>
 #include <cmath>
 
-namespace geoyolo::map {
+namespace geoyolo::features {
 
 void FeatureSet::assignDepthAndGrid(const cv::Mat& depth_m, const camera::PinholeCamera& cam) {
   const size_t n = keypoints.size();
@@ -94,4 +94,4 @@ void FeatureSet::featuresInArea(float u, float v, float r, int min_level, int ma
   }
 }
 
-}  // namespace geoyolo::map
+}  // namespace geoyolo::features

@@ -7,7 +7,7 @@
 
 #include "geoyolo_slam/camera/pinhole_camera.h"
 
-namespace geoyolo::map {
+namespace geoyolo::features {
 
 /// Pyramid scale constants shared by every frame of a run.
 struct ScaleInfo {
@@ -65,4 +65,4 @@ struct FeatureSet {
   float min_x_ = 0, min_y_ = 0, inv_cell_w_ = 1, inv_cell_h_ = 1;
 };
 
-}  // namespace geoyolo::map
+}  // namespace geoyolo::features

@@ -1,0 +1,59 @@
+# The algorithm's settings, once. Each dataset's config (bonn.yaml, tum_fr*.yaml,
+# synthetic.yaml) names this file as its `base:` and holds its camera and only
+# the settings that differ; a key there replaces the one here. A config of
+# your own can do the same (`base: /path/to/config/algorithm.yaml`), or copy
+# everything. An unknown key or section is an error naming the file and key.
+orb:
+  n_features: 1000         # per frame
+  scale_factor: 1.2
+  n_levels: 8
+  fast_threshold_high: 20
+  fast_threshold_low: 7
+tracking:
+  close_depth_m: 3.0       # depth trusted like stereo below this (ORB-SLAM's ThDepth)
+  motion_prior_sigma_m: 0       # constant-velocity prior in pose optimization, per frame (0 and 0: none;
+  motion_prior_sigma_deg: 0     # on for Bonn, see bonn.yaml and docs/crowds.md)
+  motion_prior_smoothing: 0.3   # weight of the last motion in the prior's velocity
+  min_init_features: 300   # static features with depth (people left out) to start the map
+  min_inliers: 30
+  restart_after_lost_frames: 5 # lost this long and not relocalized: a new map at the last pose (0: never)
+  max_frames_between_keyframes: 30
+  keyframe_ref_ratio: 0.75
+  lockstep_mapping_busy_frames: 0
+  provisional_points_frames: 15 # real-time mode: new keyframe points unused until its masks come (at most N frames)
+mapping:
+  bundle_adjustment: true
+  ba_threads: 2
+  ba_max_local_keyframes: 20   # local BA window: kf + best covisible (0: all)
+  ba_max_fixed_keyframes: 20   # fixed poses around it, most shared points first (0: all)
+dynamics:
+  mode: full                   # off | semantic | geometry | full
+  epipolar_thresh_sigma: 3.0   # epipolar distance / keypoint level sigma
+  depth_thresh_sigma: 6.0      # depth residual / Kinect sigma(z)
+  reprojection_thresh_sigma: 6.0
+  instance_outlier_ratio: 0.35 # object moving above this share of outlier matches
+  min_matches: 4                # fewer object matches: no decision from that view
+  mutual_matches: true         # object matches must be each other's best
+  min_moving_outliers: 3       # a moving verdict needs this many outlier matches
+  alpha: 0.9                   # p(z=d | m=d)
+  beta: 0.9                    # p(z=s | m=s)
+  moving_threshold: 0.5        # map points above are excluded
+  window_frames: 10            # following dynamic window
+  check_interval_frames: 1     # objects re-checked every frame (0: keyframes only)
+  min_gap_frames: 5            # reference views at least this many frames back
+  mask_margin_px: 4            # features this close to a mask (px) belong to it: outlines move with it
+dense:                         # dense static map (docs/architecture.md 8)
+  remove_moving: true          # false: fuse raw keyframes (the naive baseline)
+  restore: true                # multi-view fill + edge-aware interpolation of removed pixels
+  mask_dilation_px: 4
+  source_keyframes: 6          # earlier keyframes warped into a keyframe's holes
+  max_image_keyframes: 12      # keyframes whose images stay in memory
+  max_cloud_keyframes: 50      # keyframes whose clouds follow pose updates; older ones are frozen (0: all)
+  lambda_colour: 0.02          # W = 1 / (1 + lambda G), G = Sobel of grey (0..255)
+  lambda_depth: 20.0           # the same with G of inverse depth (1/m per pixel)
+  voxel_m: 0.02
+  sor_k: 16
+  sor_std: 2.0
+  octomap_resolution_m: 0.05
+  carve_cloud: true            # drop points whose OctoMap voxel later views saw through
+  max_depth_m: 4.0

@@ -6,7 +6,7 @@
        doc="nice level of detection and dense mapping (~nice: the node's autogroup too): tracking, which never waits, gets the CPU first (0: same priority)"/>
   <arg name="mapping_nice" default="5"
        doc="nice level of the local mapping node: below tracking, above detection and dense mapping"/>
-  <arg name="config" doc="camera YAML with this camera's intrinsics (config/*.yaml as a template)"/>
+  <arg name="config" doc="camera YAML with this camera's intrinsics (config/tum_fr3.yaml as a template, its base: made an absolute path to config/algorithm.yaml)"/>
   <arg name="rgb" default="/camera/rgb/image_rect_color"/>
   <arg name="depth" default="/camera/depth_registered/image_raw"/>
   <arg name="camera_info" default="$(eval arg('rgb').rsplit('/', 1)[0] + '/camera_info')"

@@ -92,7 +92,8 @@ void mergeInto(ConfigFile& out, const std::string& path, std::vector<std::string
     const std::filesystem::path base(root["base"].as<std::string>());
     const std::filesystem::path resolved = base.is_absolute() ? base : std::filesystem::path(path).parent_path() / base;
     if (!std::filesystem::is_regular_file(resolved)) {
-      throw Error(path + ": base config not found: " + resolved.string());
+      throw Error(path + ": base config not found: " + resolved.string() +
+                  " (a relative base is looked up beside the file; a copied config names its base by an absolute path)");
     }
     mergeInto(out, resolved.string(), chain);
   }

@@ -46,6 +46,9 @@ using namespace geoyolo;
 
 namespace {
 
+// The frame id of the malformed packet the test sends local mapping itself.
+const char* const kOwnBadPacket = "geoyolo_test_bad_packet";
+
 // The pid of a node of this graph, asked through its XML-RPC API (a pkill by
 // name could hit a node of another rostest running beside this one).
 int nodePid(const std::string& node) {
@@ -122,6 +125,7 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
   size_t replica_points = 0;
   auto tracking_kf_sub = nh.subscribe<geoyolo_slam::Keyframe>(
       "geoyolo/tracking/keyframe", 1000, [&](const geoyolo_slam::KeyframeConstPtr& k) {
+        if (k->header.frame_id == kOwnBadPacket) return;  // the test's own malformed packet (below)
         sent_keyframes.insert(k->id);
         EXPECT_EQ(k->descriptors.size(), 32 * k->depths.size());
         EXPECT_EQ(k->keypoints.size(), 4 * k->depths.size());
@@ -213,6 +217,7 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
     const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(10.0);
     while (bad_pub.getNumSubscribers() < 2 && ros::WallTime::now() < until) ros::WallDuration(0.05).sleep();
     geoyolo_slam::Keyframe bad;
+    bad.header.frame_id = kOwnBadPacket;
     bad.id = 1;
     bad.pose.orientation.w = 1.0;
     bad.depths.assign(10, 1.0f);

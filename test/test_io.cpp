@@ -22,6 +22,7 @@ using namespace geoyolo;
 using geoyolo::test::configPath;
 using geoyolo::test::makeTempDir;
 using geoyolo::test::sharedDir;
+using geoyolo::test::readText;
 using geoyolo::test::writeText;
 
 // Expects `stmt` to throw geoyolo::Error whose message contains `needle`.
@@ -66,20 +67,13 @@ TEST(CameraConfig, ErrorsNameFileAndKey) {
 
 namespace {
 
-std::string readAll(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream text;
-  text << in.rdbuf();
-  return text.str();
-}
-
 // A shipped config, bonn.yaml over its base algorithm.yaml, copied to dir as
 // NAME.yaml over NAME_base.yaml with `from` replaced by `to`: in bonn.yaml
 // when it is there, else in the base.
 std::string editedConfig(const std::string& dir, const std::string& name, const std::string& from,
                          const std::string& to) {
-  std::string top = readAll(configPath("bonn.yaml"));
-  std::string base = readAll(configPath("algorithm.yaml"));
+  std::string top = readText(configPath("bonn.yaml"));
+  std::string base = readText(configPath("algorithm.yaml"));
   const std::string base_line = "base: algorithm.yaml";
   const size_t b = top.find(base_line);
   EXPECT_NE(b, std::string::npos) << "bonn.yaml names no base";
@@ -147,7 +141,7 @@ TEST(Config, ValuesOutsideTheirRangeAreErrors) {
 TEST(Config, DatasetConfigsHoldTheirCameraAndWhatDiffersOverOneAlgorithmFile) {
   const system::SlamConfig base_only = system::loadSlamConfig(configPath("tum_fr3.yaml"));
   for (const char* name : {"bonn.yaml", "synthetic.yaml", "tum_fr1.yaml", "tum_fr2.yaml", "tum_fr3.yaml"}) {
-    const std::string text = readAll(configPath(name));
+    const std::string text = readText(configPath(name));
     EXPECT_NE(text.find("\nbase: algorithm.yaml"), std::string::npos) << name;
     EXPECT_EQ(text.find("\norb:"), std::string::npos) << name << " repeats the algorithm settings";
     EXPECT_EQ(text.find("\ndynamics:"), std::string::npos) << name << " repeats the algorithm settings";

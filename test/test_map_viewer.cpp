@@ -63,13 +63,6 @@ int exitCode(pid_t pid, double seconds) {
   return -1;
 }
 
-std::string readAll(const std::string& path) {
-  std::ifstream f(path);
-  std::stringstream s;
-  s << f.rdbuf();
-  return s.str();
-}
-
 }  // namespace
 
 TEST(MapViewer, ShowsARunsOutputsAndTheMeasureNodePicksOnThem) {
@@ -134,7 +127,7 @@ TEST(MapViewer, ShowsARunsOutputsAndTheMeasureNodePicksOnThem) {
   EXPECT_NEAR(picked[0].point.x, 0.5, 1e-6);
 
   kill(viewer, SIGINT);
-  EXPECT_EQ(exitCode(viewer, 10.0), 0) << readAll(dir + "/viewer.log");
+  EXPECT_EQ(exitCode(viewer, 10.0), 0) << test::readText(dir + "/viewer.log");
 }
 
 TEST(MapViewer, MissingOrCorruptFilesEndTheNodeWithAMessage) {
@@ -165,7 +158,7 @@ TEST(MapViewer, MissingOrCorruptFilesEndTheNodeWithAMessage) {
     args.insert(args.begin(), "__name:=viewer_bad_" + std::to_string(k));
     const std::string log = dir + "/bad_" + std::to_string(k++) + ".log";
     const int code = exitCode(startViewer(args, log), 20.0);
-    const std::string out = readAll(log);
+    const std::string out = test::readText(log);
     EXPECT_EQ(code, 1) << c.message << ":\n" << out;
     EXPECT_NE(out.find(c.message), std::string::npos) << out;
   }
@@ -202,8 +195,8 @@ TEST(DenseSave, TermAndHupEndTheNodeAsCtrlCDoes) {
     ASSERT_TRUE(ros::service::waitForService(ns + "/geoyolo/dense_mapping/save", ros::Duration(20.0)));
     kill(pid, sig);
     const std::string log = dir + "/" + ns + ".log";
-    EXPECT_EQ(exitCode(pid, 20.0), 0) << "signal " << sig << ": " << readAll(log);
-    EXPECT_NE(readAll(log).find("geoyolo dense: 0 keyframes received"), std::string::npos) << readAll(log);
+    EXPECT_EQ(exitCode(pid, 20.0), 0) << "signal " << sig << ": " << test::readText(log);
+    EXPECT_NE(test::readText(log).find("geoyolo dense: 0 keyframes received"), std::string::npos) << test::readText(log);
   }
 }
 

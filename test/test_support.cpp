@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <vector>
 
 namespace fs = std::filesystem;
@@ -48,6 +49,13 @@ bool haveShared(const std::string& relative) { return fs::exists(fs::path(shared
 void writeText(const std::string& path, const std::string& text) {
   std::ofstream out(path);
   out << text;
+}
+
+std::string readText(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream text;
+  text << in.rdbuf();
+  return text.str();
 }
 
 }  // namespace geoyolo::test

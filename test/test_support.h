@@ -20,6 +20,8 @@ std::string configPath(const std::string& name);
 bool haveShared(const std::string& relative);
 
 void writeText(const std::string& path, const std::string& text);
+/// The whole file as text ("" when it cannot be read).
+std::string readText(const std::string& path);
 
 }  // namespace geoyolo::test
 

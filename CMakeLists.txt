@@ -10,7 +10,7 @@ add_compile_options(-Wall -Wextra)
 
 find_package(catkin REQUIRED COMPONENTS
   roscpp rosbag rosbag_storage rostime roscpp_serialization std_msgs sensor_msgs geometry_msgs nav_msgs tf2_msgs tf2_ros message_filters nodelet pluginlib
-  visualization_msgs std_srvs diagnostic_msgs roslib message_generation)
+  visualization_msgs std_srvs diagnostic_msgs roslib topic_tools message_generation)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d dnn)
 find_package(yaml-cpp REQUIRED)
@@ -140,6 +140,8 @@ add_executable(measure_node src/ros/measure_node.cpp src/ros/measure_ros.cpp)
 target_link_libraries(measure_node geoyolo_dense_ros)
 add_executable(map_viewer_node src/ros/map_viewer_node.cpp src/ros/map_viewer_ros.cpp)
 target_link_libraries(map_viewer_node geoyolo_dense_ros)
+add_executable(link_relay_node src/ros/link_relay_node.cpp src/ros/link_relay.cpp)
+target_link_libraries(link_relay_node geoyolo_ros)
 add_executable(player_node src/ros/player_node.cpp)
 target_link_libraries(player_node geoyolo_ros)
 add_dependencies(player_node ${PROJECT_NAME}_generate_messages_cpp)
@@ -167,7 +169,7 @@ add_executable(geoyolo_run src/tools/run_main.cpp)
 target_link_libraries(geoyolo_run geoyolo_bag geoyolo_dense)
 
 install(TARGETS geoyolo_core geoyolo_bag geoyolo_ros geoyolo_slam_ros geoyolo_mapping_ros geoyolo_dense_ros geoyolo_detection_ros geoyolo_nodelets slam_node local_mapping_node player_node detection_node
-  dense_mapping_node measure_node map_viewer_node
+  dense_mapping_node measure_node map_viewer_node link_relay_node
   geoyolo_evaluate geoyolo_synth geoyolo_run geoyolo_to_bag geoyolo_learn_orb_pattern geoyolo_bench_orb geoyolo_detect
   geoyolo_bench_dense geoyolo_bench_inpaint geoyolo_bench_pick geoyolo_convert_cloud geoyolo_dense
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
@@ -216,6 +218,7 @@ if(CATKIN_ENABLE_TESTING)
   add_rostest(test/rostest/lockstep_dynamic.test DEPENDENCIES test_ros_graph)
   add_rostest(test/rostest/lockstep_split.test DEPENDENCIES test_ros_graph)
   add_rostest(test/rostest/local_mapping_respawn.test DEPENDENCIES test_ros_graph)
+  add_rostest(test/rostest/dense_respawn.test DEPENDENCIES test_ros_graph)
   add_rostest(test/rostest/realtime_keyframe_masks.test DEPENDENCIES test_ros_graph)
   add_rostest(test/rostest/live_crowd.test DEPENDENCIES test_ros_graph)
   add_rostest_gtest(test_detection_node test/rostest/detection_node.test test/test_detection_node.cpp test/test_support.cpp)
@@ -232,6 +235,10 @@ if(CATKIN_ENABLE_TESTING)
   add_dependencies(test_map_viewer map_viewer_node measure_node)
   add_dependencies(tests test_map_viewer)
   add_rostest(test/rostest/dense_save.test DEPENDENCIES test_map_viewer dense_mapping_node)
+  add_rostest_gtest(test_link_relay test/rostest/link_relay.test test/test_link_relay.cpp)
+  target_link_libraries(test_link_relay ${catkin_LIBRARIES} gtest)
+  add_dependencies(test_link_relay link_relay_node)
+  add_dependencies(tests test_link_relay)
   if(TARGET geoyolo_rviz_panel)
     add_rostest_gtest(test_run_panel test/rostest/run_panel.test test/test_run_panel.cpp test/test_support.cpp)
     target_include_directories(test_run_panel PRIVATE src/rviz)

@@ -39,6 +39,7 @@
   <depend>yaml-cpp</depend>
 
   <depend>roslib</depend>
+  <depend>topic_tools</depend>
   <depend>rviz</depend>
   <test_depend>rostest</test_depend>
   <test_depend>gtest</test_depend>

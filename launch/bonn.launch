@@ -20,6 +20,8 @@
   <arg name="keyframe_images" default="$(eval 'raw' if arg('host') == 'all' else 'compressed')"
        doc="raw or compressed images on geoyolo/keyframe (see slam.launch)"/>
   <arg name="segment_jpeg" default="false" doc="keyframe images to the detection node as JPEG (see slam.launch)"/>
+  <arg name="link_delay_ms" default="0" doc="delay on the topics between camera and compute parts (see slam.launch)"/>
+  <arg name="link_loss" default="0" doc="share of their messages lost, in [0, 1) (see slam.launch)"/>
   <include file="$(find geoyolo_slam)/launch/slam.launch">
     <arg name="source" value="$(eval arg('bag') if arg('bag') else arg('dataset'))"/>
     <arg name="config" value="$(arg config)"/>
@@ -38,5 +40,7 @@
     <arg name="host" value="$(arg host)"/>
     <arg name="keyframe_images" value="$(arg keyframe_images)"/>
     <arg name="segment_jpeg" value="$(arg segment_jpeg)"/>
+    <arg name="link_delay_ms" value="$(arg link_delay_ms)"/>
+    <arg name="link_loss" value="$(arg link_loss)"/>
   </include>
 </launch>

@@ -49,7 +49,9 @@
     <param name="output_dir" value="$(arg output_dir)"/>
   </node>
   <arg name="dense" default="true"/>
-  <node if="$(arg dense)" pkg="geoyolo_slam" type="dense_mapping_node" name="geoyolo_dense_mapping" output="screen">
+  <!-- respawn: re-fed by the tracking node with the newest keyframes it kept (~dense_replay_keyframes). -->
+  <node if="$(arg dense)" pkg="geoyolo_slam" type="dense_mapping_node" name="geoyolo_dense_mapping" output="screen"
+        respawn="true" respawn_delay="1">
     <remap from="camera/rgb/camera_info" to="$(arg camera_info)"/>
     <param name="nice" value="$(arg background_nice)"/>
     <param name="config" value="$(arg config)"/>

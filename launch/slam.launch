@@ -30,6 +30,14 @@
        doc="images of geoyolo/keyframe (to dense mapping): raw, or compressed (JPEG colour, PNG depth: about 7x fewer bytes)"/>
   <arg name="segment_jpeg" default="false"
        doc="keyframe images to the detection node as JPEG (geoyolo/keyframe_image/compressed): 0.9 MB -> ~0.1 MB, masks a little worse"/>
+  <arg name="link_delay_ms" default="0"
+       doc="delay added on every topic between the camera part and the compute part (link_relay_node on the compute
+            side): a slow link between two hosts, where the kernel has no netem. Not with nodelet:=true"/>
+  <arg name="link_loss" default="0" doc="share of the messages lost on that link, in [0, 1)"/>
+  <arg name="link_on" value="$(eval not arg('nodelet') and (float(arg('link_delay_ms')) &gt; 0 or float(arg('link_loss')) &gt; 0))"/>
+  <arg name="link_relay" value="$(eval arg('link_on') and arg('host') in ('all', 'compute'))"/>
+  <arg name="link" value="$(eval 'link/' if arg('link_on') else '')"/>
+  <arg name="keyframe_image_topic" value="$(eval 'geoyolo/keyframe_image/compressed' if arg('segment_jpeg') else 'geoyolo/keyframe_image')"/>
   <arg name="here_camera" value="$(eval arg('host') in ('all', 'camera'))"/>
   <arg name="here_compute" value="$(eval arg('host') in ('all', 'compute'))"/>
   <arg name="mapping_timeout_s" default="5.0"
@@ -45,7 +53,42 @@
     <param name="input_size" value="$(arg model_size)"/>
     <param name="classes" value="$(find geoyolo_slam)/config/classes.yaml"/>
     <param name="keyframes_only" value="$(arg keyframe_masks)"/>
+    <remap from="$(arg keyframe_image_topic)" to="$(arg link)$(arg keyframe_image_topic)"/>
+    <remap from="camera/rgb/image_color" to="$(arg link)camera/rgb/image_color"/>
+    <remap from="geoyolo/masks" to="$(arg link)geoyolo/masks"/>
   </node>
+  <!-- The slow, lossy link (link_delay_ms, link_loss): every topic between the two parts passes a relay on the
+       compute side, into link/... there, and the masks back out of it. -->
+  <group if="$(arg link_relay)">
+    <node if="$(arg detection)" pkg="geoyolo_slam" type="link_relay_node" name="geoyolo_link_keyframe_image">
+      <remap from="in" to="$(eval arg('keyframe_image_topic') if arg('keyframe_masks') else 'camera/rgb/image_color')"/>
+      <remap from="out" to="$(eval 'link/' + (arg('keyframe_image_topic') if arg('keyframe_masks') else 'camera/rgb/image_color'))"/>
+      <param name="delay_s" value="$(eval float(arg('link_delay_ms')) / 1000.0)"/>
+      <param name="loss" value="$(arg link_loss)"/>
+      <param name="seed" value="1"/>
+    </node>
+    <node if="$(arg detection)" pkg="geoyolo_slam" type="link_relay_node" name="geoyolo_link_masks">
+      <remap from="in" to="link/geoyolo/masks"/>
+      <remap from="out" to="geoyolo/masks"/>
+      <param name="delay_s" value="$(eval float(arg('link_delay_ms')) / 1000.0)"/>
+      <param name="loss" value="$(arg link_loss)"/>
+      <param name="seed" value="2"/>
+    </node>
+    <node if="$(arg dense)" pkg="geoyolo_slam" type="link_relay_node" name="geoyolo_link_keyframe">
+      <remap from="in" to="geoyolo/keyframe"/>
+      <remap from="out" to="link/geoyolo/keyframe"/>
+      <param name="delay_s" value="$(eval float(arg('link_delay_ms')) / 1000.0)"/>
+      <param name="loss" value="$(arg link_loss)"/>
+      <param name="seed" value="3"/>
+    </node>
+    <node if="$(arg dense)" pkg="geoyolo_slam" type="link_relay_node" name="geoyolo_link_map_update">
+      <remap from="in" to="geoyolo/map_update"/>
+      <remap from="out" to="link/geoyolo/map_update"/>
+      <param name="delay_s" value="$(eval float(arg('link_delay_ms')) / 1000.0)"/>
+      <param name="loss" value="$(arg link_loss)"/>
+      <param name="seed" value="4"/>
+    </node>
+  </group>
 
   <node if="$(eval not arg('nodelet') and arg('here_camera'))" pkg="geoyolo_slam" type="slam_node" name="$(arg slam_name)"
         output="screen">
@@ -95,8 +138,12 @@
       <param name="output_dir" value="$(arg output_dir)"/>
     </node>
   </group>
+  <!-- respawn: a dense mapping node that dies is started again and re-fed by the tracking node with the newest
+       keyframes it kept (~dense_replay_keyframes, 30). -->
   <node if="$(eval arg('dense') and not arg('nodelet') and arg('here_compute'))" pkg="geoyolo_slam" type="dense_mapping_node"
-        name="geoyolo_dense_mapping" output="screen">
+        name="geoyolo_dense_mapping" output="screen" respawn="true" respawn_delay="1">
+    <remap from="geoyolo/keyframe" to="$(arg link)geoyolo/keyframe"/>
+    <remap from="geoyolo/map_update" to="$(arg link)geoyolo/map_update"/>
     <param name="nice" value="$(arg background_nice)"/>
     <param name="config" value="$(arg config)"/>
     <param name="output_dir" value="$(arg output_dir)"/>
@@ -109,6 +156,7 @@
     <param name="rate" value="$(arg rate)"/>
     <param name="max_frames" value="$(arg max_frames)"/>
     <param name="wait_for_detection" value="$(arg detection)"/>
+    <param name="detection_topic" value="$(arg link)geoyolo/masks"/>
   </node>
 
   <!-- Point picking and measurement: rviz's Publish Point tool on the static cloud. -->

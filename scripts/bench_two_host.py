@@ -4,7 +4,10 @@
 namespaces joined by a veth pair, host A (player, tracking, local mapping,
 the master) and host B (detection and dense mapping, where a GPU box would
 sit), each started with the launch file's host:= argument as on two real
-machines. Optionally limits the link with `tc qdisc ... tbf`. Prints ATE,
+machines. Optionally limits the link with `tc qdisc ... tbf`, and adds a
+delay and a loss on every topic that crosses it (the launch files'
+link_delay_ms / link_loss: link_relay_node on host B; this kernel has no
+netem). Prints ATE,
 frames tracked, keyframe masks and their delay, and the bytes per second
 that crossed the link each way, beside the same graph on one host.
 
@@ -74,13 +77,18 @@ class Link:
         raise RuntimeError(f"no {self.va} in host A's /proc/net/dev")
 
 
+def link_faults(fault):
+    d, p = fault
+    return (f", +{d:g} ms" if d else "") + (f", {100 * p:g} % lost" if p else "")
+
+
 def env_for(addr):
     env = dict(os.environ, ROS_MASTER_URI=f"http://{ADDR_A}:{PORT}", ROS_IP=addr, PYTHONUNBUFFERED="1")
     env.pop("ROS_HOSTNAME", None)
     return env
 
 
-def run_once(mode, link, images, a, launch, source_arg, out):
+def run_once(mode, link, images, fault, a, launch, source_arg, out):
     """One run; returns the row of the table."""
     os.makedirs(out, exist_ok=True)
     common = [f"{source_arg}:={os.path.abspath(a.dataset)}", f"config:={os.path.abspath(a.config)}",
@@ -92,6 +100,7 @@ def run_once(mode, link, images, a, launch, source_arg, out):
         cmd_a = ["ip", "netns", "exec", link.a, "roslaunch", "-p", str(PORT), "geoyolo_slam", launch,
                  f"output_dir:={out}"] + common
     else:
+        common += [f"link_delay_ms:={fault[0]:g}", f"link_loss:={fault[1]:g}"]
         cmd_b = ["ip", "netns", "exec", link.b, "stdbuf", "-oL", "-eL", "roslaunch", "--wait", "geoyolo_slam", launch,
                  "host:=compute", f"output_dir:={out}"] + common
         with open(os.path.join(out, "host_b.log"), "w") as log:
@@ -122,7 +131,7 @@ def run_once(mode, link, images, a, launch, source_arg, out):
             p.wait(timeout=60)
         except (ProcessLookupError, subprocess.TimeoutExpired):
             os.killpg(p.pid, signal.SIGKILL)
-    row = {"mode": mode, "rate": link.rate_mbit, "images": images, "ate": None}
+    row = {"mode": mode, "rate": link.rate_mbit, "images": images, "fault": fault, "ate": None}
     traj = os.path.join(out, "trajectory.txt")
     gt = os.path.join(a.dataset, "groundtruth.txt")
     if os.path.exists(traj) and os.path.exists(gt):
@@ -157,6 +166,9 @@ def main():
                     help="link limits in Mbit/s to run, comma-separated; 0: unlimited (default 0,100,20)")
     ap.add_argument("--images", default="compressed,raw",
                     help="keyframe images on the link, comma-separated: compressed, raw (default both)")
+    ap.add_argument("--faults", default="0/0",
+                    help="delay ms / loss share on the cross-host topics, comma-separated pairs (default 0/0: none; "
+                         "e.g. 0/0,20/0.01)")
     ap.add_argument("--segment-jpeg", action="store_true",
                     help="keyframe images to the detection node as JPEG (segment_jpeg:=true)")
     ap.add_argument("--live", action="store_true", help="play at 1x (default: lockstep)")
@@ -179,16 +191,22 @@ def main():
     images = a.images.split(",")
     if any(i not in ("raw", "compressed") for i in images):
         fail(f"--images {a.images}: compressed and / or raw")
-    runs = [("one host", 0, "raw")] + [("two hosts", r, i) for r in rates for i in images]
-    for k, (mode, rate, im) in enumerate(runs):
+    try:
+        faults = [(float(f.split("/")[0]), float(f.split("/")[1])) for f in a.faults.split(",")]
+    except (ValueError, IndexError):
+        fail(f"--faults {a.faults}: delay_ms/loss pairs, comma-separated")
+    if any(d < 0 or not 0 <= p < 1 for d, p in faults):
+        fail(f"--faults {a.faults}: delay 0 ms or more, loss in [0, 1)")
+    runs = [("one host", 0, "raw", (0.0, 0.0))] + [("two hosts", r, i, f) for r in rates for f in faults for i in images]
+    for k, (mode, rate, im, fault) in enumerate(runs):
         out = os.path.join(base, f"run{k + 1}")
         try:
             with Link(tag, rate) as link:
-                rows.append(run_once(mode, link, im, a, launch, source_arg, out))
+                rows.append(run_once(mode, link, im, fault, a, launch, source_arg, out))
         except RuntimeError as e:
             fail(str(e))
         r = rows[-1]
-        print(f"{mode}{f', {rate} Mbit/s' if rate else ''}, {im} keyframe images: ATE {r['ate'] if r['ate'] is not None else float('nan'):.4f} m, "
+        print(f"{mode}{f', {rate} Mbit/s' if rate else ''}{link_faults(fault)}, {im} keyframe images: ATE {r['ate'] if r['ate'] is not None else float('nan'):.4f} m, "
               f"{r['tracked']} frames tracked, {r['masks']} keyframe masks (delay {r['delay']:.0f} frames), "
               f"dense map {'written' if r['cloud'] else 'MISSING'} (logs: {out})", flush=True)
     total = live.count_frames(a.dataset)
@@ -201,6 +219,7 @@ def main():
         ate = f"{r['ate']:.4f}" if r["ate"] is not None else "-"
         mb = lambda v: "-" if v is None else f"{v:.2f}"  # noqa: E731
         link = "-" if r["mode"] == "one host" else (f"{r['rate']} Mbit/s" if r["rate"] else "veth, unlimited")
+        link += link_faults(r["fault"])
         print(f"| {r['mode']} | {link} | {r['images']} | {ate} | {r['tracked']} / {total or '?'} | {r['masks']} | {r['delay']:.0f} | "
               f"{mb(r['a_to_b'])} | {mb(r['b_to_a'])} |")
 

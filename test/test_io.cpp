@@ -9,6 +9,7 @@
 #include <sstream>
 #include <opencv2/imgcodecs.hpp>
 
+#include "geoyolo_slam/common/delay_line.h"
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/io/camera_config.h"
 #include "geoyolo_slam/io/depth.h"
@@ -369,4 +370,53 @@ TEST(Trajectory, RejectsNaNAndMalformedLines) {
   EXPECT_ERROR_WITH(io::readTumTrajectory(dir + "/nanread.txt"), "non-finite");
   EXPECT_ERROR_WITH(io::writeTumTrajectory("/proc/geoyolo/not/writable.txt", io::Trajectory{}),
                     "/proc/geoyolo/not/writable.txt");
+}
+
+TEST(DelayLine, DelaysInOrderLosesItsShareAndRepeatsForOneSeed) {
+  geoyolo::DelayLine<int> line(0.02, 0.1, 3, 5000);
+  for (int i = 0; i < 2000; ++i) line.push(i, i * 0.001);
+  int out = -1, last = -1;
+  EXPECT_FALSE(line.popDue(0.0199, out)) << "nothing is due before the delay";
+  double due = 0;
+  ASSERT_TRUE(line.nextDue(due));
+  EXPECT_GE(due, 0.02);
+  std::vector<int> got;
+  for (double t = 0; t < 3.0; t += 0.001) {
+    while (line.popDue(t, out)) {
+      EXPECT_GT(out, last) << "out of order";
+      EXPECT_GE(t + 1e-9, out * 0.001 + 0.02) << "item " << out << " left before its delay";
+      last = out;
+      got.push_back(out);
+    }
+  }
+  const auto& st = line.stats();
+  EXPECT_EQ(st.received, 2000u);
+  EXPECT_EQ(st.lost + st.delivered, 2000u);
+  EXPECT_GT(st.lost, 140u);  // 10 % of 2000, sigma 13
+  EXPECT_LT(st.lost, 260u);
+  geoyolo::DelayLine<int> again(0.02, 0.1, 3, 5000);
+  std::vector<int> got2;
+  for (int i = 0; i < 2000; ++i) again.push(i, i * 0.001);
+  while (again.popDue(10.0, out)) got2.push_back(out);
+  EXPECT_EQ(got, got2) << "the same seed must lose the same items";
+  geoyolo::DelayLine<int> other(0.02, 0.1, 4, 5000);
+  std::vector<int> got3;
+  for (int i = 0; i < 2000; ++i) other.push(i, i * 0.001);
+  while (other.popDue(10.0, out)) got3.push_back(out);
+  EXPECT_NE(got, got3);
+}
+
+TEST(DelayLine, BoundedQueueAndBadSettings) {
+  geoyolo::DelayLine<int> line(1.0, 0.0, 1, 5);
+  for (int i = 0; i < 8; ++i) EXPECT_TRUE(line.push(i, 0.0));
+  EXPECT_EQ(line.waiting(), 5u);
+  EXPECT_EQ(line.stats().overflowed, 3u);
+  int out = -1;
+  ASSERT_TRUE(line.popDue(1.0, out));
+  EXPECT_EQ(out, 3) << "the oldest are dropped when the line is full";
+  EXPECT_THROW(geoyolo::DelayLine<int>(-0.1, 0.0, 1), geoyolo::Error);
+  EXPECT_THROW(geoyolo::DelayLine<int>(0.0, 1.0, 1), geoyolo::Error);
+  EXPECT_THROW(geoyolo::DelayLine<int>(0.0, -0.5, 1), geoyolo::Error);
+  EXPECT_THROW(geoyolo::DelayLine<int>(0.0, std::nan(""), 1), geoyolo::Error);
+  EXPECT_THROW(geoyolo::DelayLine<int>(0.0, 0.0, 1, 0), geoyolo::Error);
 }

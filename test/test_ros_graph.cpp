@@ -159,6 +159,11 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
       });
   uint64_t answered_before_kill = 0;
   int hung_pid = -1;
+  // kill_dense_at >= 0: the dense mapping node is SIGKILLed at that frame
+  // (the launch file respawns it); the new node must be re-fed by the
+  // tracking node and end with every keyframe of the run.
+  int kill_dense_at = -1;
+  pnh.param("kill_dense_at", kill_dense_at, -1);
   auto cloud_sub = nh.subscribe<sensor_msgs::PointCloud2>("geoyolo/static_cloud", 2, [&](const sensor_msgs::PointCloud2ConstPtr& c) {
     EXPECT_EQ(c->header.frame_id, "map");
     cloud_points = static_cast<size_t>(c->width) * c->height;
@@ -315,6 +320,12 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
                   worst_level == diagnostic_msgs::DiagnosticStatus::ERROR ? "the loss was reported" : "the last frame");
       hung_pid = -1;
     }
+    if (i == kill_dense_at) {
+      const int pid = nodePid("/geoyolo_dense_mapping");
+      ASSERT_GT(pid, 0) << "no pid for /geoyolo_dense_mapping";
+      ASSERT_EQ(::kill(pid, SIGKILL), 0);
+      std::printf("dense mapping (pid %d) killed at frame %d, after %zu keyframes\n", pid, i, keyframe_stamps.size());
+    }
     rgb_pub.publish(ros_io::toImageMsg(bgr, "bgr8", stamp, "camera"));
     depth_pub.publish(ros_io::toImageMsg(depth, "32FC1", stamp, "camera"));
     if (live) continue;
@@ -397,6 +408,13 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
   ASSERT_TRUE(ros::service::call("geoyolo/dense_mapping/save", save));
   EXPECT_TRUE(save.response.success) << save.response.message;
   std::printf("save: %s\n", save.response.message.c_str());
+  if (kill_dense_at >= 0) {
+    // "<points> points of <keyframes> keyframes saved to ...", from the respawned node.
+    const size_t of = save.response.message.find(" points of ");
+    ASSERT_NE(of, std::string::npos) << save.response.message;
+    const size_t fused = std::stoul(save.response.message.substr(of + 11));
+    EXPECT_EQ(fused, keyframe_stamps.size()) << "the respawned dense node lacks keyframes made before it started";
+  }
   for (const char* f : {"static_cloud.ply", "static_cloud.pcd", "static_map.bt"})
     EXPECT_GT(std::filesystem::file_size(save_dir + "/" + f), 1000u) << f;
   std::ifstream ply(save_dir + "/static_cloud.ply");

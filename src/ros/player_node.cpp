@@ -56,8 +56,11 @@ int main(int argc, char** argv) {
   auto info_pub = nh.advertise<sensor_msgs::CameraInfo>("camera/rgb/camera_info", 2, true);
   auto state_pub = nh.advertise<geoyolo_slam::RunState>("geoyolo/run_state", 10, true);
   std::atomic<double> acked{-1.0};
-  // The detection node is up once the masks topic is advertised.
-  const std::string masks_topic = ros::names::resolve("geoyolo/masks");
+  // The detection node is up once the masks topic is advertised (behind a
+  // link relay, its own topic: the relay advertises with the first masks).
+  std::string detection_topic;
+  pnh.param<std::string>("detection_topic", detection_topic, "geoyolo/masks");
+  const std::string masks_topic = ros::names::resolve(detection_topic);
   auto detectionUp = [&] {
     ros::master::V_TopicInfo topics;
     if (!ros::master::getTopics(topics)) return false;

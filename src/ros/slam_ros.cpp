@@ -82,7 +82,14 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
   image_pub_ = nh_.advertise<sensor_msgs::Image>("geoyolo/tracking_image", 1);
   ack_pub_ = nh_.advertise<std_msgs::Header>("geoyolo/tracked", 10);
   // Keyframes carry their images: a deep queue so that lockstep runs lose none.
-  keyframe_pub_ = nh_.advertise<geoyolo_slam::DenseKeyframe>("geoyolo/keyframe", 100);
+  // A subscriber that connects mid-run (a dense mapping node respawned after
+  // a crash) is sent the newest ~dense_replay_keyframes again first.
+  int replay = 30;
+  pnh_.param("dense_replay_keyframes", replay, 30);
+  if (replay < 0) throw Error("~dense_replay_keyframes must be 0 (off) or more");
+  dense_replay_max_ = static_cast<size_t>(replay);
+  keyframe_pub_ = nh_.advertise<geoyolo_slam::DenseKeyframe>(
+      "geoyolo/keyframe", 100, [this](const ros::SingleSubscriberPublisher& pub) { replayKeyframes(pub); });
   if (remote_) {
     // The local_mapping node owns geoyolo/map_update and geoyolo/map_points.
     remote_keyframe_pub_ = nh_.advertise<geoyolo_slam::Keyframe>("geoyolo/tracking/keyframe", 1000);
@@ -396,9 +403,38 @@ void SlamRos::checkMappingHealth() {
   diagnostics_pub_.publish(diag);
 }
 
+void SlamRos::replayKeyframes(const ros::SingleSubscriberPublisher& pub) {
+  std::lock_guard<std::mutex> lock(replay_mutex_);
+  keyframe_subscribed_ = true;
+  if (replay_.empty()) return;  // at the start of the run: nothing to catch up on
+  // Their poses as the map has them now, not as they were sent.
+  const std::map<uint64_t, Eigen::Isometry3d> poses = slam_->keyframePoses();
+  for (const geoyolo_slam::DenseKeyframeConstPtr& m : replay_) {
+    const auto it = poses.find(m->id);
+    if (it == poses.end()) {
+      pub.publish(m);
+      continue;
+    }
+    geoyolo_slam::DenseKeyframe copy = *m;
+    copy.pose = toPoseMsg(it->second);
+    pub.publish(copy);
+  }
+  ++replays_;
+  replayed_ += replay_.size();
+  ROS_WARN("geoyolo: %s subscribed to geoyolo/keyframe mid-run (a dense mapping node restarted?): sent it the last "
+           "%zu keyframes (%lu to %lu) again, with their current poses",
+           pub.getSubscriberName().c_str(), replay_.size(), static_cast<unsigned long>(replay_.front()->id),
+           static_cast<unsigned long>(replay_.back()->id));
+}
+
 void SlamRos::publishKeyframe(const tracking::TrackingResult& r, const ros::Time& stamp, const cv::Mat& bgr,
                               const cv::Mat& depth_m, const cv::Mat& labels) {
-  const bool want_kf = keyframe_pub_.getNumSubscribers() > 0;
+  bool keep = false;  // for a subscriber that comes back (it may be gone right now)
+  {
+    std::lock_guard<std::mutex> lock(replay_mutex_);
+    keep = dense_replay_max_ > 0 && keyframe_subscribed_;
+  }
+  const bool want_kf = keep || keyframe_pub_.getNumSubscribers() > 0;
   const bool want_update = map_update_pub_ && map_update_pub_.getNumSubscribers() > 0;
   if (!want_kf && !want_update) return;
   std_msgs::Header header;
@@ -415,7 +451,15 @@ void SlamRos::publishKeyframe(const tracking::TrackingResult& r, const ros::Time
   }
   if (want_kf) {
     setKeyframeImages(kf_msg, bgr, depth_m, labels, compress_keyframes_);
-    keyframe_pub_.publish(kf_msg);
+    if (keep) {
+      auto msg = boost::make_shared<geoyolo_slam::DenseKeyframe>(std::move(kf_msg));
+      std::lock_guard<std::mutex> lock(replay_mutex_);
+      replay_.push_back(msg);
+      while (replay_.size() > dense_replay_max_) replay_.pop_front();
+      keyframe_pub_.publish(msg);  // inside the lock: a replay never overtakes it
+    } else {
+      keyframe_pub_.publish(kf_msg);
+    }
   }
   if (want_update) map_update_pub_.publish(update);
 }
@@ -462,6 +506,13 @@ void SlamRos::writeOutputs() {
                  st.keyframes, st.masks_applied, st.keyframes_without_masks, st.masks_after_release, st.masks_unmatched,
                  st.init_blind ? "; first map built without masks" : "",
                  st.restarts_blind ? "; a new map after a loss built without masks" : "");
+  }
+  {
+    std::lock_guard<std::mutex> lock(replay_mutex_);
+    if (replays_ > 0) {
+      std::fprintf(stderr, "geoyolo: %zu subscriber(s) joined geoyolo/keyframe mid-run and were re-sent %zu keyframes\n",
+                   replays_, replayed_);
+    }
   }
   if (output_dir_.empty()) return;
   namespace fs = std::filesystem;

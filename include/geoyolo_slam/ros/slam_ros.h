@@ -9,6 +9,7 @@
 #include <ros/ros.h>
 #include <sensor_msgs/Image.h>
 #include <tf2_ros/transform_broadcaster.h>
+#include <geoyolo_slam/DenseKeyframe.h>
 #include <geoyolo_slam/GetMapSnapshot.h>
 #include <geoyolo_slam/MapUpdate.h>
 #include <geoyolo_slam/ObjectMasks.h>
@@ -116,6 +117,15 @@ class SlamRos {
   std::deque<geoyolo_slam::ObjectMasksConstPtr> masks_cache_;
   std::deque<std::pair<sensor_msgs::ImageConstPtr, sensor_msgs::ImageConstPtr>> pending_;
   ros::Publisher pose_pub_, path_pub_, state_pub_, image_pub_, points_pub_, ack_pub_, keyframe_pub_, map_update_pub_;
+  // The newest keyframes sent on geoyolo/keyframe (~dense_replay_keyframes,
+  // 30; 0: none), kept once anyone has subscribed, for a subscriber that
+  // connects mid-run: a dense mapping node respawned after a crash is re-fed
+  // from them (with their current poses) instead of starting empty.
+  void replayKeyframes(const ros::SingleSubscriberPublisher& pub);
+  std::mutex replay_mutex_;
+  size_t dense_replay_max_ = 30, replays_ = 0, replayed_ = 0;
+  bool keyframe_subscribed_ = false;
+  std::deque<geoyolo_slam::DenseKeyframeConstPtr> replay_;
   tf2_ros::TransformBroadcaster tf_;
   nav_msgs::Path path_;
   ros::Time last_points_pub_;

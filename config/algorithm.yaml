@@ -48,7 +48,7 @@ dense:                         # dense static map (docs/architecture.md 8)
   mask_dilation_px: 4
   source_keyframes: 6          # earlier keyframes warped into a keyframe's holes
   max_image_keyframes: 12      # keyframes whose images stay in memory
-  max_cloud_keyframes: 50      # keyframes whose clouds follow pose updates; older ones are frozen (0: all)
+  max_cloud_keyframes: 30      # keyframes whose clouds follow pose updates (local BA moves 20); older ones are frozen (0: all)
   lambda_colour: 0.02          # W = 1 / (1 + lambda G), G = Sobel of grey (0..255)
   lambda_depth: 20.0           # the same with G of inverse depth (1/m per pixel)
   voxel_m: 0.02

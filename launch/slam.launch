@@ -65,6 +65,7 @@
       <remap from="out" to="$(eval 'link/' + (arg('keyframe_image_topic') if arg('keyframe_masks') else 'camera/rgb/image_color'))"/>
       <param name="delay_s" value="$(eval float(arg('link_delay_ms')) / 1000.0)"/>
       <param name="loss" value="$(arg link_loss)"/>
+      <param name="nice" value="$(arg background_nice)"/>
       <param name="seed" value="1"/>
     </node>
     <node if="$(arg detection)" pkg="geoyolo_slam" type="link_relay_node" name="geoyolo_link_masks">
@@ -72,6 +73,7 @@
       <remap from="out" to="geoyolo/masks"/>
       <param name="delay_s" value="$(eval float(arg('link_delay_ms')) / 1000.0)"/>
       <param name="loss" value="$(arg link_loss)"/>
+      <param name="nice" value="$(arg background_nice)"/>
       <param name="seed" value="2"/>
     </node>
     <node if="$(arg dense)" pkg="geoyolo_slam" type="link_relay_node" name="geoyolo_link_keyframe">
@@ -79,6 +81,7 @@
       <remap from="out" to="link/geoyolo/keyframe"/>
       <param name="delay_s" value="$(eval float(arg('link_delay_ms')) / 1000.0)"/>
       <param name="loss" value="$(arg link_loss)"/>
+      <param name="nice" value="$(arg background_nice)"/>
       <param name="seed" value="3"/>
     </node>
     <node if="$(arg dense)" pkg="geoyolo_slam" type="link_relay_node" name="geoyolo_link_map_update">
@@ -86,6 +89,7 @@
       <remap from="out" to="link/geoyolo/map_update"/>
       <param name="delay_s" value="$(eval float(arg('link_delay_ms')) / 1000.0)"/>
       <param name="loss" value="$(arg link_loss)"/>
+      <param name="nice" value="$(arg background_nice)"/>
       <param name="seed" value="4"/>
     </node>
   </group>

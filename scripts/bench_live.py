@@ -113,11 +113,12 @@ def kill_node(root_pid, name):
     return None
 
 
-def run_sampling_cpu(cmd, log_path, env, timeout_s, seconds, kill_after=None):
+def run_sampling_cpu(cmd, log_path, env, timeout_s, seconds, kills=()):
     """Runs roslaunch with its output to log_path, sampling its nodes' CPU
     time; returns ({node: CPU seconds while the recording played}, seconds it
     played). The player's log line marks the start of playing (after its
-    decoding); it ends `seconds` later (a bag: at the player's last line)."""
+    decoding); it ends `seconds` later (a bag: at the player's last line).
+    kills: (node name, seconds into playing) to SIGKILL, as a crash would."""
     # Line-buffered output (stdbuf's setting is inherited by the nodes), so
     # that the player's line shows in the log when it is printed.
     env = dict(env, PYTHONUNBUFFERED="1")
@@ -125,14 +126,14 @@ def run_sampling_cpu(cmd, log_path, env, timeout_s, seconds, kill_after=None):
         proc = subprocess.Popen(["stdbuf", "-oL", "-eL"] + cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
     start = stop = None
     end = time.monotonic() + timeout_s
-    killed = kill_after is None
+    pending = sorted(kills, key=lambda k: k[1])
     while proc.poll() is None:
         now = time.monotonic()
-        if not killed and start is not None and now >= start[0] + kill_after:
-            pid = kill_node(proc.pid, "geoyolo_local_mapping")
-            print(f"  local mapping {'(pid %d) killed' % pid if pid else 'not found: not killed'} "
-                  f"{kill_after:.0f} s into the run", flush=True)
-            killed = True
+        while pending and start is not None and now >= start[0] + pending[0][1]:
+            name, after = pending.pop(0)
+            pid = kill_node(proc.pid, name)
+            print(f"  {name} {'(pid %d) killed' % pid if pid else 'not found: not killed'} "
+                  f"{after:.0f} s into the run", flush=True)
         if now > end:
             proc.terminate()
             proc.wait()
@@ -188,6 +189,8 @@ def main():
     ap.add_argument("--timeout-s", type=float, default=600)
     ap.add_argument("--kill-local-mapping-after", type=float, default=None, metavar="S",
                     help="SIGKILL the local mapping node S seconds into each run (it respawns and resynchronises)")
+    ap.add_argument("--kill-dense-after", type=float, default=None, metavar="S",
+                    help="SIGKILL the dense mapping node S seconds into each run (it respawns and is re-fed)")
     ap.add_argument("--arg", action="append", default=[], dest="launch_args",
                     help="an extra name:=value launch argument (repeatable; default: none)")
     a = ap.parse_args()
@@ -218,7 +221,9 @@ def main():
                f"config:={os.path.abspath(a.config)}", f"model:={os.path.abspath(a.model)}", "rviz:=false",
                f"output_dir:={out}"] + a.launch_args
         try:
-            cpu, played = run_sampling_cpu(cmd, out + ".log", env, a.timeout_s, seconds, a.kill_local_mapping_after)
+            kills = [(n, t) for n, t in (("geoyolo_local_mapping", a.kill_local_mapping_after),
+                                         ("geoyolo_dense_mapping", a.kill_dense_after)) if t is not None]
+            cpu, played = run_sampling_cpu(cmd, out + ".log", env, a.timeout_s, seconds, kills)
         except subprocess.TimeoutExpired:
             fail(f"run {k + 1} took longer than {a.timeout_s} s (log: {out}.log)")
         traj = os.path.join(out, "trajectory.txt")
@@ -247,6 +252,8 @@ def main():
         lost, relocs, new_maps = (int(g) for g in m.groups()) if m else (None, None, None)
         m = re.search(r"new maps\); local mapping ([^;]*);", log)
         mapping_health = m.group(1) if m else None
+        m = re.search(r"geoyolo dense: (\d+) keyframes received \((\d+) rejected\), (\d+) points saved", log)
+        dense = (int(m.group(1)) - int(m.group(2)), int(m.group(3))) if m else None
         rows.append({
             "ate": ate,
             "tracked": count_poses(traj),
@@ -254,7 +261,7 @@ def main():
             "made": int(made["count"]) if made else 0,
             "masks": int(delay["count"]) if delay else 0,
             "late": late,
-            "lost": lost, "relocs": relocs, "new_maps": new_maps,
+            "lost": lost, "relocs": relocs, "new_maps": new_maps, "dense": dense,
             "delay_med": float(delay["median_ms"]) if delay else float("nan"),
             "delay_p90": float(delay["p90_ms"]) if delay else float("nan"),
             "track_med": float(track["median_ms"]) if track else float("nan"),
@@ -267,6 +274,8 @@ def main():
               f"{r['masks']} keyframe masks (+{r['late']} after the dense timeout), tracking {r['track_med']:.1f} ms, "
               f"{fmt(r['lost'])} lost, {fmt(r['relocs'])} relocalizations, {fmt(r['new_maps'])} new maps",
               flush=True)
+        if dense:
+            print(f"  dense map: {dense[0]} keyframes, {dense[1]} points", flush=True)
         if mapping_health and mapping_health != "answering":
             print(f"  local mapping: {mapping_health}", flush=True)
         print("  CPU while playing, % of one core: " + (", ".join(

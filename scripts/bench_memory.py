@@ -58,6 +58,7 @@ def main():
     ap.add_argument("--frames", default="300 900 1800", help="lengths to measure (default: '300 900 1800')")
     ap.add_argument("--scenario", default="walking_halfsphere")
     ap.add_argument("--work", required=True, help="where the sequences and run outputs are kept")
+    ap.add_argument("--no-dense", action="store_true", help="the sparse SLAM alone (dense mapping off)")
     a = ap.parse_args()
     try:
         lengths = [int(x) for x in a.frames.split()]
@@ -77,10 +78,10 @@ def main():
                                 "--frames", str(n)], capture_output=True, text=True)
             if r.returncode != 0:
                 fail(f"geoyolo_synth failed: {r.stderr.strip()}")
-        out = seq + "_run"
+        out = seq + ("_sparse_run" if a.no_dense else "_run")
         code, peak, seconds = run_measured([os.path.join(a.bin, "geoyolo_run"), seq, "--config", a.config,
-                                            "--masks", "oracle", "--mode", "every-frame", "--dense", "--out", out, "--quiet"],
-                                           out + ".log")
+                                            "--masks", "oracle", "--mode", "every-frame", "--out", out, "--quiet"]
+                                           + ([] if a.no_dense else ["--dense"]), out + ".log")
         if code != 0:
             fail(f"geoyolo_run on {seq} exited with {code} (log: {out}.log)")
         with open(os.path.join(out, "run.json")) as f:
@@ -104,7 +105,7 @@ def main():
         print(f"{n} frames: peak RSS {peak:.0f} MB, {made} keyframes made, {r['kept']} kept, final fusion "
               f"{r['fuse_ms']:.0f} ms, {seconds:.0f} s", flush=True)
 
-    print(f"\n{a.scenario}, `geoyolo_run --masks oracle --mode every-frame` (lockstep, dense on), config "
+    print(f"\n{a.scenario}, `geoyolo_run --masks oracle --mode every-frame` (lockstep, dense {'off' if a.no_dense else 'on'}), config "
           f"{os.path.basename(a.config)}\n")
     print("| frames | keyframes made / kept | dense keyframes (frozen) | peak RSS MB | MB per 100 frames since the previous row "
           "| final fusion + save ms | ATE m |")

@@ -118,6 +118,13 @@ void KeyFrame::setBad() {
   weights_.clear();
   ordered_.clear();
   bad_ = true;
+  // A culled keyframe stays only for the trajectory (its pose through the
+  // spanning tree, T_cp_): its features and point associations go, about
+  // 0.2 MB each, and the points it alone kept alive with them. Without
+  // this, a long run's memory grew with every keyframe ever culled
+  // (docs/reliability.md, "Memory on long runs").
+  features_ = features::FeatureSet();
+  std::vector<MapPointPtr>().swap(map_points_);
 }
 
 void KeyFrame::restoreGraph(std::vector<std::pair<KeyFrame*, int>> ordered_edges, KeyFrame* parent, bool culled,

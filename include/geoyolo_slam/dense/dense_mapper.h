@@ -36,7 +36,7 @@ struct DenseParams {
   /// older ones are merged, at their pose then, into one voxelized cloud that
   /// no longer moves (0: all kept apart). Memory then grows with the space
   /// seen, not with the length of the recording.
-  int max_cloud_keyframes = 50;
+  int max_cloud_keyframes = 30;
   int pixel_step = 2;          ///< back-projection stride (pixels)
   double voxel_m = 0.02;       ///< voxel grid (centroid) of the fused cloud
   int sor_k = 16;              ///< statistical outlier removal: neighbours

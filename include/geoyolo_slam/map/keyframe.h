@@ -59,7 +59,8 @@ class KeyFrame {
 
   /// Removes the keyframe from the graph (keyframe culling): observations
   /// dropped, children re-parented, pose kept relative to the parent so that
-  /// frames referencing it still get a trajectory pose.
+  /// frames referencing it still get a trajectory pose. Its features and
+  /// map point associations are released (both become empty).
   void setBad();
   bool isBad() const { return bad_; }
   /// Keyframe 1, or the first keyframe of a new map started after tracking

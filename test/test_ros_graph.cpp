@@ -147,11 +147,15 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
   // on from tracking's map.
   int kill_at = -1;
   pnh.param("kill_local_mapping_at", kill_at, -1);
-  int worst_level = 0;
-  std::string last_health;
+  int worst_level = 0, dense_worst_level = -1;
+  std::string last_health, dense_health;
   auto diag_sub = nh.subscribe<diagnostic_msgs::DiagnosticArray>(
       "/diagnostics", 50, [&](const diagnostic_msgs::DiagnosticArrayConstPtr& d) {
         for (const auto& st : d->status) {
+          if (st.name.find("dense feed") != std::string::npos) {
+            dense_worst_level = std::max(dense_worst_level, static_cast<int>(st.level));
+            dense_health = st.message;
+          }
           if (st.name.find("local mapping") == std::string::npos) continue;
           worst_level = std::max(worst_level, static_cast<int>(st.level));
           last_health = st.message;
@@ -414,6 +418,9 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
     ASSERT_NE(of, std::string::npos) << save.response.message;
     const size_t fused = std::stoul(save.response.message.substr(of + 11));
     EXPECT_EQ(fused, keyframe_stamps.size()) << "the respawned dense node lacks keyframes made before it started";
+    std::printf("dense feed health: worst level %d, last '%s'\n", dense_worst_level, dense_health.c_str());
+    EXPECT_EQ(dense_worst_level, diagnostic_msgs::DiagnosticStatus::ERROR) << "the dense node's death was reported";
+    EXPECT_NE(dense_health.find("1 came back mid-run and were re-sent"), std::string::npos) << dense_health;
   }
   for (const char* f : {"static_cloud.ply", "static_cloud.pcd", "static_map.bt"})
     EXPECT_GT(std::filesystem::file_size(save_dir + "/" + f), 1000u) << f;

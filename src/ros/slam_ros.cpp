@@ -89,7 +89,11 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
   if (replay < 0) throw Error("~dense_replay_keyframes must be 0 (off) or more");
   dense_replay_max_ = static_cast<size_t>(replay);
   keyframe_pub_ = nh_.advertise<geoyolo_slam::DenseKeyframe>(
-      "geoyolo/keyframe", 100, [this](const ros::SingleSubscriberPublisher& pub) { replayKeyframes(pub); });
+      "geoyolo/keyframe", 100, [this](const ros::SingleSubscriberPublisher& pub) { replayKeyframes(pub); },
+      [this](const ros::SingleSubscriberPublisher& pub) { noteKeyframeSubscriberLeft(pub); });
+  // The graph's health (local mapping, the dense feed) for the player and the panel.
+  diagnostics_pub_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
+  feed_timer_ = nh_.createWallTimer(ros::WallDuration(1.0), [this](const ros::WallTimerEvent&) { reportDenseFeed(); });
   if (remote_) {
     // The local_mapping node owns geoyolo/map_update and geoyolo/map_points.
     remote_keyframe_pub_ = nh_.advertise<geoyolo_slam::Keyframe>("geoyolo/tracking/keyframe", 1000);
@@ -110,7 +114,6 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
     // On the frames' callback thread: a snapshot never falls between a
     // keyframe and its packet.
     snapshot_srv_ = nh_.advertiseService("geoyolo/tracking/map_snapshot", &SlamRos::onSnapshotRequest, this);
-    diagnostics_pub_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
     health_timer_ = nh_.createWallTimer(ros::WallDuration(1.0), [this](const ros::WallTimerEvent&) { checkMappingHealth(); });
   } else {
     points_pub_ = nh_.advertise<sensor_msgs::PointCloud2>("geoyolo/map_points", 1, true);
@@ -269,6 +272,7 @@ void SlamRos::onFrameWithMasks(const sensor_msgs::ImageConstPtr& rgb, const sens
   }
   last_stamp_ = stamp;
   ++frames_;
+  confirmFeedLoss();
   current_rgb_ = rgb;
   const tracking::TrackingResult r = pipeline_->processFrame(bgr, depth_m, stamp, have_masks ? &seg : nullptr);
   current_rgb_.reset();
@@ -403,10 +407,54 @@ void SlamRos::checkMappingHealth() {
   diagnostics_pub_.publish(diag);
 }
 
+void SlamRos::noteKeyframeSubscriberLeft(const ros::SingleSubscriberPublisher& pub) {
+  if (!ros::ok()) return;  // the graph is shutting down
+  std::lock_guard<std::mutex> lock(replay_mutex_);
+  if (replay_.empty()) return;
+  // Mid-run only if frames still come after it left: at the end of a run
+  // the nodes stop in any order.
+  feed_left_ = pub.getSubscriberName();
+}
+
+void SlamRos::confirmFeedLoss() {
+  std::lock_guard<std::mutex> lock(replay_mutex_);
+  if (feed_left_.empty()) return;
+  feed_gone_ = feed_left_;
+  feed_left_.clear();
+  ++feed_losses_;
+  ROS_WARN("geoyolo: %s left geoyolo/keyframe mid-run (the dense mapping node died?): the newest %zu keyframes are "
+           "kept for it",
+           feed_gone_.c_str(), replay_.size());
+}
+
+void SlamRos::reportDenseFeed() {
+  diagnostic_msgs::DiagnosticArray diag;
+  {
+    std::lock_guard<std::mutex> lock(replay_mutex_);
+    if (feed_losses_ == 0) return;  // nothing happened: no report
+    diagnostic_msgs::DiagnosticStatus st;
+    st.name = ros::this_node::getName() + ": dense feed";
+    st.hardware_id = "geoyolo";
+    // ERROR while it is gone, and once for a loss that began and ended
+    // between two reports; WARN after.
+    st.level = !feed_gone_.empty() || feed_losses_ > feed_losses_reported_ ? diagnostic_msgs::DiagnosticStatus::ERROR
+                                                                            : diagnostic_msgs::DiagnosticStatus::WARN;
+    feed_losses_reported_ = feed_losses_;
+    st.message = (!feed_gone_.empty() ? feed_gone_ + " gone; " : std::string()) + "a subscriber left " +
+                 std::to_string(feed_losses_) + " time(s), " + std::to_string(replays_) +
+                 " came back mid-run and were re-sent " + std::to_string(replayed_) + " keyframes";
+    diag.status.push_back(st);
+  }
+  diag.header.stamp = ros::Time::now();
+  diagnostics_pub_.publish(diag);
+}
+
 void SlamRos::replayKeyframes(const ros::SingleSubscriberPublisher& pub) {
   std::lock_guard<std::mutex> lock(replay_mutex_);
   keyframe_subscribed_ = true;
   if (replay_.empty()) return;  // at the start of the run: nothing to catch up on
+  feed_gone_.clear();
+  feed_left_.clear();
   // Their poses as the map has them now, not as they were sent.
   const std::map<uint64_t, Eigen::Isometry3d> poses = slam_->keyframePoses();
   for (const geoyolo_slam::DenseKeyframeConstPtr& m : replay_) {
@@ -509,9 +557,11 @@ void SlamRos::writeOutputs() {
   }
   {
     std::lock_guard<std::mutex> lock(replay_mutex_);
-    if (replays_ > 0) {
-      std::fprintf(stderr, "geoyolo: %zu subscriber(s) joined geoyolo/keyframe mid-run and were re-sent %zu keyframes\n",
-                   replays_, replayed_);
+    if (replays_ > 0 || feed_losses_ > 0) {
+      std::fprintf(stderr,
+                   "geoyolo: dense feed: a subscriber left geoyolo/keyframe %zu time(s) mid-run; %zu joined mid-run and "
+                   "were re-sent %zu keyframes%s\n",
+                   feed_losses_, replays_, replayed_, feed_gone_.empty() ? "" : (" (" + feed_gone_ + " gone)").c_str());
     }
   }
   if (output_dir_.empty()) return;

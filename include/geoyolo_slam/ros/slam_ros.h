@@ -122,6 +122,16 @@ class SlamRos {
   // connects mid-run: a dense mapping node respawned after a crash is re-fed
   // from them (with their current poses) instead of starting empty.
   void replayKeyframes(const ros::SingleSubscriberPublisher& pub);
+  // A subscriber that leaves mid-run is reported on /diagnostics ("dense
+  // feed": ERROR while it is gone, WARN once one came back), so that the
+  // player's run_state and the panel show a dense node that died.
+  void noteKeyframeSubscriberLeft(const ros::SingleSubscriberPublisher& pub);
+  void confirmFeedLoss();  ///< a subscriber left and a frame came after: reported
+  void reportDenseFeed();
+  ros::WallTimer feed_timer_;
+  std::string feed_gone_;  ///< the subscriber that left, until one comes back
+  std::string feed_left_;  ///< left, not yet confirmed by a later frame
+  size_t feed_losses_ = 0, feed_losses_reported_ = 0;
   std::mutex replay_mutex_;
   size_t dense_replay_max_ = 30, replays_ = 0, replayed_ = 0;
   bool keyframe_subscribed_ = false;

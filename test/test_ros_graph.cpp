@@ -147,14 +147,23 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
   // on from tracking's map.
   int kill_at = -1;
   pnh.param("kill_local_mapping_at", kill_at, -1);
-  int worst_level = 0, dense_worst_level = -1;
-  std::string last_health, dense_health;
+  int worst_level = 0, dense_worst_level = -1, detection_worst_level = -1;
+  std::string last_health, dense_health, detection_health;
+  // stop_detection_at >= 0: this node, playing the detection node, stops
+  // answering and unsubscribes from the keyframe images at that frame (as
+  // a detection node that dies): tracking goes on and reports it.
+  int stop_detection_at = -1;
+  pnh.param("stop_detection_at", stop_detection_at, -1);
   auto diag_sub = nh.subscribe<diagnostic_msgs::DiagnosticArray>(
       "/diagnostics", 50, [&](const diagnostic_msgs::DiagnosticArrayConstPtr& d) {
         for (const auto& st : d->status) {
           if (st.name.find("dense feed") != std::string::npos) {
             dense_worst_level = std::max(dense_worst_level, static_cast<int>(st.level));
             dense_health = st.message;
+          }
+          if (st.name.find("detection feed") != std::string::npos) {
+            detection_worst_level = std::max(detection_worst_level, static_cast<int>(st.level));
+            detection_health = st.message;
           }
           if (st.name.find("local mapping") == std::string::npos) continue;
           worst_level = std::max(worst_level, static_cast<int>(st.level));
@@ -324,6 +333,10 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
                   worst_level == diagnostic_msgs::DiagnosticStatus::ERROR ? "the loss was reported" : "the last frame");
       hung_pid = -1;
     }
+    if (i == stop_detection_at) {
+      kf_image_sub.shutdown();
+      std::printf("detection (this node) stopped at frame %d, after %zu keyframe images\n", i, keyframe_images);
+    }
     if (i == kill_dense_at) {
       const int pid = nodePid("/geoyolo_dense_mapping");
       ASSERT_GT(pid, 0) << "no pid for /geoyolo_dense_mapping";
@@ -367,6 +380,17 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
     EXPECT_GE(sent_keyframes.size(), 4u);
     if (kill_at < 0) EXPECT_EQ(answered_keyframes, sent_keyframes);
     EXPECT_GT(replica_points, 1000u);
+  }
+  if (stop_detection_at >= 0) {
+    const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(3.0);
+    while (ros::WallTime::now() < until && detection_worst_level < diagnostic_msgs::DiagnosticStatus::ERROR) {
+      ros::spinOnce();
+      ros::WallDuration(0.05).sleep();
+    }
+    std::printf("detection feed health: worst level %d, last '%s'\n", detection_worst_level, detection_health.c_str());
+    EXPECT_EQ(detection_worst_level, diagnostic_msgs::DiagnosticStatus::ERROR) << "the detection node's death was reported";
+    EXPECT_NE(detection_health.find("gone; a subscriber left 1 time(s), 0 came back"), std::string::npos)
+        << detection_health;
   }
   if (kill_at >= 0) {
     const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(3.0);
@@ -420,7 +444,7 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
     EXPECT_EQ(fused, keyframe_stamps.size()) << "the respawned dense node lacks keyframes made before it started";
     std::printf("dense feed health: worst level %d, last '%s'\n", dense_worst_level, dense_health.c_str());
     EXPECT_EQ(dense_worst_level, diagnostic_msgs::DiagnosticStatus::ERROR) << "the dense node's death was reported";
-    EXPECT_NE(dense_health.find("1 came back mid-run and were re-sent"), std::string::npos) << dense_health;
+    EXPECT_NE(dense_health.find("1 came back and were re-sent"), std::string::npos) << dense_health;
   }
   for (const char* f : {"static_cloud.ply", "static_cloud.pcd", "static_map.bt"})
     EXPECT_GT(std::filesystem::file_size(save_dir + "/" + f), 1000u) << f;

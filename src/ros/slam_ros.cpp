@@ -90,10 +90,14 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
   dense_replay_max_ = static_cast<size_t>(replay);
   keyframe_pub_ = nh_.advertise<geoyolo_slam::DenseKeyframe>(
       "geoyolo/keyframe", 100, [this](const ros::SingleSubscriberPublisher& pub) { replayKeyframes(pub); },
-      [this](const ros::SingleSubscriberPublisher& pub) { noteKeyframeSubscriberLeft(pub); });
+      [this](const ros::SingleSubscriberPublisher& pub) {
+        std::lock_guard<std::mutex> lock(replay_mutex_);
+        dense_feed_.sent = !replay_.empty();
+        dense_feed_.left(pub.getSubscriberName());
+      });
   // The graph's health (local mapping, the dense feed) for the player and the panel.
   diagnostics_pub_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
-  feed_timer_ = nh_.createWallTimer(ros::WallDuration(1.0), [this](const ros::WallTimerEvent&) { reportDenseFeed(); });
+  feed_timer_ = nh_.createWallTimer(ros::WallDuration(1.0), [this](const ros::WallTimerEvent&) { reportFeeds(); });
   if (remote_) {
     // The local_mapping node owns geoyolo/map_update and geoyolo/map_points.
     remote_keyframe_pub_ = nh_.advertise<geoyolo_slam::Keyframe>("geoyolo/tracking/keyframe", 1000);
@@ -135,15 +139,21 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
       // To a detection node on another host: JPEG, a tenth of the bytes (the
       // masks of a JPEG differ a little: crowd 0-299 in lockstep 0.0160 m
       // against 0.0138 raw).
-      keyframe_image_pub_ = nh_.advertise<sensor_msgs::CompressedImage>("geoyolo/keyframe_image/compressed", 10);
+      keyframe_image_pub_ = nh_.advertise<sensor_msgs::CompressedImage>("geoyolo/keyframe_image/compressed", 10,
+                                                                        watchDetection(true), watchDetection(false));
       pipeline_->setSegmentRequest([this](double, const cv::Mat& bgr) {
-        if (current_rgb_) keyframe_image_pub_.publish(jpegOf(bgr, current_rgb_->header));
+        if (!current_rgb_) return;
+        keyframe_image_pub_.publish(jpegOf(bgr, current_rgb_->header));
+        noteKeyframeImageSent();
       });
     } else {
-      keyframe_image_pub_ = nh_.advertise<sensor_msgs::Image>("geoyolo/keyframe_image", 10);
+      keyframe_image_pub_ =
+          nh_.advertise<sensor_msgs::Image>("geoyolo/keyframe_image", 10, watchDetection(true), watchDetection(false));
       // The keyframe's own image message goes to the detection node (same stamp and frame id).
       pipeline_->setSegmentRequest([this](double, const cv::Mat&) {
-        if (current_rgb_) keyframe_image_pub_.publish(current_rgb_);
+        if (!current_rgb_) return;
+        keyframe_image_pub_.publish(current_rgb_);
+        noteKeyframeImageSent();
       });
     }
   } else if (mask_mode_ != "none") {
@@ -272,7 +282,7 @@ void SlamRos::onFrameWithMasks(const sensor_msgs::ImageConstPtr& rgb, const sens
   }
   last_stamp_ = stamp;
   ++frames_;
-  confirmFeedLoss();
+  confirmFeedLosses();
   current_rgb_ = rgb;
   const tracking::TrackingResult r = pipeline_->processFrame(bgr, depth_m, stamp, have_masks ? &seg : nullptr);
   current_rgb_.reset();
@@ -407,44 +417,75 @@ void SlamRos::checkMappingHealth() {
   diagnostics_pub_.publish(diag);
 }
 
-void SlamRos::noteKeyframeSubscriberLeft(const ros::SingleSubscriberPublisher& pub) {
-  if (!ros::ok()) return;  // the graph is shutting down
-  std::lock_guard<std::mutex> lock(replay_mutex_);
-  if (replay_.empty()) return;
-  // Mid-run only if frames still come after it left: at the end of a run
-  // the nodes stop in any order.
-  feed_left_ = pub.getSubscriberName();
+ros::SubscriberStatusCallback SlamRos::watchDetection(bool connect) {
+  return [this, connect](const ros::SingleSubscriberPublisher& pub) {
+    std::lock_guard<std::mutex> lock(replay_mutex_);
+    if (connect) detection_feed_.back();
+    else detection_feed_.left(pub.getSubscriberName());
+  };
 }
 
-void SlamRos::confirmFeedLoss() {
+void SlamRos::noteKeyframeImageSent() {
   std::lock_guard<std::mutex> lock(replay_mutex_);
-  if (feed_left_.empty()) return;
-  feed_gone_ = feed_left_;
-  feed_left_.clear();
-  ++feed_losses_;
-  ROS_WARN("geoyolo: %s left geoyolo/keyframe mid-run (the dense mapping node died?): the newest %zu keyframes are "
-           "kept for it",
-           feed_gone_.c_str(), replay_.size());
+  detection_feed_.sent = true;
 }
 
-void SlamRos::reportDenseFeed() {
+void SlamRos::FeedWatch::left(const std::string& who) {
+  if (sent && ros::ok()) pending = who;  // not while the graph shuts down
+}
+
+bool SlamRos::FeedWatch::confirm() {
+  if (pending.empty()) return false;
+  gone = pending;
+  pending.clear();
+  ++losses;
+  return true;
+}
+
+void SlamRos::FeedWatch::back() {
+  if (!sent) return;
+  if (!gone.empty() || !pending.empty()) ++returns;
+  gone.clear();
+  pending.clear();
+}
+
+bool SlamRos::FeedWatch::status(diagnostic_msgs::DiagnosticStatus& st, const std::string& extra) {
+  if (losses == 0) return false;  // nothing happened: no report
+  st.name = ros::this_node::getName() + ": " + name;
+  st.hardware_id = "geoyolo";
+  // ERROR while it is gone, and once for a loss that began and ended
+  // between two reports; WARN after.
+  st.level = !gone.empty() || losses > reported ? diagnostic_msgs::DiagnosticStatus::ERROR
+                                                : diagnostic_msgs::DiagnosticStatus::WARN;
+  reported = losses;
+  st.message = (!gone.empty() ? gone + " gone; " : std::string()) + "a subscriber left " + std::to_string(losses) +
+               " time(s), " + std::to_string(returns) + " came back" + extra;
+  return true;
+}
+
+void SlamRos::confirmFeedLosses() {
+  std::lock_guard<std::mutex> lock(replay_mutex_);
+  if (dense_feed_.confirm()) {
+    ROS_WARN("geoyolo: %s left geoyolo/keyframe mid-run (the dense mapping node died?): the newest %zu keyframes are "
+             "kept for it",
+             dense_feed_.gone.c_str(), replay_.size());
+  }
+  if (detection_feed_.confirm()) {
+    ROS_WARN("geoyolo: %s left the keyframe images mid-run (the detection node died?): keyframes go on without masks "
+             "until one subscribes again",
+             detection_feed_.gone.c_str());
+  }
+}
+
+void SlamRos::reportFeeds() {
   diagnostic_msgs::DiagnosticArray diag;
   {
     std::lock_guard<std::mutex> lock(replay_mutex_);
-    if (feed_losses_ == 0) return;  // nothing happened: no report
     diagnostic_msgs::DiagnosticStatus st;
-    st.name = ros::this_node::getName() + ": dense feed";
-    st.hardware_id = "geoyolo";
-    // ERROR while it is gone, and once for a loss that began and ended
-    // between two reports; WARN after.
-    st.level = !feed_gone_.empty() || feed_losses_ > feed_losses_reported_ ? diagnostic_msgs::DiagnosticStatus::ERROR
-                                                                            : diagnostic_msgs::DiagnosticStatus::WARN;
-    feed_losses_reported_ = feed_losses_;
-    st.message = (!feed_gone_.empty() ? feed_gone_ + " gone; " : std::string()) + "a subscriber left " +
-                 std::to_string(feed_losses_) + " time(s), " + std::to_string(replays_) +
-                 " came back mid-run and were re-sent " + std::to_string(replayed_) + " keyframes";
-    diag.status.push_back(st);
+    if (dense_feed_.status(st, " and were re-sent " + std::to_string(replayed_) + " keyframes")) diag.status.push_back(st);
+    if (detection_feed_.status(st, "")) diag.status.push_back(st);
   }
+  if (diag.status.empty()) return;
   diag.header.stamp = ros::Time::now();
   diagnostics_pub_.publish(diag);
 }
@@ -453,8 +494,7 @@ void SlamRos::replayKeyframes(const ros::SingleSubscriberPublisher& pub) {
   std::lock_guard<std::mutex> lock(replay_mutex_);
   keyframe_subscribed_ = true;
   if (replay_.empty()) return;  // at the start of the run: nothing to catch up on
-  feed_gone_.clear();
-  feed_left_.clear();
+  dense_feed_.back();
   // Their poses as the map has them now, not as they were sent.
   const std::map<uint64_t, Eigen::Isometry3d> poses = slam_->keyframePoses();
   for (const geoyolo_slam::DenseKeyframeConstPtr& m : replay_) {
@@ -557,11 +597,18 @@ void SlamRos::writeOutputs() {
   }
   {
     std::lock_guard<std::mutex> lock(replay_mutex_);
-    if (replays_ > 0 || feed_losses_ > 0) {
+    if (replays_ > 0 || dense_feed_.losses > 0) {
       std::fprintf(stderr,
                    "geoyolo: dense feed: a subscriber left geoyolo/keyframe %zu time(s) mid-run; %zu joined mid-run and "
                    "were re-sent %zu keyframes%s\n",
-                   feed_losses_, replays_, replayed_, feed_gone_.empty() ? "" : (" (" + feed_gone_ + " gone)").c_str());
+                   dense_feed_.losses, replays_, replayed_,
+                   dense_feed_.gone.empty() ? "" : (" (" + dense_feed_.gone + " gone)").c_str());
+    }
+    if (detection_feed_.losses > 0) {
+      std::fprintf(stderr, "geoyolo: detection feed: a subscriber left the keyframe images %zu time(s) mid-run, %zu "
+                           "came back%s\n",
+                   detection_feed_.losses, detection_feed_.returns,
+                   detection_feed_.gone.empty() ? "" : (" (" + detection_feed_.gone + " gone)").c_str());
     }
   }
   if (output_dir_.empty()) return;

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #pragma once
 
+#include <diagnostic_msgs/DiagnosticStatus.h>
 #include <geometry_msgs/PoseStamped.h>
 #include <message_filters/subscriber.h>
 #include <message_filters/sync_policies/approximate_time.h>
@@ -122,16 +123,28 @@ class SlamRos {
   // connects mid-run: a dense mapping node respawned after a crash is re-fed
   // from them (with their current poses) instead of starting empty.
   void replayKeyframes(const ros::SingleSubscriberPublisher& pub);
-  // A subscriber that leaves mid-run is reported on /diagnostics ("dense
-  // feed": ERROR while it is gone, WARN once one came back), so that the
-  // player's run_state and the panel show a dense node that died.
-  void noteKeyframeSubscriberLeft(const ros::SingleSubscriberPublisher& pub);
-  void confirmFeedLoss();  ///< a subscriber left and a frame came after: reported
-  void reportDenseFeed();
+  // A node fed by this one that leaves mid-run (its subscriber goes while
+  // frames still come) is reported on /diagnostics: "dense feed"
+  // (geoyolo/keyframe) and "detection feed" (the keyframe images), ERROR
+  // while it is gone, WARN once one came back, so that the player's
+  // run_state and the panel show a node that died. Under replay_mutex_.
+  struct FeedWatch {
+    std::string name;
+    bool sent = false;     ///< something went out: a subscriber leaving now is mid-run
+    std::string pending;   ///< left, not yet confirmed by a later frame (at the end nodes stop in any order)
+    std::string gone;      ///< the subscriber that left, until one comes back
+    size_t losses = 0, reported = 0, returns = 0;
+    void left(const std::string& who);
+    bool confirm();  ///< a frame came after it left: now a loss
+    void back();     ///< a subscriber connected
+    bool status(diagnostic_msgs::DiagnosticStatus& st, const std::string& extra);
+  };
+  FeedWatch dense_feed_{"dense feed"}, detection_feed_{"detection feed"};
+  ros::SubscriberStatusCallback watchDetection(bool connect);
+  void noteKeyframeImageSent();
+  void confirmFeedLosses();
+  void reportFeeds();
   ros::WallTimer feed_timer_;
-  std::string feed_gone_;  ///< the subscriber that left, until one comes back
-  std::string feed_left_;  ///< left, not yet confirmed by a later frame
-  size_t feed_losses_ = 0, feed_losses_reported_ = 0;
   std::mutex replay_mutex_;
   size_t dense_replay_max_ = 30, replays_ = 0, replayed_ = 0;
   bool keyframe_subscribed_ = false;

@@ -92,8 +92,8 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
       "geoyolo/keyframe", 100, [this](const ros::SingleSubscriberPublisher& pub) { replayKeyframes(pub); },
       [this](const ros::SingleSubscriberPublisher& pub) {
         std::lock_guard<std::mutex> lock(replay_mutex_);
-        dense_feed_.sent = !replay_.empty();
         dense_feed_.left(pub.getSubscriberName());
+        feed_pending_ = !dense_feed_.pending.empty() || !detection_feed_.pending.empty();
       });
   // The graph's health (local mapping, the dense feed) for the player and the panel.
   diagnostics_pub_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
@@ -422,6 +422,7 @@ ros::SubscriberStatusCallback SlamRos::watchDetection(bool connect) {
     std::lock_guard<std::mutex> lock(replay_mutex_);
     if (connect) detection_feed_.back();
     else detection_feed_.left(pub.getSubscriberName());
+    feed_pending_ = !dense_feed_.pending.empty() || !detection_feed_.pending.empty();
   };
 }
 
@@ -464,7 +465,9 @@ bool SlamRos::FeedWatch::status(diagnostic_msgs::DiagnosticStatus& st, const std
 }
 
 void SlamRos::confirmFeedLosses() {
+  if (!feed_pending_.load(std::memory_order_relaxed)) return;  // every frame: no lock unless a subscriber left
   std::lock_guard<std::mutex> lock(replay_mutex_);
+  feed_pending_ = false;
   if (dense_feed_.confirm()) {
     ROS_WARN("geoyolo: %s left geoyolo/keyframe mid-run (the dense mapping node died?): the newest %zu keyframes are "
              "kept for it",
@@ -493,8 +496,9 @@ void SlamRos::reportFeeds() {
 void SlamRos::replayKeyframes(const ros::SingleSubscriberPublisher& pub) {
   std::lock_guard<std::mutex> lock(replay_mutex_);
   keyframe_subscribed_ = true;
-  if (replay_.empty()) return;  // at the start of the run: nothing to catch up on
-  dense_feed_.back();
+  dense_feed_.back();  // also without a replay (~dense_replay_keyframes 0)
+  feed_pending_ = !dense_feed_.pending.empty() || !detection_feed_.pending.empty();
+  if (replay_.empty()) return;  // at the start of the run, or no replay: nothing to catch up on
   // Their poses as the map has them now, not as they were sent.
   const std::map<uint64_t, Eigen::Isometry3d> poses = slam_->keyframePoses();
   for (const geoyolo_slam::DenseKeyframeConstPtr& m : replay_) {
@@ -542,11 +546,14 @@ void SlamRos::publishKeyframe(const tracking::TrackingResult& r, const ros::Time
     if (keep) {
       auto msg = boost::make_shared<geoyolo_slam::DenseKeyframe>(std::move(kf_msg));
       std::lock_guard<std::mutex> lock(replay_mutex_);
+      dense_feed_.sent = true;
       replay_.push_back(msg);
       while (replay_.size() > dense_replay_max_) replay_.pop_front();
       keyframe_pub_.publish(msg);  // inside the lock: a replay never overtakes it
     } else {
       keyframe_pub_.publish(kf_msg);
+      std::lock_guard<std::mutex> lock(replay_mutex_);
+      dense_feed_.sent = true;
     }
   }
   if (want_update) map_update_pub_.publish(update);

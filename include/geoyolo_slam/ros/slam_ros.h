@@ -16,6 +16,7 @@
 #include <geoyolo_slam/ObjectMasks.h>
 #include <std_msgs/Header.h>
 
+#include <atomic>
 #include <deque>
 #include <mutex>
 
@@ -140,6 +141,7 @@ class SlamRos {
     bool status(diagnostic_msgs::DiagnosticStatus& st, const std::string& extra);
   };
   FeedWatch dense_feed_{"dense feed"}, detection_feed_{"detection feed"};
+  std::atomic<bool> feed_pending_{false};  ///< a FeedWatch has a pending loss (read per frame without the lock)
   ros::SubscriberStatusCallback watchDetection(bool connect);
   void noteKeyframeImageSent();
   void confirmFeedLosses();

@@ -21,6 +21,8 @@ tracking:
   keyframe_ref_ratio: 0.75
   lockstep_mapping_busy_frames: 0
   provisional_points_frames: 15 # real-time mode: new keyframe points unused until its masks come (at most N frames)
+  check_unsegmented_keyframes: true # real-time mode: a keyframe whose masks do not come has its points judged from
+                                #   the nearest keyframe whose masks did (docs/crowds.md, session 16)
 mapping:
   bundle_adjustment: true
   ba_threads: 2

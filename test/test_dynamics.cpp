@@ -6,7 +6,9 @@
 
 #include <deque>
 #include <fstream>
+#include <map>
 #include <random>
+#include <unordered_map>
 
 #include "geoyolo_slam/detection/mask_source.h"
 #include "geoyolo_slam/dynamics/motion_check.h"
@@ -16,6 +18,7 @@
 #include "geoyolo_slam/synth/renderer.h"
 #include "geoyolo_slam/synth/scene.h"
 #include "geoyolo_slam/synth/sequence.h"
+#include "geoyolo_slam/system/detector_queue.h"
 #include "geoyolo_slam/system/frame_pipeline.h"
 #include "geoyolo_slam/system/slam_system.h"
 #include "test_support.h"
@@ -469,17 +472,32 @@ namespace {
 struct CrowdRun {
   double ate = -1;
   size_t keyframes = 0, tp = 0, fp = 0, fn = 0, masks_applied = 0, dense_fed = 0, dense_labelled = 0;
-  size_t after_release = 0, unmatched = 0;
+  size_t after_release = 0, unmatched = 0, skipped = 0;
+  /// Map points made on a walker (the truth mask of the keyframe they were
+  /// made in, at their feature) that tracking could use (neither excluded by
+  /// their moving probability nor provisional), summed over the frames.
+  size_t walker_point_frames = 0;
+};
+
+struct CrowdOptions {
+  system::MaskTiming timing = system::MaskTiming::kKeyframesLate;
+  size_t delay = 3;             ///< frames from a keyframe to its masks (detector_period 0)
+  int timeout_frames = 30;      ///< the dense feed's
+  size_t detector_period = 0;   ///< a busy detector (system::DetectorQueue)
+  bool check_unsegmented = true;
+  bool count_walker_points = false;  ///< CrowdRun::walker_point_frames (a scan of the map per frame)
 };
 
 /// The per-frame chain (system::FramePipeline) over a synthetic sequence
 /// with its truth masks: every frame with its own masks, or keyframes only
-/// with their masks `delay` frames late (the real-time computation).
-CrowdRun runCrowd(const std::string& dir, system::MaskTiming timing, size_t delay, int timeout_frames = 30) {
+/// with their masks late (the real-time computation).
+CrowdRun runCrowd(const std::string& dir, const CrowdOptions& opt) {
+  const system::MaskTiming timing = opt.timing;
   system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
   system::FramePipeline::configure(config, timing);
+  config.tracking.check_unsegmented_keyframes = opt.check_unsegmented;
   system::SlamSystem slam(config, system::MappingMode::kLockstep);
-  system::FramePipeline pipeline(slam, {timing, timeout_frames});
+  system::FramePipeline pipeline(slam, {timing, opt.timeout_frames});
   io::TumDatasetReader reader(dir, {config.camera.max_association_dt_s, config.camera.depth});
   detection::OracleMaskSource oracle(dir);
   CrowdRun run;
@@ -495,32 +513,58 @@ CrowdRun runCrowd(const std::string& dir, system::MaskTiming timing, size_t dela
       run.tp += moving && truly, run.fp += moving && !truly, run.fn += !moving && truly;
     }
   };
-  struct Due {
-    size_t at;
+  struct Request {
     double stamp;
     std::string rgb;
     detection::Segmentation seg;
   };
-  std::deque<Due> due;
+  system::DetectorQueue<Request> detector(opt.detector_period, opt.delay);
+  std::map<double, std::string> rgb_of;  // by stamp
   std::string rgb_path;
   size_t index = 0;
   pipeline.setSegmentRequest([&](double stamp, const cv::Mat& bgr) {
-    due.push_back({index + delay, stamp, rgb_path, oracle.masksFor(bgr, rgb_path)});
+    detector.request(index, {stamp, rgb_path, oracle.masksFor(bgr, rgb_path)});
   });
+  std::unordered_map<uint64_t, bool> on_walker;  // by map point id
+  std::map<std::string, detection::Segmentation> truth_masks;
+  auto onWalker = [&](const map::MapPoint& mp) {
+    const auto known = on_walker.find(mp.id());
+    if (known != on_walker.end()) return known->second;
+    bool walker = false;
+    for (const auto& [kf, i] : mp.observations()) {
+      if (kf->id() != mp.firstKeyFrameId()) continue;
+      const std::string& rgb = rgb_of.at(kf->stamp());
+      auto it = truth_masks.find(rgb);
+      if (it == truth_masks.end()) it = truth_masks.emplace(rgb, oracle.masksFor(cv::Mat(), rgb)).first;
+      const cv::Mat& labels = it->second.labels;
+      const cv::Point2f px = kf->features().keypoints[i].pt;
+      const uint16_t label = labels.at<uint16_t>(std::min(cvRound(px.y), labels.rows - 1),
+                                                 std::min(cvRound(px.x), labels.cols - 1));
+      const auto moving = oracle.movingFlags(rgb);
+      walker = label && moving.count(label) && moving.at(label);
+    }
+    on_walker[mp.id()] = walker;
+    return walker;
+  };
   for (size_t i = 0; i <= reader.size(); ++i) {
-    while (!due.empty() && (due.front().at <= i || i == reader.size())) {
+    for (Request& m : detector.due(i == reader.size() ? detector.kEnd : i)) {
       std::vector<map::TrackedObject> objects;
-      if (pipeline.addKeyframeMasks(due.front().stamp, due.front().seg, &objects) != 0) score(objects, due.front().rgb);
-      due.pop_front();
+      if (pipeline.addKeyframeMasks(m.stamp, m.seg, &objects) != 0) score(objects, m.rgb);
     }
     if (i == reader.size()) break;
     io::RgbdFrame f = reader.load(i);
     index = i;
     rgb_path = f.rgb_path;
+    rgb_of[f.stamp] = f.rgb_path;
     detection::Segmentation seg;
     if (timing == system::MaskTiming::kEveryFrame) seg = oracle.masksFor(f.bgr, f.rgb_path);
     const auto r = pipeline.processFrame(f.bgr, f.depth_m, f.stamp, &seg);
     if (timing == system::MaskTiming::kEveryFrame) score(r.objects, f.rgb_path);
+    if (opt.count_walker_points) {
+      for (const map::MapPointPtr& mp : slam.map().mapPoints()) {
+        if (!mp->isBad() && !mp->isExcluded() && onWalker(*mp)) ++run.walker_point_frames;
+      }
+    }
   }
   pipeline.flush();
   slam.finish();
@@ -528,8 +572,17 @@ CrowdRun runCrowd(const std::string& dir, system::MaskTiming timing, size_t dela
   run.after_release = pipeline.stats().masks_after_release;
   run.unmatched = pipeline.stats().masks_unmatched;
   run.keyframes = pipeline.stats().keyframes;  // the first one included (built when its masks came)
+  run.skipped = detector.skipped();
   run.ate = eval::evaluateTrajectory(reader.groundtruth(), slam.frameTrajectory(), {}).ate.rmse;
   return run;
+}
+
+CrowdRun runCrowd(const std::string& dir, system::MaskTiming timing, size_t delay, int timeout_frames = 30) {
+  CrowdOptions opt;
+  opt.timing = timing;
+  opt.delay = delay;
+  opt.timeout_frames = timeout_frames;
+  return runCrowd(dir, opt);
 }
 
 }  // namespace
@@ -587,4 +640,28 @@ TEST(DynamicScenes, CrowdCloseToTheCameraInBothTimingsOfThePipeline) {
   EXPECT_GT(starved.tp, 20u);
   EXPECT_GE(recall(starved), 0.9);
   EXPECT_LT(starved.ate, 0.015);
+}
+
+TEST(DynamicScenes, KeyframesABusyDetectorNeverSegmentsAreJudgedFromTheNextMasks) {
+  // The detection node on a loaded machine: busy 6 frames per image, it
+  // takes the newest keyframe when it is free, and the keyframes in between
+  // never get masks. Their points were used as they were after 15 frames,
+  // walkers included; they are now judged from the keyframe whose masks come
+  // next (Tracker::checkUnsegmented).
+  const std::string dir = makeSequence("crowd", "crowd_xyz", 300);
+  CrowdOptions opt;
+  opt.detector_period = 6;
+  opt.count_walker_points = true;
+  const CrowdRun on = runCrowd(dir, opt);
+  opt.check_unsegmented = false;
+  const CrowdRun off = runCrowd(dir, opt);
+  for (const auto& [name, r] : {std::pair<const char*, const CrowdRun&>{"checked", on}, {"used as they are", off}}) {
+    std::printf("detector busy 6 frames, unsegmented keyframes %s: ATE %.4f m, %zu keyframes, %zu never segmented, "
+                "usable map points on walkers %zu (summed over the frames)\n",
+                name, r.ate, r.keyframes, r.skipped, r.walker_point_frames);
+  }
+  ASSERT_GT(on.skipped, 5u);  // the case this is about happens
+  ASSERT_GT(off.walker_point_frames, 100u);
+  EXPECT_LT(on.walker_point_frames, off.walker_point_frames / 2);
+  EXPECT_LT(on.ate, 0.012);
 }

@@ -136,3 +136,29 @@ TEST(Matcher, EpipolarDistanceOnConstructedGeometry) {
   EXPECT_NEAR(matching::epipolarDistance(F, x1, x2 + Eigen::Vector2d(0, 4.0)), 4.0, 1e-6);
   EXPECT_NEAR(matching::epipolarDistance(F, x1, x2 + Eigen::Vector2d(7.0, 0)), 0.0, 1e-6);
 }
+
+TEST(PinholeCamera, DistortIsTheInverseOfUndistort) {
+  // Masks live on the raw image; a projected point (undistorted) is looked
+  // up there through distort(). Bonn's Xtion: k1 0.04, k2 -0.10.
+  camera::CameraConfig c;
+  c.width = 640, c.height = 480, c.fx = 542.8, c.fy = 542.6, c.cx = 315.6, c.cy = 237.8;
+  c.distortion = {0.039903, -0.099343, -0.000730, -0.000144, 0.0};
+  const camera::PinholeCamera cam(c);
+  std::vector<cv::KeyPoint> raw;
+  for (float v = 5; v < 480; v += 47) {
+    for (float u = 5; u < 640; u += 53) raw.emplace_back(u, v, 7.f);
+  }
+  std::vector<cv::Point2f> und;
+  cam.undistort(raw, und);
+  double worst = 0, moved = 0;
+  for (size_t i = 0; i < raw.size(); ++i) {
+    const Eigen::Vector2d back = cam.distort({und[i].x, und[i].y});
+    worst = std::max(worst, std::hypot(back.x() - raw[i].pt.x, back.y() - raw[i].pt.y));
+    moved = std::max(moved, double(std::hypot(und[i].x - raw[i].pt.x, und[i].y - raw[i].pt.y)));
+  }
+  EXPECT_GT(moved, 1.0);    // the distortion is not negligible at the corners
+  EXPECT_LT(worst, 0.2);    // px (OpenCV undistorts iteratively)
+  c.distortion = {0, 0, 0, 0, 0};
+  const camera::PinholeCamera plain(c);
+  EXPECT_EQ(plain.distort({100.5, 200.25}), Eigen::Vector2d(100.5, 200.25));
+}

@@ -13,6 +13,7 @@ PinholeCamera::PinholeCamera(const camera::CameraConfig& c)
   dist_ = cv::Mat(1, 5, CV_64F);
   for (int i = 0; i < 5; ++i) dist_.at<double>(i) = c.distortion[static_cast<size_t>(i)];
   distorted_ = c.hasDistortion();
+  k1_ = c.distortion[0], k2_ = c.distortion[1], p1_ = c.distortion[2], p2_ = c.distortion[3], k3_ = c.distortion[4];
   min_x_ = 0, max_x_ = width_, min_y_ = 0, max_y_ = height_;
   if (distorted_) {
     std::vector<cv::Point2f> corners = {{0, 0}, {float(width_), 0}, {0, float(height_)}, {float(width_), float(height_)}};
@@ -29,6 +30,16 @@ void PinholeCamera::undistort(const std::vector<cv::KeyPoint>& raw, std::vector<
   for (size_t i = 0; i < raw.size(); ++i) out[i] = raw[i].pt;
   if (!distorted_ || raw.empty()) return;
   cv::undistortPoints(out, out, K_, dist_, cv::noArray(), K_);
+}
+
+Eigen::Vector2d PinholeCamera::distort(const Eigen::Vector2d& uv) const {
+  if (!distorted_) return uv;
+  const double x = (uv.x() - cx_) / fx_, y = (uv.y() - cy_) / fy_;
+  const double r2 = x * x + y * y;
+  const double radial = 1 + r2 * (k1_ + r2 * (k2_ + r2 * k3_));
+  const double xd = x * radial + 2 * p1_ * x * y + p2_ * (r2 + 2 * x * x);
+  const double yd = y * radial + p1_ * (r2 + 2 * y * y) + 2 * p2_ * x * y;
+  return {fx_ * xd + cx_, fy_ * yd + cy_};
 }
 
 }  // namespace geoyolo::camera

@@ -14,6 +14,7 @@ SlamSystem::SlamSystem(const SlamConfig& config, MappingMode mode)
   tracker_ = std::make_unique<tracking::Tracker>(map_, camera_, config_.orb, config_.tracking, &timing_);
   if (mode_ == MappingMode::kRemote) {
     map_.setMapPointIds(1, 2);  // local mapping's are even
+    tracker_->setRecordCheckedKeyFrames(true);
     tracker_->setKeyFrameSink([this](const map::KeyFramePtr& kf) { sendKeyFrame(kf); },
                               [this] {
                                 if (remoteMappingWaited()) return false;
@@ -76,6 +77,8 @@ void SlamSystem::sendKeyFrame(const map::KeyFramePtr& kf) {
     std::lock_guard<std::mutex> lock(map_.mutex());
     // What local mapping's insertion does, done on the replica at once.
     mapping::connectKeyFrame(kf, tracker_->scales());
+    // So do those of keyframes judged from another keyframe's masks.
+    for (uint64_t id : tracker_->takeCheckedKeyFrames()) late_masks_.push_back(id);
     packet = mapping::packKeyFrame(*kf, map_, last_packet_frame_, late_masks_);
     late_masks_.clear();
     last_packet_frame_ = kf->frameId();

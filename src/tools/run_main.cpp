@@ -23,6 +23,7 @@
 #include "geoyolo_slam/ros/bag_frame_source.h"
 #include "geoyolo_slam/mapping/mapping_server.h"
 #include "geoyolo_slam/system/dense_feed.h"
+#include "geoyolo_slam/system/detector_queue.h"
 #include "geoyolo_slam/system/frame_pipeline.h"
 #include "geoyolo_slam/system/slam_system.h"
 
@@ -42,7 +43,7 @@ void usage(FILE* out) {
                "usage: geoyolo_run <dataset-folder|bag> --config FILE [--out DIR] [--max-frames N]\n"
                "                   [--mapping lockstep|threaded|replicated|replicated-threaded] [--masks none|oracle|yolo|DIR] [--model M.onnx]\n"
                "                   [--model-size S] [--dynamics off|semantic|geometry|full] [--dense] [--quiet]\n"
-               "                   [--mode keyframes|every-frame] [--mask-delay FRAMES]\n"
+               "                   [--mode keyframes|every-frame] [--mask-delay FRAMES] [--detector-frames P]\n"
                "\n"
                "Runs RGB-D SLAM over a TUM/Bonn folder or a TUM-layout rosbag and writes, in DIR (default ./out/run):\n"
                "  trajectory.txt           every tracked frame, TUM format, camera-to-world\n"
@@ -68,6 +69,10 @@ void usage(FILE* out) {
                "  --mode every-frame  each frame is tracked with its own masks (the detector's time is not\n"
                "              hidden; a live graph cannot run it in real time on a CPU). Old names: realtime,\n"
                "              lockstep\n"
+               "  --detector-frames P  keyframes mode: a detector that is busy P frames per image (0: off, every\n"
+               "              keyframe answered after --mask-delay). A keyframe made while it is busy waits, and\n"
+               "              a newer one takes its place: the older never gets masks, as with the detection\n"
+               "              node's queue of one on a loaded machine (YOLO at 190 ms here: P = 6)\n"
                "  --dense     build the dense static map (the config's dense: section); writes\n"
                "              static_cloud.ply, static_cloud.pcd and static_map.bt\n"
                "  --motion-log FILE  one CSV row per correspondence of every object decision (residuals in\n"
@@ -84,6 +89,7 @@ int main(int argc, char** argv) {
   long max_frames = -1;
   std::string timing_mode = "keyframes", motion_log_path;
   int mask_delay = 5;
+  int detector_frames = 0;  // 0: every keyframe answered mask_delay frames later
   bool quiet = false;
   bool dense_on = false;
   try {
@@ -114,6 +120,8 @@ int main(int argc, char** argv) {
         timing_mode = args.value();
       } else if (a == "--mask-delay") {
         mask_delay = std::stoi(args.value());
+      } else if (a == "--detector-frames") {
+        detector_frames = std::stoi(args.value());
       } else if (a == "--dense") {
         dense_on = true;
       } else if (a == "--quiet") {
@@ -138,6 +146,7 @@ int main(int argc, char** argv) {
     if (timing_mode != "keyframes" && timing_mode != "every-frame")
       throw geoyolo::Error("--mode must be keyframes or every-frame");
     if (mask_delay < 0) throw geoyolo::Error("--mask-delay must be >= 0");
+    if (detector_frames < 0) throw geoyolo::Error("--detector-frames must be >= 0");
     const bool realtime = timing_mode == "keyframes";
     geoyolo::system::SlamConfig config = geoyolo::system::loadSlamConfig(config_path);
     if (!dynamics_arg.empty()) config.tracking.dynamics_mode = geoyolo::tracking::parseDynamicsMode(dynamics_arg);
@@ -255,31 +264,30 @@ int main(int argc, char** argv) {
       });
     }
     // Real-time mode: the detector's answer for a keyframe reaches tracking
-    // mask_delay frames later (the ROS graph: when the detection node answers).
-    struct InFlight {
-      size_t deliver_at;
+    // mask_delay frames later, or from a busy detector (--detector-frames);
+    // the ROS graph: when the detection node answers.
+    struct Request {
       double stamp;
       std::string rgb_path;
-      geoyolo::detection::Segmentation seg;
+      cv::Mat bgr;
     };
-    std::deque<InFlight> in_flight;
+    geoyolo::system::DetectorQueue<Request> detector(static_cast<size_t>(detector_frames),
+                                                     static_cast<size_t>(mask_delay));
     size_t frame_index = 0;
     std::string frame_rgb_path;
     pipeline.setSegmentRequest([&](double stamp, const cv::Mat& bgr) {
-      InFlight m{frame_index + static_cast<size_t>(mask_delay), stamp, frame_rgb_path, {}};
-      {
-        // Timed apart: the detector runs beside tracking in the real system.
-        geoyolo::ScopedTimer t(&slam.timing(), "detection.masks (async)");
-        m.seg = mask_source->masksFor(bgr, frame_rgb_path);
-      }
-      in_flight.push_back(std::move(m));
+      detector.request(frame_index, Request{stamp, frame_rgb_path, bgr.clone()});
     });
     auto deliver = [&](size_t now) {
-      while (!in_flight.empty() && in_flight.front().deliver_at <= now) {
-        InFlight& m = in_flight.front();
+      for (Request& m : detector.due(now)) {
+        geoyolo::detection::Segmentation seg;
+        {
+          // Timed apart: the detector runs beside tracking in the real system.
+          geoyolo::ScopedTimer t(&slam.timing(), "detection.masks (async)");
+          seg = mask_source->masksFor(m.bgr, m.rgb_path);
+        }
         std::vector<geoyolo::map::TrackedObject> objects;
-        if (pipeline.addKeyframeMasks(m.stamp, m.seg, &objects) != 0) score(objects, m.rgb_path);
-        in_flight.pop_front();
+        if (pipeline.addKeyframeMasks(m.stamp, seg, &objects) != 0) score(objects, m.rgb_path);
       }
     };
     size_t bad_frames = 0, consecutive_bad = 0, good_frames = 0;
@@ -335,7 +343,7 @@ int main(int argc, char** argv) {
       frame_rgb_path = frame.rgb_path;
       const auto r = pipeline.processFrame(frame.bgr, frame.depth_m, frame.stamp, &seg);
       if (timing == geoyolo::system::MaskTiming::kEveryFrame) score(r.objects, frame.rgb_path);
-      if (mask_delay == 0) deliver(i);
+      if (mask_delay == 0 && detector_frames == 0) deliver(i);
       if (r.tracked) online.push_back({frame.stamp, r.T_wc});
       ++processed;
       keyframes += r.keyframe;
@@ -345,9 +353,13 @@ int main(int argc, char** argv) {
         std::fflush(stdout);
       }
     }
-    deliver(static_cast<size_t>(-1));  // masks still in flight at the end
+    deliver(geoyolo::system::DetectorQueue<Request>::kEnd);  // masks still in flight at the end
     pipeline.flush();
     const auto pstats = pipeline.stats();
+    if (detector.skipped() > 0) {
+      std::fprintf(stderr, "geoyolo_run: %zu keyframes were never segmented (--detector-frames %d: a newer one came while "
+                   "the detector was busy)\n", detector.skipped(), detector_frames);
+    }
     if (pstats.keyframes_without_masks > 0 || pstats.masks_unmatched > 0 || pstats.init_blind > 0 ||
         pstats.restarts_blind > 0) {
       std::fprintf(stderr,

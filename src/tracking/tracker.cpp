@@ -7,6 +7,7 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 #include <unordered_map>
+#include <unordered_set>
 
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/common/rotation.h"
@@ -119,7 +120,16 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
   std::unique_lock<std::mutex> lock(map_.mutex());
   while (!awaiting_masks_.empty() &&
          f.id > awaiting_masks_.front()->frameId() + static_cast<uint64_t>(params_.provisional_points_frames)) {
-    releaseProvisional(*awaiting_masks_.front());  // its masks never came: use the points as they are
+    // Its masks have not come in time: its points are judged from the newest
+    // keyframe whose masks did, before they are used.
+    const map::KeyFramePtr& orphan = awaiting_masks_.front();
+    if (params_.check_unsegmented_keyframes && last_masked_ && !last_masked_->isBad() &&
+        last_masked_->frameId() < orphan->frameId()) {
+      ScopedTimer t(timing_, "dynamics.unsegmented_check");
+      if (checkUnsegmented(*orphan, *last_masked_, last_masked_labels_, last_masked_dynamic_) > 0 && record_checked_)
+        checked_.push_back(orphan->id());
+    }
+    releaseProvisional(*orphan);
     awaiting_masks_.pop_front();
   }
   // With real-time masks, a new map waits for a frame that has its own
@@ -214,6 +224,14 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
       }
       ScopedTimer t(timing_, "tracking.keyframe_creation");
       new_kf = createKeyFrame(f);
+      if (params_.check_unsegmented_keyframes && !awaiting_masks_.empty() && awaiting_masks_.back() == new_kf) {
+        // What checkUnsegmented compares with: the depth this keyframe saw,
+        // at half resolution, kept while it may be needed.
+        cv::Mat half;
+        cv::resize(depth_m, half, cv::Size(depth_m.cols / 2, depth_m.rows / 2), 0, 0, cv::INTER_NEAREST);
+        keyframe_depths_.push_back({new_kf, half});
+        while (keyframe_depths_.size() > kKeptKeyframeDepths) keyframe_depths_.pop_front();
+      }
     }
     history_.push_back({stamp, reference_, f.T_cw * reference_->pose().inverse()});
     discardOutliers(f);
@@ -282,6 +300,9 @@ bool Tracker::startMap(map::Frame& f, bool after_loss) {
     smoothed_valid_ = false;
     window_.clear();
     masked_keyframes_.clear();
+    unsegmented_.clear();  // not judged from the new map's poses either
+    last_masked_.reset();
+    keyframe_depths_.clear();
   }
   return true;
 }
@@ -557,8 +578,68 @@ map::KeyFramePtr Tracker::createKeyFrame(map::Frame& f) {
   reference_ = kf;
   f.reference = kf;
   recent_keyframes_.push_back(kf);
-  if (provisional) awaiting_masks_.push_back(kf);
+  if (provisional) {
+    awaiting_masks_.push_back(kf);
+    if (params_.check_unsegmented_keyframes) unsegmented_.push_back(kf);
+    // Bounded: a keyframe whose masks have not come within the recent
+    // keyframes' span is not looked up by stamp any more either.
+    while (unsegmented_.size() > 30) unsegmented_.pop_front();
+  }
   return kf;
+}
+
+size_t Tracker::checkUnsegmented(const map::KeyFrame& orphan, const map::KeyFrame& other, const cv::Mat& labels,
+                                 const std::unordered_map<uint16_t, bool>& dynamic) {
+  const dynamics::MotionCheckParams& P = params_.dynamics;
+  const Eigen::Isometry3d T = other.pose();
+  cv::Mat depth;
+  for (const auto& [kf, d] : keyframe_depths_) {
+    if (kf.get() == &other) depth = d;
+  }
+  // The points the other keyframe observes were judged with its own masks.
+  std::unordered_set<const map::MapPoint*> seen;
+  for (const map::MapPointPtr& mp : other.mapPoints()) {
+    if (mp) seen.insert(mp.get());
+  }
+  size_t observed = 0;
+  for (const map::MapPointPtr& mp : orphan.mapPoints()) {
+    if (!mp || mp->isBad() || mp->firstKeyFrameId() != orphan.id() || seen.count(mp.get())) continue;
+    const Eigen::Vector3d p_c = T * mp->position();
+    if (p_c.z() < 0.1) continue;
+    const Eigen::Vector2d uv = cam_.project(p_c);
+    if (!cam_.inImage(uv.x(), uv.y())) continue;
+    const Eigen::Vector2d raw = cam_.distort(uv);  // masks are on the raw image
+    const int u = static_cast<int>(std::lround(raw.x())), v = static_cast<int>(std::lround(raw.y()));
+    // The surface the other view saw around the point's pixel: the nearest
+    // and farthest depth over 3 x 3 pixels of its half-resolution depth (6 px:
+    // a corner on a depth edge, off by a pixel, is not judged by one side).
+    float z_near = 0, z_far = 0;
+    if (!depth.empty() && u >= 0 && v >= 0) {
+      const int hu = u / 2, hv = v / 2;
+      for (int y = std::max(hv - 1, 0); y <= std::min(hv + 1, depth.rows - 1); ++y) {
+        for (int x = std::max(hu - 1, 0); x <= std::min(hu + 1, depth.cols - 1); ++x) {
+          const float zz = depth.at<float>(y, x);
+          if (!(zz > 0)) continue;
+          z_near = z_near > 0 ? std::min(z_near, zz) : zz;
+          z_far = std::max(z_far, zz);
+        }
+      }
+    }
+    const double z = p_c.z();
+    auto margin = [&](double z2) { return 4.0 * (dynamics::depthSigma(z) + dynamics::depthSigma(z2)) + 0.05; };
+    if (z_far > 0 && z - z_far > margin(z_far)) continue;  // hidden there (by a person, say): not judged
+    bool d = z_near > 0 && z_near - z > margin(z_near);    // free space: what was there has gone
+    if (!d && !labels.empty() && u >= 0 && v >= 0 && u < labels.cols && v < labels.rows) {
+      const uint16_t l = labels.at<uint16_t>(v, u);  // on a moving (or undecided prior-dynamic) object
+      const auto it = l ? dynamic.find(l) : dynamic.end();
+      d = it != dynamic.end() && it->second;
+    }
+    if (d) {
+      dynamics::observeMotion(*mp, true, P.alpha, P.beta, P.moving_threshold);
+      ++observed;
+    }
+  }
+  return observed;
 }
 
 void Tracker::releaseProvisional(const map::KeyFrame& kf) {
@@ -702,8 +783,27 @@ uint64_t Tracker::applyKeyFrameMasks(double stamp, const detection::Segmentation
       dynamics::observeMotion(*mp, d, P.alpha, P.beta, P.moving_threshold);
     }
   }
+  // Older keyframes still without masks will not get them: their points are
+  // judged from this keyframe's view.
+  while (params_.check_unsegmented_keyframes && !unsegmented_.empty() &&
+         unsegmented_.front()->frameId() <= kf->frameId()) {
+    const map::KeyFramePtr orphan = unsegmented_.front();
+    unsegmented_.pop_front();
+    if (orphan == kf || orphan->isBad()) continue;
+    if (masks_used) {
+      ScopedTimer t(timing_, "dynamics.unsegmented_check");
+      if (checkUnsegmented(*orphan, *kf, masks.labels, dynamic) > 0 && record_checked_) checked_.push_back(orphan->id());
+    }
+    releaseProvisional(*orphan);
+    awaiting_masks_.erase(std::remove(awaiting_masks_.begin(), awaiting_masks_.end(), orphan), awaiting_masks_.end());
+  }
   releaseProvisional(*kf);
   awaiting_masks_.erase(std::remove(awaiting_masks_.begin(), awaiting_masks_.end(), kf), awaiting_masks_.end());
+  if (masks_used && (!last_masked_ || last_masked_->frameId() < kf->frameId())) {
+    last_masked_ = kf;
+    last_masked_labels_ = masks.labels;
+    last_masked_dynamic_ = dynamic;
+  }
   masked_keyframes_.push_back(kf);
   while (static_cast<int>(masked_keyframes_.size()) > std::max(2, P.window_frames)) masked_keyframes_.pop_front();
   if (objects_out) *objects_out = objects;
@@ -799,7 +899,8 @@ void Tracker::updateMovingBeliefs(map::Frame& f, const cv::Mat& labels, const cv
     const Eigen::Vector3d pc = f.T_cw * mp->position();
     if (pc.z() <= 0) continue;
     const Eigen::Vector2d uv = cam_.project(pc);
-    const int u = static_cast<int>(std::lround(uv.x())), v = static_cast<int>(std::lround(uv.y()));
+    const Eigen::Vector2d raw = cam_.distort(uv);  // masks are on the raw image
+    const int u = static_cast<int>(std::lround(raw.x())), v = static_cast<int>(std::lround(raw.y()));
     if (u < 0 || v < 0 || u >= labels.cols || v >= labels.rows) continue;
     const uint16_t l = labels.at<uint16_t>(v, u);
     if (!l || !moving[l]) continue;

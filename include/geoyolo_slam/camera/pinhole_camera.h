@@ -24,6 +24,9 @@ class PinholeCamera {
   }
   /// Undistorts raw pixel positions (identity when there is no distortion).
   void undistort(const std::vector<cv::KeyPoint>& raw, std::vector<cv::Point2f>& out) const;
+  /// The raw pixel (distorted, where images and masks live) of an
+  /// undistorted position: the Brown-Conrady model applied forward.
+  Eigen::Vector2d distort(const Eigen::Vector2d& uv) const;
 
   bool inImage(double u, double v) const {
     return u >= min_x_ && u < max_x_ && v >= min_y_ && v < max_y_;
@@ -47,6 +50,7 @@ class PinholeCamera {
   double fx_, fy_, cx_, cy_, bf_;
   int width_, height_;
   cv::Mat K_, dist_;
+  double k1_, k2_, p1_, p2_, k3_;
   bool distorted_;
   double min_x_, max_x_, min_y_, max_y_;  // undistorted image bounds
 };

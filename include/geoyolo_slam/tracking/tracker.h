@@ -6,6 +6,8 @@
 #include <memory>
 #include <opencv2/core.hpp>
 #include <string>
+#include <unordered_map>
+#include <utility>
 #include <vector>
 
 #include "geoyolo_slam/camera/pinhole_camera.h"
@@ -74,6 +76,11 @@ struct TrackingParams {
   /// Real-time mode: the points a keyframe creates stay out of tracking and
   /// BA until its masks come, at most this many frames (0: used at once).
   int provisional_points_frames = 15;
+  /// Real-time mode: a keyframe whose masks do not come in time (the
+  /// detector was busy and took a newer one, or the masks were lost) has the
+  /// points it created judged from the nearest keyframe whose masks came
+  /// (Tracker::checkUnsegmented) instead of being used as they are.
+  bool check_unsegmented_keyframes = true;
   dynamics::MotionCheckParams dynamics;
 };
 
@@ -120,8 +127,18 @@ class Tracker {
   /// frames tracked from now on leave moving points out. Returns the
   /// keyframe id, or 0 when no recent keyframe has this stamp (the frame was
   /// not a keyframe, or masks came too late). Takes the map lock.
+  ///
+  /// Keyframes made before it whose masks have not come never get them (the
+  /// detector takes the newest image; a link may lose them): the points they
+  /// created are checked against these masks instead (checkUnsegmented).
   uint64_t applyKeyFrameMasks(double stamp, const detection::Segmentation& masks,
                               std::vector<map::TrackedObject>* objects = nullptr);
+
+  /// With recording on (the split nodes: those beliefs go to local
+  /// mapping), the ids of keyframes whose points' beliefs checkUnsegmented
+  /// changed since the last call. Call with the map lock held.
+  void setRecordCheckedKeyFrames(bool on) { record_checked_ = on; }
+  std::vector<uint64_t> takeCheckedKeyFrames() { return std::exchange(checked_, {}); }
 
   /// Every object decision of the per-frame / keyframe check, with the
   /// residuals of its matches (for calibrating the thresholds; off when unset).
@@ -231,8 +248,34 @@ class Tracker {
   std::deque<map::Frame> window_;  ///< recent frames for the following dynamic window
   std::deque<map::KeyFramePtr> masked_keyframes_;  ///< real-time mode: keyframes whose masks came, newest last
   std::deque<map::KeyFramePtr> awaiting_masks_;    ///< real-time mode: keyframes with provisional points
+  /// Real-time mode: keyframes whose masks have not come (yet), oldest first;
+  /// checked against a newer keyframe's masks when those come first.
+  std::deque<map::KeyFramePtr> unsegmented_;
+  /// The newest keyframe whose masks came, with its labels and its objects'
+  /// exclusion (what a keyframe whose masks do not come in time is judged by).
+  map::KeyFramePtr last_masked_;
+  cv::Mat last_masked_labels_;
+  std::unordered_map<uint16_t, bool> last_masked_dynamic_;
+  bool record_checked_ = false;
+  std::vector<uint64_t> checked_;  ///< see takeCheckedKeyFrames
+  /// The depth images (half resolution) of the newest keyframes made while
+  /// masks were due: what checkUnsegmented compares a point's depth with.
+  struct KeyframeDepth {
+    map::KeyFramePtr kf;
+    cv::Mat depth;
+  };
+  static constexpr size_t kKeptKeyframeDepths = 12;  ///< 0.3 MB each at 640 x 480
+  std::deque<KeyframeDepth> keyframe_depths_;
   /// Releases the provisional points kf created (its masks came, or never will).
   static void releaseProvisional(const map::KeyFrame& kf);
+  /// The points `orphan` created, seen from `other` (the nearest keyframe
+  /// whose masks came, later or earlier): one in front of the surface
+  /// `other` sees at its pixel (free space: what was there has gone), or at
+  /// that surface's depth on a moving (or undecided prior-dynamic) object,
+  /// is observed d; one behind the surface there (hidden) is not judged.
+  /// Returns how many were observed d.
+  size_t checkUnsegmented(const map::KeyFrame& orphan, const map::KeyFrame& other, const cv::Mat& labels,
+                          const std::unordered_map<uint16_t, bool>& dynamic);
   int next_track_id_ = 1;
 
   struct FrameRecord {

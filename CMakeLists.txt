@@ -52,6 +52,8 @@ add_library(geoyolo_core
   src/map/keyframe.cpp
   src/map/map.cpp
   src/matching/orb_matcher.cpp
+  src/place/vocabulary.cpp
+  src/place/keyframe_database.cpp
   src/optimization/pose_optimizer.cpp
   src/optimization/local_bundle_adjustment.cpp
   src/mapping/local_mapper.cpp
@@ -85,6 +87,8 @@ target_link_libraries(geoyolo_dense PUBLIC geoyolo_core ${PCL_LIBRARIES} ${OCTOM
 # Command-line tools over the core.
 add_executable(geoyolo_evaluate src/tools/evaluate_main.cpp)
 target_link_libraries(geoyolo_evaluate geoyolo_core)
+add_executable(geoyolo_train_vocabulary src/tools/train_vocabulary_main.cpp)
+target_link_libraries(geoyolo_train_vocabulary geoyolo_core)
 add_executable(geoyolo_synth src/tools/synth_main.cpp)
 target_link_libraries(geoyolo_synth geoyolo_core)
 add_executable(geoyolo_detect src/tools/detect_main.cpp)
@@ -170,7 +174,7 @@ target_link_libraries(geoyolo_run geoyolo_bag geoyolo_dense)
 
 install(TARGETS geoyolo_core geoyolo_bag geoyolo_ros geoyolo_slam_ros geoyolo_mapping_ros geoyolo_dense_ros geoyolo_detection_ros geoyolo_nodelets slam_node local_mapping_node player_node detection_node
   dense_mapping_node measure_node map_viewer_node link_relay_node
-  geoyolo_evaluate geoyolo_synth geoyolo_run geoyolo_to_bag geoyolo_learn_orb_pattern geoyolo_bench_orb geoyolo_detect
+  geoyolo_evaluate geoyolo_train_vocabulary geoyolo_synth geoyolo_run geoyolo_to_bag geoyolo_learn_orb_pattern geoyolo_bench_orb geoyolo_detect
   geoyolo_bench_dense geoyolo_bench_inpaint geoyolo_bench_pick geoyolo_convert_cloud geoyolo_dense
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
@@ -193,7 +197,7 @@ if(CATKIN_ENABLE_TESTING)
                 GEOYOLO_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config"
                 GEOYOLO_SCRIPTS_DIR="${PROJECT_SOURCE_DIR}/scripts"
                 GEOYOLO_BIN_DIR="${CATKIN_DEVEL_PREFIX}/lib/${PROJECT_NAME}")
-  foreach(t test_io test_eval test_synth test_optimization test_features test_slam test_detection test_dynamics)
+  foreach(t test_io test_eval test_synth test_optimization test_features test_slam test_detection test_dynamics test_place)
     catkin_add_gtest(${t} test/${t}.cpp test/test_support.cpp)
     target_link_libraries(${t} geoyolo_core ${OpenCV_LIBS} gtest_main)
     target_compile_definitions(${t} PRIVATE ${test_defs})

@@ -31,7 +31,7 @@ const std::vector<std::vector<std::string>> kLayers = {
     {"io"},                                      // datasets, depth decoding, trajectories, atomic files
     {"features", "detection", "synth", "eval"},  // ORB and feature sets; YOLO masks; synthetic data; metrics
     {"map"},                                     // map points, keyframes, the map, tracked objects
-    {"matching", "optimization"},                // descriptor search; pose optimization and local BA
+    {"matching", "optimization", "place"},       // descriptor search; pose optimization and local BA; place recognition
     {"dynamics", "mapping"},                     // motion check and moving belief; local mapping, replicas
     {"tracking", "dense"},                       // the tracker; the dense static map
     {"system"},                                  // SLAM system, configuration, the per-frame pipeline

@@ -1,0 +1,135 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// geoyolo_train_vocabulary: a bag-of-binary-words vocabulary from image folders.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <opencv2/imgcodecs.hpp>
+#include <string>
+#include <vector>
+
+#include "geoyolo_slam/common/cli.h"
+#include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/features/orb_extractor.h"
+#include "geoyolo_slam/place/vocabulary.h"
+
+namespace fs = std::filesystem;
+
+namespace {
+
+void usage(FILE* out) {
+  std::fprintf(out,
+               "usage: geoyolo_train_vocabulary DIR... --out FILE [--branching K] [--levels L] [--seed S]\n"
+               "                                [--step N] [--max-images M] [--features F] [--iterations I]\n"
+               "\n"
+               "Trains an ORB vocabulary (hierarchical k-majority clustering, TF-IDF weights) on the\n"
+               "colour images of each DIR: a TUM / Bonn folder (the images in its rgb/) or a folder of\n"
+               ".png / .jpg files, in name order. The same images and seed give the same file.\n"
+               "  --branching K  children per node (default 10)\n"
+               "  --levels L     depth of the tree (default 5: at most K^L words)\n"
+               "  --seed S       k-means++ seeding (default 1)\n"
+               "  --step N       every N-th image of each folder (default 5: neighbouring frames repeat)\n"
+               "  --max-images M at most M images in all, spread over the folders (default 0: all)\n"
+               "  --features F   ORB features per image (default 1000, as tracking)\n"
+               "  --iterations I k-majority rounds per node (default 10)\n");
+}
+
+/// The colour images of a folder (of its rgb/ for a TUM folder), in name order.
+std::vector<std::string> imagesOf(const std::string& dir) {
+  std::vector<std::string> out;
+  fs::path root(dir);
+  if (!fs::is_directory(root)) throw geoyolo::Error(dir + ": not a folder");
+  if (fs::exists(root / "rgb")) root /= "rgb";
+  for (const auto& e : fs::directory_iterator(root)) {
+    if (!e.is_regular_file() && !e.is_symlink()) continue;
+    std::string ext = e.path().extension().string();
+    std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
+    if (ext == ".png" || ext == ".jpg" || ext == ".jpeg") out.push_back(e.path().string());
+  }
+  std::sort(out.begin(), out.end());
+  if (out.empty()) throw geoyolo::Error(dir + ": no .png or .jpg images (nor in its rgb/ folder)");
+  return out;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::vector<std::string> dirs;
+  std::string out_path;
+  geoyolo::place::VocabularyParams params;
+  geoyolo::features::OrbParams orb;
+  long step = 5, max_images = 0;
+  try {
+    for (geoyolo::cli::Args args(argc, argv); args.next();) {
+      const std::string& a = args.current();
+      if (args.help()) {
+        usage(stdout);
+        return 0;
+      } else if (a == "--out") {
+        out_path = args.value();
+      } else if (a == "--branching") {
+        params.branching = std::stoi(args.value());
+      } else if (a == "--levels") {
+        params.levels = std::stoi(args.value());
+      } else if (a == "--seed") {
+        params.seed = static_cast<uint32_t>(std::stoul(args.value()));
+      } else if (a == "--iterations") {
+        params.max_iterations = std::stoi(args.value());
+      } else if (a == "--step") {
+        step = std::stol(args.value());
+      } else if (a == "--max-images") {
+        max_images = std::stol(args.value());
+      } else if (a == "--features") {
+        orb.n_features = std::stoi(args.value());
+      } else if (!a.empty() && a[0] == '-') {
+        throw geoyolo::Error("unknown option " + a);
+      } else {
+        dirs.push_back(a);
+      }
+    }
+    if (dirs.empty() || out_path.empty()) {
+      usage(stderr);
+      return 2;
+    }
+    if (step < 1) throw geoyolo::Error("--step must be >= 1");
+    if (max_images < 0) throw geoyolo::Error("--max-images must be >= 0");
+    if (orb.n_features < 50) throw geoyolo::Error("--features must be >= 50");
+
+    std::vector<std::string> paths;
+    for (const std::string& d : dirs) {
+      const std::vector<std::string> all = imagesOf(d);
+      for (size_t i = 0; i < all.size(); i += static_cast<size_t>(step)) paths.push_back(all[i]);
+    }
+    if (max_images > 0 && paths.size() > static_cast<size_t>(max_images)) {
+      std::vector<std::string> spread;
+      for (long i = 0; i < max_images; ++i) spread.push_back(paths[static_cast<size_t>(i) * paths.size() / max_images]);
+      paths.swap(spread);
+    }
+    const auto t0 = std::chrono::steady_clock::now();
+    geoyolo::features::OrbExtractor extractor(orb);
+    std::vector<cv::Mat> descriptors;
+    size_t total = 0;
+    for (const std::string& p : paths) {
+      const cv::Mat grey = cv::imread(p, cv::IMREAD_GRAYSCALE);
+      if (grey.empty()) throw geoyolo::Error(p + ": cannot read the image");
+      std::vector<cv::KeyPoint> kps;
+      cv::Mat d;
+      extractor.extract(grey, kps, d);
+      total += static_cast<size_t>(d.rows);
+      descriptors.push_back(d);
+    }
+    const auto t1 = std::chrono::steady_clock::now();
+    const geoyolo::place::Vocabulary voc = geoyolo::place::Vocabulary::train(descriptors, params);
+    const auto t2 = std::chrono::steady_clock::now();
+    voc.save(out_path);
+    std::printf("%zu images, %zu descriptors: %zu words (k %d, %d levels, seed %u); ORB %.1f s, training %.1f s\n"
+                "wrote %s (checksum %016llx)\n",
+                paths.size(), total, voc.size(), params.branching, params.levels, params.seed,
+                std::chrono::duration<double>(t1 - t0).count(), std::chrono::duration<double>(t2 - t1).count(),
+                out_path.c_str(), static_cast<unsigned long long>(voc.checksum()));
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "geoyolo_train_vocabulary: error: %s\n", e.what());
+    return 1;
+  }
+}

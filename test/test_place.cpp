@@ -1,0 +1,255 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// Place recognition: the binary-word vocabulary and the keyframe database (issue 17).
+#include <gtest/gtest.h>
+
+#include <unistd.h>
+
+#include <array>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+#include <map>
+#include <random>
+#include <set>
+#include <unordered_set>
+
+#include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/features/orb_extractor.h"
+#include "geoyolo_slam/io/tum_dataset.h"
+#include "geoyolo_slam/place/keyframe_database.h"
+#include "geoyolo_slam/place/vocabulary.h"
+#include "test_support.h"
+
+using namespace geoyolo;
+namespace fs = std::filesystem;
+
+namespace {
+
+/// Noisy copies of `prototypes` random descriptors: `per_image` rows per
+/// image, each a prototype with `flips` random bits flipped. Returns the
+/// images and, per row, its prototype.
+std::vector<cv::Mat> noisyCopies(int images, int per_image, int prototypes, int flips, uint32_t seed,
+                                 std::vector<std::vector<int>>* origin = nullptr) {
+  std::mt19937 gen(seed);
+  std::vector<std::array<uint8_t, 32>> protos(static_cast<size_t>(prototypes));
+  for (auto& p : protos) {
+    for (auto& b : p) b = static_cast<uint8_t>(gen());
+  }
+  std::vector<cv::Mat> out;
+  if (origin) origin->clear();
+  for (int i = 0; i < images; ++i) {
+    cv::Mat m(per_image, 32, CV_8UC1);
+    std::vector<int> from;
+    for (int r = 0; r < per_image; ++r) {
+      const int k = static_cast<int>(gen() % static_cast<uint32_t>(prototypes));
+      from.push_back(k);
+      std::memcpy(m.ptr(r), protos[static_cast<size_t>(k)].data(), 32);
+      for (int f = 0; f < flips; ++f) {
+        const uint32_t bit = gen() % 256;
+        m.ptr(r)[bit / 8] ^= static_cast<uint8_t>(1u << (bit % 8));
+      }
+    }
+    out.push_back(m);
+    if (origin) origin->push_back(from);
+  }
+  return out;
+}
+
+cv::Mat orbOf(const std::string& path, features::OrbExtractor& extractor) {
+  const cv::Mat grey = cv::imread(path, cv::IMREAD_GRAYSCALE);
+  if (grey.empty()) throw Error("cannot read " + path);
+  std::vector<cv::KeyPoint> kps;
+  cv::Mat d;
+  extractor.extract(grey, kps, d);
+  return d;
+}
+
+std::string scratch(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / ("geoyolo_place_" + std::to_string(::getpid()));
+  fs::create_directories(p);
+  return (p / name).string();
+}
+
+}  // namespace
+
+TEST(Vocabulary, ClustersNoisyCopiesOfTheSameDescriptorIntoOneWord) {
+  // 40 prototypes, each seen with 12 of 256 bits flipped (ORB matches of one
+  // corner across views differ by a few tens of bits).
+  std::vector<std::vector<int>> origin;
+  const auto images = noisyCopies(60, 200, 40, 12, 7, &origin);
+  place::VocabularyParams p;
+  p.branching = 8;
+  p.levels = 3;
+  const place::Vocabulary voc = place::Vocabulary::train(images, p);
+  EXPECT_GT(voc.size(), 40u);
+  EXPECT_LE(voc.size(), 512u);
+  // The word each prototype's copies fall into most often, and how often.
+  std::vector<std::map<uint32_t, int>> words(40);
+  size_t rows = 0;
+  for (size_t i = 0; i < images.size(); ++i) {
+    for (int r = 0; r < images[i].rows; ++r, ++rows) words[origin[i][r]][voc.wordOf(images[i].ptr(r))]++;
+  }
+  size_t in_main = 0;
+  std::set<uint32_t> main_words;
+  for (const auto& w : words) {
+    const auto best = std::max_element(w.begin(), w.end(), [](auto& a, auto& b) { return a.second < b.second; });
+    in_main += best->second;
+    main_words.insert(best->first);
+  }
+  EXPECT_GT(double(in_main) / rows, 0.9);  // a copy lands in its prototype's word
+  EXPECT_EQ(main_words.size(), 40u);       // and no two prototypes share one
+}
+
+TEST(Vocabulary, TrainingIsDeterministicForASeed) {
+  const auto images = noisyCopies(30, 150, 25, 20, 3);
+  place::VocabularyParams p;
+  p.branching = 6;
+  p.levels = 3;
+  const uint64_t a = place::Vocabulary::train(images, p).checksum();
+  const uint64_t b = place::Vocabulary::train(images, p).checksum();
+  EXPECT_EQ(a, b);
+  p.seed = 2;
+  EXPECT_NE(place::Vocabulary::train(images, p).checksum(), a);
+}
+
+TEST(Vocabulary, ScoreIsOneForTheSameVectorAndSymmetric) {
+  const auto images = noisyCopies(20, 300, 60, 10, 11);
+  place::VocabularyParams p;
+  p.branching = 8;
+  p.levels = 3;
+  const place::Vocabulary voc = place::Vocabulary::train(images, p);
+  place::BowVector a, b, empty;
+  voc.transform(images[0], a);
+  voc.transform(images[1], b);
+  double sum = 0;
+  for (const auto& [w, v] : a) sum += v;
+  EXPECT_NEAR(sum, 1.0, 1e-9);
+  EXPECT_NEAR(place::Vocabulary::score(a, a), 1.0, 1e-9);
+  EXPECT_NEAR(place::Vocabulary::score(a, b), place::Vocabulary::score(b, a), 1e-12);
+  EXPECT_GT(place::Vocabulary::score(a, b), 0.0);
+  EXPECT_LT(place::Vocabulary::score(a, b), 1.0);
+  EXPECT_EQ(place::Vocabulary::score(a, empty), 0.0);
+  // Features left out (use[i] = 0) do not count.
+  std::vector<uint8_t> none(static_cast<size_t>(images[0].rows), 0);
+  voc.transform(images[0], b, nullptr, 2, &none);
+  EXPECT_TRUE(b.empty());
+}
+
+TEST(Vocabulary, SavesAndLoadsAndRefusesABadFile) {
+  const auto images = noisyCopies(20, 200, 30, 15, 5);
+  place::VocabularyParams p;
+  p.branching = 6;
+  p.levels = 3;
+  const place::Vocabulary voc = place::Vocabulary::train(images, p);
+  const std::string path = scratch("voc.bin");
+  voc.save(path);
+  const place::Vocabulary back = place::Vocabulary::load(path);
+  EXPECT_EQ(back.checksum(), voc.checksum());
+  EXPECT_EQ(back.size(), voc.size());
+  for (int r = 0; r < images[3].rows; ++r) EXPECT_EQ(back.wordOf(images[3].ptr(r)), voc.wordOf(images[3].ptr(r)));
+
+  std::string bytes;
+  {
+    std::ifstream in(path, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  auto writeAndLoad = [&](const std::string& content) {
+    const std::string bad = scratch("bad.bin");
+    std::ofstream(bad, std::ios::binary) << content;
+    try {
+      place::Vocabulary::load(bad);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("loaded");
+  };
+  std::string flipped = bytes;
+  flipped[bytes.size() / 2] ^= 0x40;
+  EXPECT_NE(writeAndLoad(flipped).find("checksum"), std::string::npos) << writeAndLoad(flipped);
+  EXPECT_NE(writeAndLoad(bytes.substr(0, bytes.size() - 9)).find("truncated"), std::string::npos);
+  EXPECT_NE(writeAndLoad("P5 not a vocabulary").find("not a GeoYOLO vocabulary"), std::string::npos);
+  std::string other_version = bytes;
+  other_version[8] = 9;
+  EXPECT_NE(writeAndLoad(other_version).find("version 9"), std::string::npos);
+  EXPECT_THROW(place::Vocabulary::load(scratch("missing.bin")), Error);
+  EXPECT_THROW(place::Vocabulary::train({}, p), Error);
+  EXPECT_THROW(place::Vocabulary::train({cv::Mat(3, 16, CV_8UC1)}, p), Error);
+}
+
+TEST(KeyFrameDatabase, FindsTheNearestViewOfRealFramesAndLeavesOutTheExcluded) {
+  // Bonn crowd frames 0-299: a vocabulary from every 10th frame; the
+  // database holds every 30th; each query frame (15 frames after a
+  // database frame, never trained on) must find that frame first.
+  GEOYOLO_REQUIRE_SHARED("data/rgbd_bonn_crowd_300/rgb.txt");
+  const std::string dir = test::sharedDir() + "/data/rgbd_bonn_crowd_300";
+  std::vector<std::string> rgb;
+  for (const auto& e : fs::directory_iterator(dir + "/rgb")) rgb.push_back(e.path().string());
+  std::sort(rgb.begin(), rgb.end());
+  ASSERT_GE(rgb.size(), 300u);
+  features::OrbExtractor extractor;
+  std::vector<cv::Mat> training;
+  for (size_t i = 0; i < 300; i += 10) training.push_back(orbOf(rgb[i], extractor));
+  place::VocabularyParams p;
+  p.branching = 10;
+  p.levels = 4;
+  const place::Vocabulary voc = place::Vocabulary::train(training, p);
+  place::KeyFrameDatabase db(voc.size());
+  for (size_t i = 0; i < 300; i += 30) {
+    place::BowVector bow;
+    voc.transform(orbOf(rgb[i], extractor), bow);
+    db.add(i, bow);
+  }
+  EXPECT_EQ(db.size(), 10u);
+  int right = 0;
+  double best_sum = 0, last_sum = 0;
+  for (size_t i = 0; i + 15 < 300; i += 30) {
+    place::BowVector q;
+    voc.transform(orbOf(rgb[i + 15], extractor), q);
+    place::KeyFrameDatabase::Query all;
+    all.min_common_ratio = 0;
+    const auto c = db.query(q, all);
+    ASSERT_EQ(c.size(), 10u);
+    best_sum += c.front().score, last_sum += c.back().score;
+    // Frame i + 15 lies between database frames i and i + 30.
+    right += c.front().id == i || c.front().id == i + 30;
+    std::unordered_set<uint64_t> exclude = {c.front().id};
+    place::KeyFrameDatabase::Query without;
+    without.exclude = &exclude;
+    for (const auto& other : db.query(q, without)) EXPECT_NE(other.id, c.front().id);
+  }
+  std::printf("%zu words; query frames 15 after a database frame: %d of 10 found a neighbour first; "
+              "mean score best %.3f, worst %.3f\n", voc.size(), right, best_sum / 10, last_sum / 10);
+  EXPECT_GE(right, 8);  // of 10 (measured 9: chance is 2)
+  EXPECT_GT(best_sum, 1.5 * last_sum);
+  db.erase(0);
+  EXPECT_EQ(db.size(), 9u);
+  EXPECT_EQ(db.bow(0), nullptr);
+  place::BowVector q;
+  voc.transform(orbOf(rgb[0], extractor), q);
+  for (const auto& c : db.query(q, {})) EXPECT_NE(c.id, 0u);
+  place::BowVector beyond = {{static_cast<uint32_t>(voc.size()), 1.0}};
+  EXPECT_THROW(db.add(99, beyond), Error);
+}
+
+TEST(KeyFrameDatabase, OnlyStaticEvidenceCounts) {
+  // A keyframe's features on a moving object, or on a point believed moving,
+  // stay out of its place vector.
+  features::FeatureSet fs;
+  fs.keypoints.resize(4);
+  fs.points.resize(4);
+  fs.descriptors = cv::Mat::zeros(4, 32, CV_8UC1);
+  fs.depth.assign(4, 1.f);
+  fs.u_right.assign(4, 0.f);
+  fs.instance.assign(4, 0);
+  fs.excluded = {0, 1, 0, 0};
+  std::vector<map::MapPointPtr> points(4);
+  map::KeyFrame kf(1, 1, 0.0, fs, points, Eigen::Isometry3d::Identity());
+  auto still = std::make_shared<map::MapPoint>(1, Eigen::Vector3d(0, 0, 1), &kf);
+  auto walking = std::make_shared<map::MapPoint>(2, Eigen::Vector3d(0, 0, 1), &kf);
+  still->setMovingBelief(0.1, false);
+  walking->setMovingBelief(0.9, true);
+  kf.setMapPoint(2, walking);
+  kf.setMapPoint(3, still);
+  EXPECT_EQ(place::staticFeatures(kf), (std::vector<uint8_t>{1, 0, 0, 1}));
+}

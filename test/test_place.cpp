@@ -65,6 +65,13 @@ cv::Mat orbOf(const std::string& path, features::OrbExtractor& extractor) {
   return d;
 }
 
+place::VocabularyParams shape(int branching, int levels) {
+  place::VocabularyParams p;
+  p.branching = branching;
+  p.levels = levels;
+  return p;
+}
+
 std::string scratch(const std::string& name) {
   const fs::path p = fs::temp_directory_path() / ("geoyolo_place_" + std::to_string(::getpid()));
   fs::create_directories(p);
@@ -78,9 +85,7 @@ TEST(Vocabulary, ClustersNoisyCopiesOfTheSameDescriptorIntoOneWord) {
   // corner across views differ by a few tens of bits).
   std::vector<std::vector<int>> origin;
   const auto images = noisyCopies(60, 200, 40, 12, 7, &origin);
-  place::VocabularyParams p;
-  p.branching = 8;
-  p.levels = 3;
+  place::VocabularyParams p = shape(8, 3);
   const place::Vocabulary voc = place::Vocabulary::train(images, p);
   EXPECT_GT(voc.size(), 40u);
   EXPECT_LE(voc.size(), 512u);
@@ -103,9 +108,7 @@ TEST(Vocabulary, ClustersNoisyCopiesOfTheSameDescriptorIntoOneWord) {
 
 TEST(Vocabulary, TrainingIsDeterministicForASeed) {
   const auto images = noisyCopies(30, 150, 25, 20, 3);
-  place::VocabularyParams p;
-  p.branching = 6;
-  p.levels = 3;
+  place::VocabularyParams p = shape(6, 3);
   const uint64_t a = place::Vocabulary::train(images, p).checksum();
   const uint64_t b = place::Vocabulary::train(images, p).checksum();
   EXPECT_EQ(a, b);
@@ -115,9 +118,7 @@ TEST(Vocabulary, TrainingIsDeterministicForASeed) {
 
 TEST(Vocabulary, ScoreIsOneForTheSameVectorAndSymmetric) {
   const auto images = noisyCopies(20, 300, 60, 10, 11);
-  place::VocabularyParams p;
-  p.branching = 8;
-  p.levels = 3;
+  place::VocabularyParams p = shape(8, 3);
   const place::Vocabulary voc = place::Vocabulary::train(images, p);
   place::BowVector a, b, empty;
   voc.transform(images[0], a);
@@ -138,9 +139,7 @@ TEST(Vocabulary, ScoreIsOneForTheSameVectorAndSymmetric) {
 
 TEST(Vocabulary, SavesAndLoadsAndRefusesABadFile) {
   const auto images = noisyCopies(20, 200, 30, 15, 5);
-  place::VocabularyParams p;
-  p.branching = 6;
-  p.levels = 3;
+  place::VocabularyParams p = shape(6, 3);
   const place::Vocabulary voc = place::Vocabulary::train(images, p);
   const std::string path = scratch("voc.bin");
   voc.save(path);
@@ -190,9 +189,7 @@ TEST(KeyFrameDatabase, FindsTheNearestViewOfRealFramesAndLeavesOutTheExcluded) {
   features::OrbExtractor extractor;
   std::vector<cv::Mat> training;
   for (size_t i = 0; i < 300; i += 10) training.push_back(orbOf(rgb[i], extractor));
-  place::VocabularyParams p;
-  p.branching = 10;
-  p.levels = 4;
+  place::VocabularyParams p = shape(10, 4);
   const place::Vocabulary voc = place::Vocabulary::train(training, p);
   place::KeyFrameDatabase db(voc.size());
   for (size_t i = 0; i < 300; i += 30) {

@@ -463,6 +463,10 @@ bool Tracker::trackLocalMap(map::Frame& f, int& inliers) {
   return inliers >= needed;
 }
 
+namespace {
+constexpr int kRelocalizationPoseInliers = 15;
+}  // namespace
+
 bool Tracker::relocalize(map::Frame& f) {
   std::vector<map::KeyFramePtr> candidates;
   for (auto it = recent_keyframes_.rbegin(); it != recent_keyframes_.rend() &&
@@ -504,7 +508,13 @@ bool Tracker::relocalize(map::Frame& f) {
     for (size_t i = 0; i < f.size(); ++i) {
       if (!keep[i]) f.map_points[i].reset();
     }
-    if (optimization::optimizePose(f, cam_, scales_) >= 30) {
+    // A pose from the descriptor matches alone: they are few in a crowd
+    // (15-26 PnP inliers on Bonn 300-499 while people fill the view). The
+    // local map's projection search that follows finds the rest, and its
+    // bound after a relocalization (min_inliers_after_reloc) decides, as in
+    // ORB-SLAM. Requiring 30 here had kept relocalization failing for 30
+    // frames there, and a new map was built instead.
+    if (optimization::optimizePose(f, cam_, scales_) >= kRelocalizationPoseInliers) {
       reference_ = kf;
       f.reference = kf;
       return true;

@@ -51,6 +51,7 @@ void usage(FILE* out) {
                "  online_trajectory.txt    each frame's pose as estimated when it was tracked\n"
                "  map_points.ply           sparse map: x, y, z, moving_probability, observations\n"
                "  timing.csv               ms per stage (median, p90, ...)\n"
+               "  frames.csv               per frame: tracking state, features, features left out, inliers\n"
                "  run.json                 frames, tracked, lost, keyframes, ATE when groundtruth exists\n"
                "  --mapping lockstep  local mapping after each keyframe, deterministic (default)\n"
                "  --mapping threaded  local mapping in its own thread (real-time behaviour)\n"
@@ -236,6 +237,7 @@ int main(int argc, char** argv) {
     size_t processed = 0, tracked = 0, keyframes = 0, empty_depth = 0, out_of_order = 0;
     double last_stamp = -1e300;
     geoyolo::io::Trajectory online;  // poses as published at tracking time (before later BA)
+    std::string frames_csv = "frame,stamp,state,tracked,keyframe,features,excluded,inliers\n";
     // Per object label: [pred moving & truly moving, pred moving & static, pred static & moving,
     // pred static & static, undecided] over object-frames.
     std::map<uint16_t, std::array<size_t, 5>> confusion;
@@ -345,6 +347,11 @@ int main(int argc, char** argv) {
       if (timing == geoyolo::system::MaskTiming::kEveryFrame) score(r.objects, frame.rgb_path);
       if (mask_delay == 0 && detector_frames == 0) deliver(i);
       if (r.tracked) online.push_back({frame.stamp, r.T_wc});
+      char row[160];
+      std::snprintf(row, sizeof(row), "%zu,%.6f,%s,%d,%d,%d,%d,%d\n", i, frame.stamp,
+                    geoyolo::tracking::toString(r.state).c_str(), r.tracked ? 1 : 0, r.keyframe ? 1 : 0, r.features,
+                    r.excluded, r.inliers);
+      frames_csv += row;
       ++processed;
       keyframes += r.keyframe;
       if (!quiet && (processed % 25 == 0)) {
@@ -391,6 +398,7 @@ int main(int argc, char** argv) {
       dense_points = dense->cloud()->size();
     }
     geoyolo::io::writeFileAtomically((fs::path(out_dir) / "timing.csv").string(), slam.timing().csv());
+    geoyolo::io::writeFileAtomically((fs::path(out_dir) / "frames.csv").string(), frames_csv);
     if (!motion_log_path.empty()) geoyolo::io::writeFileAtomically(motion_log_path, motion_log);
 
     std::string ate_json = "null";

@@ -117,6 +117,7 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
 
   TrackingResult result;
   result.features = static_cast<int>(f.size());
+  for (size_t i = 0; i < f.size(); ++i) result.excluded += f.features.excluded[i] != 0;
   std::unique_lock<std::mutex> lock(map_.mutex());
   while (!awaiting_masks_.empty() &&
          f.id > awaiting_masks_.front()->frameId() + static_cast<uint64_t>(params_.provisional_points_frames)) {

@@ -92,6 +92,7 @@ struct TrackingResult {
   uint64_t keyframe_id = 0;      ///< its id, when it did
   Eigen::Isometry3d T_wc = Eigen::Isometry3d::Identity();
   int features = 0, inliers = 0;
+  int excluded = 0;              ///< features left out as on moving or undecided objects
   std::vector<map::TrackedObject> objects;  ///< objects in view with their motion states
 };
 

@@ -42,7 +42,35 @@ TEST(Scenario, ParsesNamesAndRejectsUnknown) {
   EXPECT_EQ(c, synth::SceneContent::kEmpty);
   EXPECT_THROW(synth::parseScenario("walking_sideways", c, m), Error);
   EXPECT_THROW(synth::parseScenario("dancing_xyz", c, m), Error);
-  EXPECT_EQ(synth::scenarioNames().size(), 16u);
+  synth::parseScenario("walking_loop", c, m);
+  EXPECT_EQ(m, synth::CameraMotion::kLoop);
+  EXPECT_THROW(synth::parseScenario("crowd_loop", c, m), Error);  // its walkers would cross the circle
+  EXPECT_EQ(synth::scenarioNames().size(), 19u);
+}
+
+TEST(Scenario, TheLoopCameraTurnsOnceAndComesBackToEachPlace) {
+  const SyntheticScene scene = walkingScene(synth::CameraMotion::kLoop);
+  double turned = 0;  // heading travelled, radians
+  Eigen::Vector3d last_heading = scene.cameraPose(0).rotation().col(2);
+  const double step = 1.0 / 30;
+  for (double t = step; t <= synth::kLoopPeriodSeconds + 1e-9; t += step) {
+    const Eigen::Isometry3d T = scene.cameraPose(t);
+    const Eigen::Vector3d heading = T.rotation().col(2);
+    Eigen::Vector2d a(last_heading.x(), last_heading.y()), b(heading.x(), heading.y());
+    turned += std::atan2(a.x() * b.y() - a.y() * b.x(), a.dot(b));
+    last_heading = heading;
+    // Inside the room, away from the walker's path (y = 1.75 m) and the walls.
+    EXPECT_LT((T.translation() - Eigen::Vector3d(0, 0.4, 1.3)).head<2>().norm(), 0.51);
+  }
+  EXPECT_NEAR(turned, 2 * M_PI, 0.01);
+  for (double t : {0.0, 3.3, 9.1}) {
+    const Eigen::Isometry3d a = scene.cameraPose(t), b = scene.cameraPose(t + synth::kLoopPeriodSeconds);
+    EXPECT_LT((a.translation() - b.translation()).norm(), 1e-9);
+    EXPECT_LT((a.rotation() - b.rotation()).norm(), 1e-9);
+    // Half a turn later it looks the other way.
+    const Eigen::Isometry3d c = scene.cameraPose(t + synth::kLoopPeriodSeconds / 2);
+    EXPECT_LT(a.rotation().col(2).dot(c.rotation().col(2)), -0.95);
+  }
 }
 
 TEST(Renderer, DepthLiesOnTheFloorAndBackWallPlanes) {

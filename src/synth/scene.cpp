@@ -157,7 +157,8 @@ constexpr double kBoxPeriod = 12.0;
 std::vector<std::string> scenarioNames() {
   std::vector<std::string> names;
   for (const char* c : {"walking", "sitting", "empty", "crowd"}) {
-    for (const char* m : {"static", "xyz", "rpy", "halfsphere"}) {
+    for (const char* m : {"static", "xyz", "rpy", "halfsphere", "loop"}) {
+      if (std::string(c) == "crowd" && std::string(m) == "loop") continue;  // its walkers cross the circle
       names.push_back(std::string(c) + "_" + m);
     }
   }
@@ -178,6 +179,7 @@ void parseScenario(const std::string& name, SceneContent& content, CameraMotion&
   else if (m == "xyz") motion = CameraMotion::kXyz;
   else if (m == "rpy") motion = CameraMotion::kRpy;
   else if (m == "halfsphere") motion = CameraMotion::kHalfsphere;
+  else if (m == "loop" && c != "crowd") motion = CameraMotion::kLoop;
   else ok = false;
   if (!ok) {
     std::string list;
@@ -355,6 +357,15 @@ Eigen::Isometry3d SyntheticScene::cameraPose(double t) const {
       const Eigen::Vector3d eye =
           center + r * Eigen::Vector3d(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el));
       return lookAt(eye, center);
+    }
+    case CameraMotion::kLoop: {
+      // Around the room's centre, facing outward: at t = 0 towards +y (the
+      // walking person's path at y = 1.75 m), turning counter-clockwise.
+      const Eigen::Vector3d center(0.0, 0.4, 1.3);
+      const double a = kPi / 2 + w * t / kLoopPeriodSeconds;
+      const Eigen::Vector3d out(std::cos(a), std::sin(a), 0.0);
+      const Eigen::Vector3d eye = center + 0.5 * out + Eigen::Vector3d(0, 0, 0.08 * std::sin(w * t / 7));
+      return lookAt(eye, eye + out + Eigen::Vector3d(0, 0, -0.12));
     }
   }
   return Eigen::Isometry3d::Identity();

@@ -37,7 +37,12 @@ struct InstanceInfo {
   std::string motion;      ///< scripted behaviour, e.g. "walking", "carried", "still"
 };
 
-enum class CameraMotion { kStatic, kXyz, kRpy, kHalfsphere };
+/// kLoop: the camera circles the room's centre (radius 0.5 m, one turn in
+/// kLoopPeriodSeconds) looking outward at the walls, so each place is seen
+/// again one turn later (loop closing, place recognition).
+enum class CameraMotion { kStatic, kXyz, kRpy, kHalfsphere, kLoop };
+/// One turn of the kLoop camera.
+constexpr double kLoopPeriodSeconds = 14.0;
 enum class SceneContent {
   kWalking,  ///< a walking person, a carried box, a seated person, a chair
   kSitting,  ///< the seated person and the chair only: nothing moves
@@ -46,7 +51,8 @@ enum class SceneContent {
              ///< 30-60 % of the view at times), a seated person, a chair
 };
 
-/// Parses "<content>_<motion>", e.g. walking_xyz, sitting_rpy, empty_halfsphere, crowd_xyz.
+/// Parses "<content>_<motion>", e.g. walking_xyz, sitting_rpy, empty_halfsphere, crowd_xyz,
+/// walking_loop (crowd_loop does not exist: its walkers cross the loop's path).
 /// Throws geoyolo::Error listing the valid names otherwise.
 void parseScenario(const std::string& name, SceneContent& content, CameraMotion& motion);
 std::vector<std::string> scenarioNames();

@@ -168,6 +168,36 @@ else()
   message(WARNING "rviz or Qt5 development files not found (apt-get install librviz-dev): the run panel is not built")
 endif()
 
+# The default ORB vocabulary (docs/loop_closing.md): trained by the build from
+# the images in ../shared/data (4 s), never committed (the repository holds
+# no data and nothing derived from it). Without the data there is none, and
+# relocalization tries the recent keyframes only.
+if(DEFINED ENV{GEOYOLO_SHARED_DIR})
+  set(GEOYOLO_SHARED_DIR "$ENV{GEOYOLO_SHARED_DIR}")
+else()
+  # REALPATH: the package is reached through the workspace's symlink.
+  get_filename_component(repo_dir "${PROJECT_SOURCE_DIR}" REALPATH)
+  get_filename_component(GEOYOLO_SHARED_DIR "${repo_dir}/../shared" ABSOLUTE)
+endif()
+set(vocabulary_file "${CATKIN_DEVEL_PREFIX}/share/${PROJECT_NAME}/orb_vocabulary_k10_l4.bin")
+set(vocabulary_dirs "")
+foreach(d rgbd_bonn_crowd_300 rgbd_bonn_crowd_300_499 tum_fr3_sitting_xyz_rgb20)
+  if(IS_DIRECTORY "${GEOYOLO_SHARED_DIR}/data/${d}/rgb")
+    list(APPEND vocabulary_dirs "${GEOYOLO_SHARED_DIR}/data/${d}")
+  endif()
+endforeach()
+if(vocabulary_dirs)
+  add_custom_command(OUTPUT "${vocabulary_file}"
+    COMMAND geoyolo_train_vocabulary ${vocabulary_dirs} --out "${vocabulary_file}" --branching 10 --levels 4 --step 5 --seed 1
+    DEPENDS geoyolo_train_vocabulary
+    COMMENT "Training the default ORB vocabulary from ${GEOYOLO_SHARED_DIR}/data")
+  add_custom_target(geoyolo_vocabulary ALL DEPENDS "${vocabulary_file}")
+  set_source_files_properties(src/system/slam_config.cpp PROPERTIES
+    COMPILE_DEFINITIONS GEOYOLO_DEFAULT_VOCABULARY="${vocabulary_file}")
+else()
+  message(STATUS "geoyolo_slam: no ${GEOYOLO_SHARED_DIR}/data: no default ORB vocabulary")
+endif()
+
 # The single-process runner reads folders (core) and bags (ROS layer).
 add_executable(geoyolo_run src/tools/run_main.cpp)
 target_link_libraries(geoyolo_run geoyolo_bag geoyolo_dense)
@@ -185,14 +215,7 @@ install(FILES nodelet_plugins.xml DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION
 
 # ---------------------------------------------------------------------------
 if(CATKIN_ENABLE_TESTING)
-  # Real data shared with the project (../shared next to the repository).
-  if(DEFINED ENV{GEOYOLO_SHARED_DIR})
-    set(GEOYOLO_SHARED_DIR "$ENV{GEOYOLO_SHARED_DIR}")
-  else()
-    # REALPATH: the package is reached through the workspace's symlink.
-    get_filename_component(repo_dir "${PROJECT_SOURCE_DIR}" REALPATH)
-    get_filename_component(GEOYOLO_SHARED_DIR "${repo_dir}/../shared" ABSOLUTE)
-  endif()
+  # Real data shared with the project: GEOYOLO_SHARED_DIR, set above.
   set(test_defs GEOYOLO_SHARED_DIR="${GEOYOLO_SHARED_DIR}"
                 GEOYOLO_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config"
                 GEOYOLO_SCRIPTS_DIR="${PROJECT_SOURCE_DIR}/scripts"

@@ -23,6 +23,12 @@ tracking:
   provisional_points_frames: 15 # real-time mode: new keyframe points unused until its masks come (at most N frames)
   check_unsegmented_keyframes: true # real-time mode: a keyframe whose masks do not come has its points judged from
                                 #   the nearest keyframe whose masks did (docs/crowds.md, session 16)
+  relocalization_candidates: 20          # newest keyframes tried after a loss
+  relocalization_database_candidates: 10 # and before them, the keyframes most like the frame (place.vocabulary)
+place:
+  vocabulary: default      # ORB vocabulary for place recognition: default (trained by the build from
+                           #   ../shared/data; $GEOYOLO_VOCABULARY overrides), none, or a file
+                           #   (relative to this config's folder); docs/loop_closing.md
 mapping:
   bundle_adjustment: true
   ba_threads: 2

@@ -8,6 +8,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <opencv2/core/utility.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <map>
 #include <random>
@@ -19,6 +20,10 @@
 #include "geoyolo_slam/io/tum_dataset.h"
 #include "geoyolo_slam/place/keyframe_database.h"
 #include "geoyolo_slam/place/vocabulary.h"
+#include "geoyolo_slam/synth/renderer.h"
+#include "geoyolo_slam/synth/scene.h"
+#include "geoyolo_slam/system/slam_config.h"
+#include "geoyolo_slam/system/slam_system.h"
 #include "test_support.h"
 
 using namespace geoyolo;
@@ -249,4 +254,102 @@ TEST(KeyFrameDatabase, OnlyStaticEvidenceCounts) {
   kf.setMapPoint(2, walking);
   kf.setMapPoint(3, still);
   EXPECT_EQ(place::staticFeatures(kf), (std::vector<uint8_t>{1, 0, 0, 1}));
+}
+
+namespace {
+
+/// Frames of a synthetic scenario rendered with the sensor model (in parallel),
+/// by index; the stamps are index / 30 s.
+struct RenderedFrames {
+  std::map<int, std::pair<cv::Mat, cv::Mat>> frames;  ///< index -> (bgr, depth in metres)
+  std::map<int, Eigen::Isometry3d> truth;             ///< index -> T_wc
+};
+
+RenderedFrames renderFrames(synth::SceneContent content, synth::CameraMotion motion, const std::vector<int>& indices) {
+  const synth::SyntheticScene scene(content, motion, 1);
+  const camera::Intrinsics K;  // config/synthetic.yaml holds the same
+  std::vector<cv::Mat> bgr(indices.size()), depth(indices.size());
+  cv::parallel_for_(cv::Range(0, static_cast<int>(indices.size())), [&](const cv::Range& r) {
+    for (int k = r.start; k < r.end; ++k) {
+      const double t = indices[static_cast<size_t>(k)] / 30.0;
+      const synth::RenderedView v = synth::renderView(scene.boxesAt(t), scene.cameraPose(t), K);
+      synth::applySensorModel(v, {}, 1, static_cast<uint32_t>(indices[static_cast<size_t>(k)]),
+                              bgr[static_cast<size_t>(k)], depth[static_cast<size_t>(k)]);
+    }
+  });
+  RenderedFrames out;
+  for (size_t k = 0; k < indices.size(); ++k) {
+    out.frames[indices[k]] = {bgr[k], depth[k]};
+    out.truth[indices[k]] = scene.cameraPose(indices[k] / 30.0);
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST(Relocalization, TheKeyFrameDatabaseFindsAPlaceLeftLongAgo) {
+  // The loop camera turns once in 420 frames. Tracked over frames 0-149
+  // (0-129 degrees, about 10 keyframes), then nothing for 270 frames (no
+  // colour, no depth), then back at 0 degrees: only the keyframes of the
+  // first 60 frames see that place (the view is 62 degrees wide).
+  // Relocalization tries the 3 newest keyframes here (20 by default: a map
+  // this small would have them all), made at frames 73, 96 and 129 (63-111
+  // degrees); only the keyframe database finds the older ones.
+  const std::string built = system::builtVocabularyPath();
+  if (built.empty() || !fs::exists(built)) {
+    if (std::getenv("GEOYOLO_REQUIRE_SHARED")) FAIL() << "no built vocabulary: " << built;
+    GTEST_SKIP() << "this build trained no vocabulary (no ../shared/data)";
+  }
+  std::vector<int> indices;
+  for (int i = 0; i < 150; ++i) indices.push_back(i);
+  for (int i = 420; i < 450; ++i) indices.push_back(i);
+  const RenderedFrames r = renderFrames(synth::SceneContent::kSitting, synth::CameraMotion::kLoop, indices);
+  const cv::Mat blank_bgr(480, 640, CV_8UC3, cv::Scalar::all(0)), blank_depth(480, 640, CV_32F, cv::Scalar(0));
+
+  struct Outcome {
+    size_t relocalizations = 0, from_database = 0, restarts = 0, keyframes = 0;
+    int first_tracked_after_gap = -1;
+    double max_error_after_gap = 0;  ///< m, against the truth relative to frame 0
+  };
+  auto run = [&](bool with_vocabulary) {
+    system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
+    config.vocabulary = with_vocabulary ? built : "";
+    config.tracking.relocalization_candidates = 3;
+    system::SlamSystem slam(config, system::MappingMode::kLockstep);
+    Outcome o;
+    const Eigen::Isometry3d T_0w = r.truth.at(0).inverse();
+    for (int i = 0; i < 450; ++i) {
+      const auto it = r.frames.find(i);
+      const bool blank = it == r.frames.end();
+      const auto res = slam.processFrame(blank ? blank_bgr : it->second.first, blank ? blank_depth : it->second.second,
+                                         1700000000.0 + i / 30.0);
+      if (i >= 420 && res.tracked) {
+        if (o.first_tracked_after_gap < 0) o.first_tracked_after_gap = i;
+        const double e = (res.T_wc.translation() - (T_0w * r.truth.at(i)).translation()).norm();
+        o.max_error_after_gap = std::max(o.max_error_after_gap, e);
+      }
+    }
+    o.relocalizations = slam.tracker().relocalizations();
+    o.from_database = slam.tracker().databaseRelocalizations();
+    o.restarts = slam.tracker().restarts();
+    o.keyframes = slam.map().numActiveKeyFrames();
+    return o;
+  };
+  const Outcome with = run(true), without = run(false);
+  std::printf("after 270 blank frames: with the database %zu relocalizations (%zu found by it), first tracked frame "
+              "%d, max error %.3f m, %zu new maps; without %zu relocalizations, first tracked %d, max error %.3f m, "
+              "%zu new maps; %zu / %zu keyframes\n",
+              with.relocalizations, with.from_database, with.first_tracked_after_gap, with.max_error_after_gap,
+              with.restarts, without.relocalizations, without.first_tracked_after_gap, without.max_error_after_gap,
+              without.restarts, with.keyframes, without.keyframes);
+  EXPECT_GE(with.from_database, 1u);
+  EXPECT_EQ(with.restarts, 0u);
+  EXPECT_GE(with.first_tracked_after_gap, 420);
+  EXPECT_LE(with.first_tracked_after_gap, 422);
+  EXPECT_LT(with.max_error_after_gap, 0.05);
+  // The recent keyframes alone do not see that place: no relocalization, a
+  // new map placed where the camera was last seen, half a metre and 130
+  // degrees away.
+  EXPECT_EQ(without.from_database, 0u);
+  EXPECT_TRUE(without.restarts >= 1 || without.first_tracked_after_gap < 0 || without.max_error_after_gap > 0.2);
 }

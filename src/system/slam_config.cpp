@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "geoyolo_slam/system/slam_config.h"
 
+#include <cstdlib>
+#include <filesystem>
 
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/common/yaml_read.h"
@@ -11,6 +13,39 @@ namespace {
 constexpr int kManyFrames = 100000;        // an upper bound that only catches typos (frames, features)
 constexpr float kFarPx = 1000.0f;          // search radii in pixels
 }  // namespace
+
+std::string builtVocabularyPath() {
+#ifdef GEOYOLO_DEFAULT_VOCABULARY
+  return GEOYOLO_DEFAULT_VOCABULARY;
+#else
+  return "";
+#endif
+}
+
+std::string resolveVocabulary(const std::string& setting, const std::string& config_dir, std::string* note) {
+  namespace fs = std::filesystem;
+  if (note) note->clear();
+  if (setting == "none") return "";
+  if (setting == "default") {
+    const char* env = std::getenv("GEOYOLO_VOCABULARY");
+    if (env && *env) {
+      if (!fs::is_regular_file(env))
+        throw Error(std::string("GEOYOLO_VOCABULARY names ") + env + ", which is not a file");
+      return env;
+    }
+    const std::string built = builtVocabularyPath();
+    if (!built.empty() && fs::is_regular_file(built)) return built;
+    if (note) {
+      *note = built.empty() ? "this build trained no vocabulary (no ../shared/data at build time)"
+                            : "the built vocabulary " + built + " does not exist";
+    }
+    return "";
+  }
+  fs::path p(setting);
+  if (p.is_relative() && !config_dir.empty()) p = fs::path(config_dir) / p;
+  if (!fs::is_regular_file(p)) throw Error("place.vocabulary: " + p.string() + " is not a file");
+  return p.string();
+}
 
 SlamConfig loadSlamConfig(const std::string& path) {
   SlamConfig c;
@@ -47,6 +82,7 @@ SlamConfig loadSlamConfig(const std::string& path) {
   tr.read("lockstep_mapping_busy_frames", t.lockstep_mapping_busy_frames, 0, kManyFrames);
   tr.read("min_new_points", t.min_new_points, 0, kManyFrames);
   tr.read("relocalization_candidates", t.relocalization_candidates, 1, kManyFrames);
+  tr.read("relocalization_database_candidates", t.relocalization_database_candidates, 0, kManyFrames);
   tr.read("restart_after_lost_frames", t.restart_after_lost_frames, 0, kManyFrames);
   tr.finish();
 
@@ -87,6 +123,17 @@ SlamConfig loadSlamConfig(const std::string& path) {
   mp.read("ba_max_local_keyframes", c.mapping.ba.max_local_keyframes, 0, kManyFrames);
   mp.read("ba_max_fixed_keyframes", c.mapping.ba.max_fixed_keyframes, 0, kManyFrames);
   mp.finish();
+
+  yaml::Section pl(file, "place");
+  std::string vocabulary = "default";
+  pl.read("vocabulary", vocabulary);
+  pl.finish();
+  try {
+    const std::string dir = std::filesystem::path(file.fileOf("place", "vocabulary")).parent_path().string();
+    c.vocabulary = resolveVocabulary(vocabulary, dir, &c.vocabulary_note);
+  } catch (const Error& e) {
+    throw Error(file.fileOf("place", "vocabulary") + ": " + e.what());
+  }
   c.mapping.close_depth_m = c.tracking.close_depth_m;
   if (c.camera.fps > 0) c.tracking.frame_interval_s = 1.0 / c.camera.fps;
 

@@ -2,6 +2,7 @@
 #include "geoyolo_slam/system/slam_system.h"
 
 #include <algorithm>
+#include <cstdio>
 #include <cstring>
 
 #include "geoyolo_slam/common/error.h"
@@ -12,6 +13,12 @@ namespace geoyolo::system {
 SlamSystem::SlamSystem(const SlamConfig& config, MappingMode mode)
     : config_(config), mode_(mode), camera_(config.camera) {
   tracker_ = std::make_unique<tracking::Tracker>(map_, camera_, config_.orb, config_.tracking, &timing_);
+  if (!config_.vocabulary.empty()) {
+    tracker_->setVocabulary(std::make_shared<const place::Vocabulary>(place::Vocabulary::load(config_.vocabulary)));
+  } else if (!config_.vocabulary_note.empty()) {
+    std::fprintf(stderr, "geoyolo: no place recognition: %s; relocalization tries the %d newest keyframes only\n",
+                 config_.vocabulary_note.c_str(), config_.tracking.relocalization_candidates);
+  }
   if (mode_ == MappingMode::kRemote) {
     map_.setMapPointIds(1, 2);  // local mapping's are even
     tracker_->setRecordCheckedKeyFrames(true);

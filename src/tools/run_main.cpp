@@ -438,15 +438,15 @@ int main(int argc, char** argv) {
     char summary[8192];  // paths and the stop reason included
     std::snprintf(summary, sizeof(summary),
                   "{\"dataset\": \"%s\", \"config\": \"%s\", \"mapping\": \"%s\", \"frames\": %zu, \"tracked\": %zu, "
-                  "\"lost\": %zu, \"relocalizations\": %zu, \"new_maps\": %zu, \"keyframes\": %zu, \"map_points\": %zu, "
+                  "\"lost\": %zu, \"relocalizations\": %zu, \"relocalizations_from_database\": %zu, \"new_maps\": %zu, \"keyframes\": %zu, \"map_points\": %zu, "
                   "\"empty_depth_frames\": %zu, \"out_of_order_frames\": %zu, \"seconds\": %.2f, "
                   "\"interrupted\": %s, \"signal\": \"%s\", \"bad_frames\": %zu, \"stopped\": \"%s\", "
                   "\"masks\": \"%s\", \"dynamics\": \"%s\", \"mode\": \"%s\", "
                   "\"late_keyframe_masks\": %zu, \"keyframes_without_masks\": %zu, \"camera\": \"%s\", \"evaluation\": ",
                   geoyolo::jsonEscape(folder).c_str(), geoyolo::jsonEscape(config_path).c_str(), mapping.c_str(),
                   processed, tracked,
-                  slam.tracker().framesLost(), slam.tracker().relocalizations(), slam.tracker().restarts(),
-                  slam.map().numActiveKeyFrames(), slam.map().mapPoints().size(), empty_depth, out_of_order, seconds,
+                  slam.tracker().framesLost(), slam.tracker().relocalizations(), slam.tracker().databaseRelocalizations(),
+                  slam.tracker().restarts(), slam.map().numActiveKeyFrames(), slam.map().mapPoints().size(), empty_depth, out_of_order, seconds,
                   stopped_by ? "true" : "false",
                   stopped_by ? (std::string("SIG") + sigabbrev_np(stopped_by)).c_str() : "", bad_frames,
                   geoyolo::jsonEscape(stop_reason).c_str(),
@@ -457,9 +457,11 @@ int main(int argc, char** argv) {
                                      summary + ate_json + ", \"motion_states\": " + motion_json + "}\n");
 
     std::printf(
-        "\n%zu frames in %.1f s (%.1f fps): %zu tracked, %zu lost, %zu relocalizations, %zu new maps, %zu keyframes\n",
+        "\n%zu frames in %.1f s (%.1f fps): %zu tracked, %zu lost, %zu relocalizations (%zu found by the keyframe "
+        "database), %zu new maps, %zu keyframes\n",
         processed, seconds, processed / std::max(seconds, 1e-9), tracked, slam.tracker().framesLost(),
-        slam.tracker().relocalizations(), slam.tracker().restarts(), slam.map().numActiveKeyFrames());
+        slam.tracker().relocalizations(), slam.tracker().databaseRelocalizations(), slam.tracker().restarts(),
+        slam.map().numActiveKeyFrames());
     if (ate_rmse >= 0) std::printf("ATE RMSE %.4f m over %zu poses\n", ate_rmse, traj.size());
     if (dense) {
       std::printf("dense static map: %zu points from %zu keyframes, %zu of them frozen (static_cloud.ply/.pcd, "

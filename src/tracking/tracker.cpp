@@ -127,8 +127,10 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
     if (params_.check_unsegmented_keyframes && last_masked_ && !last_masked_->isBad() &&
         last_masked_->frameId() < orphan->frameId()) {
       ScopedTimer t(timing_, "dynamics.unsegmented_check");
-      if (checkUnsegmented(*orphan, *last_masked_, last_masked_labels_, last_masked_dynamic_) > 0 && record_checked_)
-        checked_.push_back(orphan->id());
+      if (checkUnsegmented(*orphan, *last_masked_, last_masked_labels_, last_masked_dynamic_) > 0) {
+        if (record_checked_) checked_.push_back(orphan->id());
+        indexKeyFrame(*orphan);
+      }
     }
     releaseProvisional(*orphan);
     awaiting_masks_.pop_front();
@@ -288,6 +290,7 @@ bool Tracker::startMap(map::Frame& f, bool after_loss) {
     if (f.features.hasDepth(i) && !f.features.excluded[i]) f.map_points[i] = newMapPoint(kf, i, T_wc);
   }
   map_.addKeyFrame(kf);
+  indexKeyFrame(*kf);
   last_keyframe_ = reference_ = kf;
   f.reference = kf;
   recent_keyframes_.push_back(kf);
@@ -468,12 +471,53 @@ namespace {
 constexpr int kRelocalizationPoseInliers = 15;
 }  // namespace
 
+void Tracker::setVocabulary(std::shared_ptr<const place::Vocabulary> vocabulary) {
+  std::lock_guard<std::mutex> lock(map_.mutex());
+  vocabulary_ = std::move(vocabulary);
+  database_.reset();
+  if (vocabulary_ && !vocabulary_->empty()) database_ = std::make_unique<place::KeyFrameDatabase>(vocabulary_->size());
+}
+
+void Tracker::indexKeyFrame(const map::KeyFrame& kf) {
+  if (!database_) return;
+  ScopedTimer t(timing_, "place.index_keyframe");
+  const std::vector<uint8_t> use = place::staticFeatures(kf);
+  place::BowVector bow;
+  vocabulary_->transform(kf.features().descriptors, bow, nullptr, 2, &use);
+  database_->add(kf.id(), bow);
+}
+
 bool Tracker::relocalize(map::Frame& f) {
+  std::vector<map::KeyFramePtr> recent;
+  for (auto it = recent_keyframes_.rbegin();
+       it != recent_keyframes_.rend() && static_cast<int>(recent.size()) < params_.relocalization_candidates; ++it) {
+    if (!(*it)->isBad()) recent.push_back(*it);
+  }
+  // The keyframes most like the frame's static features, wherever they are
+  // in the map, first; then the recent ones.
   std::vector<map::KeyFramePtr> candidates;
-  for (auto it = recent_keyframes_.rbegin(); it != recent_keyframes_.rend() &&
-                                             static_cast<int>(candidates.size()) < params_.relocalization_candidates;
-       ++it) {
-    if (!(*it)->isBad()) candidates.push_back(*it);
+  if (database_ && params_.relocalization_database_candidates > 0) {
+    ScopedTimer t(timing_, "place.relocalization_query");
+    std::vector<uint8_t> use(f.size());
+    for (size_t i = 0; i < f.size(); ++i) use[i] = !f.features.excluded[i];
+    place::BowVector bow;
+    vocabulary_->transform(f.features.descriptors, bow, nullptr, 2, &use);
+    for (const auto& c : database_->query(bow, {})) {
+      map::KeyFramePtr kf = map_.keyframeById(c.id);
+      if (!kf || kf->isBad()) {
+        database_->erase(c.id);  // culled by local mapping since it was indexed
+        continue;
+      }
+      candidates.push_back(std::move(kf));
+      if (static_cast<int>(candidates.size()) >= params_.relocalization_database_candidates) break;
+    }
+  }
+  const size_t from_database = candidates.size();
+  auto isRecent = [&](const map::KeyFramePtr& kf) { return std::find(recent.begin(), recent.end(), kf) != recent.end(); };
+  for (const map::KeyFramePtr& kf : recent) {
+    if (std::find(candidates.begin(), candidates.begin() + static_cast<long>(from_database), kf) ==
+        candidates.begin() + static_cast<long>(from_database))
+      candidates.push_back(kf);
   }
   const cv::Mat K = (cv::Mat_<double>(3, 3) << cam_.fx(), 0, cam_.cx(), 0, cam_.fy(), cam_.cy(), 0, 0, 1);
   for (const map::KeyFramePtr& kf : candidates) {
@@ -518,6 +562,7 @@ bool Tracker::relocalize(map::Frame& f) {
     if (optimization::optimizePose(f, cam_, scales_) >= kRelocalizationPoseInliers) {
       reference_ = kf;
       f.reference = kf;
+      database_relocalizations_ += !isRecent(kf);
       return true;
     }
   }
@@ -584,6 +629,7 @@ map::KeyFramePtr Tracker::createKeyFrame(map::Frame& f) {
     if (z > params_.close_depth_m && created > params_.min_new_points) break;
   }
   map_.addKeyFrame(kf);
+  indexKeyFrame(*kf);
   ++map_keyframes_;
   last_keyframe_ = kf;
   reference_ = kf;
@@ -803,13 +849,17 @@ uint64_t Tracker::applyKeyFrameMasks(double stamp, const detection::Segmentation
     if (orphan == kf || orphan->isBad()) continue;
     if (masks_used) {
       ScopedTimer t(timing_, "dynamics.unsegmented_check");
-      if (checkUnsegmented(*orphan, *kf, masks.labels, dynamic) > 0 && record_checked_) checked_.push_back(orphan->id());
+      if (checkUnsegmented(*orphan, *kf, masks.labels, dynamic) > 0) {
+        if (record_checked_) checked_.push_back(orphan->id());
+        indexKeyFrame(*orphan);
+      }
     }
     releaseProvisional(*orphan);
     awaiting_masks_.erase(std::remove(awaiting_masks_.begin(), awaiting_masks_.end(), orphan), awaiting_masks_.end());
   }
   releaseProvisional(*kf);
   awaiting_masks_.erase(std::remove(awaiting_masks_.begin(), awaiting_masks_.end(), kf), awaiting_masks_.end());
+  if (masks_used) indexKeyFrame(*kf);  // its people left out of its place now
   if (masks_used && (!last_masked_ || last_masked_->frameId() < kf->frameId())) {
     last_masked_ = kf;
     last_masked_labels_ = masks.labels;

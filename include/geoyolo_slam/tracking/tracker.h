@@ -20,6 +20,8 @@
 #include "geoyolo_slam/map/frame.h"
 #include "geoyolo_slam/map/map.h"
 #include "geoyolo_slam/optimization/pose_optimizer.h"
+#include "geoyolo_slam/place/keyframe_database.h"
+#include "geoyolo_slam/place/vocabulary.h"
 
 namespace geoyolo::tracking {
 
@@ -63,6 +65,10 @@ struct TrackingParams {
   float keyframe_ref_ratio = 0.75f;     ///< new keyframe when tracked < ratio * reference's points
   int min_new_points = 100;             ///< closest points created per keyframe at least
   int relocalization_candidates = 20;   ///< most recent keyframes tried after a loss
+  /// With a vocabulary (setVocabulary): the keyframes of the whole map most
+  /// like the lost frame, from the keyframe database, tried before the
+  /// recent ones (a place left long ago is found again).
+  int relocalization_database_candidates = 10;
   /// A new map after this many frames lost in a row (0: relocalize only),
   /// started from the current frame at the last tracked pose: ORB-SLAM's
   /// reset of a young map, here without discarding the frames before.
@@ -113,6 +119,18 @@ class Tracker {
           const TrackingParams& params, TimingLog* timing = nullptr);
 
   void setKeyFrameSink(KeyFrameSink sink, IdleQuery mapping_idle);
+
+  /// Place recognition (docs/loop_closing.md): every keyframe's static
+  /// features go into a keyframe database over this vocabulary (again when
+  /// its masks come), and relocalization asks it for the keyframes most like
+  /// the lost frame. Without one, relocalization tries the recent keyframes
+  /// only. Call before the first frame.
+  void setVocabulary(std::shared_ptr<const place::Vocabulary> vocabulary);
+  /// The keyframe database (null without a vocabulary). Under the map lock.
+  const place::KeyFrameDatabase* keyFrameDatabase() const { return database_.get(); }
+  /// Relocalizations whose keyframe came from the database and not from the
+  /// recent keyframes.
+  size_t databaseRelocalizations() const { return database_relocalizations_; }
 
   /// Tracks one frame: BGR8 (or grey) colour, CV_32F depth in metres and,
   /// optionally, the frame's instance masks.
@@ -278,6 +296,11 @@ class Tracker {
   size_t checkUnsegmented(const map::KeyFrame& orphan, const map::KeyFrame& other, const cv::Mat& labels,
                           const std::unordered_map<uint16_t, bool>& dynamic);
   int next_track_id_ = 1;
+  std::shared_ptr<const place::Vocabulary> vocabulary_;
+  std::unique_ptr<place::KeyFrameDatabase> database_;
+  size_t database_relocalizations_ = 0;
+  /// Puts kf's static features (place::staticFeatures) into the database, or replaces them.
+  void indexKeyFrame(const map::KeyFrame& kf);
 
   struct FrameRecord {
     double stamp;

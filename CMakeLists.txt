@@ -56,7 +56,10 @@ add_library(geoyolo_core
   src/place/keyframe_database.cpp
   src/optimization/pose_optimizer.cpp
   src/optimization/local_bundle_adjustment.cpp
+  src/optimization/pose_graph.cpp
   src/mapping/local_mapper.cpp
+  src/mapping/loop_detector.cpp
+  src/mapping/loop_correction.cpp
   src/mapping/map_sync.cpp
   src/mapping/mapping_server.cpp
   src/tracking/tracker.cpp

@@ -4,7 +4,9 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -285,7 +287,65 @@ RenderedFrames renderFrames(synth::SceneContent content, synth::CameraMotion mot
   return out;
 }
 
+/// sitting_loop, frames 0-449 (a turn and 30 frames), rendered once for the tests below.
+const RenderedFrames& sittingLoop() {
+  static const RenderedFrames frames = [] {
+    std::vector<int> indices;
+    for (int i = 0; i < 450; ++i) indices.push_back(i);
+    return renderFrames(synth::SceneContent::kSitting, synth::CameraMotion::kLoop, indices);
+  }();
+  return frames;
+}
+
+/// The built vocabulary, or "" (the test is then skipped, or fails in CI).
+std::string builtVocabulary() {
+  const std::string built = system::builtVocabularyPath();
+  return !built.empty() && fs::exists(built) ? built : "";
+}
+
 }  // namespace
+
+TEST(LoopDetection, FindsTheRevisitAfterATurnAndNoLoopBeforeIt) {
+  const std::string built = builtVocabulary();
+  if (built.empty()) {
+    if (std::getenv("GEOYOLO_REQUIRE_SHARED")) FAIL() << "no built vocabulary";
+    GTEST_SKIP() << "this build trained no vocabulary (no ../shared/data)";
+  }
+  const RenderedFrames& r = sittingLoop();
+  auto run = [&](int frames) {
+    system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
+    config.vocabulary = built;
+    config.loop.enabled = true;
+    config.loop.correct = false;
+    system::SlamSystem slam(config, system::MappingMode::kLockstep);
+    for (int i = 0; i < frames; ++i) {
+      const auto& [bgr, depth] = r.frames.at(i);
+      slam.processFrame(bgr, depth, 1700000000.0 + i / 30.0);
+    }
+    slam.finish();
+    return slam.loops();
+  };
+  // A turn is 420 frames: up to frame 299 (257 degrees) no view has seen
+  // its place before, beyond frame 360 the first frames' place comes back.
+  const auto before = run(300);
+  EXPECT_EQ(before.size(), 0u) << "a loop where the camera has not come back";
+  const auto loops = run(450);
+  ASSERT_GE(loops.size(), 1u) << "no loop in the 90 frames that look at the start again";
+  for (const auto& l : loops) {
+    const int a = static_cast<int>(std::lround((l.keyframe_stamp - 1700000000.0) * 30));
+    const int b = static_cast<int>(std::lround((l.candidate_stamp - 1700000000.0) * 30));
+    const Eigen::Isometry3d Ta = r.truth.at(a), Tb = r.truth.at(b);
+    const double axes_deg = std::acos(std::clamp(Ta.rotation().col(2).dot(Tb.rotation().col(2)), -1.0, 1.0)) * 180 / M_PI;
+    const double apart = (Ta.translation() - Tb.translation()).norm();
+    std::printf("loop: frame %d sees frame %d (truth: %.2f m apart, axes %.0f degrees apart), %d inliers, "
+                "correction %.3f m\n", a, b, apart, axes_deg, l.inliers, l.correctionMetres());
+    // A true revisit: the two views overlap (62 degrees wide) from nearby.
+    EXPECT_GE(a, 360);
+    EXPECT_LT(axes_deg, 40.0);
+    EXPECT_LT(apart, 0.5);
+    EXPECT_GE(l.inliers, mapping::LoopParams().min_projected);
+  }
+}
 
 TEST(Relocalization, TheKeyFrameDatabaseFindsAPlaceLeftLongAgo) {
   // The loop camera turns once in 420 frames. Tracked over frames 0-149
@@ -295,15 +355,13 @@ TEST(Relocalization, TheKeyFrameDatabaseFindsAPlaceLeftLongAgo) {
   // Relocalization tries the 3 newest keyframes here (20 by default: a map
   // this small would have them all), made at frames 73, 96 and 129 (63-111
   // degrees); only the keyframe database finds the older ones.
-  const std::string built = system::builtVocabularyPath();
-  if (built.empty() || !fs::exists(built)) {
-    if (std::getenv("GEOYOLO_REQUIRE_SHARED")) FAIL() << "no built vocabulary: " << built;
+  const std::string built = builtVocabulary();
+  if (built.empty()) {
+    if (std::getenv("GEOYOLO_REQUIRE_SHARED")) FAIL() << "no built vocabulary";
     GTEST_SKIP() << "this build trained no vocabulary (no ../shared/data)";
   }
-  std::vector<int> indices;
-  for (int i = 0; i < 150; ++i) indices.push_back(i);
-  for (int i = 420; i < 450; ++i) indices.push_back(i);
-  const RenderedFrames r = renderFrames(synth::SceneContent::kSitting, synth::CameraMotion::kLoop, indices);
+  const RenderedFrames& r = sittingLoop();
+  auto seen = [](int i) { return i < 150 || i >= 420; };
   const cv::Mat blank_bgr(480, 640, CV_8UC3, cv::Scalar::all(0)), blank_depth(480, 640, CV_32F, cv::Scalar(0));
 
   struct Outcome {
@@ -315,12 +373,13 @@ TEST(Relocalization, TheKeyFrameDatabaseFindsAPlaceLeftLongAgo) {
     system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
     config.vocabulary = with_vocabulary ? built : "";
     config.tracking.relocalization_candidates = 3;
+    config.loop.enabled = false;  // relocalization alone
     system::SlamSystem slam(config, system::MappingMode::kLockstep);
     Outcome o;
     const Eigen::Isometry3d T_0w = r.truth.at(0).inverse();
     for (int i = 0; i < 450; ++i) {
       const auto it = r.frames.find(i);
-      const bool blank = it == r.frames.end();
+      const bool blank = !seen(i);
       const auto res = slam.processFrame(blank ? blank_bgr : it->second.first, blank ? blank_depth : it->second.second,
                                          1700000000.0 + i / 30.0);
       if (i >= 420 && res.tracked) {

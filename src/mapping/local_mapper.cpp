@@ -128,12 +128,15 @@ void LocalMapper::processKeyFrame(const map::KeyFramePtr& kf) {
                    static_cast<unsigned long>(kf->id()));
     }
   }
-  std::lock_guard<std::mutex> lock(map_.mutex());
   {
-    ScopedTimer t(timing_, "mapping.keyframe_culling");
-    cullKeyFrames(kf);
+    std::lock_guard<std::mutex> lock(map_.mutex());
+    {
+      ScopedTimer t(timing_, "mapping.keyframe_culling");
+      cullKeyFrames(kf);
+    }
+    eraseBadPoints();
   }
-  eraseBadPoints();
+  if (done_) done_(kf);
 }
 
 void LocalMapper::insertKeyFrame(const map::KeyFramePtr& kf) {

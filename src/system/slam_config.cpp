@@ -124,6 +124,20 @@ SlamConfig loadSlamConfig(const std::string& path) {
   mp.read("ba_max_fixed_keyframes", c.mapping.ba.max_fixed_keyframes, 0, kManyFrames);
   mp.finish();
 
+  yaml::Section lp(file, "loop");
+  lp.read("enabled", c.loop.enabled);
+  lp.read("correct", c.loop.correct);
+  lp.read("consistency", c.loop.consistency, 0, 100);
+  lp.read("min_keyframes_between", c.loop.min_keyframes_between, 0, kManyFrames);
+  lp.read("min_matches", c.loop.min_matches, 3, kManyFrames);
+  lp.read("min_inliers", c.loop.min_inliers, 3, kManyFrames);
+  lp.read("min_projected", c.loop.min_projected, 3, kManyFrames);
+  lp.read("ransac_iterations", c.loop.ransac_iterations, 1, kManyFrames);
+  lp.read("covisible_checks", c.loop.covisible_checks, 0, 20);
+  lp.read("agreement_m", c.loop.agreement_m, 0.0, 10.0);
+  lp.read("agreement_deg", c.loop.agreement_deg, 0.0, 180.0);
+  lp.finish();
+
   yaml::Section pl(file, "place");
   std::string vocabulary = "default";
   pl.read("vocabulary", vocabulary);

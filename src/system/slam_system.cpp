@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 
 #include "geoyolo_slam/common/error.h"
@@ -13,8 +14,10 @@ namespace geoyolo::system {
 SlamSystem::SlamSystem(const SlamConfig& config, MappingMode mode)
     : config_(config), mode_(mode), camera_(config.camera) {
   tracker_ = std::make_unique<tracking::Tracker>(map_, camera_, config_.orb, config_.tracking, &timing_);
+  std::shared_ptr<const place::Vocabulary> vocabulary;
   if (!config_.vocabulary.empty()) {
-    tracker_->setVocabulary(std::make_shared<const place::Vocabulary>(place::Vocabulary::load(config_.vocabulary)));
+    vocabulary = std::make_shared<const place::Vocabulary>(place::Vocabulary::load(config_.vocabulary));
+    tracker_->setVocabulary(vocabulary);
   } else if (!config_.vocabulary_note.empty()) {
     std::fprintf(stderr, "geoyolo: no place recognition: %s; relocalization tries the %d newest keyframes only\n",
                  config_.vocabulary_note.c_str(), config_.tracking.relocalization_candidates);
@@ -32,6 +35,18 @@ SlamSystem::SlamSystem(const SlamConfig& config, MappingMode mode)
     return;
   }
   mapper_ = std::make_unique<mapping::LocalMapper>(map_, camera_, tracker_->scales(), config_.mapping, &timing_);
+  if (vocabulary && config_.loop.enabled) {
+    loop_detector_ = std::make_unique<mapping::LoopDetector>(vocabulary, camera_, tracker_->scales(), config_.loop, &timing_);
+    mapper_->setKeyFrameDone([this](const map::KeyFramePtr& kf) {
+      std::lock_guard<std::mutex> lock(map_.mutex());
+      auto loop = loop_detector_->process(kf, map_);
+      if (!loop) return;
+      if (config_.loop.correct) {
+        corrections_.push_back(mapping::correctLoop(*loop, map_, camera_, tracker_->scales(), loop_edges_, &timing_));
+      }
+      loops_.push_back(std::move(*loop));
+    });
+  }
   if (mode_ == MappingMode::kThreaded) {
     mapper_->start();
     tracker_->setKeyFrameSink([this](const map::KeyFramePtr& kf) { mapper_->enqueue(kf); },

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 // geoyolo_run: the single-process SLAM runner over a TUM/Bonn folder.
 #include <array>
+#include <algorithm>
 #include <atomic>
 #include <map>
 #include <chrono>
@@ -38,12 +39,37 @@ void onSignal(int sig) { g_signal = sig; }
 // outputs of the frames before them).
 constexpr size_t kMaxConsecutiveBadFrames = 10;
 
+// "A-B[,C-D...]": inclusive frame index ranges.
+std::vector<std::pair<size_t, size_t>> parseFrameRanges(const std::string& text) {
+  std::vector<std::pair<size_t, size_t>> out;
+  size_t start = 0;
+  while (start <= text.size()) {
+    const size_t comma = std::min(text.find(',', start), text.size());
+    const std::string item = text.substr(start, comma - start);
+    const size_t dash = item.find('-');
+    size_t a = 0, b = 0, used_a = 0, used_b = 0;
+    try {
+      if (dash == std::string::npos || item.find_first_not_of("0123456789-") != std::string::npos) throw 0;
+      a = std::stoul(item.substr(0, dash), &used_a);
+      b = std::stoul(item.substr(dash + 1), &used_b);
+      if (used_a != dash || used_b != item.size() - dash - 1) throw 0;
+    } catch (...) {
+      throw geoyolo::Error("--blank: '" + item + "' is not a frame range A-B (e.g. 440-539)");
+    }
+    if (b < a) throw geoyolo::Error("--blank: " + item + " ends before it starts");
+    out.emplace_back(a, b);
+    start = comma + 1;
+  }
+  return out;
+}
+
 void usage(FILE* out) {
   std::fprintf(out,
                "usage: geoyolo_run <dataset-folder|bag> --config FILE [--out DIR] [--max-frames N]\n"
                "                   [--mapping lockstep|threaded|replicated|replicated-threaded] [--masks none|oracle|yolo|DIR] [--model M.onnx]\n"
                "                   [--model-size S] [--dynamics off|semantic|geometry|full] [--dense] [--quiet]\n"
                "                   [--mode keyframes|every-frame] [--mask-delay FRAMES] [--detector-frames P]\n"
+               "                   [--blank A-B[,C-D...]]\n"
                "\n"
                "Runs RGB-D SLAM over a TUM/Bonn folder or a TUM-layout rosbag and writes, in DIR (default ./out/run):\n"
                "  trajectory.txt           every tracked frame, TUM format, camera-to-world\n"
@@ -62,6 +88,8 @@ void usage(FILE* out) {
                "              written by geoyolo_detect --masks-out; default: oracle for a synthetic sequence,\n"
                "              yolo when --model is given, else none\n"
                "  --model-size S  the model's input size; left out, it is read from the ONNX file\n"
+               "  --blank A-B  frames A to B (indices from 0, inclusive) become black with no depth, as if\n"
+               "              the lens were covered: tracking is lost there and must relocalize after (frames.csv)\n"
                "  --dynamics  moving-object handling (default: the config's, normally full)\n"
                "  --mode keyframes  the live graph's computation (default): tracking never waits, keyframes are\n"
                "              segmented and their masks reach tracking --mask-delay frames later (default 5,\n"
@@ -93,6 +121,7 @@ int main(int argc, char** argv) {
   int detector_frames = 0;  // 0: every keyframe answered mask_delay frames later
   bool quiet = false;
   bool dense_on = false;
+  std::vector<std::pair<size_t, size_t>> blank;  // --blank: inclusive frame index ranges
   try {
     for (geoyolo::cli::Args args(argc, argv); args.next();) {
       const std::string& a = args.current();
@@ -123,6 +152,8 @@ int main(int argc, char** argv) {
         mask_delay = std::stoi(args.value());
       } else if (a == "--detector-frames") {
         detector_frames = std::stoi(args.value());
+      } else if (a == "--blank") {
+        blank = parseFrameRanges(args.value());
       } else if (a == "--dense") {
         dense_on = true;
       } else if (a == "--quiet") {
@@ -234,7 +265,7 @@ int main(int argc, char** argv) {
       });
     }
     const size_t n = max_frames >= 0 ? std::min(reader.size(), static_cast<size_t>(max_frames)) : reader.size();
-    size_t processed = 0, tracked = 0, keyframes = 0, empty_depth = 0, out_of_order = 0;
+    size_t processed = 0, tracked = 0, keyframes = 0, empty_depth = 0, out_of_order = 0, blanked = 0;
     double last_stamp = -1e300;
     geoyolo::io::Trajectory online;  // poses as published at tracking time (before later BA)
     std::string frames_csv = "frame,stamp,state,tracked,keyframe,features,excluded,inliers\n";
@@ -331,7 +362,11 @@ int main(int argc, char** argv) {
         continue;
       }
       last_stamp = frame.stamp;
-      if (cv::countNonZero(frame.depth_m) == 0) {
+      if (std::any_of(blank.begin(), blank.end(), [&](const auto& r) { return i >= r.first && i <= r.second; })) {
+        frame.bgr.setTo(cv::Scalar::all(0));  // --blank: a covered lens, nothing seen
+        frame.depth_m.setTo(0);
+        ++blanked;
+      } else if (cv::countNonZero(frame.depth_m) == 0) {
         ++empty_depth;
         if (empty_depth <= 5) std::fprintf(stderr, "geoyolo_run: warning: %s has no valid depth\n", frame.depth_path.c_str());
       }
@@ -439,22 +474,49 @@ int main(int argc, char** argv) {
     std::snprintf(summary, sizeof(summary),
                   "{\"dataset\": \"%s\", \"config\": \"%s\", \"mapping\": \"%s\", \"frames\": %zu, \"tracked\": %zu, "
                   "\"lost\": %zu, \"relocalizations\": %zu, \"relocalizations_from_database\": %zu, \"new_maps\": %zu, \"keyframes\": %zu, \"map_points\": %zu, "
-                  "\"empty_depth_frames\": %zu, \"out_of_order_frames\": %zu, \"seconds\": %.2f, "
+                  "\"empty_depth_frames\": %zu, \"blank_frames\": %zu, \"out_of_order_frames\": %zu, \"seconds\": %.2f, "
                   "\"interrupted\": %s, \"signal\": \"%s\", \"bad_frames\": %zu, \"stopped\": \"%s\", "
                   "\"masks\": \"%s\", \"dynamics\": \"%s\", \"mode\": \"%s\", "
                   "\"late_keyframe_masks\": %zu, \"keyframes_without_masks\": %zu, \"camera\": \"%s\", \"evaluation\": ",
                   geoyolo::jsonEscape(folder).c_str(), geoyolo::jsonEscape(config_path).c_str(), mapping.c_str(),
                   processed, tracked,
                   slam.tracker().framesLost(), slam.tracker().relocalizations(), slam.tracker().databaseRelocalizations(),
-                  slam.tracker().restarts(), slam.map().numActiveKeyFrames(), slam.map().mapPoints().size(), empty_depth, out_of_order, seconds,
+                  slam.tracker().restarts(), slam.map().numActiveKeyFrames(), slam.map().mapPoints().size(), empty_depth, blanked, out_of_order, seconds,
                   stopped_by ? "true" : "false",
                   stopped_by ? (std::string("SIG") + sigabbrev_np(stopped_by)).c_str() : "", bad_frames,
                   geoyolo::jsonEscape(stop_reason).c_str(),
                   masks_arg.c_str(), geoyolo::tracking::toString(config.tracking.dynamics_mode).c_str(),
                   timing_mode.c_str(), pstats.masks_applied, pstats.keyframes_without_masks,
                   geoyolo::jsonEscape(camera_from).c_str());
+    std::string loops_json = "[";
+    for (size_t k = 0; k < slam.loops().size(); ++k) {
+      const auto& l = slam.loops()[k];
+      char buf[640];
+      int len = std::snprintf(buf, sizeof(buf),
+                              "%s{\"keyframe_stamp\": %.6f, \"candidate_stamp\": %.6f, \"score\": %.4f, "
+                              "\"matches\": %d, \"ransac_inliers\": %d, \"inliers\": %d, \"correction_m\": %.4f",
+                              loops_json.size() > 1 ? ", " : "", l.keyframe_stamp, l.candidate_stamp, l.score,
+                              l.matches, l.ransac_inliers, l.inliers, l.correctionMetres());
+      if (k < slam.loopCorrections().size()) {
+        const auto& c = slam.loopCorrections()[k];
+        std::snprintf(buf + len, sizeof(buf) - static_cast<size_t>(len),
+                      ", \"corrected\": %s, \"group_keyframes\": %zu, \"fused_points\": %zu, "
+                      "\"loop_connections\": %zu, \"graph_keyframes\": %zu, \"graph_edges\": %zu, "
+                      "\"max_keyframe_move_m\": %.4f, \"points_moved\": %zu",
+                      c.applied ? "true" : "false", c.group_keyframes, c.fused_points, c.loop_connections,
+                      c.graph_keyframes, c.graph_edges, c.max_keyframe_move_m, c.points_moved);
+      }
+      loops_json += std::string(buf) + "}";
+    }
+    loops_json += "]";
     geoyolo::io::writeFileAtomically((fs::path(out_dir) / "run.json").string(),
-                                     summary + ate_json + ", \"motion_states\": " + motion_json + "}\n");
+                                     summary + ate_json + ", \"motion_states\": " + motion_json +
+                                         ", \"loops\": " + loops_json + "}\n");
+    for (const auto& l : slam.loops()) {
+      std::printf("loop: keyframe %lu (%.3f) sees keyframe %lu (%.3f): %d inliers, correction %.3f m\n",
+                  static_cast<unsigned long>(l.keyframe_id), l.keyframe_stamp,
+                  static_cast<unsigned long>(l.candidate_id), l.candidate_stamp, l.inliers, l.correctionMetres());
+    }
 
     std::printf(
         "\n%zu frames in %.1f s (%.1f fps): %zu tracked, %zu lost, %zu relocalizations (%zu found by the keyframe "

@@ -4,6 +4,7 @@
 #include <atomic>
 #include <condition_variable>
 #include <deque>
+#include <functional>
 #include <list>
 #include <mutex>
 #include <thread>
@@ -57,6 +58,11 @@ class LocalMapper {
   /// Where erased points are recorded, for a map replica elsewhere; null:
   /// not recorded.
   void setErasedLog(std::vector<ErasedPoint>* log) { erased_log_ = log; }
+  /// Called at the end of processKeyFrame (in its thread), without the map
+  /// lock: the next stage (loop detection) sees each keyframe once local
+  /// mapping is done with it.
+  using KeyFrameDone = std::function<void(const map::KeyFramePtr&)>;
+  void setKeyFrameDone(KeyFrameDone done) { done_ = std::move(done); }
 
  private:
   void run();
@@ -75,6 +81,7 @@ class LocalMapper {
   std::list<map::MapPointPtr> recent_points_;
   size_t rejected_ba_ = 0;  ///< local BA solves that diverged and were dropped
   std::vector<ErasedPoint>* erased_log_ = nullptr;
+  KeyFrameDone done_;
 
   mutable std::mutex queue_mutex_;
   std::condition_variable queue_cv_;

@@ -6,6 +6,7 @@
 #include "geoyolo_slam/features/orb_extractor.h"
 #include "geoyolo_slam/io/camera_config.h"
 #include "geoyolo_slam/mapping/local_mapper.h"
+#include "geoyolo_slam/mapping/loop_detector.h"
 #include "geoyolo_slam/tracking/tracker.h"
 
 namespace geoyolo::system {
@@ -18,6 +19,7 @@ struct SlamConfig {
   features::OrbParams orb;
   tracking::TrackingParams tracking;
   mapping::LocalMappingParams mapping;
+  mapping::LoopParams loop;  ///< `loop` section (needs a vocabulary)
   /// `place.vocabulary`, resolved: the ORB vocabulary file for place
   /// recognition, or "" for none (relocalization then tries the recent
   /// keyframes only). See resolveVocabulary.

@@ -13,6 +13,8 @@
 #include "geoyolo_slam/common/timing.h"
 #include "geoyolo_slam/map/map.h"
 #include "geoyolo_slam/mapping/local_mapper.h"
+#include "geoyolo_slam/mapping/loop_correction.h"
+#include "geoyolo_slam/mapping/loop_detector.h"
 #include "geoyolo_slam/mapping/map_sync.h"
 #include "geoyolo_slam/system/slam_config.h"
 #include "geoyolo_slam/tracking/tracker.h"
@@ -92,6 +94,11 @@ class SlamSystem {
 
   TimingLog& timing() { return timing_; }
   const tracking::Tracker& tracker() const { return *tracker_; }
+  /// Loops detected so far (lockstep and threaded local mapping, with a
+  /// vocabulary and loop.enabled). Under the map lock, or after finish().
+  const std::vector<mapping::LoopEvent>& loops() const { return loops_; }
+  const mapping::LoopDetector* loopDetector() const { return loop_detector_.get(); }
+  const std::vector<mapping::LoopCorrectionStats>& loopCorrections() const { return corrections_; }
   void setMotionCheckObserver(tracking::Tracker::MotionCheckObserver o) { tracker_->setMotionCheckObserver(std::move(o)); }
   map::Map& map() { return map_; }
   const camera::PinholeCamera& camera() const { return camera_; }
@@ -104,6 +111,10 @@ class SlamSystem {
   map::Map map_;
   std::unique_ptr<tracking::Tracker> tracker_;
   std::unique_ptr<mapping::LocalMapper> mapper_;
+  std::unique_ptr<mapping::LoopDetector> loop_detector_;
+  std::vector<mapping::LoopEvent> loops_;  ///< map lock
+  std::vector<mapping::LoopCorrectionStats> corrections_;  ///< map lock, one per loop when loop.correct
+  std::vector<std::pair<uint64_t, uint64_t>> loop_edges_;
   size_t frames_ = 0, last_keyframe_frame_ = 0;
   // kRemote
   void sendKeyFrame(const map::KeyFramePtr& kf);

@@ -19,7 +19,7 @@ find_package(PCL 1.10 REQUIRED COMPONENTS common io filters kdtree search octree
 find_package(octomap REQUIRED)
 
 add_message_files(FILES ObjectInstance.msg ObjectMasks.msg RunState.msg ObjectState.msg Keyframe.msg DenseKeyframe.msg
-  MapUpdate.msg MapSnapshot.msg)
+  MapUpdate.msg MapSnapshot.msg LoopEvent.msg)
 add_service_files(FILES GetMapSnapshot.srv)
 generate_messages(DEPENDENCIES std_msgs sensor_msgs geometry_msgs)
 
@@ -118,7 +118,7 @@ add_library(geoyolo_bag src/ros/sensor_conversions.cpp src/ros/bag_frame_source.
 target_include_directories(geoyolo_bag PUBLIC include ${catkin_INCLUDE_DIRS})
 target_link_libraries(geoyolo_bag geoyolo_core ${rosbag_storage_LIBRARIES} ${rostime_LIBRARIES}
   ${roscpp_serialization_LIBRARIES})
-add_library(geoyolo_ros src/ros/masks_msg.cpp src/ros/keyframe_msg.cpp src/ros/camera_info.cpp)
+add_library(geoyolo_ros src/ros/masks_msg.cpp src/ros/keyframe_msg.cpp src/ros/camera_info.cpp src/ros/loop_msgs.cpp)
 target_include_directories(geoyolo_ros PUBLIC include ${catkin_INCLUDE_DIRS})
 target_link_libraries(geoyolo_ros geoyolo_bag geoyolo_core ${catkin_LIBRARIES})
 add_dependencies(geoyolo_ros ${PROJECT_NAME}_generate_messages_cpp ${catkin_EXPORTED_TARGETS})

@@ -20,6 +20,7 @@
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/features/orb_extractor.h"
 #include "geoyolo_slam/io/tum_dataset.h"
+#include "geoyolo_slam/mapping/mapping_server.h"
 #include "geoyolo_slam/place/keyframe_database.h"
 #include "geoyolo_slam/place/vocabulary.h"
 #include "geoyolo_slam/synth/renderer.h"
@@ -312,25 +313,37 @@ TEST(LoopDetection, FindsTheRevisitAfterATurnAndNoLoopBeforeIt) {
     GTEST_SKIP() << "this build trained no vocabulary (no ../shared/data)";
   }
   const RenderedFrames& r = sittingLoop();
-  auto run = [&](int frames) {
+  // split: local mapping on its own replica (the local_mapping node's
+  // MappingServer), where the split graph detects loops.
+  auto run = [&](int frames, bool split) {
     system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
     config.vocabulary = built;
     config.loop.enabled = true;
     config.loop.correct = false;
-    system::SlamSystem slam(config, system::MappingMode::kLockstep);
+    system::SlamSystem slam(config, split ? system::MappingMode::kRemote : system::MappingMode::kLockstep);
+    std::unique_ptr<mapping::MappingServer> server;
+    if (split) {
+      server = std::make_unique<mapping::MappingServer>(slam.camera(), config.orb, config.mapping);
+      server->enableLoopDetection(std::make_shared<const place::Vocabulary>(place::Vocabulary::load(built)),
+                                  config.loop);
+      slam.setRemoteMapping([&](const mapping::KeyFramePacket& p) { slam.applyMapUpdate(server->process(p)); }, true);
+    }
     for (int i = 0; i < frames; ++i) {
       const auto& [bgr, depth] = r.frames.at(i);
       slam.processFrame(bgr, depth, 1700000000.0 + i / 30.0);
     }
     slam.finish();
-    return slam.loops();
+    return split ? server->takeLoops() : slam.loops();
   };
   // A turn is 420 frames: up to frame 299 (257 degrees) no view has seen
   // its place before, beyond frame 360 the first frames' place comes back.
-  const auto before = run(300);
+  const auto before = run(300, false);
   EXPECT_EQ(before.size(), 0u) << "a loop where the camera has not come back";
-  const auto loops = run(450);
-  ASSERT_GE(loops.size(), 1u) << "no loop in the 90 frames that look at the start again";
+  const auto lockstep = run(450, false), split = run(450, true);
+  ASSERT_GE(lockstep.size(), 1u) << "no loop in the 90 frames that look at the start again";
+  ASSERT_GE(split.size(), 1u) << "the split graph's local mapping found no loop";
+  std::vector<mapping::LoopEvent> loops = lockstep;
+  loops.insert(loops.end(), split.begin(), split.end());
   for (const auto& l : loops) {
     const int a = static_cast<int>(std::lround((l.keyframe_stamp - 1700000000.0) * 30));
     const int b = static_cast<int>(std::lround((l.candidate_stamp - 1700000000.0) * 30));

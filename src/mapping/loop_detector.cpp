@@ -59,6 +59,12 @@ const LoopDetector::Indexed& LoopDetector::index(const map::KeyFrame& kf) {
   return indexed_.emplace(kf.id(), std::move(x)).first->second;
 }
 
+void LoopDetector::add(const map::KeyFrame& kf) {
+  if (kf.isBad()) return;
+  database_.add(kf.id(), index(kf).bow);
+  ++keyframes_seen_;
+}
+
 std::optional<LoopEvent> LoopDetector::process(const map::KeyFramePtr& kf, const map::Map& map) {
   ScopedTimer timer(timing_, "loop.detect");
   const Indexed& query = index(*kf);

@@ -26,6 +26,28 @@ void MappingServer::reset() {
   fusion_order_.clear();
   reported_bad_.clear();
   last_id_ = 0;
+  startLoopDetection();
+}
+
+void MappingServer::enableLoopDetection(std::shared_ptr<const place::Vocabulary> vocabulary, const LoopParams& params) {
+  vocabulary_ = std::move(vocabulary);
+  loop_params_ = params;
+  startLoopDetection();
+}
+
+void MappingServer::startLoopDetection() {
+  loop_detector_.reset();
+  if (!vocabulary_ || vocabulary_->empty() || !loop_params_.enabled || !mapper_) return;
+  loop_detector_ = std::make_unique<LoopDetector>(vocabulary_, cam_, scales_, loop_params_, timing_);
+  {
+    std::lock_guard<std::mutex> lock(map_->mutex());
+    for (const map::KeyFramePtr& kf : map_->keyframes()) loop_detector_->add(*kf);  // a loaded snapshot's
+  }
+  mapper_->setKeyFrameDone([this](const map::KeyFramePtr& kf) {
+    if (!loop_detector_) return;
+    std::lock_guard<std::mutex> lock(map_->mutex());
+    if (auto loop = loop_detector_->process(kf, *map_)) loops_.push_back(std::move(*loop));
+  });
 }
 
 void MappingServer::load(const MapSnapshot& snapshot) {
@@ -37,6 +59,7 @@ void MappingServer::load(const MapSnapshot& snapshot) {
     reset();
     throw;
   }
+  startLoopDetection();  // its keyframes into the detector's database
   uint64_t next_even = 2;
   for (const PointState& p : snapshot.points) next_even = std::max(next_even, (p.id + 2) & ~uint64_t{1});
   map_->setMapPointIds(next_even, 2);

@@ -11,6 +11,7 @@
 #include "geoyolo_slam/io/atomic_file.h"
 #include "geoyolo_slam/ros/camera_info.h"
 #include "geoyolo_slam/ros/keyframe_msg.h"
+#include "geoyolo_slam/ros/loop_msgs.h"
 
 namespace geoyolo::ros_io {
 
@@ -26,6 +27,18 @@ MappingRos::MappingRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(
   pnh_.param("map_points_period_s", map_points_period_s_, 1.0);
   camera_ = std::make_unique<camera::PinholeCamera>(config_.camera);
   server_ = std::make_unique<mapping::MappingServer>(*camera_, config_.orb, config_.mapping, &timing_);
+  if (!config_.vocabulary.empty() && config_.loop.enabled) {
+    server_->enableLoopDetection(std::make_shared<const place::Vocabulary>(place::Vocabulary::load(config_.vocabulary)),
+                                 config_.loop);
+    if (config_.loop.correct) {
+      ROS_WARN("geoyolo local mapping: loop.correct is not done by the split local mapping node yet: loops are "
+               "reported on geoyolo/loops only");
+    }
+  } else if (!config_.vocabulary_note.empty()) {
+    ROS_WARN("geoyolo local mapping: no loop detection: %s", config_.vocabulary_note.c_str());
+  }
+  loop_pub_ = nh_.advertise<geoyolo_slam::LoopEvent>("geoyolo/loops", 10, true);
+  loop_marker_pub_ = nh_.advertise<visualization_msgs::Marker>("geoyolo/loop_markers", 1, true);
   update_pub_ = nh_.advertise<geoyolo_slam::MapUpdate>("geoyolo/map_update", 100);
   points_pub_ = nh_.advertise<sensor_msgs::PointCloud2>("geoyolo/map_points", 1, true);
   // Keyframes are never dropped: a lost one would leave the replicas apart.
@@ -104,6 +117,17 @@ void MappingRos::onKeyframe(const geoyolo_slam::KeyframeConstPtr& msg) {
     addRemovedAndNewestPoints(map, map.keyframeById(update.keyframe_id).get(), out);
   }
   update_pub_.publish(out);
+  for (const mapping::LoopEvent& loop : server_->takeLoops()) {
+    {
+      std::lock_guard<std::mutex> lock(server_->map().mutex());
+      loops_.push_back(toLoopMsg(loop, server_->map(), map_frame_, false));
+    }
+    ROS_INFO("geoyolo local mapping: loop: keyframe %lu sees keyframe %lu (%d inliers, %.3f m)",
+             static_cast<unsigned long>(loop.keyframe_id), static_cast<unsigned long>(loop.candidate_id),
+             loop.inliers, loop.correctionMetres());
+    loop_pub_.publish(loops_.back());
+    loop_marker_pub_.publish(loopMarker(loops_, map_frame_));
+  }
   if (points_pub_.getNumSubscribers() > 0 && (header.stamp - last_points_pub_).toSec() >= map_points_period_s_) {
     sensor_msgs::PointCloud2 cloud;
     {

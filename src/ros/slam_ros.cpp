@@ -2,6 +2,7 @@
 #include "geoyolo_slam/ros/slam_ros.h"
 
 #include "geoyolo_slam/ros/keyframe_msg.h"
+#include "geoyolo_slam/ros/loop_msgs.h"
 
 #include <diagnostic_msgs/DiagnosticArray.h>
 #include <geometry_msgs/TransformStamped.h>
@@ -122,6 +123,8 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
   } else {
     points_pub_ = nh_.advertise<sensor_msgs::PointCloud2>("geoyolo/map_points", 1, true);
     map_update_pub_ = nh_.advertise<geoyolo_slam::MapUpdate>("geoyolo/map_update", 20);
+    loop_pub_ = nh_.advertise<geoyolo_slam::LoopEvent>("geoyolo/loops", 10, true);
+    loop_marker_pub_ = nh_.advertise<visualization_msgs::Marker>("geoyolo/loop_markers", 1, true);
   }
   path_.header.frame_id = map_frame_;
 
@@ -286,6 +289,7 @@ void SlamRos::onFrameWithMasks(const sensor_msgs::ImageConstPtr& rgb, const sens
   current_rgb_ = rgb;
   const tracking::TrackingResult r = pipeline_->processFrame(bgr, depth_m, stamp, have_masks ? &seg : nullptr);
   current_rgb_.reset();
+  if (!remote_ && r.keyframe) publishLoops();
 
   std_msgs::String state;
   state.data = tracking::toString(r.state);
@@ -557,6 +561,26 @@ void SlamRos::publishKeyframe(const tracking::TrackingResult& r, const ros::Time
     }
   }
   if (want_update) map_update_pub_.publish(update);
+}
+
+void SlamRos::publishLoops() {
+  std::vector<geoyolo_slam::LoopEvent> fresh;
+  {
+    std::lock_guard<std::mutex> lock(slam_->map().mutex());
+    const auto& loops = slam_->loops();
+    for (size_t k = loops_.size(); k < loops.size(); ++k) {
+      fresh.push_back(ros_io::toLoopMsg(loops[k], slam_->map(), map_frame_,
+                                        k < slam_->loopCorrections().size() && slam_->loopCorrections()[k].applied));
+    }
+  }
+  for (auto& m : fresh) {
+    ROS_INFO("geoyolo SLAM: loop: keyframe %lu sees keyframe %lu (%d inliers, %.3f m)%s",
+             static_cast<unsigned long>(m.keyframe_id), static_cast<unsigned long>(m.candidate_id), m.inliers,
+             m.correction_m, m.corrected ? ", corrected" : "");
+    loops_.push_back(std::move(m));
+    loop_pub_.publish(loops_.back());
+  }
+  if (!fresh.empty()) loop_marker_pub_.publish(ros_io::loopMarker(loops_, map_frame_));
 }
 
 void SlamRos::publishMapPoints(const ros::Time& stamp) {

@@ -228,6 +228,12 @@ int main(int argc, char** argv) {
     std::unique_ptr<geoyolo::mapping::MappingWorker> worker;
     if (mode == geoyolo::system::MappingMode::kRemote) {
       server = std::make_unique<geoyolo::mapping::MappingServer>(slam.camera(), config.orb, config.mapping, &slam.timing());
+      if (!config.vocabulary.empty() && config.loop.enabled) {
+        // Loop detection where the split graph has it: beside local mapping.
+        server->enableLoopDetection(
+            std::make_shared<const geoyolo::place::Vocabulary>(geoyolo::place::Vocabulary::load(config.vocabulary)),
+            config.loop);
+      }
       if (mapping == "replicated") {
         slam.setRemoteMapping([&](const geoyolo::mapping::KeyFramePacket& p) { slam.applyMapUpdate(server->process(p)); },
                               true);
@@ -488,16 +494,18 @@ int main(int argc, char** argv) {
                   masks_arg.c_str(), geoyolo::tracking::toString(config.tracking.dynamics_mode).c_str(),
                   timing_mode.c_str(), pstats.masks_applied, pstats.keyframes_without_masks,
                   geoyolo::jsonEscape(camera_from).c_str());
+    // Split mapping reports its loops from the server (never corrected there).
+    const std::vector<geoyolo::mapping::LoopEvent> loops = server ? server->takeLoops() : slam.loops();
     std::string loops_json = "[";
-    for (size_t k = 0; k < slam.loops().size(); ++k) {
-      const auto& l = slam.loops()[k];
+    for (size_t k = 0; k < loops.size(); ++k) {
+      const auto& l = loops[k];
       char buf[640];
       int len = std::snprintf(buf, sizeof(buf),
                               "%s{\"keyframe_stamp\": %.6f, \"candidate_stamp\": %.6f, \"score\": %.4f, "
                               "\"matches\": %d, \"ransac_inliers\": %d, \"inliers\": %d, \"correction_m\": %.4f",
                               loops_json.size() > 1 ? ", " : "", l.keyframe_stamp, l.candidate_stamp, l.score,
                               l.matches, l.ransac_inliers, l.inliers, l.correctionMetres());
-      if (k < slam.loopCorrections().size()) {
+      if (!server && k < slam.loopCorrections().size()) {
         const auto& c = slam.loopCorrections()[k];
         std::snprintf(buf + len, sizeof(buf) - static_cast<size_t>(len),
                       ", \"corrected\": %s, \"group_keyframes\": %zu, \"fused_points\": %zu, "
@@ -512,7 +520,7 @@ int main(int argc, char** argv) {
     geoyolo::io::writeFileAtomically((fs::path(out_dir) / "run.json").string(),
                                      summary + ate_json + ", \"motion_states\": " + motion_json +
                                          ", \"loops\": " + loops_json + "}\n");
-    for (const auto& l : slam.loops()) {
+    for (const auto& l : loops) {
       std::printf("loop: keyframe %lu (%.3f) sees keyframe %lu (%.3f): %d inliers, correction %.3f m\n",
                   static_cast<unsigned long>(l.keyframe_id), l.keyframe_stamp,
                   static_cast<unsigned long>(l.candidate_id), l.candidate_stamp, l.inliers, l.correctionMetres());

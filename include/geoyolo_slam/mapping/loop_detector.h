@@ -82,6 +82,8 @@ class LoopDetector {
   LoopDetector(std::shared_ptr<const place::Vocabulary> vocabulary, const camera::PinholeCamera& cam,
                const features::ScaleInfo& scales, const LoopParams& params, TimingLog* timing = nullptr);
 
+  /// Indexes kf without looking for a loop (a map loaded from elsewhere).
+  void add(const map::KeyFrame& kf);
   /// Indexes kf and looks for a loop with an earlier keyframe.
   std::optional<LoopEvent> process(const map::KeyFramePtr& kf, const map::Map& map);
 

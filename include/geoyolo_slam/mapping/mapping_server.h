@@ -18,6 +18,7 @@
 #include "geoyolo_slam/features/orb_extractor.h"
 #include "geoyolo_slam/map/map.h"
 #include "geoyolo_slam/mapping/local_mapper.h"
+#include "geoyolo_slam/mapping/loop_detector.h"
 #include "geoyolo_slam/mapping/map_sync.h"
 
 namespace geoyolo::mapping {
@@ -55,6 +56,13 @@ class MappingServer {
   const features::ScaleInfo& scales() const { return scales_; }
   size_t keyframes() const { return processed_; }
   size_t loads() const { return loads_; }
+  /// Loop detection after each keyframe (LoopDetector), on this replica.
+  /// Loops are reported, not corrected here: a correction must reach
+  /// tracking's replica, which the map update does not carry yet. Call
+  /// before the first keyframe.
+  void enableLoopDetection(std::shared_ptr<const place::Vocabulary> vocabulary, const LoopParams& params);
+  /// Loops found since the last call.
+  std::vector<LoopEvent> takeLoops() { return std::exchange(loops_, {}); }
 
  private:
   void reset();
@@ -64,6 +72,11 @@ class MappingServer {
   TimingLog* timing_;
   std::unique_ptr<map::Map> map_;
   std::unique_ptr<LocalMapper> mapper_;
+  std::shared_ptr<const place::Vocabulary> vocabulary_;
+  LoopParams loop_params_;
+  std::unique_ptr<LoopDetector> loop_detector_;
+  std::vector<LoopEvent> loops_;
+  void startLoopDetection();  ///< a fresh detector on the current map, its keyframes indexed
   std::vector<ErasedPoint> erased_;
   std::unordered_map<uint64_t, uint64_t> replaced_;  ///< fused point id -> survivor id
   /// (keyframe, fused point id) in the order they were recorded: a fusion is

@@ -2,11 +2,13 @@
 #pragma once
 
 #include <geoyolo_slam/Keyframe.h>
+#include <geoyolo_slam/LoopEvent.h>
 #include <ros/ros.h>
 
 #include <memory>
 #include <mutex>
 #include <string>
+#include <vector>
 
 #include "geoyolo_slam/common/timing.h"
 #include "geoyolo_slam/mapping/mapping_server.h"
@@ -51,7 +53,8 @@ class MappingRos {
   double map_points_period_s_ = 1.0;
   ros::Time last_points_pub_;
   ros::Subscriber keyframe_sub_;
-  ros::Publisher update_pub_, points_pub_;
+  ros::Publisher update_pub_, points_pub_, loop_pub_, loop_marker_pub_;
+  std::vector<geoyolo_slam::LoopEvent> loops_;  ///< published so far (the marker shows them all)
   size_t refused_ = 0, skipped_ = 0;
   uint64_t snapshot_newest_ = 0;  ///< keyframes up to this one came in the last snapshot
   bool outputs_written_ = false;

@@ -7,6 +7,7 @@
 #include <message_filters/sync_policies/approximate_time.h>
 #include <message_filters/synchronizer.h>
 #include <nav_msgs/Path.h>
+#include <geoyolo_slam/LoopEvent.h>
 #include <ros/ros.h>
 #include <sensor_msgs/Image.h>
 #include <tf2_ros/transform_broadcaster.h>
@@ -119,6 +120,10 @@ class SlamRos {
   std::deque<geoyolo_slam::ObjectMasksConstPtr> masks_cache_;
   std::deque<std::pair<sensor_msgs::ImageConstPtr, sensor_msgs::ImageConstPtr>> pending_;
   ros::Publisher pose_pub_, path_pub_, state_pub_, image_pub_, points_pub_, ack_pub_, keyframe_pub_, map_update_pub_;
+  /// One SLAM node (local mapping in it): its loops, published as they come.
+  ros::Publisher loop_pub_, loop_marker_pub_;
+  std::vector<geoyolo_slam::LoopEvent> loops_;
+  void publishLoops();
   // The newest keyframes sent on geoyolo/keyframe (~dense_replay_keyframes,
   // 30; 0: none), kept once anyone has subscribed, for a subscriber that
   // connects mid-run: a dense mapping node respawned after a crash is re-fed

@@ -299,6 +299,13 @@ const RenderedFrames& sittingLoop() {
 }
 
 /// The built vocabulary, or "" (the test is then skipped, or fails in CI).
+#define GEOYOLO_REQUIRE_VOCABULARY(path)                                              \
+  do {                                                                                \
+    if ((path).empty()) {                                                             \
+      if (std::getenv("GEOYOLO_REQUIRE_SHARED")) FAIL() << "no built vocabulary";     \
+      GTEST_SKIP() << "this build trained no vocabulary (no ../shared/data)";         \
+    }                                                                                 \
+  } while (0)
 std::string builtVocabulary() {
   const std::string built = system::builtVocabularyPath();
   return !built.empty() && fs::exists(built) ? built : "";
@@ -308,10 +315,7 @@ std::string builtVocabulary() {
 
 TEST(LoopDetection, FindsTheRevisitAfterATurnAndNoLoopBeforeIt) {
   const std::string built = builtVocabulary();
-  if (built.empty()) {
-    if (std::getenv("GEOYOLO_REQUIRE_SHARED")) FAIL() << "no built vocabulary";
-    GTEST_SKIP() << "this build trained no vocabulary (no ../shared/data)";
-  }
+  GEOYOLO_REQUIRE_VOCABULARY(built);
   const RenderedFrames& r = sittingLoop();
   // split: local mapping on its own replica (the local_mapping node's
   // MappingServer), where the split graph detects loops.
@@ -369,10 +373,7 @@ TEST(Relocalization, TheKeyFrameDatabaseFindsAPlaceLeftLongAgo) {
   // this small would have them all), made at frames 73, 96 and 129 (63-111
   // degrees); only the keyframe database finds the older ones.
   const std::string built = builtVocabulary();
-  if (built.empty()) {
-    if (std::getenv("GEOYOLO_REQUIRE_SHARED")) FAIL() << "no built vocabulary";
-    GTEST_SKIP() << "this build trained no vocabulary (no ../shared/data)";
-  }
+  GEOYOLO_REQUIRE_VOCABULARY(built);
   const RenderedFrames& r = sittingLoop();
   auto seen = [](int i) { return i < 150 || i >= 420; };
   const cv::Mat blank_bgr(480, 640, CV_8UC3, cv::Scalar::all(0)), blank_depth(480, 640, CV_32F, cv::Scalar(0));

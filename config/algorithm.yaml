@@ -31,13 +31,13 @@ place:
                            #   (relative to this config's folder); docs/loop_closing.md
 loop:
   enabled: true            # loop detection after local mapping (needs place.vocabulary); docs/loop_closing.md
-  correct: false           # correct the map at each loop (essential graph); off: on the synthetic loop it
-                           #   did not lower ATE yet (docs/loop_closing.md), so loops are only reported
+  correct: true            # correct the map at each loop (essential graph; false: only report them)
   consistency: 3           # keyframes in a row whose candidate groups agree before one is verified
   min_keyframes_between: 10
   min_matches: 20          # descriptor matches with the candidate's points, before SE(3) RANSAC
   min_inliers: 20          # RANSAC inliers
-  min_projected: 40        # inliers after the guided search by projection
+  min_projected: 200       # inliers after the guided search by projection (40 let through a loop seen
+                           #   from an image corner, 0.1 m off: docs/loop_closing.md)
   ransac_iterations: 200
 mapping:
   bundle_adjustment: true

@@ -20,7 +20,7 @@ namespace geoyolo::mapping {
 
 struct LoopParams {
   bool enabled = true;
-  bool correct = false;      ///< correct the map (loop_correction.h), else only report the loops
+  bool correct = true;       ///< correct the map (loop_correction.h), else only report the loops
   /// Consecutive keyframes whose candidate groups (a candidate and its
   /// covisible keyframes) must share a keyframe before one is verified.
   int consistency = 3;
@@ -28,7 +28,7 @@ struct LoopParams {
   int min_keyframes_between = 10;
   int min_matches = 20;      ///< descriptor matches with a candidate's points before RANSAC
   int min_inliers = 20;      ///< SE(3) RANSAC inliers
-  int min_projected = 40;    ///< inliers after the guided search by projection and refinement
+  int min_projected = 200;   ///< inliers after the guided search by projection and refinement
   int ransac_iterations = 200;
   /// Covisible keyframes of the loop keyframe that must find the loop's
   /// place where it puts them (within agreement_m, agreement_deg) after

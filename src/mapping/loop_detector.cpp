@@ -155,7 +155,7 @@ std::optional<LoopEvent> LoopDetector::process(const map::KeyFramePtr& kf, const
   // 3. Geometric verification, best group first.
   for (const map::KeyFramePtr& c : enough) {
     ++consistent_candidates_;
-    std::optional<LoopEvent> event = verify(kf, c, map);
+    std::optional<LoopEvent> event = verify(kf, c);
     if (!event) continue;
     event->score = score_of.count(c->id()) ? score_of[c->id()] : 0.0;
     ++loops_;
@@ -186,10 +186,8 @@ int LoopDetector::guidedSearch(map::Frame& f, const std::vector<map::MapPointPtr
   return inliers;
 }
 
-std::optional<LoopEvent> LoopDetector::verify(const map::KeyFramePtr& kf, const map::KeyFramePtr& candidate,
-                                              const map::Map& map) {
+std::optional<LoopEvent> LoopDetector::verify(const map::KeyFramePtr& kf, const map::KeyFramePtr& candidate) {
   ScopedTimer timer(timing_, "loop.verify");
-  (void)map;
   const Indexed& a = index(*kf);
   const Indexed& b = index(*candidate);
   const features::FeatureSet& fa = kf->features();

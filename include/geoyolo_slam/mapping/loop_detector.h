@@ -101,7 +101,7 @@ class LoopDetector {
   /// Projects `points` into f at f.T_cw, matches the unmatched features
   /// and refines the pose; returns the inliers.
   int guidedSearch(map::Frame& f, const std::vector<map::MapPointPtr>& points) const;
-  std::optional<LoopEvent> verify(const map::KeyFramePtr& kf, const map::KeyFramePtr& candidate, const map::Map& map);
+  std::optional<LoopEvent> verify(const map::KeyFramePtr& kf, const map::KeyFramePtr& candidate);
 
   std::shared_ptr<const place::Vocabulary> vocabulary_;
   const camera::PinholeCamera& cam_;

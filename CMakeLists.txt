@@ -60,6 +60,7 @@ add_library(geoyolo_core
   src/mapping/local_mapper.cpp
   src/mapping/loop_detector.cpp
   src/mapping/loop_correction.cpp
+  src/mapping/map_file.cpp
   src/mapping/map_sync.cpp
   src/mapping/mapping_server.cpp
   src/tracking/tracker.cpp

@@ -20,6 +20,8 @@
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/features/orb_extractor.h"
 #include "geoyolo_slam/io/tum_dataset.h"
+#include "geoyolo_slam/mapping/map_file.h"
+#include "geoyolo_slam/mapping/map_sync.h"
 #include "geoyolo_slam/mapping/mapping_server.h"
 #include "geoyolo_slam/place/keyframe_database.h"
 #include "geoyolo_slam/place/vocabulary.h"
@@ -425,4 +427,185 @@ TEST(Relocalization, TheKeyFrameDatabaseFindsAPlaceLeftLongAgo) {
   // degrees away.
   EXPECT_EQ(without.from_database, 0u);
   EXPECT_TRUE(without.restarts >= 1 || without.first_tracked_after_gap < 0 || without.max_error_after_gap > 0.2);
+}
+
+namespace {
+
+/// Runs sitting_loop frames [first, last] through `slam` (stamps index / 30 s
+/// after 1700000000); returns the position of each tracked frame.
+std::map<int, Eigen::Vector3d> feedLoop(system::SlamSystem& slam, int first, int last) {
+  const RenderedFrames& r = sittingLoop();
+  std::map<int, Eigen::Vector3d> position;
+  for (int i = first; i <= last; ++i) {
+    const auto& [bgr, depth] = r.frames.at(i);
+    const auto res = slam.processFrame(bgr, depth, 1700000000.0 + i / 30.0);
+    if (res.tracked) position[i] = res.T_wc.translation();
+  }
+  slam.finish();
+  return position;
+}
+
+/// Per frame, the distance from the truth relative to frame 0 (the first
+/// run's map frame), or from `other`'s positions where it has the frame.
+std::map<int, double> errorsOf(const std::map<int, Eigen::Vector3d>& positions,
+                               const std::map<int, Eigen::Vector3d>* other = nullptr) {
+  const RenderedFrames& r = sittingLoop();
+  const Eigen::Isometry3d T_0w = r.truth.at(0).inverse();
+  std::map<int, double> error;
+  for (const auto& [i, p] : positions) {
+    if (!other) error[i] = (p - (T_0w * r.truth.at(i)).translation()).norm();
+    else if (other->count(i)) error[i] = (p - other->at(i)).norm();
+  }
+  return error;
+}
+
+system::SlamConfig loopConfig(const std::string& vocabulary) {
+  system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
+  config.vocabulary = vocabulary;
+  return config;
+}
+
+double median(const std::map<int, double>& e) {
+  std::vector<double> v;
+  for (const auto& [i, x] : e) v.push_back(x);
+  if (v.empty()) return 0;
+  std::nth_element(v.begin(), v.begin() + static_cast<long>(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
+
+double worst(const std::map<int, double>& e) {
+  double w = 0;
+  for (const auto& [i, v] : e) w = std::max(w, v);
+  return w;
+}
+
+}  // namespace
+
+TEST(SavedMap, ASecondRunRelocalizesInItAndGoesOnInTheSameFrame) {
+  const std::string built = builtVocabulary();
+  GEOYOLO_REQUIRE_VOCABULARY(built);
+  const std::string path = scratch("half_turn.gymap");
+  // The first run maps half a turn (frames 0-209, 0-180 degrees) and saves.
+  system::SlamSystem first(loopConfig(built), system::MappingMode::kLockstep);
+  const auto first_error = errorsOf(feedLoop(first, 0, 209));
+  ASSERT_GT(first_error.size(), 200u);
+  std::map<int, Eigen::Vector3d> first_positions;  // final: after local BA, as the map was saved
+  for (const auto& p : first.frameTrajectory())
+    first_positions[static_cast<int>(std::lround((p.stamp - 1700000000.0) * 30))] = p.pose.translation();
+  const size_t bytes = first.saveMap(path);
+  EXPECT_EQ(bytes, fs::file_size(path));
+  const size_t saved_keyframes = first.map().numActiveKeyFrames(), saved_points = first.map().mapPoints().size();
+
+  // What the file holds is the map: rebuilt from it, it equals the first
+  // run's, keyframe by keyframe and point by point (poses, associations,
+  // covisibility, spanning tree, descriptors, counters, beliefs).
+  {
+    const mapping::MapFile file = mapping::loadMapFile(path);
+    EXPECT_EQ(file.snapshot.keyframes.size(), first.map().allKeyFrames().size());
+    map::Map rebuilt;
+    std::lock_guard<std::mutex> a(first.map().mutex()), b(rebuilt.mutex());
+    mapping::loadMapSnapshot(file.snapshot, rebuilt, first.camera());
+    EXPECT_EQ(mapping::replicaDifference(first.map(), rebuilt, file.snapshot.newestKeyFrame()), "");
+  }
+
+  // Localization only, from frame 40 (a place the first run saw at its
+  // start): relocalized at once, in the first run's frame, nothing added.
+  system::SlamSystem localize(loopConfig(built), system::MappingMode::kLockstep);
+  const auto loaded = localize.loadMap(path, true);
+  EXPECT_EQ(loaded.keyframes, saved_keyframes);
+  EXPECT_EQ(loaded.points, saved_points);
+  const auto localized = errorsOf(feedLoop(localize, 40, 160));
+  ASSERT_FALSE(localized.empty());
+  std::printf("saved map: %zu keyframes, %zu points, %zu bytes; localization only: frames 40-160, first tracked %d, "
+              "%zu tracked, max error %.3f m (the first run: %.3f m)\n",
+              saved_keyframes, saved_points, bytes, localized.begin()->first, localized.size(), worst(localized),
+              worst(first_error));
+  EXPECT_LE(localized.begin()->first, 41);
+  EXPECT_GE(localized.size(), 115u);
+  EXPECT_LT(worst(localized), 0.03);
+  EXPECT_EQ(localize.map().numActiveKeyFrames(), saved_keyframes);
+  EXPECT_EQ(localize.map().mapPoints().size(), saved_points);
+
+  // Mapping on into it, from frame 180 to 299 (100 degrees beyond where it
+  // ended): keyframes are added with new ids, and the poses go on from the
+  // first run's (its drift included: 4-6 cm by then on this loop).
+  system::SlamSystem extend(loopConfig(built), system::MappingMode::kLockstep);
+  extend.loadMap(path, false);
+  const auto extended_positions = feedLoop(extend, 180, 299);
+  const auto extended = errorsOf(extended_positions);
+  const auto from_first = errorsOf(extended_positions, &first_positions);  // frames 180-209
+  ASSERT_FALSE(extended.empty());
+  ASSERT_GE(from_first.size(), 25u);
+  std::printf("mapping on: frames 180-299, first tracked %d, %zu tracked, max error %.3f m, over 180-209 %.4f m "
+              "(median) and %.4f m (max) from the first run's poses, keyframes %zu -> %zu\n",
+              extended.begin()->first, extended.size(), worst(extended), median(from_first), worst(from_first),
+              saved_keyframes,
+              extend.map().numActiveKeyFrames());
+  EXPECT_LE(extended.begin()->first, 181);
+  EXPECT_GE(extended.size(), 115u);
+  EXPECT_LT(median(from_first), 0.008);  // measured 0.0030
+  EXPECT_LT(worst(from_first), 0.03);     // 0.018: the first run's frames 191-196, between two keyframes
+  EXPECT_LT(worst(extended), worst(first_error) + 0.03);
+  EXPECT_GT(extend.map().numActiveKeyFrames(), saved_keyframes + 3);
+  std::set<uint64_t> ids;
+  for (const auto& kf : extend.map().allKeyFrames()) EXPECT_TRUE(ids.insert(kf->id()).second) << "keyframe id " << kf->id() << " twice";
+}
+
+TEST(SavedMap, RefusesACorruptTruncatedForeignOrMismatchedFile) {
+  const std::string built = builtVocabulary();
+  GEOYOLO_REQUIRE_VOCABULARY(built);
+  const std::string path = scratch("short.gymap");
+  {
+    system::SlamSystem slam(loopConfig(built), system::MappingMode::kLockstep);
+    EXPECT_THROW(slam.saveMap(path), Error) << "nothing to save before the first frame";
+    feedLoop(slam, 0, 30);
+    slam.saveMap(path);
+  }
+  const std::string good = test::readText(path);
+  ASSERT_GT(good.size(), 1000u);
+  auto expectRefused = [&](const std::string& bytes, const std::string& why, const std::string& what) {
+    const std::string bad = scratch("bad.gymap");
+    test::writeText(bad, bytes);
+    system::SlamSystem slam(loopConfig(built), system::MappingMode::kLockstep);
+    try {
+      slam.loadMap(bad, false);
+      ADD_FAILURE() << what << ": loaded";
+    } catch (const Error& e) {
+      const std::string msg = e.what();
+      EXPECT_NE(msg.find(bad), std::string::npos) << what << ": " << msg;
+      EXPECT_NE(msg.find(why), std::string::npos) << what << ": " << msg;
+    }
+    EXPECT_TRUE(slam.map().allKeyFrames().empty()) << what << ": the map was touched";
+  };
+  std::string flipped = good;
+  flipped[flipped.size() / 2] = static_cast<char>(flipped[flipped.size() / 2] ^ 0x10);
+  expectRefused(flipped, "checksum mismatch", "one bit flipped");
+  expectRefused(good.substr(0, good.size() - 100), "truncated", "truncated");
+  expectRefused(good + "x", "trailing", "a byte appended");
+  expectRefused("GYVOCAB\n" + good.substr(8), "not a GeoYOLO map file", "a vocabulary's magic");
+  std::string version = good;
+  version[8] = 9;
+  expectRefused(version, "version 9", "another format version");
+  expectRefused("", "not a GeoYOLO map file", "empty");
+
+  // Another camera: the saved features would not fit this run's.
+  system::SlamConfig other = loopConfig(built);
+  other.camera.fx += 5;
+  system::SlamSystem slam(other, system::MappingMode::kLockstep);
+  try {
+    slam.loadMap(path, false);
+    ADD_FAILURE() << "a map from another camera loaded";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("another camera"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(slam.loadMap(scratch("no_such.gymap"), false), Error);
+  // Without a vocabulary it loads, and says so.
+  system::SlamSystem plain(loopConfig(""), system::MappingMode::kLockstep);
+  EXPECT_NE(plain.loadMap(path, true).note.find("no vocabulary"), std::string::npos);
+  // Only into a system that has not started.
+  system::SlamSystem started(loopConfig(built), system::MappingMode::kLockstep);
+  feedLoop(started, 0, 5);
+  EXPECT_THROW(started.loadMap(path, false), Error);
+  system::SlamSystem split(loopConfig(built), system::MappingMode::kRemote);
+  EXPECT_THROW(split.loadMap(path, false), Error);
 }

@@ -9,6 +9,7 @@
 #include <random>
 #include <sstream>
 
+#include "geoyolo_slam/common/binary_io.h"
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/features/orb_extractor.h"
 #include "geoyolo_slam/io/atomic_file.h"
@@ -16,48 +17,12 @@
 namespace geoyolo::place {
 namespace {
 
+using binary::fnv1a;
+using binary::put;
+
 constexpr char kMagic[8] = {'G', 'Y', 'V', 'O', 'C', 'A', 'B', '\n'};
 constexpr uint32_t kVersion = 1;
 constexpr size_t kDescriptorBytes = 32;
-
-uint64_t fnv1a(const std::string& bytes) {
-  uint64_t h = 1469598103934665603ull;
-  for (unsigned char c : bytes) {
-    h ^= c;
-    h *= 1099511628211ull;
-  }
-  return h;
-}
-
-template <class T>
-void put(std::string& out, const T& v) {
-  out.append(reinterpret_cast<const char*>(&v), sizeof(T));
-}
-
-/// Reads a little-endian payload with bounds checks; errors name the file.
-class Reader {
- public:
-  Reader(const std::string& bytes, size_t pos, const std::string& path) : b_(bytes), pos_(pos), path_(path) {}
-  template <class T>
-  T get() {
-    if (pos_ + sizeof(T) > b_.size()) throw Error(path_ + ": vocabulary file is truncated");
-    T v;
-    std::memcpy(&v, b_.data() + pos_, sizeof(T));
-    pos_ += sizeof(T);
-    return v;
-  }
-  void bytes(uint8_t* out, size_t n) {
-    if (pos_ + n > b_.size()) throw Error(path_ + ": vocabulary file is truncated");
-    std::memcpy(out, b_.data() + pos_, n);
-    pos_ += n;
-  }
-  size_t pos() const { return pos_; }
-
- private:
-  const std::string& b_;
-  size_t pos_;
-  const std::string& path_;
-};
 
 /// The bitwise majority of a set of descriptors (ties give 0).
 void majority(const std::vector<const uint8_t*>& members, uint8_t* out) {
@@ -312,7 +277,7 @@ Vocabulary Vocabulary::load(const std::string& path) {
   const std::string bytes = ss.str();
   if (bytes.size() < sizeof(kMagic) || std::memcmp(bytes.data(), kMagic, sizeof(kMagic)) != 0)
     throw Error(path + ": not a GeoYOLO vocabulary file (scripts/geoyolo train-vocabulary writes one)");
-  Reader r(bytes, sizeof(kMagic), path);
+  binary::Reader r(bytes, sizeof(kMagic), path + ": vocabulary file");
   const uint32_t version = r.get<uint32_t>();
   if (version != kVersion)
     throw Error(path + ": vocabulary format version " + std::to_string(version) + ", this build reads " +
@@ -325,7 +290,7 @@ Vocabulary Vocabulary::load(const std::string& path) {
   std::memcpy(&stored, bytes.data() + r.pos() + size, sizeof(stored));
   if (stored != fnv1a(body)) throw Error(path + ": vocabulary checksum mismatch (the file is corrupt)");
 
-  Reader p(body, 0, path);
+  binary::Reader p(body, 0, path + ": vocabulary file");
   Vocabulary v;
   v.branching_ = p.get<int32_t>();
   v.levels_ = p.get<int32_t>();

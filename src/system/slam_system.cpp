@@ -8,6 +8,7 @@
 
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/io/atomic_file.h"
+#include "geoyolo_slam/mapping/map_file.h"
 
 namespace geoyolo::system {
 
@@ -18,6 +19,7 @@ SlamSystem::SlamSystem(const SlamConfig& config, MappingMode mode)
   if (!config_.vocabulary.empty()) {
     vocabulary = std::make_shared<const place::Vocabulary>(place::Vocabulary::load(config_.vocabulary));
     tracker_->setVocabulary(vocabulary);
+    vocabulary_checksum_ = vocabulary->checksum();
   } else if (!config_.vocabulary_note.empty()) {
     std::fprintf(stderr, "geoyolo: no place recognition: %s; relocalization tries the %d newest keyframes only\n",
                  config_.vocabulary_note.c_str(), config_.tracking.relocalization_candidates);
@@ -83,6 +85,46 @@ uint64_t SlamSystem::addKeyFrameMasks(double stamp, const detection::Segmentatio
     late_masks_.push_back(id);  // its points' beliefs go out with the next packet
   }
   return id;
+}
+
+size_t SlamSystem::saveMap(const std::string& path) {
+  mapping::MapSnapshot snapshot;
+  {
+    std::lock_guard<std::mutex> lock(map_.mutex());
+    snapshot = mapping::takeMapSnapshot(map_);
+  }
+  if (snapshot.keyframes.empty()) throw Error(path + ": no map to save (tracking never started one)");
+  return mapping::saveMapFile(path, mapping::mapFileHeader(config_.camera, tracker_->scales(), vocabulary_checksum_),
+                              snapshot);
+}
+
+SlamSystem::LoadedMap SlamSystem::loadMap(const std::string& path, bool localization_only) {
+  if (mode_ == MappingMode::kRemote) throw Error(path + ": loading a map needs lockstep or threaded mapping");
+  mapping::MapFile file = mapping::loadMapFile(path);
+  LoadedMap loaded;
+  loaded.note = mapping::checkMapFileCompatible(
+      file.header, mapping::mapFileHeader(config_.camera, tracker_->scales(), vocabulary_checksum_), path);
+  loaded.bytes = file.bytes;
+  loaded.points = file.snapshot.points.size();
+  {
+    std::lock_guard<std::mutex> lock(map_.mutex());
+    if (!map_.allKeyFrames().empty()) throw Error(path + ": a map can only be loaded before the first frame");
+    try {
+      mapping::loadMapSnapshot(file.snapshot, map_, camera_);
+    } catch (const Error& e) {
+      throw Error(path + ": " + e.what());
+    }
+    uint64_t last_point = 0;
+    for (const mapping::PointState& p : file.snapshot.points) last_point = std::max(last_point, p.id);
+    map_.continueIdsAfter(file.snapshot.newestKeyFrame(), last_point);
+    if (loop_detector_) {
+      for (const map::KeyFramePtr& kf : map_.keyframes()) loop_detector_->add(*kf);
+    }
+  }
+  // The map is not empty now: a failure here would leave it half adopted.
+  loaded.keyframes = tracker_->adoptLoadedMap();
+  tracker_->setLocalizationOnly(localization_only);
+  return loaded;
 }
 
 void SlamSystem::setRemoteMapping(RemoteSink sink, bool lockstep) {

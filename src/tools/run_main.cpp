@@ -69,7 +69,7 @@ void usage(FILE* out) {
                "                   [--mapping lockstep|threaded|replicated|replicated-threaded] [--masks none|oracle|yolo|DIR] [--model M.onnx]\n"
                "                   [--model-size S] [--dynamics off|semantic|geometry|full] [--dense] [--quiet]\n"
                "                   [--mode keyframes|every-frame] [--mask-delay FRAMES] [--detector-frames P]\n"
-               "                   [--blank A-B[,C-D...]]\n"
+               "                   [--blank A-B[,C-D...]] [--save-map FILE] [--load-map FILE [--localize-only]]\n"
                "\n"
                "Runs RGB-D SLAM over a TUM/Bonn folder or a TUM-layout rosbag and writes, in DIR (default ./out/run):\n"
                "  trajectory.txt           every tracked frame, TUM format, camera-to-world\n"
@@ -90,6 +90,11 @@ void usage(FILE* out) {
                "  --model-size S  the model's input size; left out, it is read from the ONNX file\n"
                "  --blank A-B  frames A to B (indices from 0, inclusive) become black with no depth, as if\n"
                "              the lens were covered: tracking is lost there and must relocalize after (frames.csv)\n"
+               "  --save-map FILE  the final map (keyframes, points with moving probabilities, covisibility,\n"
+               "              spanning tree) in a versioned binary file, written atomically (Ctrl-C too)\n"
+               "  --load-map FILE  start from a saved map (before the first frame; not with replicated mapping):\n"
+               "              tracking starts lost and relocalizes in it, then maps on into it\n"
+               "  --localize-only  with --load-map: no keyframe is added, the map stays as saved\n"
                "  --dynamics  moving-object handling (default: the config's, normally full)\n"
                "  --mode keyframes  the live graph's computation (default): tracking never waits, keyframes are\n"
                "              segmented and their masks reach tracking --mask-delay frames later (default 5,\n"
@@ -121,6 +126,8 @@ int main(int argc, char** argv) {
   int detector_frames = 0;  // 0: every keyframe answered mask_delay frames later
   bool quiet = false;
   bool dense_on = false;
+  std::string save_map, load_map;
+  bool localize_only = false;
   std::vector<std::pair<size_t, size_t>> blank;  // --blank: inclusive frame index ranges
   try {
     for (geoyolo::cli::Args args(argc, argv); args.next();) {
@@ -154,6 +161,12 @@ int main(int argc, char** argv) {
         detector_frames = std::stoi(args.value());
       } else if (a == "--blank") {
         blank = parseFrameRanges(args.value());
+      } else if (a == "--save-map") {
+        save_map = args.value();
+      } else if (a == "--load-map") {
+        load_map = args.value();
+      } else if (a == "--localize-only") {
+        localize_only = true;
       } else if (a == "--dense") {
         dense_on = true;
       } else if (a == "--quiet") {
@@ -179,6 +192,9 @@ int main(int argc, char** argv) {
       throw geoyolo::Error("--mode must be keyframes or every-frame");
     if (mask_delay < 0) throw geoyolo::Error("--mask-delay must be >= 0");
     if (detector_frames < 0) throw geoyolo::Error("--detector-frames must be >= 0");
+    if (localize_only && load_map.empty()) throw geoyolo::Error("--localize-only needs --load-map FILE");
+    if (!load_map.empty() && mapping.rfind("replicated", 0) == 0)
+      throw geoyolo::Error("--load-map works with --mapping lockstep or threaded");
     const bool realtime = timing_mode == "keyframes";
     geoyolo::system::SlamConfig config = geoyolo::system::loadSlamConfig(config_path);
     if (!dynamics_arg.empty()) config.tracking.dynamics_mode = geoyolo::tracking::parseDynamicsMode(dynamics_arg);
@@ -224,6 +240,17 @@ int main(int argc, char** argv) {
                       : mapping == "threaded" ? geoyolo::system::MappingMode::kThreaded
                                               : geoyolo::system::MappingMode::kRemote;
     geoyolo::system::SlamSystem slam(config, mode);
+    std::string map_loaded_json = "null";
+    if (!load_map.empty()) {
+      const auto l = slam.loadMap(load_map, localize_only);
+      std::printf("loaded map %s: %zu keyframes, %zu points, %zu bytes%s\n", load_map.c_str(), l.keyframes, l.points,
+                  l.bytes, localize_only ? " (localization only)" : "");
+      if (!l.note.empty()) std::fprintf(stderr, "geoyolo_run: warning: %s: %s\n", load_map.c_str(), l.note.c_str());
+      char buf[128];
+      std::snprintf(buf, sizeof(buf), "\", \"keyframes\": %zu, \"points\": %zu, \"bytes\": %zu, \"localize_only\": %s}",
+                    l.keyframes, l.points, l.bytes, localize_only ? "true" : "false");
+      map_loaded_json = "{\"file\": \"" + geoyolo::jsonEscape(load_map) + buf;
+    }
     std::unique_ptr<geoyolo::mapping::MappingServer> server;
     std::unique_ptr<geoyolo::mapping::MappingWorker> worker;
     if (mode == geoyolo::system::MappingMode::kRemote) {
@@ -431,6 +458,14 @@ int main(int argc, char** argv) {
     geoyolo::io::writeTumTrajectory((fs::path(out_dir) / "keyframe_trajectory.txt").string(), slam.keyframeTrajectory());
     geoyolo::io::writeTumTrajectory((fs::path(out_dir) / "online_trajectory.txt").string(), online);
     slam.writeMapPoints((fs::path(out_dir) / "map_points.ply").string());
+    std::string map_saved_json = "null";
+    if (!save_map.empty()) {
+      geoyolo::ScopedTimer t(&slam.timing(), "map.save");
+      const size_t bytes = slam.saveMap(save_map);
+      map_saved_json = "{\"file\": \"" + geoyolo::jsonEscape(save_map) + "\", \"bytes\": " + std::to_string(bytes) + "}";
+      std::printf("saved the map: %s (%zu keyframes, %.1f MB)\n", save_map.c_str(), slam.map().numActiveKeyFrames(),
+                  static_cast<double>(bytes) / 1e6);
+    }
     size_t dense_points = 0;
     if (dense) {
       geoyolo::ScopedTimer t(&slam.timing(), "dense.final_fuse_and_save");
@@ -519,7 +554,9 @@ int main(int argc, char** argv) {
     loops_json += "]";
     geoyolo::io::writeFileAtomically((fs::path(out_dir) / "run.json").string(),
                                      summary + ate_json + ", \"motion_states\": " + motion_json +
-                                         ", \"loops\": " + loops_json + "}\n");
+                                         ", \"loops\": " + loops_json + ", \"keyframes_made\": " +
+                                         std::to_string(keyframes) + ", \"map_loaded\": " + map_loaded_json +
+                                         ", \"map_saved\": " + map_saved_json + "}\n");
     for (const auto& l : loops) {
       std::printf("loop: keyframe %lu (%.3f) sees keyframe %lu (%.3f): %d inliers, correction %.3f m\n",
                   static_cast<unsigned long>(l.keyframe_id), l.keyframe_stamp,

@@ -145,6 +145,7 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
     if (ok) {
       ++relocalizations_;
       last_reloc_frame_ = f.id;
+      awaiting_loaded_map_ = false;
     }
   }
   const bool restart = !ok && restartDue() && (masks != nullptr || !params_.late_keyframe_masks);
@@ -270,6 +271,23 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
   total.stop();
   if (new_kf && sink_) sink_(new_kf);
   return result;
+}
+
+size_t Tracker::adoptLoadedMap() {
+  std::lock_guard<std::mutex> lock(map_.mutex());
+  if (state_ != TrackingState::kNotInitialized) throw Error("a saved map can only be loaded before the first frame");
+  std::vector<map::KeyFramePtr> keyframes = map_.keyframes();
+  if (keyframes.empty()) throw Error("the loaded map has no keyframe");
+  uint64_t last_frame = 0;
+  for (const map::KeyFramePtr& kf : map_.allKeyFrames()) last_frame = std::max(last_frame, kf->frameId());
+  next_frame_id_ = std::max(next_frame_id_, last_frame + 1);  // frame ids stay increasing across the runs
+  for (const map::KeyFramePtr& kf : keyframes) indexKeyFrame(*kf);
+  recent_keyframes_ = keyframes;
+  last_keyframe_ = keyframes.back();
+  map_keyframes_ = keyframes.size();
+  state_ = TrackingState::kLost;
+  awaiting_loaded_map_ = true;
+  return keyframes.size();
 }
 
 bool Tracker::startMap(map::Frame& f, bool after_loss) {
@@ -571,6 +589,7 @@ bool Tracker::relocalize(map::Frame& f) {
 }
 
 bool Tracker::needNewKeyFrame(const map::Frame& f, int inliers) const {
+  if (localization_only_) return false;
   const size_t n_kfs = std::min(map_.numActiveKeyFrames(), map_keyframes_);  // of the current map
   // Real-time mode: while a keyframe's masks are due, its new points are
   // provisional and cannot be tracked. They are not counted as the

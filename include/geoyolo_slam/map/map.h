@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <mutex>
 #include <set>
@@ -35,6 +36,13 @@ class Map {
   void setMapPointIds(uint64_t first, uint64_t stride) {
     next_mp_id_ = first;
     mp_id_stride_ = stride;
+  }
+
+  /// After loading a saved map: the next keyframe and point ids come after
+  /// every id in it (points keep the stride).
+  void continueIdsAfter(uint64_t keyframe_id, uint64_t map_point_id) {
+    next_kf_id_ = std::max(next_kf_id_, keyframe_id + 1);
+    next_mp_id_ = std::max(next_mp_id_, map_point_id + 1);
   }
 
   void addKeyFrame(const KeyFramePtr& kf);

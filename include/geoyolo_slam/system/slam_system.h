@@ -7,6 +7,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <string>
 #include <vector>
 
 #include "geoyolo_slam/camera/pinhole_camera.h"
@@ -92,6 +93,22 @@ class SlamSystem {
   /// Returns the number of points.
   size_t writeMapPoints(const std::string& path);
 
+  /// Saved maps (mapping/map_file.h). saveMap: the whole map, written
+  /// atomically; call after finish() (threaded mode) or between frames.
+  /// Returns the file's size in bytes.
+  size_t saveMap(const std::string& path);
+  struct LoadedMap {
+    size_t keyframes = 0, points = 0, bytes = 0;
+    std::string note;  ///< e.g. saved with another vocabulary ("" none)
+  };
+  /// Before the first frame: loads a saved map into this system's empty map
+  /// (lockstep or threaded mapping; the split graph does not load maps yet).
+  /// Tracking starts lost and relocalizes in it (Tracker::adoptLoadedMap);
+  /// `localization_only`: no keyframe is added to it. Throws geoyolo::Error
+  /// naming the file on a bad file or one saved with another camera or ORB
+  /// pyramid.
+  LoadedMap loadMap(const std::string& path, bool localization_only);
+
   TimingLog& timing() { return timing_; }
   const tracking::Tracker& tracker() const { return *tracker_; }
   /// Loops detected so far (lockstep and threaded local mapping, with a
@@ -115,6 +132,7 @@ class SlamSystem {
   std::vector<mapping::LoopEvent> loops_;  ///< map lock
   std::vector<mapping::LoopCorrectionStats> corrections_;  ///< map lock, one per loop when loop.correct
   std::vector<std::pair<uint64_t, uint64_t>> loop_edges_;
+  uint64_t vocabulary_checksum_ = 0;  ///< of the vocabulary in use, 0 none
   size_t frames_ = 0, last_keyframe_frame_ = 0;
   // kRemote
   void sendKeyFrame(const map::KeyFramePtr& kf);

@@ -165,6 +165,19 @@ class Tracker {
       std::function<void(uint64_t frame_id, const map::TrackedObject& object, const dynamics::ObjectDecision& d)>;
   void setMotionCheckObserver(MotionCheckObserver observer) { observer_ = std::move(observer); }
 
+  /// After a saved map was loaded into the (empty) map, before the first
+  /// frame: its keyframes become the relocalization candidates and enter the
+  /// keyframe database, and tracking starts lost. It waits to relocalize in
+  /// the saved map: no new map is started before (it would be anchored at
+  /// the saved map's origin, wherever the camera is). Returns the keyframes
+  /// adopted; throws geoyolo::Error when tracking has started or the map has
+  /// no keyframe.
+  size_t adoptLoadedMap();
+  /// Localization only: no keyframe is made and no map is started after a
+  /// loss; the map is left as it is.
+  void setLocalizationOnly(bool on) { localization_only_ = on; }
+  bool localizationOnly() const { return localization_only_; }
+
   TrackingState state() const { return state_; }
   const features::ScaleInfo& scales() const { return scales_; }
   const map::Frame& lastFrame() const { return last_; }
@@ -182,7 +195,8 @@ class Tracker {
   /// Lost long enough for a new map: the next frame with enough static
   /// features starts one (with real-time masks: a frame given its masks).
   bool restartDue() const {
-    return state_ == TrackingState::kLost && params_.restart_after_lost_frames > 0 &&
+    return state_ == TrackingState::kLost && params_.restart_after_lost_frames > 0 && !localization_only_ &&
+           !awaiting_loaded_map_ &&
            lost_in_row_ >= static_cast<size_t>(params_.restart_after_lost_frames);
   }
 
@@ -311,6 +325,8 @@ class Tracker {
   size_t frames_lost_ = 0, relocalizations_ = 0, restarts_ = 0;
   size_t lost_in_row_ = 0;
   size_t map_keyframes_ = 0;  ///< keyframes made in the current map (since its anchor)
+  bool localization_only_ = false;
+  bool awaiting_loaded_map_ = false;  ///< a loaded map, not relocalized in yet
 };
 
 }  // namespace geoyolo::tracking

@@ -20,7 +20,7 @@ find_package(octomap REQUIRED)
 
 add_message_files(FILES ObjectInstance.msg ObjectMasks.msg RunState.msg ObjectState.msg Keyframe.msg DenseKeyframe.msg
   MapUpdate.msg MapSnapshot.msg LoopEvent.msg)
-add_service_files(FILES GetMapSnapshot.srv)
+add_service_files(FILES GetMapSnapshot.srv SaveMap.srv)
 generate_messages(DEPENDENCIES std_msgs sensor_msgs geometry_msgs)
 
 catkin_package(

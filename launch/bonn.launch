@@ -22,6 +22,9 @@
   <arg name="segment_jpeg" default="false" doc="keyframe images to the detection node as JPEG (see slam.launch)"/>
   <arg name="link_delay_ms" default="0" doc="delay on the topics between camera and compute parts (see slam.launch)"/>
   <arg name="link_loss" default="0" doc="share of their messages lost, in [0, 1) (see slam.launch)"/>
+  <arg name="load_map" default="" doc="a saved map to start in (see slam.launch)"/>
+  <arg name="localize_only" default="false" doc="with load_map: no keyframe is added"/>
+  <arg name="save_map" default="" doc="save the map there at shutdown (see slam.launch)"/>
   <include file="$(find geoyolo_slam)/launch/slam.launch">
     <arg name="source" value="$(eval arg('bag') if arg('bag') else arg('dataset'))"/>
     <arg name="config" value="$(arg config)"/>
@@ -42,5 +45,8 @@
     <arg name="segment_jpeg" value="$(arg segment_jpeg)"/>
     <arg name="link_delay_ms" value="$(arg link_delay_ms)"/>
     <arg name="link_loss" value="$(arg link_loss)"/>
+    <arg name="load_map" value="$(arg load_map)"/>
+    <arg name="localize_only" value="$(arg localize_only)"/>
+    <arg name="save_map" value="$(arg save_map)"/>
   </include>
 </launch>

@@ -12,6 +12,9 @@
   <arg name="output_dir" default="" doc="trajectories and timing.csv are written here on shutdown"/>
   <arg name="rate" default="1.0" doc="playback speed in real-time mode"/>
   <arg name="max_frames" default="-1"/>
+  <arg name="load_map" default="" doc="a saved map (--save-map / save_map:=) to start in: tracking relocalizes in it"/>
+  <arg name="localize_only" default="false" doc="with load_map: no keyframe is added to the map"/>
+  <arg name="save_map" default="" doc="the map is saved there at shutdown (also: rosservice call .../save_map)"/>
   <arg name="nodelet" default="false" doc="run detection, SLAM and dense mapping as nodelets in one manager"/>
   <arg name="detection" default="false" doc="run the YOLOv8-seg detection node: dynamic objects handled"/>
   <arg name="model" default="$(optenv GEOYOLO_MODEL)" doc="YOLOv8-seg ONNX (e.g. ../shared/models/yolov8n-seg-320.onnx)"/>
@@ -104,6 +107,9 @@
     <param name="segment_jpeg" value="$(arg segment_jpeg)"/>
     <param name="output_dir" value="$(arg output_dir)"/>
     <param name="masks" value="$(arg masks)"/>
+    <param name="load_map" value="$(arg load_map)"/>
+    <param name="localize_only" value="$(arg localize_only)"/>
+    <param name="save_map" value="$(arg save_map)"/>
   </node>
   <!-- respawn: a local mapping node that dies is started again and carries on from the tracking node's map. -->
   <node if="$(eval arg('split_mapping') and not arg('nodelet') and arg('here_camera'))" pkg="geoyolo_slam" type="local_mapping_node"
@@ -123,6 +129,9 @@
       <param name="segment_jpeg" value="$(arg segment_jpeg)"/>
       <param name="output_dir" value="$(arg output_dir)"/>
       <param name="masks" value="$(arg masks)"/>
+      <param name="load_map" value="$(arg load_map)"/>
+      <param name="localize_only" value="$(arg localize_only)"/>
+      <param name="save_map" value="$(arg save_map)"/>
     </node>
     <node if="$(arg split_mapping)" pkg="nodelet" type="nodelet" name="geoyolo_local_mapping"
           args="load geoyolo_slam/LocalMappingNodelet geoyolo_manager" output="screen">

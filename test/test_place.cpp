@@ -549,6 +549,26 @@ TEST(SavedMap, ASecondRunRelocalizesInItAndGoesOnInTheSameFrame) {
   EXPECT_GT(extend.map().numActiveKeyFrames(), saved_keyframes + 3);
   std::set<uint64_t> ids;
   for (const auto& kf : extend.map().allKeyFrames()) EXPECT_TRUE(ids.insert(kf->id()).second) << "keyframe id " << kf->id() << " twice";
+
+  // The split graph: tracking loads the file into its replica, local mapping
+  // loads tracking's snapshot (as the local_mapping node does when the first
+  // keyframe does not follow its own), and the replicas stay equal.
+  system::SlamSystem split(loopConfig(built), system::MappingMode::kRemote);
+  const system::SlamConfig config = loopConfig(built);
+  mapping::MappingServer server(split.camera(), config.orb, config.mapping);
+  split.setRemoteMapping([&](const mapping::KeyFramePacket& p) { split.applyMapUpdate(server.process(p)); }, true);
+  split.loadMap(path, false);
+  server.load(split.mapSnapshot());
+  const auto split_error = errorsOf(feedLoop(split, 180, 299));
+  std::printf("split mapping on: %zu tracked, max error %.3f m, keyframes %zu\n", split_error.size(), worst(split_error),
+              split.map().numActiveKeyFrames());
+  EXPECT_GE(split_error.size(), 115u);
+  EXPECT_LT(worst(split_error), worst(first_error) + 0.03);
+  EXPECT_GT(split.map().numActiveKeyFrames(), saved_keyframes + 3);
+  {
+    std::lock_guard<std::mutex> a(split.map().mutex()), b(server.map().mutex());
+    EXPECT_EQ(mapping::replicaDifference(split.map(), server.map(), split.lastKeyFrameAnswered(), false), "");
+  }
 }
 
 TEST(SavedMap, RefusesACorruptTruncatedForeignOrMismatchedFile) {
@@ -606,6 +626,4 @@ TEST(SavedMap, RefusesACorruptTruncatedForeignOrMismatchedFile) {
   system::SlamSystem started(loopConfig(built), system::MappingMode::kLockstep);
   feedLoop(started, 0, 5);
   EXPECT_THROW(started.loadMap(path, false), Error);
-  system::SlamSystem split(loopConfig(built), system::MappingMode::kRemote);
-  EXPECT_THROW(split.loadMap(path, false), Error);
 }

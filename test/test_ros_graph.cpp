@@ -30,6 +30,8 @@
 #include <set>
 
 #include "geoyolo_slam/eval/trajectory_eval.h"
+#include "geoyolo_slam/mapping/map_file.h"
+#include <geoyolo_slam/SaveMap.h>
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/ros/sensor_conversions.h"
 #include "geoyolo_slam/ros/camera_info.h"
@@ -374,6 +376,29 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
   std::printf("ROS graph, %s, %s, %d frames: ATE RMSE %.4f m (bound %.3f)\n", live ? "live" : "lockstep",
               scenario.c_str(), frames, result.ate.rmse, max_ate);
   EXPECT_LT(result.ate.rmse, max_ate);
+  // "Save the map now" on the SLAM / tracking node: a file that loads, with
+  // the keyframes the graph made.
+  std::string save_map_service;
+  if (pnh.getParam("save_map_service", save_map_service) && !save_map_service.empty()) {
+    const std::string path = std::filesystem::temp_directory_path() / ("geoyolo_ros_map_" + std::to_string(::getpid()) + ".gymap");
+    geoyolo_slam::SaveMap save;
+    save.request.path = path;
+    ASSERT_TRUE(ros::service::waitForService(save_map_service, ros::Duration(5.0))) << save_map_service;
+    ASSERT_TRUE(ros::service::call(save_map_service, save));
+    ASSERT_TRUE(save.response.success) << save.response.message;
+    std::printf("save_map: %s\n", save.response.message.c_str());
+    const mapping::MapFile file = mapping::loadMapFile(path);
+    EXPECT_EQ(file.bytes, save.response.bytes);
+    EXPECT_GE(file.snapshot.keyframes.size(), 4u);
+    EXPECT_EQ(file.snapshot.points.size(), save.response.points);
+    EXPECT_GT(file.snapshot.points.size(), 500u);
+    geoyolo_slam::SaveMap nowhere;
+    nowhere.request.path = "/proc/no/such/dir/map.gymap";
+    ASSERT_TRUE(ros::service::call(save_map_service, nowhere));
+    EXPECT_FALSE(nowhere.response.success);
+    EXPECT_NE(nowhere.response.message.find("/proc/no/such/dir"), std::string::npos) << nowhere.response.message;
+    std::filesystem::remove(path);
+  }
   if (check_map_updates) {
     std::printf("tracking sent %zu keyframes, local mapping answered %zu (%zu point states)\n", sent_keyframes.size(),
                 answered_keyframes.size(), replica_points);

@@ -70,6 +70,25 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
   slam_ = std::make_unique<system::SlamSystem>(config_, mode == "lockstep" ? system::MappingMode::kLockstep
                                                         : remote_           ? system::MappingMode::kRemote
                                                                             : system::MappingMode::kThreaded);
+  std::string load_map;
+  bool localize_only = false;
+  pnh_.param<std::string>("load_map", load_map, "");
+  pnh_.param("localize_only", localize_only, false);
+  pnh_.param<std::string>("save_map", save_map_path_, "");
+  if (localize_only && load_map.empty()) throw Error("~localize_only needs ~load_map (a saved map to localize in)");
+  if (!save_map_path_.empty()) {  // checked now, not at shutdown
+    const std::string dir = std::filesystem::path(save_map_path_).parent_path().string();
+    io::ensureWritableDirectory(dir.empty() ? "." : dir);
+  }
+  if (!load_map.empty()) {
+    // Before the first frame: tracking starts lost and relocalizes in it. In
+    // the split graph the local_mapping node loads tracking's replica when
+    // the first new keyframe reaches it (geoyolo/tracking/map_snapshot).
+    const auto loaded = slam_->loadMap(load_map, localize_only);
+    ROS_INFO("geoyolo: loaded the map %s: %zu keyframes, %zu points, %.1f MB%s", load_map.c_str(), loaded.keyframes,
+             loaded.points, loaded.bytes / 1e6, localize_only ? "; localization only (no keyframe is added)" : "");
+    if (!loaded.note.empty()) ROS_WARN("geoyolo: %s: %s", load_map.c_str(), loaded.note.c_str());
+  }
   pipeline_ = std::make_unique<system::FramePipeline>(*slam_, pipeline);
   pipeline_->setKeyframeSink([this](const system::KeyframeOutput& k) {
     if (k.masks_missing) ROS_WARN_THROTTLE(5.0, "geoyolo: no masks for keyframe %.6f: published without them", k.stamp);
@@ -126,6 +145,7 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
     loop_pub_ = nh_.advertise<geoyolo_slam::LoopEvent>("geoyolo/loops", 10, true);
     loop_marker_pub_ = nh_.advertise<visualization_msgs::Marker>("geoyolo/loop_markers", 1, true);
   }
+  save_map_srv_ = pnh_.advertiseService("save_map", &SlamRos::onSaveMap, this);
   path_.header.frame_id = map_frame_;
 
   // Small queues: frames that arrive while tracking is busy are dropped, as a
@@ -350,6 +370,34 @@ void SlamRos::releaseHeldAck(bool lost) {
     ack_pub_.publish(held_ack_);
     held_ack_keyframe_ = 0;
   }
+}
+
+bool SlamRos::onSaveMap(geoyolo_slam::SaveMap::Request& req, geoyolo_slam::SaveMap::Response& res) {
+  const std::string path = req.path.empty() ? save_map_path_ : req.path;
+  res.success = false;
+  if (path.empty()) {
+    res.message = "no path given and ~save_map is not set";
+    return true;
+  }
+  try {
+    const ros::WallTime t0 = ros::WallTime::now();
+    res.bytes = slam_->saveMap(path);
+    {
+      std::lock_guard<std::mutex> lock(slam_->map().mutex());
+      res.keyframes = static_cast<uint32_t>(slam_->map().numActiveKeyFrames());
+      res.points = static_cast<uint32_t>(slam_->map().mapPoints().size());
+    }
+    res.success = true;
+    char buf[256];
+    std::snprintf(buf, sizeof(buf), "%u keyframes, %u points, %.1f MB in %.0f ms", res.keyframes, res.points,
+                  res.bytes / 1e6, (ros::WallTime::now() - t0).toSec() * 1e3);
+    res.message = path + ": " + buf;
+    ROS_INFO("geoyolo: saved the map %s", res.message.c_str());
+  } catch (const std::exception& e) {
+    res.message = e.what();
+    ROS_ERROR("geoyolo: the map was not saved: %s", e.what());
+  }
+  return true;
 }
 
 bool SlamRos::onSnapshotRequest(geoyolo_slam::GetMapSnapshot::Request& req, geoyolo_slam::GetMapSnapshot::Response& res) {
@@ -640,6 +688,14 @@ void SlamRos::writeOutputs() {
                            "came back%s\n",
                    detection_feed_.losses, detection_feed_.returns,
                    detection_feed_.gone.empty() ? "" : (" (" + detection_feed_.gone + " gone)").c_str());
+    }
+  }
+  if (!save_map_path_.empty()) {
+    try {
+      const size_t bytes = slam_->saveMap(save_map_path_);
+      std::fprintf(stderr, "geoyolo: map saved to %s (%.1f MB)\n", save_map_path_.c_str(), bytes / 1e6);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "geoyolo: the map was not saved: %s\n", e.what());
     }
   }
   if (output_dir_.empty()) return;

@@ -99,7 +99,6 @@ size_t SlamSystem::saveMap(const std::string& path) {
 }
 
 SlamSystem::LoadedMap SlamSystem::loadMap(const std::string& path, bool localization_only) {
-  if (mode_ == MappingMode::kRemote) throw Error(path + ": loading a map needs lockstep or threaded mapping");
   mapping::MapFile file = mapping::loadMapFile(path);
   LoadedMap loaded;
   loaded.note = mapping::checkMapFileCompatible(
@@ -124,6 +123,13 @@ SlamSystem::LoadedMap SlamSystem::loadMap(const std::string& path, bool localiza
   // The map is not empty now: a failure here would leave it half adopted.
   loaded.keyframes = tracker_->adoptLoadedMap();
   tracker_->setLocalizationOnly(localization_only);
+  if (mode_ == MappingMode::kRemote) {
+    // Local mapping has none of it: it loads mapSnapshot() (the
+    // local_mapping node does when the first keyframe does not follow the
+    // ones it knows), and nothing in it waits for an answer.
+    last_sent_ = std::max(last_sent_.load(), file.snapshot.newestKeyFrame());
+    noteAnswer(file.snapshot.newestKeyFrame());
+  }
   return loaded;
 }
 

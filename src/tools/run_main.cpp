@@ -92,7 +92,7 @@ void usage(FILE* out) {
                "              the lens were covered: tracking is lost there and must relocalize after (frames.csv)\n"
                "  --save-map FILE  the final map (keyframes, points with moving probabilities, covisibility,\n"
                "              spanning tree) in a versioned binary file, written atomically (Ctrl-C too)\n"
-               "  --load-map FILE  start from a saved map (before the first frame; not with replicated mapping):\n"
+               "  --load-map FILE  start from a saved map (every --mapping mode):\n"
                "              tracking starts lost and relocalizes in it, then maps on into it\n"
                "  --localize-only  with --load-map: no keyframe is added, the map stays as saved\n"
                "  --dynamics  moving-object handling (default: the config's, normally full)\n"
@@ -193,8 +193,6 @@ int main(int argc, char** argv) {
     if (mask_delay < 0) throw geoyolo::Error("--mask-delay must be >= 0");
     if (detector_frames < 0) throw geoyolo::Error("--detector-frames must be >= 0");
     if (localize_only && load_map.empty()) throw geoyolo::Error("--localize-only needs --load-map FILE");
-    if (!load_map.empty() && mapping.rfind("replicated", 0) == 0)
-      throw geoyolo::Error("--load-map works with --mapping lockstep or threaded");
     const bool realtime = timing_mode == "keyframes";
     geoyolo::system::SlamConfig config = geoyolo::system::loadSlamConfig(config_path);
     if (!dynamics_arg.empty()) config.tracking.dynamics_mode = geoyolo::tracking::parseDynamicsMode(dynamics_arg);
@@ -240,17 +238,6 @@ int main(int argc, char** argv) {
                       : mapping == "threaded" ? geoyolo::system::MappingMode::kThreaded
                                               : geoyolo::system::MappingMode::kRemote;
     geoyolo::system::SlamSystem slam(config, mode);
-    std::string map_loaded_json = "null";
-    if (!load_map.empty()) {
-      const auto l = slam.loadMap(load_map, localize_only);
-      std::printf("loaded map %s: %zu keyframes, %zu points, %zu bytes%s\n", load_map.c_str(), l.keyframes, l.points,
-                  l.bytes, localize_only ? " (localization only)" : "");
-      if (!l.note.empty()) std::fprintf(stderr, "geoyolo_run: warning: %s: %s\n", load_map.c_str(), l.note.c_str());
-      char buf[128];
-      std::snprintf(buf, sizeof(buf), "\", \"keyframes\": %zu, \"points\": %zu, \"bytes\": %zu, \"localize_only\": %s}",
-                    l.keyframes, l.points, l.bytes, localize_only ? "true" : "false");
-      map_loaded_json = "{\"file\": \"" + geoyolo::jsonEscape(load_map) + buf;
-    }
     std::unique_ptr<geoyolo::mapping::MappingServer> server;
     std::unique_ptr<geoyolo::mapping::MappingWorker> worker;
     if (mode == geoyolo::system::MappingMode::kRemote) {
@@ -269,6 +256,18 @@ int main(int argc, char** argv) {
             *server, [&slam](const geoyolo::mapping::MapUpdatePacket& u) { slam.applyMapUpdate(u); });
         slam.setRemoteMapping([&](const geoyolo::mapping::KeyFramePacket& p) { worker->submit(p); }, false);
       }
+    }
+    std::string map_loaded_json = "null";
+    if (!load_map.empty()) {
+      const auto l = slam.loadMap(load_map, localize_only);
+      std::printf("loaded map %s: %zu keyframes, %zu points, %zu bytes%s\n", load_map.c_str(), l.keyframes, l.points,
+                  l.bytes, localize_only ? " (localization only)" : "");
+      if (!l.note.empty()) std::fprintf(stderr, "geoyolo_run: warning: %s: %s\n", load_map.c_str(), l.note.c_str());
+      char buf[128];
+      std::snprintf(buf, sizeof(buf), "\", \"keyframes\": %zu, \"points\": %zu, \"bytes\": %zu, \"localize_only\": %s}",
+                    l.keyframes, l.points, l.bytes, localize_only ? "true" : "false");
+      map_loaded_json = "{\"file\": \"" + geoyolo::jsonEscape(load_map) + buf;
+      if (server) server->load(slam.mapSnapshot());  // split mapping: local mapping's replica too
     }
     std::unique_ptr<geoyolo::dense::DenseMapper> dense;
     if (dense_on) {

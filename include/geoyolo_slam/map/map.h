@@ -39,10 +39,10 @@ class Map {
   }
 
   /// After loading a saved map: the next keyframe and point ids come after
-  /// every id in it (points keep the stride).
+  /// every id in it (points keep their sequence: first + k * stride).
   void continueIdsAfter(uint64_t keyframe_id, uint64_t map_point_id) {
     next_kf_id_ = std::max(next_kf_id_, keyframe_id + 1);
-    next_mp_id_ = std::max(next_mp_id_, map_point_id + 1);
+    if (next_mp_id_ <= map_point_id) next_mp_id_ += ((map_point_id - next_mp_id_) / mp_id_stride_ + 1) * mp_id_stride_;
   }
 
   void addKeyFrame(const KeyFramePtr& kf);

@@ -13,6 +13,7 @@
 #include <tf2_ros/transform_broadcaster.h>
 #include <geoyolo_slam/DenseKeyframe.h>
 #include <geoyolo_slam/GetMapSnapshot.h>
+#include <geoyolo_slam/SaveMap.h>
 #include <geoyolo_slam/MapUpdate.h>
 #include <geoyolo_slam/ObjectMasks.h>
 #include <std_msgs/Header.h>
@@ -76,12 +77,15 @@ class SlamRos {
   ros::Publisher remote_keyframe_pub_, diagnostics_pub_;
   ros::Subscriber map_update_sub_;
   ros::ServiceServer snapshot_srv_;
+  ros::ServiceServer save_map_srv_;
+  std::string save_map_path_;  ///< ~save_map: written at shutdown (and by the service's default)
   ros::WallTimer health_timer_;
   system::SlamSystem::RemoteMappingHealth reported_health_;
   std::mutex remote_mutex_;
   std_msgs::Header held_ack_;
   uint64_t held_ack_keyframe_ = 0;
   bool onSnapshotRequest(geoyolo_slam::GetMapSnapshot::Request& req, geoyolo_slam::GetMapSnapshot::Response& res);
+  bool onSaveMap(geoyolo_slam::SaveMap::Request& req, geoyolo_slam::SaveMap::Response& res);
   void checkMappingHealth();
   void releaseHeldAck(bool lost);
   std::string healthSummary(const system::SlamSystem::RemoteMappingHealth& h) const;

@@ -101,8 +101,9 @@ class SlamSystem {
     size_t keyframes = 0, points = 0, bytes = 0;
     std::string note;  ///< e.g. saved with another vocabulary ("" none)
   };
-  /// Before the first frame: loads a saved map into this system's empty map
-  /// (lockstep or threaded mapping; the split graph does not load maps yet).
+  /// Before the first frame: loads a saved map into this system's empty map.
+  /// kRemote: into tracking's replica; local mapping then loads
+  /// mapSnapshot() (MappingServer::load), as a restarted one does.
   /// Tracking starts lost and relocalizes in it (Tracker::adoptLoadedMap);
   /// `localization_only`: no keyframe is added to it. Throws geoyolo::Error
   /// naming the file on a bad file or one saved with another camera or ORB

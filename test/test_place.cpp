@@ -18,6 +18,7 @@
 #include <unordered_set>
 
 #include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/eval/trajectory_eval.h"
 #include "geoyolo_slam/features/orb_extractor.h"
 #include "geoyolo_slam/io/tum_dataset.h"
 #include "geoyolo_slam/mapping/map_file.h"
@@ -626,4 +627,29 @@ TEST(SavedMap, RefusesACorruptTruncatedForeignOrMismatchedFile) {
   system::SlamSystem started(loopConfig(built), system::MappingMode::kLockstep);
   feedLoop(started, 0, 5);
   EXPECT_THROW(started.loadMap(path, false), Error);
+}
+
+TEST(LoopCorrection, ClosingTheTurnLowersTheTrajectoryError) {
+  // sitting_loop, frames 0-449: the revisit of the start is seen from frame
+  // ~400 on. The same run with and without the correction; ATE of every
+  // frame (SE(3) alignment) against the truth.
+  const std::string built = builtVocabulary();
+  GEOYOLO_REQUIRE_VOCABULARY(built);
+  const RenderedFrames& r = sittingLoop();
+  io::Trajectory truth;
+  for (const auto& [i, T] : r.truth) truth.push_back({1700000000.0 + i / 30.0, T});
+  auto run = [&](bool correct, size_t& loops) {
+    system::SlamConfig config = loopConfig(built);
+    config.loop.correct = correct;
+    system::SlamSystem slam(config, system::MappingMode::kLockstep);
+    feedLoop(slam, 0, 449);
+    loops = slam.loops().size();
+    return eval::evaluateTrajectory(truth, slam.frameTrajectory(), {}).ate.rmse;
+  };
+  size_t loops_on = 0, loops_off = 0;
+  const double on = run(true, loops_on), off = run(false, loops_off);
+  std::printf("sitting_loop 450 frames: ATE %.4f m with the loop corrected (%zu loops), %.4f m without (%zu loops)\n",
+              on, loops_on, off, loops_off);
+  ASSERT_GE(loops_on, 1u);
+  EXPECT_LT(on, 0.7 * off);  // measured 0.0159 against 0.0313 m
 }

@@ -9,7 +9,6 @@
 #include "geoyolo_slam/features/orb_extractor.h"
 #include "geoyolo_slam/map/frame.h"
 #include "geoyolo_slam/matching/orb_matcher.h"
-#include "geoyolo_slam/optimization/pose_optimizer.h"
 
 namespace geoyolo::mapping {
 
@@ -166,6 +165,48 @@ std::optional<LoopEvent> LoopDetector::process(const map::KeyFramePtr& kf, const
   return std::nullopt;
 }
 
+bool LoopDetector::fits(const features::FeatureSet& features, size_t i, const Eigen::Vector3d& X,
+                        const Eigen::Isometry3d& T_cw) const {
+  const Eigen::Vector3d q = T_cw * X;
+  if (q.z() <= 0 || !features.hasDepth(i)) return false;
+  const Eigen::Vector2d uv = cam_.project(q);
+  const double du = uv.x() - features.points[i].x, dv = uv.y() - features.points[i].y;
+  const double sigma2 = scales_.sigma2[static_cast<size_t>(features.keypoints[i].octave)];
+  const double z = features.depth[i];
+  return du * du + dv * dv <= kChi2TwoDof * sigma2 && std::abs(q.z() - z) <= 0.04 + 0.01 * z * z;
+}
+
+int LoopDetector::refitRigid(map::Frame& f) const {
+  // The pose from the matches' 3D-3D pairs (the features' depths against
+  // the points), not from their reprojections alone: across a wall 2-3 m
+  // away a sideways shift and a turn reproject alike, and the virtual
+  // stereo residual hardly tells them apart. On sitting_loop the
+  // reprojection refinement had moved a loop pose 4-6 cm from the truth
+  // that the 3D-3D fit held to 7 mm.
+  std::vector<Eigen::Vector3d> P, X;
+  std::vector<size_t> feature, in;
+  for (size_t i = 0; i < f.size(); ++i) {
+    if (!f.map_points[i] || !f.features.hasDepth(i)) continue;
+    feature.push_back(i);
+    P.push_back(cam_.backProject(f.features.points[i].x, f.features.points[i].y, f.features.depth[i]));
+    X.push_back(f.map_points[i]->position());
+  }
+  for (int round = 0; round < 3; ++round) {
+    in.clear();
+    for (size_t k = 0; k < feature.size(); ++k) {
+      if (fits(f.features, feature[k], X[k], f.T_cw)) in.push_back(k);
+    }
+    if (in.size() < 3) break;
+    f.T_cw = fitRigid(X, P, in.data(), in.size());
+  }
+  int inliers = 0;
+  for (size_t i = 0; i < f.size(); ++i) {
+    f.outlier[i] = f.map_points[i] && !(f.features.hasDepth(i) && fits(f.features, i, f.map_points[i]->position(), f.T_cw));
+    inliers += f.map_points[i] && !f.outlier[i];
+  }
+  return inliers;
+}
+
 int LoopDetector::guidedSearch(map::Frame& f, const std::vector<map::MapPointPtr>& points) const {
   std::unordered_set<const map::MapPoint*> have;
   for (const auto& mp : f.map_points) {
@@ -180,10 +221,7 @@ int LoopDetector::guidedSearch(map::Frame& f, const std::vector<map::MapPointPtr
     projected.push_back(std::move(p));
   }
   matching::searchLocalPoints(f, projected, kGuidedRadiusPx, scales_);
-  optimization::optimizePose(f, cam_, scales_);
-  int inliers = 0;
-  for (size_t i = 0; i < f.size(); ++i) inliers += f.map_points[i] && !f.outlier[i];
-  return inliers;
+  return refitRigid(f);
 }
 
 std::optional<LoopEvent> LoopDetector::verify(const map::KeyFramePtr& kf, const map::KeyFramePtr& candidate) {
@@ -245,16 +283,7 @@ std::optional<LoopEvent> LoopDetector::verify(const map::KeyFramePtr& kf, const 
     P[k] = cam_.backProject(fa.points[i].x, fa.points[i].y, fa.depth[i]);
     X[k] = matches[k].second->position();
   }
-  auto inlier = [&](const Eigen::Isometry3d& T, size_t k) {
-    const Eigen::Vector3d q = T * X[k];
-    if (q.z() <= 0) return false;
-    const size_t i = matches[k].first;
-    const Eigen::Vector2d uv = cam_.project(q);
-    const double du = uv.x() - fa.points[i].x, dv = uv.y() - fa.points[i].y;
-    const double sigma2 = scales_.sigma2[static_cast<size_t>(fa.keypoints[i].octave)];
-    const double z = fa.depth[i];
-    return du * du + dv * dv <= kChi2TwoDof * sigma2 && std::abs(q.z() - z) <= 0.04 + 0.01 * z * z;
-  };
+  auto inlier = [&](const Eigen::Isometry3d& T, size_t k) { return fits(fa, matches[k].first, X[k], T); };
   const size_t n = matches.size();
   size_t best_inliers = 0;
   Eigen::Isometry3d best_T = Eigen::Isometry3d::Identity();
@@ -279,7 +308,8 @@ std::optional<LoopEvent> LoopDetector::verify(const map::KeyFramePtr& kf, const 
   }
   best_T = fitRigid(X, P, in.data(), in.size());
 
-  // Refinement on the reprojections, then the guided search by projection.
+  // The RANSAC inliers, then the guided search by projection (both fitted
+  // on the 3D-3D pairs: refitRigid).
   map::Frame f;
   f.id = kf->frameId();
   f.features = fa;
@@ -287,7 +317,7 @@ std::optional<LoopEvent> LoopDetector::verify(const map::KeyFramePtr& kf, const 
   f.outlier.assign(fa.size(), 0);
   for (size_t k : in) f.map_points[matches[k].first] = matches[k].second;
   f.T_cw = best_T;
-  optimization::optimizePose(f, cam_, scales_);
+  refitRigid(f);
   for (size_t i = 0; i < f.size(); ++i) {
     if (f.outlier[i]) f.map_points[i].reset(), f.outlier[i] = 0;
   }

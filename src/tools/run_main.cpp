@@ -533,12 +533,16 @@ int main(int argc, char** argv) {
     std::string loops_json = "[";
     for (size_t k = 0; k < loops.size(); ++k) {
       const auto& l = loops[k];
-      char buf[640];
+      char buf[900];
       int len = std::snprintf(buf, sizeof(buf),
                               "%s{\"keyframe_stamp\": %.6f, \"candidate_stamp\": %.6f, \"score\": %.4f, "
-                              "\"matches\": %d, \"ransac_inliers\": %d, \"inliers\": %d, \"correction_m\": %.4f",
+                              "\"matches\": %d, \"ransac_inliers\": %d, \"inliers\": %d, \"correction_m\": %.4f, "
+                              "\"camera_before\": [%.4f, %.4f, %.4f], \"camera_loop\": [%.4f, %.4f, %.4f]",
                               loops_json.size() > 1 ? ", " : "", l.keyframe_stamp, l.candidate_stamp, l.score,
-                              l.matches, l.ransac_inliers, l.inliers, l.correctionMetres());
+                              l.matches, l.ransac_inliers, l.inliers, l.correctionMetres(),
+                              l.T_cw_before.inverse().translation().x(), l.T_cw_before.inverse().translation().y(),
+                              l.T_cw_before.inverse().translation().z(), l.T_cw_loop.inverse().translation().x(),
+                              l.T_cw_loop.inverse().translation().y(), l.T_cw_loop.inverse().translation().z());
       if (!server && k < slam.loopCorrections().size()) {
         const auto& c = slam.loopCorrections()[k];
         std::snprintf(buf + len, sizeof(buf) - static_cast<size_t>(len),

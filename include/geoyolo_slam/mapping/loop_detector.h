@@ -101,6 +101,12 @@ class LoopDetector {
   /// Projects `points` into f at f.T_cw, matches the unmatched features
   /// and refines the pose; returns the inliers.
   int guidedSearch(map::Frame& f, const std::vector<map::MapPointPtr>& points) const;
+  /// Whether feature i (with depth) and point X agree at T_cw: reprojection
+  /// within chi2 (2 dof) and depth within 4 cm + 1 % of z^2.
+  bool fits(const features::FeatureSet& features, size_t i, const Eigen::Vector3d& X, const Eigen::Isometry3d& T_cw) const;
+  /// f.T_cw refitted to its matches' 3D-3D pairs (3 gated rounds); marks
+  /// the matches that do not fit as outliers; returns the inliers.
+  int refitRigid(map::Frame& f) const;
   std::optional<LoopEvent> verify(const map::KeyFramePtr& kf, const map::KeyFramePtr& candidate);
 
   std::shared_ptr<const place::Vocabulary> vocabulary_;

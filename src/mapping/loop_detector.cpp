@@ -150,12 +150,23 @@ std::optional<LoopEvent> LoopDetector::process(const map::KeyFramePtr& kf, const
     groups.emplace_back(std::move(group), count);
   }
   groups_ = std::move(groups);
+  const size_t first_record = candidates_.size();
+  for (const map::KeyFramePtr& c : kept) {
+    const bool is_enough = std::find(enough.begin(), enough.end(), c) != enough.end();
+    candidates_.push_back({kf->stamp(), c->stamp(), is_enough ? CandidateRecord::kConsistent : CandidateRecord::kDatabase});
+  }
+  auto recordVerified = [&](const map::KeyFramePtr& c) {
+    for (size_t k = first_record; k < candidates_.size(); ++k) {
+      if (candidates_[k].candidate_stamp == c->stamp()) candidates_[k].stage = CandidateRecord::kVerified;
+    }
+  };
 
   // 3. Geometric verification, best group first.
   for (const map::KeyFramePtr& c : enough) {
     ++consistent_candidates_;
     std::optional<LoopEvent> event = verify(kf, c);
     if (!event) continue;
+    recordVerified(c);
     event->score = score_of.count(c->id()) ? score_of[c->id()] : 0.0;
     ++loops_;
     last_loop_keyframe_ = kf->id();

@@ -78,6 +78,8 @@ void usage(FILE* out) {
                "  map_points.ply           sparse map: x, y, z, moving_probability, observations\n"
                "  timing.csv               ms per stage (median, p90, ...)\n"
                "  frames.csv               per frame: tracking state, features, features left out, inliers\n"
+               "  loop_candidates.csv      with loop detection: each keyframe's loop candidates and how far they went\n"
+               "                           (database, consistent, verified); scripts/loop_candidates.py scores them\n"
                "  run.json                 frames, tracked, lost, keyframes, ATE when groundtruth exists\n"
                "  --mapping lockstep  local mapping after each keyframe, deterministic (default)\n"
                "  --mapping threaded  local mapping in its own thread (real-time behaviour)\n"
@@ -474,6 +476,16 @@ int main(int argc, char** argv) {
     }
     geoyolo::io::writeFileAtomically((fs::path(out_dir) / "timing.csv").string(), slam.timing().csv());
     geoyolo::io::writeFileAtomically((fs::path(out_dir) / "frames.csv").string(), frames_csv);
+    if (const geoyolo::mapping::LoopDetector* loops = slam.loopDetector()) {
+      std::string csv = "keyframe_stamp,candidate_stamp,stage\n";
+      static const char* const kStage[] = {"database", "consistent", "verified"};
+      for (const auto& c : loops->candidates()) {
+        char row[96];
+        std::snprintf(row, sizeof(row), "%.6f,%.6f,%s\n", c.keyframe_stamp, c.candidate_stamp, kStage[c.stage]);
+        csv += row;
+      }
+      geoyolo::io::writeFileAtomically((fs::path(out_dir) / "loop_candidates.csv").string(), csv);
+    }
     if (!motion_log_path.empty()) geoyolo::io::writeFileAtomically(motion_log_path, motion_log);
 
     std::string ate_json = "null";

@@ -92,6 +92,15 @@ class LoopDetector {
   size_t consistentCandidates() const { return consistent_candidates_; }
   size_t loopsDetected() const { return loops_; }
 
+  /// Every candidate the database gave (the best of each kept group), and
+  /// how far it went: for precision / recall against the ground truth
+  /// (scripts/loop_candidates.py). One record per candidate per keyframe.
+  struct CandidateRecord {
+    double keyframe_stamp = 0, candidate_stamp = 0;
+    enum Stage : uint8_t { kDatabase = 0, kConsistent = 1, kVerified = 2 } stage = kDatabase;
+  };
+  const std::vector<CandidateRecord>& candidates() const { return candidates_; }
+
  private:
   struct Indexed {
     place::BowVector bow;
@@ -122,6 +131,7 @@ class LoopDetector {
   uint64_t last_loop_keyframe_ = 0;
   size_t keyframes_seen_ = 0;
   size_t consistent_candidates_ = 0, loops_ = 0;
+  std::vector<CandidateRecord> candidates_;
   uint32_t rng_;
 };
 

@@ -4,7 +4,6 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
-#include <fstream>
 #include <sstream>
 
 #include "geoyolo_slam/common/binary_io.h"
@@ -284,38 +283,16 @@ MapFileHeader mapFileHeader(const camera::CameraConfig& camera, const features::
 }
 
 size_t saveMapFile(const std::string& path, const MapFileHeader& header, const MapSnapshot& snapshot) {
-  const std::string body = payloadOf(header, snapshot);
-  std::string file(kMagic, sizeof(kMagic));
-  put(file, kMapFileVersion);
-  put(file, static_cast<uint64_t>(body.size()));
-  file += body;
-  put(file, binary::fnv1a(body));
+  const std::string file = binary::framed(kMagic, kMapFileVersion, payloadOf(header, snapshot));
   io::writeFileAtomically(path, file);
   return file.size();
 }
 
 MapFile loadMapFile(const std::string& path) {
-  std::ifstream stream(path, std::ios::binary);
-  if (!stream) throw Error(path + ": cannot open the map file");
-  std::stringstream ss;
-  ss << stream.rdbuf();
-  const std::string bytes = ss.str();
-  if (bytes.size() < sizeof(kMagic) || std::memcmp(bytes.data(), kMagic, sizeof(kMagic)) != 0)
-    throw Error(path + ": not a GeoYOLO map file (`scripts/geoyolo run ... --save-map FILE` writes one)");
-  binary::Reader r(bytes, sizeof(kMagic), path + ": map file");
-  const uint32_t version = r.get<uint32_t>();
-  if (version != kMapFileVersion)
-    throw Error(path + ": map format version " + std::to_string(version) + ", this build reads " +
-                std::to_string(kMapFileVersion));
-  const uint64_t size = r.get<uint64_t>();
-  if (size > bytes.size() || r.pos() + size + sizeof(uint64_t) != bytes.size())
-    throw Error(path + ": map file is truncated or has trailing bytes");
-  const std::string body = bytes.substr(r.pos(), size);
-  uint64_t stored;
-  std::memcpy(&stored, bytes.data() + r.pos() + size, sizeof(stored));
-  if (stored != binary::fnv1a(body)) throw Error(path + ": map file checksum mismatch (the file is corrupt)");
+  const std::string body =
+      binary::readFramed(path, kMagic, kMapFileVersion, "map", "`scripts/geoyolo run ... --save-map FILE`");
   MapFile m;
-  m.bytes = bytes.size();
+  m.bytes = body.size() + sizeof(kMagic) + sizeof(uint32_t) + 2 * sizeof(uint64_t);
   binary::Reader in(body, 0, path + ": map file");
   try {
     m.header = getHeader(in);

@@ -5,9 +5,7 @@
 #include <array>
 #include <cmath>
 #include <cstring>
-#include <fstream>
 #include <random>
-#include <sstream>
 
 #include "geoyolo_slam/common/binary_io.h"
 #include "geoyolo_slam/common/error.h"
@@ -260,36 +258,11 @@ void Vocabulary::computeChecksum() { checksum_ = fnv1a(payload()); }
 
 void Vocabulary::save(const std::string& path) const {
   if (nodes_.empty()) throw Error("vocabulary: nothing to save (not trained or loaded)");
-  const std::string body = payload();
-  std::string file(kMagic, sizeof(kMagic));
-  put(file, kVersion);
-  put(file, static_cast<uint64_t>(body.size()));
-  file += body;
-  put(file, fnv1a(body));
-  io::writeFileAtomically(path, file);
+  io::writeFileAtomically(path, binary::framed(kMagic, kVersion, payload()));
 }
 
 Vocabulary Vocabulary::load(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error(path + ": cannot open the vocabulary file");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  const std::string bytes = ss.str();
-  if (bytes.size() < sizeof(kMagic) || std::memcmp(bytes.data(), kMagic, sizeof(kMagic)) != 0)
-    throw Error(path + ": not a GeoYOLO vocabulary file (scripts/geoyolo train-vocabulary writes one)");
-  binary::Reader r(bytes, sizeof(kMagic), path + ": vocabulary file");
-  const uint32_t version = r.get<uint32_t>();
-  if (version != kVersion)
-    throw Error(path + ": vocabulary format version " + std::to_string(version) + ", this build reads " +
-                std::to_string(kVersion));
-  const uint64_t size = r.get<uint64_t>();
-  if (size > bytes.size() || r.pos() + size + sizeof(uint64_t) != bytes.size())
-    throw Error(path + ": vocabulary file is truncated or has trailing bytes");
-  const std::string body = bytes.substr(r.pos(), size);
-  uint64_t stored;
-  std::memcpy(&stored, bytes.data() + r.pos() + size, sizeof(stored));
-  if (stored != fnv1a(body)) throw Error(path + ": vocabulary checksum mismatch (the file is corrupt)");
-
+  const std::string body = binary::readFramed(path, kMagic, kVersion, "vocabulary", "scripts/geoyolo train-vocabulary");
   binary::Reader p(body, 0, path + ": vocabulary file");
   Vocabulary v;
   v.branching_ = p.get<int32_t>();

@@ -3,6 +3,8 @@
 
 #include <cstdint>
 #include <cstring>
+#include <fstream>
+#include <sstream>
 #include <string>
 #include <type_traits>
 
@@ -67,5 +69,44 @@ class Reader {
   size_t pos_;
   std::string what_;
 };
+
+/// The frame of the project's binary files: an 8-byte magic, a uint32
+/// version, the body's size (uint64), the body, and the body's FNV-1a.
+inline std::string framed(const char (&magic)[8], uint32_t version, const std::string& body) {
+  std::string file(magic, sizeof(magic));
+  put(file, version);
+  put(file, static_cast<uint64_t>(body.size()));
+  file += body;
+  put(file, fnv1a(body));
+  return file;
+}
+
+/// Reads a framed file and returns its body. Throws geoyolo::Error naming
+/// the path when it cannot be opened, is not a `kind` file (`writer` says
+/// what writes one), is of another version, truncated, has trailing bytes or
+/// a checksum that does not match.
+inline std::string readFramed(const std::string& path, const char (&magic)[8], uint32_t version,
+                              const std::string& kind, const std::string& writer) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error(path + ": cannot open the " + kind + " file");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  const std::string bytes = ss.str();
+  if (bytes.size() < sizeof(magic) || std::memcmp(bytes.data(), magic, sizeof(magic)) != 0)
+    throw Error(path + ": not a GeoYOLO " + kind + " file (" + writer + " writes one)");
+  Reader r(bytes, sizeof(magic), path + ": " + kind + " file");
+  const uint32_t found = r.get<uint32_t>();
+  if (found != version)
+    throw Error(path + ": " + kind + " format version " + std::to_string(found) + ", this build reads " +
+                std::to_string(version));
+  const uint64_t size = r.get<uint64_t>();
+  if (size > bytes.size() || r.pos() + size + sizeof(uint64_t) != bytes.size())
+    throw Error(path + ": " + kind + " file is truncated or has trailing bytes");
+  std::string body = bytes.substr(r.pos(), size);
+  uint64_t stored;
+  std::memcpy(&stored, bytes.data() + r.pos() + size, sizeof(stored));
+  if (stored != fnv1a(body)) throw Error(path + ": " + kind + " checksum mismatch (the file is corrupt)");
+  return body;
+}
 
 }  // namespace geoyolo::binary

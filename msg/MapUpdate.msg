@@ -24,3 +24,4 @@ int32[] erased_point_visible
 int32[] erased_point_found
 uint64[] connection_keyframe_ids   # covisibility of the processed keyframe
 int32[] connection_weights
+bool whole_map                     # after a loop correction: every keyframe and point above; re-weigh all covisibility

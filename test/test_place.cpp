@@ -652,4 +652,38 @@ TEST(LoopCorrection, ClosingTheTurnLowersTheTrajectoryError) {
               on, loops_on, off, loops_off);
   ASSERT_GE(loops_on, 1u);
   EXPECT_LT(on, 0.7 * off);  // measured 0.0159 against 0.0313 m
+
+  // The split graph: local mapping corrects its replica, and the map update
+  // carries the correction to tracking's; the replicas stay equal.
+  system::SlamConfig config = loopConfig(built);
+  system::SlamSystem split(config, system::MappingMode::kRemote);
+  mapping::MappingServer server(split.camera(), config.orb, config.mapping);
+  server.enableLoopDetection(std::make_shared<const place::Vocabulary>(place::Vocabulary::load(built)), config.loop);
+  size_t whole_map_updates = 0, loop_update_keyframes = 0, loop_update_points = 0, active_then = 0;
+  split.setRemoteMapping(
+      [&](const mapping::KeyFramePacket& p) {
+        const mapping::MapUpdatePacket u = server.process(p);
+        if (u.whole_map) {
+          ++whole_map_updates;
+          loop_update_keyframes = u.keyframes.size();
+          loop_update_points = u.points.size();
+          std::lock_guard<std::mutex> lock(server.map().mutex());
+          active_then = server.map().numActiveKeyFrames();
+        }
+        split.applyMapUpdate(u);
+      },
+      true);
+  feedLoop(split, 0, 449);
+  const double split_ate = eval::evaluateTrajectory(truth, split.frameTrajectory(), {}).ate.rmse;
+  std::printf("split graph: ATE %.4f m, %zu loops corrected; the loop's update: %zu keyframes (%zu active), %zu points\n",
+              split_ate, server.corrections().size(), loop_update_keyframes, active_then, loop_update_points);
+  ASSERT_GE(server.corrections().size(), 1u);
+  EXPECT_EQ(whole_map_updates, server.corrections().size());
+  EXPECT_EQ(loop_update_keyframes, active_then) << "the loop's update carries every keyframe";
+  EXPECT_TRUE(server.corrections().front().applied);
+  EXPECT_LT(split_ate, 0.7 * off);
+  {
+    std::lock_guard<std::mutex> a(split.map().mutex()), b(server.map().mutex());
+    EXPECT_EQ(mapping::replicaDifference(split.map(), server.map(), split.lastKeyFrameAnswered(), false), "");
+  }
 }

@@ -8,6 +8,7 @@
 #include <unordered_map>
 #include <unordered_set>
 
+#include "geoyolo_slam/mapping/map_sync.h"
 #include "geoyolo_slam/matching/orb_matcher.h"
 #include "geoyolo_slam/optimization/pose_graph.h"
 
@@ -20,7 +21,7 @@ constexpr float kFuseRadiusPx = 4.0f;  // ORB-SLAM's loop fusion radius
 LoopCorrectionStats correctLoop(const LoopEvent& loop, map::Map& map, const camera::PinholeCamera& cam,
                                 const features::ScaleInfo& scales,
                                 std::vector<std::pair<uint64_t, uint64_t>>& loop_edges, TimingLog* timing,
-                                int strong_covisibility) {
+                                std::vector<ErasedPoint>* erased_log, int strong_covisibility) {
   ScopedTimer timer(timing, "loop.correction");
   LoopCorrectionStats stats;
   const map::KeyFramePtr kf = map.keyframeById(loop.keyframe_id);
@@ -92,7 +93,13 @@ LoopCorrectionStats correctLoop(const LoopEvent& loop, map::Map& map, const came
   for (const auto& mp : map.mapPoints()) {
     if (mp->isBad()) bad.push_back(mp);
   }
-  for (const auto& mp : bad) map.eraseMapPoint(mp);
+  for (const auto& mp : bad) {
+    if (erased_log) {
+      erased_log->push_back({mp->id(), mp->replacement() ? mp->replacement()->id() : 0, mp->visibleCount(),
+                             mp->foundCount()});
+    }
+    map.eraseMapPoint(mp);
+  }
   // The new edges across the loop.
   std::vector<optimization::PoseGraphEdge> edges;
   std::set<std::pair<size_t, size_t>> have;  // (min, max) index pairs with an edge
@@ -219,6 +226,10 @@ LoopCorrectionStats correctLoop(const LoopEvent& loop, map::Map& map, const came
     mp->updateNormalAndDepth(scales);
     ++stats.points_moved;
   }
+  // The fusion changed associations beyond the group: every keyframe's
+  // covisibility from its points again (a replica does the same on the
+  // update that carries this correction, MapUpdatePacket::whole_map).
+  refreshAllConnections(map);
   stats.applied = true;
   return stats;
 }

@@ -171,9 +171,10 @@ map::KeyFramePtr unpackKeyFrame(const KeyFramePacket& packet, map::Map& map, con
 }
 
 MapUpdatePacket collectMapUpdate(const map::Map& map, const map::KeyFrame& kf, std::vector<ErasedPoint> erased,
-                                 std::unordered_set<uint64_t>& reported_bad) {
+                                 std::unordered_set<uint64_t>& reported_bad, bool whole_map) {
   MapUpdatePacket u;
   u.keyframe_id = kf.id();
+  u.whole_map = whole_map;
   u.erased_points = std::move(erased);
   const uint64_t tag = kf.id();
   std::unordered_set<const map::KeyFrame*> covisible(kf.covisibleOrdered().begin(), kf.covisibleOrdered().end());
@@ -185,7 +186,7 @@ MapUpdatePacket collectMapUpdate(const map::Map& map, const map::KeyFrame& kf, s
       if (reported_bad.insert(k->id()).second) u.culled_keyframes.push_back(k->id());
       continue;
     }
-    const bool touched = k.get() == &kf || covisible.count(k.get()) || k->ba_local_kf == tag ||
+    const bool touched = whole_map || k.get() == &kf || covisible.count(k.get()) || k->ba_local_kf == tag ||
                          k->ba_fixed_kf == tag || k->fuse_target_kf == tag;
     if (!touched) continue;
     KeyFrameState s;
@@ -201,6 +202,12 @@ MapUpdatePacket collectMapUpdate(const map::Map& map, const map::KeyFrame& kf, s
     u.keyframes.push_back(std::move(s));
   }
   return u;
+}
+
+void refreshAllConnections(map::Map& map) {
+  for (const map::KeyFramePtr& kf : map.allKeyFrames()) {
+    if (!kf->isBad()) kf->updateConnections();
+  }
 }
 
 MapSnapshot takeMapSnapshot(const map::Map& map) {
@@ -408,6 +415,7 @@ size_t applyMapUpdate(const MapUpdatePacket& update, map::Map& map) {
     if (mp->isBad()) bad.push_back(mp);
   }
   for (const map::MapPointPtr& mp : bad) map.eraseMapPoint(mp);
+  if (update.whole_map) refreshAllConnections(map);  // as correctLoop did on local mapping's replica
   return touched.size();
 }
 

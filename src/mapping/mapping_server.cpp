@@ -25,6 +25,8 @@ void MappingServer::reset() {
   replaced_.clear();
   fusion_order_.clear();
   reported_bad_.clear();
+  loop_edges_.clear();
+  whole_map_update_ = false;
   last_id_ = 0;
   startLoopDetection();
 }
@@ -46,7 +48,13 @@ void MappingServer::startLoopDetection() {
   mapper_->setKeyFrameDone([this](const map::KeyFramePtr& kf) {
     if (!loop_detector_) return;
     std::lock_guard<std::mutex> lock(map_->mutex());
-    if (auto loop = loop_detector_->process(kf, *map_)) loops_.push_back(std::move(*loop));
+    auto loop = loop_detector_->process(kf, *map_);
+    if (!loop) return;
+    if (loop_params_.correct) {
+      corrections_.push_back(correctLoop(*loop, *map_, cam_, scales_, loop_edges_, timing_, &erased_));
+      whole_map_update_ = corrections_.back().applied;
+    }
+    loops_.push_back(std::move(*loop));
   });
 }
 
@@ -96,7 +104,9 @@ MapUpdatePacket MappingServer::process(const KeyFramePacket& packet) {
     replaced_.erase(fusion_order_.front().second);
     fusion_order_.pop_front();
   }
-  return collectMapUpdate(*map_, *kf, erased_, reported_bad_);
+  MapUpdatePacket update = collectMapUpdate(*map_, *kf, erased_, reported_bad_, whole_map_update_);
+  whole_map_update_ = false;
+  return update;
 }
 
 MappingWorker::MappingWorker(MappingServer& server, UpdateSink sink)

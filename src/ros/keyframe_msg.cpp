@@ -369,6 +369,7 @@ geoyolo_slam::MapUpdate toMapUpdateMsg(const mapping::MapUpdatePacket& u, const 
     m.connection_keyframe_ids.push_back(id);
     m.connection_weights.push_back(w);
   }
+  m.whole_map = u.whole_map;
   return m;
 }
 
@@ -376,6 +377,7 @@ mapping::MapUpdatePacket updateFromMsg(const geoyolo_slam::MapUpdate& m) {
   const char* what = "map update message";
   mapping::MapUpdatePacket u;
   u.keyframe_id = m.processed_keyframe_id;
+  u.whole_map = m.whole_map;
   for (const auto& [id, T_wc] : posesFromMapUpdate(m)) u.poses.emplace_back(id, T_wc.inverse());
   u.culled_keyframes = m.culled_keyframe_ids;
   requireLength(m.sync_feature_counts.size(), m.sync_keyframe_ids.size(), "sync_feature_counts", what);

@@ -30,10 +30,6 @@ MappingRos::MappingRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(
   if (!config_.vocabulary.empty() && config_.loop.enabled) {
     server_->enableLoopDetection(std::make_shared<const place::Vocabulary>(place::Vocabulary::load(config_.vocabulary)),
                                  config_.loop);
-    if (config_.loop.correct) {
-      ROS_WARN("geoyolo local mapping: loop.correct is not done by the split local mapping node yet: loops are "
-               "reported on geoyolo/loops only");
-    }
   } else if (!config_.vocabulary_note.empty()) {
     ROS_WARN("geoyolo local mapping: no loop detection: %s", config_.vocabulary_note.c_str());
   }
@@ -120,11 +116,12 @@ void MappingRos::onKeyframe(const geoyolo_slam::KeyframeConstPtr& msg) {
   for (const mapping::LoopEvent& loop : server_->takeLoops()) {
     {
       std::lock_guard<std::mutex> lock(server_->map().mutex());
-      loops_.push_back(toLoopMsg(loop, server_->map(), map_frame_, false));
+      loops_.push_back(toLoopMsg(loop, server_->map(), map_frame_, config_.loop.correct));
     }
-    ROS_INFO("geoyolo local mapping: loop: keyframe %lu sees keyframe %lu (%d inliers, %.3f m)",
+    ROS_INFO("geoyolo local mapping: loop: keyframe %lu sees keyframe %lu (%d inliers, %.3f m)%s; map update %.1f MB",
              static_cast<unsigned long>(loop.keyframe_id), static_cast<unsigned long>(loop.candidate_id),
-             loop.inliers, loop.correctionMetres());
+             loop.inliers, loop.correctionMetres(), config_.loop.correct ? ", corrected" : "",
+             ros::serialization::serializationLength(out) / 1e6);
     loop_pub_.publish(loops_.back());
     loop_marker_pub_.publish(loopMarker(loops_, map_frame_));
   }

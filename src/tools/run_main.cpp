@@ -540,7 +540,7 @@ int main(int argc, char** argv) {
                   masks_arg.c_str(), geoyolo::tracking::toString(config.tracking.dynamics_mode).c_str(),
                   timing_mode.c_str(), pstats.masks_applied, pstats.keyframes_without_masks,
                   geoyolo::jsonEscape(camera_from).c_str());
-    // Split mapping reports its loops from the server (never corrected there).
+    // Split mapping reports its loops (and corrections) from the server.
     const std::vector<geoyolo::mapping::LoopEvent> loops = server ? server->takeLoops() : slam.loops();
     std::string loops_json = "[";
     for (size_t k = 0; k < loops.size(); ++k) {
@@ -555,8 +555,9 @@ int main(int argc, char** argv) {
                               l.T_cw_before.inverse().translation().x(), l.T_cw_before.inverse().translation().y(),
                               l.T_cw_before.inverse().translation().z(), l.T_cw_loop.inverse().translation().x(),
                               l.T_cw_loop.inverse().translation().y(), l.T_cw_loop.inverse().translation().z());
-      if (!server && k < slam.loopCorrections().size()) {
-        const auto& c = slam.loopCorrections()[k];
+      const auto& corrections = server ? server->corrections() : slam.loopCorrections();
+      if (k < corrections.size()) {
+        const auto& c = corrections[k];
         std::snprintf(buf + len, sizeof(buf) - static_cast<size_t>(len),
                       ", \"corrected\": %s, \"group_keyframes\": %zu, \"fused_points\": %zu, "
                       "\"loop_connections\": %zu, \"graph_keyframes\": %zu, \"graph_edges\": %zu, "

@@ -9,6 +9,7 @@
 #include "geoyolo_slam/common/timing.h"
 #include "geoyolo_slam/map/map.h"
 #include "geoyolo_slam/mapping/loop_detector.h"
+#include "geoyolo_slam/mapping/replica_protocol.h"
 
 namespace geoyolo::mapping {
 
@@ -36,10 +37,12 @@ struct LoopCorrectionStats {
 ///     edges of earlier loops) is optimized (optimizePoseGraph) with the
 ///     candidate fixed;
 ///  4. every map point moves with its reference keyframe.
-/// `loop_edges` holds the keyframe pairs of earlier loops; this loop's pair is added.
+/// `loop_edges` holds the keyframe pairs of earlier loops; this loop's pair
+/// is added. `erased_log`: the points the fusion erased, with their
+/// survivors, for a map update to another replica.
 LoopCorrectionStats correctLoop(const LoopEvent& loop, map::Map& map, const camera::PinholeCamera& cam,
                                 const features::ScaleInfo& scales,
                                 std::vector<std::pair<uint64_t, uint64_t>>& loop_edges, TimingLog* timing = nullptr,
-                                int strong_covisibility = 100);
+                                std::vector<ErasedPoint>* erased_log = nullptr, int strong_covisibility = 100);
 
 }  // namespace geoyolo::mapping

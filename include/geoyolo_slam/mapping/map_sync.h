@@ -20,6 +20,11 @@
 /// mapping/replica_protocol.h).
 namespace geoyolo::mapping {
 
+/// Re-weighs the covisibility of every active keyframe from its points, in
+/// keyframe order (a loop correction's fusion changed associations all over
+/// the map). Both replicas call it at the same point. Under the map lock.
+void refreshAllConnections(map::Map& map);
+
 /// Tracking side: the snapshot of `map`. Under the map lock.
 MapSnapshot takeMapSnapshot(const map::Map& map);
 
@@ -54,8 +59,10 @@ map::KeyFramePtr unpackKeyFrame(const KeyFramePacket& packet, map::Map& map, con
 /// keyframes local mapping touched (the new one, its local BA window, fusion
 /// targets, culled ones) with their points, and the erased points.
 /// `reported_bad` remembers which culled keyframes were already sent.
+/// `whole_map`: every active keyframe counts as touched, with all its points
+/// (after a loop correction, which moves them all).
 MapUpdatePacket collectMapUpdate(const map::Map& map, const map::KeyFrame& kf, std::vector<ErasedPoint> erased,
-                                 std::unordered_set<uint64_t>& reported_bad);
+                                 std::unordered_set<uint64_t>& reported_bad, bool whole_map = false);
 
 /// Tracking side: applies an update to the replica. Keyframes it does not
 /// know are skipped; points named in associations but absent are created.

@@ -18,6 +18,7 @@
 #include "geoyolo_slam/features/orb_extractor.h"
 #include "geoyolo_slam/map/map.h"
 #include "geoyolo_slam/mapping/local_mapper.h"
+#include "geoyolo_slam/mapping/loop_correction.h"
 #include "geoyolo_slam/mapping/loop_detector.h"
 #include "geoyolo_slam/mapping/map_sync.h"
 
@@ -56,13 +57,16 @@ class MappingServer {
   const features::ScaleInfo& scales() const { return scales_; }
   size_t keyframes() const { return processed_; }
   size_t loads() const { return loads_; }
-  /// Loop detection after each keyframe (LoopDetector), on this replica.
-  /// Loops are reported, not corrected here: a correction must reach
-  /// tracking's replica, which the map update does not carry yet. Call
-  /// before the first keyframe.
+  /// Loop detection after each keyframe (LoopDetector), on this replica,
+  /// and with params.correct the correction (correctLoop). The map update
+  /// that answers the keyframe then carries the whole map: every keyframe's
+  /// pose and associations, every point, the fused points with their
+  /// survivors. Call before the first keyframe.
   void enableLoopDetection(std::shared_ptr<const place::Vocabulary> vocabulary, const LoopParams& params);
   /// Loops found since the last call.
   std::vector<LoopEvent> takeLoops() { return std::exchange(loops_, {}); }
+  /// The corrections made, one per loop when params.correct (in order).
+  const std::vector<LoopCorrectionStats>& corrections() const { return corrections_; }
 
  private:
   void reset();
@@ -76,6 +80,9 @@ class MappingServer {
   LoopParams loop_params_;
   std::unique_ptr<LoopDetector> loop_detector_;
   std::vector<LoopEvent> loops_;
+  std::vector<LoopCorrectionStats> corrections_;
+  std::vector<std::pair<uint64_t, uint64_t>> loop_edges_;
+  bool whole_map_update_ = false;  ///< a loop was corrected: the next update carries the whole map
   void startLoopDetection();  ///< a fresh detector on the current map, its keyframes indexed
   std::vector<ErasedPoint> erased_;
   std::unordered_map<uint64_t, uint64_t> replaced_;  ///< fused point id -> survivor id

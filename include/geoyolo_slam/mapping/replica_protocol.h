@@ -84,6 +84,10 @@ struct MapUpdatePacket {
   std::vector<ErasedPoint> erased_points;
   /// Covisibility edges (keyframe id, shared points) of the processed keyframe.
   std::vector<std::pair<uint64_t, int>> connections;
+  /// After a loop correction: `keyframes` holds every active keyframe and
+  /// `points` every point; the receiver then re-weighs the covisibility of
+  /// every keyframe, as the correction did.
+  bool whole_map = false;
 };
 
 /// The whole replica at one moment, for a local mapping node that starts

@@ -6,7 +6,10 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <chrono>
 #include <csignal>
+#include <cstdio>
 #include <cstring>
 #include <limits>
 
@@ -692,8 +695,16 @@ TEST_P(RunnerStopped, WritesEveryOutputAndExitsWithTheSignal) {
   const std::string config = test::configPath("synthetic.yaml");
   const std::string seq = sequence();
   std::vector<std::string> args;
-  // 7 s: about 100 of the 240 frames on the 2-core machine (17.7 fps).
-  if (c.sig == 0) args = {"/usr/bin/timeout", "-s", "TERM", "7"};
+  // `timeout` fires about frame 120 of 240: predicted from the pace of the
+  // wrapper runs before (frames 25 to 50), as machines differ (session 17's
+  // did 17.7 frames a second, session 18's 50); 4 s when this case runs
+  // alone (frames 60-200 on those two).
+  static double timeout_s = 0;
+  if (c.sig == 0) {
+    char seconds[32];
+    std::snprintf(seconds, sizeof(seconds), "%.2f", timeout_s > 0 ? std::max(timeout_s, 1.0) : 4.0);
+    args = {"/usr/bin/timeout", "-s", "TERM", seconds};
+  }
   if (c.via_wrapper || c.sig == 0) {
     args.insert(args.end(), {"/bin/bash", wrapper, "run", seq, "--config", config, "--out", out});
   } else {
@@ -716,8 +727,16 @@ TEST_P(RunnerStopped, WritesEveryOutputAndExitsWithTheSignal) {
   FILE* child_out = fdopen(pipe_fd[0], "r");
   char line[512];
   bool signalled = c.sig == 0, frame50 = false;
+  const auto started = std::chrono::steady_clock::now();
+  double t25 = -1;
+  auto since = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count(); };
   while (std::fgets(line, sizeof(line), child_out)) {
-    if (std::strncmp(line, "frame 50/", 9) == 0) frame50 = true;
+    if (std::strncmp(line, "frame 25/", 9) == 0) t25 = since();
+    if (std::strncmp(line, "frame 50/", 9) == 0 && !frame50) {
+      frame50 = true;
+      const double t50 = since();
+      if (c.via_wrapper && c.sig != 0 && t25 > 0) timeout_s = std::max(timeout_s, t50 + 70 * (t50 - t25) / 25);
+    }
     if (!signalled && frame50) {
       kill(pid, c.sig);  // the wrapper's pid is the runner's after exec
       signalled = true;

@@ -15,6 +15,7 @@
 #include <map>
 #include <random>
 #include <set>
+#include <sstream>
 #include <unordered_set>
 
 #include "geoyolo_slam/common/error.h"
@@ -27,6 +28,7 @@
 #include "geoyolo_slam/place/keyframe_database.h"
 #include "geoyolo_slam/place/vocabulary.h"
 #include "geoyolo_slam/synth/renderer.h"
+#include "geoyolo_slam/synth/sequence.h"
 #include "geoyolo_slam/synth/scene.h"
 #include "geoyolo_slam/system/slam_config.h"
 #include "geoyolo_slam/system/slam_system.h"
@@ -686,4 +688,38 @@ TEST(LoopCorrection, ClosingTheTurnLowersTheTrajectoryError) {
     std::lock_guard<std::mutex> a(split.map().mutex()), b(server.map().mutex());
     EXPECT_EQ(mapping::replicaDifference(split.map(), server.map(), split.lastKeyFrameAnswered(), false), "");
   }
+}
+
+TEST(LoopDetection, TheSamePersonInFrontOfEveryWallMakesNoLoop) {
+  // companion_loop: a person walks 0.8 m ahead of the loop camera, so every
+  // view has the same person in front of another wall. Frames 0-299 (257
+  // degrees of the turn) never come back to a place. The runner as a user
+  // runs it (ground-truth masks, keyframe timing): the person is left out
+  // of the keyframe database, so what the database proposes across walls
+  // is refused by verification, and no loop is accepted.
+  const std::string built = builtVocabulary();
+  GEOYOLO_REQUIRE_VOCABULARY(built);
+  synth::SequenceOptions o;
+  o.scenario = "companion_loop";
+  o.frames = 300;
+  o.out_dir = test::makeTempDir("companion") + "/seq";
+  synth::generateSequence(o);
+  const std::string out = o.out_dir + "_run";
+  const std::string cmd = std::string(GEOYOLO_BIN_DIR) + "/geoyolo_run " + o.out_dir + " --config " +
+                          test::configPath("synthetic.yaml") + " --out " + out + " --quiet > " + out + ".log 2>&1";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << test::readText(out + ".log");
+  const std::string json = test::readText(out + "/run.json");
+  ASSERT_FALSE(json.empty());
+  EXPECT_NE(json.find("\"loops\": []"), std::string::npos) << "a loop was accepted: " << json;
+  // The database did propose keyframes of other walls, consistently over
+  // keyframes: verification is what refused them.
+  size_t consistent = 0, verified = 0;
+  std::istringstream csv(test::readText(out + "/loop_candidates.csv"));
+  for (std::string line; std::getline(csv, line);) {
+    consistent += line.find(",consistent") != std::string::npos;
+    verified += line.find(",verified") != std::string::npos;
+  }
+  std::printf("companion_loop 300 frames: %zu consistent candidates refused, %zu verified\n", consistent, verified);
+  EXPECT_GT(consistent, 10u);
+  EXPECT_EQ(verified, 0u);
 }

@@ -45,7 +45,29 @@ TEST(Scenario, ParsesNamesAndRejectsUnknown) {
   synth::parseScenario("walking_loop", c, m);
   EXPECT_EQ(m, synth::CameraMotion::kLoop);
   EXPECT_THROW(synth::parseScenario("crowd_loop", c, m), Error);  // its walkers would cross the circle
-  EXPECT_EQ(synth::scenarioNames().size(), 19u);
+  synth::parseScenario("companion_loop", c, m);
+  EXPECT_EQ(c, synth::SceneContent::kCompanion);
+  EXPECT_THROW(synth::parseScenario("companion_xyz", c, m), Error);  // it walks ahead of the loop camera only
+  EXPECT_EQ(synth::scenarioNames().size(), 20u);
+}
+
+TEST(Scenario, TheCompanionStaysAheadOfTheLoopCamera) {
+  // The same person in view, in front of every wall in turn: 0.8 m ahead of
+  // the camera all the way round, and moving.
+  const synth::SyntheticScene scene(synth::SceneContent::kCompanion, synth::CameraMotion::kLoop, 1);
+  for (double t = 0; t < synth::kLoopPeriodSeconds; t += 1.0) {
+    const Eigen::Isometry3d T_wc = scene.cameraPose(t);
+    Eigen::Vector3d lo = Eigen::Vector3d::Constant(1e9), hi = -lo;
+    for (const synth::Box& b : scene.instanceBoxesAt(synth::SyntheticScene::kWalkingPerson, t)) {
+      const Eigen::Vector3d c = T_wc.inverse() * b.center.cast<double>();  // in the camera frame
+      lo = lo.cwiseMin(c), hi = hi.cwiseMax(c);
+    }
+    ASSERT_LT(lo.x(), hi.x()) << "no person at t = " << t;
+    const Eigen::Vector3d mid = 0.5 * (lo + hi);
+    EXPECT_NEAR(mid.z(), 0.8, 0.2) << "t = " << t;   // ahead, along the optical axis
+    EXPECT_LT(std::abs(mid.x()), 0.3) << "t = " << t;  // in the middle of the view
+    EXPECT_TRUE(scene.isMoving(synth::SyntheticScene::kWalkingPerson, t));
+  }
 }
 
 TEST(Scenario, TheLoopCameraTurnsOnceAndComesBackToEachPlace) {

@@ -151,6 +151,8 @@ constexpr CrowdWalker kCrowdWalkers[] = {{1, -0.65, -2.2, 2.2, 0.8, 0.0},
 // Carried box: rests 3 s on the floor, is carried 3 s to the cabinet, rests
 // 3 s, is carried back (period 12 s).
 constexpr double kBoxPeriod = 12.0;
+// The companion's circle: 0.8 m beyond the loop camera's (0.5 m).
+constexpr double kCompanionRadius = 1.3;
 
 }  // namespace
 
@@ -162,6 +164,7 @@ std::vector<std::string> scenarioNames() {
       names.push_back(std::string(c) + "_" + m);
     }
   }
+  names.push_back("companion_loop");  // walks ahead of the loop camera: no other motion
   return names;
 }
 
@@ -174,6 +177,7 @@ void parseScenario(const std::string& name, SceneContent& content, CameraMotion&
   else if (c == "sitting") content = SceneContent::kSitting;
   else if (c == "empty") content = SceneContent::kEmpty;
   else if (c == "crowd") content = SceneContent::kCrowd;
+  else if (c == "companion" && m == "loop") content = SceneContent::kCompanion;
   else ok = false;
   if (m == "static") motion = CameraMotion::kStatic;
   else if (m == "xyz") motion = CameraMotion::kXyz;
@@ -238,6 +242,9 @@ SyntheticScene::SyntheticScene(SceneContent content, CameraMotion motion, uint32
   if (content_ == SceneContent::kCrowd) {
     for (const CrowdWalker& w : kCrowdWalkers) instances_.push_back({w.id, "person", 0, "prior_dynamic", "walking"});
   }
+  if (content_ == SceneContent::kCompanion) {
+    instances_.insert(instances_.begin(), {kWalkingPerson, "person", 0, "prior_dynamic", "walking"});
+  }
 }
 
 Eigen::Vector3d SyntheticScene::carriedBoxPosition(double t) const {
@@ -273,8 +280,26 @@ void SyntheticScene::appendCrowd(double t, std::vector<Box>& boxes) const {
   }
 }
 
+void SyntheticScene::appendCompanion(double t, std::vector<Box>& boxes) const {
+  // On a circle of radius kCompanionRadius about the loop camera's centre,
+  // at the camera's own angle: always ahead of it, 0.8 m, walking
+  // counter-clockwise with it (0.58 m/s), in front of each wall in turn.
+  const double a = kPi / 2 + 2 * kPi * t / kLoopPeriodSeconds;
+  const double x = kCompanionRadius * std::cos(a), y = 0.4 + kCompanionRadius * std::sin(a);
+  const double speed = 2 * kPi * kCompanionRadius / kLoopPeriodSeconds;
+  const float phase = static_cast<float>(2 * kPi * speed * t / 1.3);  // 1.3 m stride
+  uint32_t s = seed_ * 1000u + 800u;
+  PersonLook look{material(0.75f, 0.2f, 0.3f, 0.06f, 0.75f, ++s),
+                  material(0.2f, 0.22f, 0.3f, 0.05f, 0.6f, ++s),
+                  material(0.88f, 0.7f, 0.58f, 0.04f, 0.35f, ++s),
+                  material(0.25f, 0.15f, 0.1f, 0.03f, 0.5f, ++s)};
+  appendPerson(boxes, walkingPosture(phase), look, Eigen::Vector3f(static_cast<float>(x), static_cast<float>(y), 0.0f),
+               static_cast<float>(a + kPi / 2), kWalkingPerson);
+}
+
 void SyntheticScene::appendDynamic(double t, std::vector<Box>& boxes) const {
   if (content_ == SceneContent::kCrowd) return appendCrowd(t, boxes);
+  if (content_ == SceneContent::kCompanion) return appendCompanion(t, boxes);
   if (content_ != SceneContent::kWalking) return;
   const double span = kWalkX1 - kWalkX0;
   const double period = 2 * span / kWalkSpeed;
@@ -311,6 +336,7 @@ std::vector<Box> SyntheticScene::instanceBoxesAt(uint16_t id, double t) const {
 
 bool SyntheticScene::isMoving(uint16_t id, double t) const {
   if (content_ == SceneContent::kCrowd) return id == kWalkingPerson || id == kCrowdPerson2 || id == kCrowdPerson3;
+  if (content_ == SceneContent::kCompanion) return id == kWalkingPerson;
   if (content_ != SceneContent::kWalking) return false;
   if (id == kWalkingPerson) return true;  // walks without pause, turns on the spot
   if (id == kCarriedBox) {

@@ -47,12 +47,15 @@ enum class SceneContent {
   kWalking,  ///< a walking person, a carried box, a seated person, a chair
   kSitting,  ///< the seated person and the chair only: nothing moves
   kEmpty,    ///< furniture only
-  kCrowd     ///< three people walking across close to the camera (0.75-1.9 m, together
+  kCrowd,    ///< three people walking across close to the camera (0.75-1.9 m, together
              ///< 30-60 % of the view at times), a seated person, a chair
+  kCompanion ///< loop camera only: a person who walks 0.8 m ahead of the camera around the
+             ///< circle, so the same person is seen in front of every wall; a seated person, a chair
 };
 
 /// Parses "<content>_<motion>", e.g. walking_xyz, sitting_rpy, empty_halfsphere, crowd_xyz,
-/// walking_loop (crowd_loop does not exist: its walkers cross the loop's path).
+/// walking_loop, companion_loop (crowd_loop does not exist: its walkers cross
+/// the loop's path; companion exists with the loop camera only).
 /// Throws geoyolo::Error listing the valid names otherwise.
 void parseScenario(const std::string& name, SceneContent& content, CameraMotion& motion);
 std::vector<std::string> scenarioNames();
@@ -90,6 +93,7 @@ class SyntheticScene {
   Eigen::Vector3d carriedBoxPosition(double t) const;
   void appendDynamic(double t, std::vector<Box>& boxes) const;
   void appendCrowd(double t, std::vector<Box>& boxes) const;
+  void appendCompanion(double t, std::vector<Box>& boxes) const;
 
   SceneContent content_;
   CameraMotion motion_;

@@ -59,6 +59,18 @@ struct PersonLook {
   Material shirt, trousers, skin, hair;
 };
 
+// A walker's look: shirt, trousers and hair colours (RGB), the walkers' common
+// skin; the four materials seeded s + 1 ... s + 4.
+PersonLook walkerLook(const Eigen::Vector3f& shirt, const Eigen::Vector3f& trousers, const Eigen::Vector3f& hair,
+                      uint32_t& s) {
+  PersonLook look;
+  look.shirt = material(shirt.x(), shirt.y(), shirt.z(), 0.05f, 0.75f, ++s);
+  look.trousers = material(trousers.x(), trousers.y(), trousers.z(), 0.05f, 0.6f, ++s);
+  look.skin = material(0.88f, 0.7f, 0.58f, 0.04f, 0.35f, ++s);
+  look.hair = material(hair.x(), hair.y(), hair.z(), 0.03f, 0.5f, ++s);
+  return look;
+}
+
 // One limb segment hanging from `pivot` (body frame), swung forward by `angle`.
 Eigen::Vector3f appendLimb(std::vector<Box>& out, const Eigen::Vector3f& pivot, float angle,
                            float length, float half_w, const Material& m, uint16_t id,
@@ -270,10 +282,8 @@ void SyntheticScene::appendCrowd(double t, std::vector<Box>& boxes) const {
     const bool forward = std::fmod(u / period, 1.0) < 0.5;
     const float phase = static_cast<float>(2 * kPi * w.speed * u / 1.3);
     const float tint = 0.15f * static_cast<float>(w.id % 3);
-    PersonLook look{material(0.3f + tint, 0.45f, 0.6f - tint, 0.05f, 0.75f, ++s),
-                    material(0.25f, 0.22f + tint, 0.3f, 0.05f, 0.6f, ++s),
-                    material(0.88f, 0.7f, 0.58f, 0.04f, 0.35f, ++s),
-                    material(0.2f + tint, 0.15f, 0.1f, 0.03f, 0.5f, ++s)};
+    const PersonLook look = walkerLook({0.3f + tint, 0.45f, 0.6f - tint}, {0.25f, 0.22f + tint, 0.3f},
+                                       {0.2f + tint, 0.15f, 0.1f}, s);
     appendPerson(boxes, walkingPosture(phase), look,
                  Eigen::Vector3f(static_cast<float>(x), static_cast<float>(w.y), 0.0f),
                  forward ? 0.0f : static_cast<float>(kPi), w.id);
@@ -289,10 +299,7 @@ void SyntheticScene::appendCompanion(double t, std::vector<Box>& boxes) const {
   const double speed = 2 * kPi * kCompanionRadius / kLoopPeriodSeconds;
   const float phase = static_cast<float>(2 * kPi * speed * t / 1.3);  // 1.3 m stride
   uint32_t s = seed_ * 1000u + 800u;
-  PersonLook look{material(0.75f, 0.2f, 0.3f, 0.06f, 0.75f, ++s),
-                  material(0.2f, 0.22f, 0.3f, 0.05f, 0.6f, ++s),
-                  material(0.88f, 0.7f, 0.58f, 0.04f, 0.35f, ++s),
-                  material(0.25f, 0.15f, 0.1f, 0.03f, 0.5f, ++s)};
+  const PersonLook look = walkerLook({0.75f, 0.2f, 0.3f}, {0.2f, 0.22f, 0.3f}, {0.25f, 0.15f, 0.1f}, s);
   appendPerson(boxes, walkingPosture(phase), look, Eigen::Vector3f(static_cast<float>(x), static_cast<float>(y), 0.0f),
                static_cast<float>(a + kPi / 2), kWalkingPerson);
 }
@@ -307,10 +314,7 @@ void SyntheticScene::appendDynamic(double t, std::vector<Box>& boxes) const {
   const bool forward = std::fmod(t / period, 1.0) < 0.5;
   const float phase = static_cast<float>(2 * kPi * kWalkSpeed * t / 1.3);  // 1.3 m stride
   uint32_t s = seed_ * 1000u + 500u;
-  PersonLook look{material(0.2f, 0.55f, 0.35f, 0.05f, 0.75f, ++s),
-                  material(0.3f, 0.28f, 0.25f, 0.05f, 0.6f, ++s),
-                  material(0.88f, 0.7f, 0.58f, 0.04f, 0.35f, ++s),
-                  material(0.3f, 0.2f, 0.1f, 0.03f, 0.5f, ++s)};
+  const PersonLook look = walkerLook({0.2f, 0.55f, 0.35f}, {0.3f, 0.28f, 0.25f}, {0.3f, 0.2f, 0.1f}, s);
   appendPerson(boxes, walkingPosture(phase), look,
                Eigen::Vector3f(static_cast<float>(x), static_cast<float>(kWalkY), 0.0f),
                forward ? 0.0f : static_cast<float>(kPi), kWalkingPerson);

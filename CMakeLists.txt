@@ -55,6 +55,7 @@ add_library(geoyolo_core
   src/place/vocabulary.cpp
   src/place/keyframe_database.cpp
   src/optimization/pose_optimizer.cpp
+  src/optimization/ba_terms.cpp
   src/optimization/local_bundle_adjustment.cpp
   src/optimization/pose_graph.cpp
   src/mapping/local_mapper.cpp

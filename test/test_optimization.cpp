@@ -10,6 +10,8 @@
 #include "geoyolo_slam/io/camera_config.h"
 #include "geoyolo_slam/map/frame.h"
 #include "geoyolo_slam/map/map.h"
+#include "geoyolo_slam/camera/depth_noise.h"
+#include "geoyolo_slam/optimization/ba_terms.h"
 #include "geoyolo_slam/optimization/local_bundle_adjustment.h"
 #include "geoyolo_slam/optimization/pose_optimizer.h"
 #include "geoyolo_slam/optimization/reprojection_error.h"
@@ -265,4 +267,231 @@ TEST(LocalBundleAdjustment, ReducesErrorOfAPerturbedProblem) {
   EXPECT_GT(before, 0.01);
   EXPECT_LT(poseError(), 0.003) << "before " << before;
   EXPECT_TRUE(kfs[0]->pose().isApprox(truth[0], 1e-12)) << "the first keyframe is the fixed gauge";
+}
+
+namespace {
+
+// Central differences of a cost function's residual with respect to each
+// parameter block: pose blocks through the left-perturbed manifold (6
+// tangent columns), others directly; compared with its analytic Jacobians.
+void expectJacobiansMatch(const ceres::CostFunction& cost, std::vector<std::vector<double>> params,
+                          const std::vector<bool>& is_pose, const char* what) {
+  const int n = cost.num_residuals();
+  const auto& sizes = cost.parameter_block_sizes();
+  std::vector<double*> ptrs;
+  for (auto& p : params) ptrs.push_back(p.data());
+  std::vector<std::vector<double>> jac(params.size());
+  std::vector<double*> jptrs;
+  for (size_t b = 0; b < params.size(); ++b) {
+    jac[b].assign(static_cast<size_t>(n * sizes[b]), 0.0);
+    jptrs.push_back(jac[b].data());
+  }
+  std::vector<double> r(static_cast<size_t>(n));
+  ASSERT_TRUE(cost.Evaluate(ptrs.data(), r.data(), jptrs.data()));
+  const optimization::LeftPerturbedPose manifold;
+  const double h = 1e-6;
+  for (size_t b = 0; b < params.size(); ++b) {
+    const int cols = is_pose[b] ? 6 : sizes[b];
+    for (int c = 0; c < cols; ++c) {
+      std::vector<double> plus = params[b], minus = params[b];
+      if (is_pose[b]) {
+        double d[6] = {0, 0, 0, 0, 0, 0};
+        d[c] = h;
+        manifold.Plus(params[b].data(), d, plus.data());
+        d[c] = -h;
+        manifold.Plus(params[b].data(), d, minus.data());
+      } else {
+        plus[static_cast<size_t>(c)] += h;
+        minus[static_cast<size_t>(c)] -= h;
+      }
+      std::vector<double> rp(static_cast<size_t>(n)), rm(static_cast<size_t>(n));
+      std::vector<double*> pp = ptrs, pm = ptrs;
+      pp[b] = plus.data();
+      pm[b] = minus.data();
+      ASSERT_TRUE(cost.Evaluate(pp.data(), rp.data(), nullptr));
+      ASSERT_TRUE(cost.Evaluate(pm.data(), rm.data(), nullptr));
+      for (int i = 0; i < n; ++i) {
+        const double num = (rp[static_cast<size_t>(i)] - rm[static_cast<size_t>(i)]) / (2 * h);
+        const double ana = jac[b][static_cast<size_t>(i * sizes[b] + c)];
+        EXPECT_NEAR(ana, num, 1e-5 * (1 + std::abs(num))) << what << ": block " << b << " row " << i << " col " << c;
+      }
+    }
+    if (is_pose[b]) {  // the ambient columns beyond the tangent ones are zero
+      for (int i = 0; i < n; ++i) {
+        for (int c = 6; c < sizes[b]; ++c) EXPECT_EQ(jac[b][static_cast<size_t>(i * sizes[b] + c)], 0.0);
+      }
+    }
+  }
+}
+
+std::vector<double> poseVector(const Eigen::Isometry3d& T) {
+  const auto p = optimization::toPoseParams(T);
+  return std::vector<double>(p.begin(), p.end());
+}
+
+}  // namespace
+
+TEST(BackendFactors, JacobiansMatchNumericDifferences) {
+  const Eigen::Isometry3d T1 = pose(0.1, -0.2, 0.05, 0.3, -0.1, 0.2);
+  const Eigen::Isometry3d T2 = pose(0.05, -0.1, 0.15, -0.2, 0.1, 0.4);
+  const optimization::RigidSegmentCost segment({Eigen::Vector3d(0.3, -0.1, 0.05), 0.02},
+                                               {Eigen::Vector3d(0.28, -0.12, 0.1), 0.03});
+  expectJacobiansMatch(segment, {poseVector(T1), poseVector(T2), {0.5, 0.2, 3.0}, {0.2, 0.3, 3.1}},
+                       {true, true, false, false}, "rigid segment");
+  const optimization::EpipolarCost epipolar(Eigen::Vector2d(0.12, -0.08), Eigen::Vector2d(0.02, -0.05), 525.0, 0.8);
+  expectJacobiansMatch(epipolar, {poseVector(T1), poseVector(T2)}, {true, true}, "epipolar");
+}
+
+TEST(BackendFactors, TheEpipolarFactorAloneRecoversARotationWithoutDepth) {
+  // Two keyframes and 200 matched features with no depth and no map point:
+  // reprojection has nothing to work on. The second keyframe starts 1.5
+  // degrees off; its epipolar links to the first turn it back.
+  const camera::PinholeCamera cam(testCamera());
+  const features::ScaleInfo scales = testScales();
+  std::uniform_real_distribution<double> ux(20, 620), uy(20, 460), uz(1.0, 10.0);
+  std::normal_distribution<double> g(0, 0.5);
+  const Eigen::Isometry3d truth2 = pose(0.01, -0.03, 0.0, -0.25, 0.02, 0.05);
+  const Eigen::Isometry3d start2 = pose(0.015, 0.02, -0.01, 0, 0, 0) * truth2;
+  auto angleBetween = [](const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) {
+    return Eigen::AngleAxisd(a.rotation() * b.rotation().transpose()).angle() * 180 / M_PI;
+  };
+  for (const bool with_epipolar : {false, true}) {
+    std::mt19937 rng(5);
+    map::Map m;
+    features::FeatureSet f1, f2;
+    for (int i = 0; i < 200; ++i) {
+      const Eigen::Vector3d pw = cam.backProject(ux(rng), uy(rng), uz(rng));
+      const Eigen::Vector3d pc2 = truth2 * pw;
+      const Eigen::Vector2d uv1 = cam.project(pw), uv2 = cam.project(pc2);
+      if (!cam.inImage(uv2.x(), uv2.y())) continue;
+      for (auto [f, uv] : {std::pair<features::FeatureSet*, Eigen::Vector2d>{&f1, uv1}, {&f2, uv2}}) {
+        cv::KeyPoint kp(static_cast<float>(uv.x() + g(rng)), static_cast<float>(uv.y() + g(rng)), 31, 0, 1, 0);
+        f->keypoints.push_back(kp);
+        f->points.push_back(kp.pt);
+        f->depth.push_back(0.0f);
+        f->u_right.push_back(-1.0f);
+      }
+    }
+    const size_t n = f1.size();
+    ASSERT_GT(n, 150u);
+    f1.descriptors = f2.descriptors = cv::Mat::zeros(static_cast<int>(n), 32, CV_8U);
+    auto kf1 = std::make_shared<map::KeyFrame>(m.newKeyFrameId(), 0, 0.0, f1, std::vector<map::MapPointPtr>(n),
+                                               Eigen::Isometry3d::Identity());
+    auto kf2 = std::make_shared<map::KeyFrame>(m.newKeyFrameId(), 1, 1.0, f2, std::vector<map::MapPointPtr>(n), start2);
+    kf1->setAnchor();
+    m.addKeyFrame(kf1);
+    m.addKeyFrame(kf2);
+    for (uint32_t i = 0; i < n; ++i) kf2->epipolar_links.push_back({kf1->id(), i, i});
+    optimization::LocalBaParams params;
+    params.epipolar = with_epipolar;
+    const auto stats = optimization::localBundleAdjustment(kf2, m, cam, scales, params);
+    const double error = angleBetween(kf2->pose(), truth2);
+    if (with_epipolar) {
+      EXPECT_EQ(stats.epipolar_factors, static_cast<int>(n));
+      EXPECT_LT(stats.epipolar_outliers, static_cast<int>(n / 20));
+      // What is left is the two-view ambiguity between a turn and a sideways
+      // shift at 0.5 px noise (0.12 degrees: the least-squares optimum's own
+      // error, the truth's chi-square is no lower).
+      EXPECT_LT(error, 0.1 * angleBetween(start2, truth2)) << "degrees, from " << angleBetween(start2, truth2);
+    } else {
+      EXPECT_EQ(stats.epipolar_factors, 0);
+      EXPECT_GT(error, 1.0) << "without the factor nothing moves the pose";
+    }
+    EXPECT_TRUE(kf1->pose().isApprox(Eigen::Isometry3d::Identity(), 1e-12)) << "the anchor stays";
+  }
+}
+
+TEST(BackendFactors, RigidSegmentsHoldAStaticObjectTogether) {
+  // A chair 3.6-4.2 m away, beyond close_depth: reprojection takes its
+  // features as monocular and, over a 4 cm baseline, hardly fixes how far
+  // along their rays its points lie. They start pulled apart along the rays;
+  // the rigid-segment factors bring the depths back in (with their noise)
+  // and the pairs return to their measured length. When the newest keyframe
+  // judges the chair moving, no factor is made.
+  const camera::PinholeCamera cam(testCamera());
+  const features::ScaleInfo scales = testScales();
+  const std::vector<Eigen::Isometry3d> truth = {pose(0, 0, 0, 0, 0, 0), pose(0, -0.01, 0, 0.015, 0, 0),
+                                                pose(0, -0.02, 0.005, 0.03, 0.005, 0),
+                                                pose(0.005, -0.025, 0.005, 0.04, 0.005, 0.01)};
+  auto run = [&](bool segments, bool moving_at_end, double* mean_error, optimization::LocalBaStats* out) {
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<double> ux(40, 600), uy(40, 440), uz(1.2, 2.5), chair_u(250, 390),
+        chair_v(180, 300), chair_z(3.6, 4.2);
+    std::normal_distribution<double> g(0, 0.3), unit(0, 1);
+    map::Map m;
+    std::vector<Eigen::Vector3d> world;
+    std::vector<bool> on_chair;
+    for (int i = 0; i < 150; ++i) world.push_back(cam.backProject(ux(rng), uy(rng), uz(rng))), on_chair.push_back(false);
+    for (int i = 0; i < 7; ++i) {
+      world.push_back(cam.backProject(chair_u(rng), chair_v(rng), chair_z(rng)));
+      on_chair.push_back(true);
+    }
+    std::vector<map::MapPointPtr> mps;
+    for (size_t i = 0; i < world.size(); ++i) mps.push_back(std::make_shared<map::MapPoint>(i + 1, world[i], nullptr));
+    std::vector<map::KeyFramePtr> kfs;
+    for (size_t k = 0; k < truth.size(); ++k) {
+      features::FeatureSet f;
+      for (size_t i = 0; i < world.size(); ++i) {
+        const Eigen::Vector3d pc = truth[k] * world[i];
+        const Eigen::Vector2d uv = cam.project(pc);
+        cv::KeyPoint kp(static_cast<float>(uv.x() + g(rng)), static_cast<float>(uv.y() + g(rng)), 31, 0, 1, 0);
+        f.keypoints.push_back(kp);
+        f.points.push_back(kp.pt);
+        const double z = pc.z() + camera::depthSigma(pc.z()) * unit(rng);
+        f.depth.push_back(static_cast<float>(z));
+        // The chair is beyond close_depth: a monocular observation with a depth.
+        f.u_right.push_back(on_chair[i] ? -1.0f : static_cast<float>(kp.pt.x - cam.bf() / z));
+        f.instance.push_back(on_chair[i] ? 1 : 0);
+      }
+      f.descriptors = cv::Mat::zeros(static_cast<int>(f.size()), 32, CV_8U);
+      auto kf = std::make_shared<map::KeyFrame>(m.newKeyFrameId(), k, static_cast<double>(k), f, mps, truth[k]);
+      map::TrackedObject chair;
+      chair.label = 1;
+      chair.track_id = 7;
+      chair.class_name = "chair";
+      chair.state = moving_at_end && k + 1 == truth.size() ? map::MotionState::kMoving : map::MotionState::kStatic;
+      kf->objects.push_back(chair);
+      if (k == 0) kf->setAnchor();
+      for (size_t j = 0; j < mps.size(); ++j) mps[j]->addObservation(kf.get(), j);
+      m.addKeyFrame(kf);
+      kfs.push_back(kf);
+    }
+    // Chair points pulled apart along the first camera's rays, alternately
+    // 0.25 m nearer and farther.
+    for (size_t i = 0; i < mps.size(); ++i) {
+      if (on_chair[i]) mps[i]->setPosition(world[i] * (1.0 + ((i % 2) ? 0.25 : -0.25) / world[i].norm()));
+      m.addMapPoint(mps[i]);
+    }
+    for (auto& kf : kfs) kf->updateConnections();
+    for (auto& mp : mps) mp->updateNormalAndDepth(scales);
+    optimization::LocalBaParams params;
+    params.rigid_segments = segments;
+    *out = optimization::localBundleAdjustment(kfs.back(), m, cam, scales, params);
+    // Every pair of chair points: how far their distance is from the truth.
+    double sum = 0;
+    int pairs = 0;
+    for (size_t i = 0; i < mps.size(); ++i) {
+      for (size_t j = i + 1; j < mps.size(); ++j) {
+        if (!on_chair[i] || !on_chair[j]) continue;
+        sum += std::abs((mps[i]->position() - mps[j]->position()).norm() - (world[i] - world[j]).norm());
+        ++pairs;
+      }
+    }
+    *mean_error = sum / pairs;
+  };
+  double off = 0, on = 0, moving = 0;
+  optimization::LocalBaStats s_off, s_on, s_moving;
+  run(false, false, &off, &s_off);
+  run(true, false, &on, &s_on);
+  run(true, true, &moving, &s_moving);
+  EXPECT_EQ(s_off.rigid_factors, 0);
+  // A star over the 7 points (a centre, 6 leaves) for each of the 3
+  // consecutive keyframe pairs, less segments shorter than 0.1 m.
+  EXPECT_GE(s_on.rigid_factors, 12);
+  EXPECT_LE(s_on.rigid_factors, 18);
+  EXPECT_EQ(s_moving.rigid_factors, 0) << "the newest keyframe judges the chair moving";
+  EXPECT_GT(off, 0.1) << "monocular reprojection alone leaves the chair pulled apart";
+  EXPECT_LT(on, 0.5 * off) << "segments hold it together: off " << off << " m, on " << on << " m";
+  EXPECT_EQ(s_on.rigid_outliers, 0);
+  EXPECT_LT(on, 0.02);  // measured: off 0.106 m, on 0.0059 m
 }

@@ -8,7 +8,7 @@ namespace geoyolo::yaml {
 
 const std::vector<std::string>& knownSections() {
   static const std::vector<std::string> names = {"camera",   "depth",    "dataset", "orb",  "tracking",
-                                                 "dynamics", "mapping", "dense",   "place", "loop", "base"};
+                                                 "dynamics", "mapping", "dense",   "place", "loop", "backend", "base"};
   return names;
 }
 

@@ -125,6 +125,7 @@ void KeyFrame::setBad() {
   // (docs/reliability.md, "Memory on long runs").
   features_ = features::FeatureSet();
   std::vector<MapPointPtr>().swap(map_points_);
+  std::vector<EpipolarLink>().swap(epipolar_links);
 }
 
 void KeyFrame::restoreGraph(std::vector<std::pair<KeyFrame*, int>> ordered_edges, KeyFrame* parent, bool culled,

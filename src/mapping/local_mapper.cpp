@@ -14,6 +14,9 @@ namespace geoyolo::mapping {
 
 namespace {
 
+// Epipolar links a keyframe keeps at most (16 bytes each).
+constexpr size_t kMaxEpipolarLinks = 500;
+
 // Linear (DLT) triangulation of normalised-plane observations x1, x2 (pixels
 // through K^-1) with projection matrices P1 = [R1 t1], P2 = [R2 t2].
 bool triangulate(const Eigen::Vector3d& x1, const Eigen::Vector3d& x2, const Eigen::Isometry3d& T1,
@@ -180,14 +183,24 @@ void LocalMapper::createNewMapPoints(const map::KeyFramePtr& kf) {
       const double cos_depth1 = f1.hasDepth(i1) ? std::cos(2 * std::atan2(cam_.bf() / cam_.fx() / 2, f1.depth[i1])) : 2.0;
       const double cos_depth2 = f2.hasDepth(i2) ? std::cos(2 * std::atan2(cam_.bf() / cam_.fx() / 2, f2.depth[i2])) : 2.0;
       const double cos_depth = std::min(cos_depth1, cos_depth2);
+      // A pair that gives no point keeps its epipolar constraint for local BA.
+      auto keepLink = [&] {
+        if (!params_.ba.epipolar || kf->epipolar_links.size() >= kMaxEpipolarLinks) return;
+        if ((!f1.excluded.empty() && f1.excluded[i1]) || (!f2.excluded.empty() && f2.excluded[i2])) return;
+        kf->epipolar_links.push_back({k2->id(), static_cast<uint32_t>(i1), static_cast<uint32_t>(i2)});
+      };
       Eigen::Vector3d p;
       if (cos_rays < cos_depth && cos_rays > 0 && cos_rays < 0.9998) {
-        if (!triangulate(x1, x2, T1, T2, p)) continue;
+        if (!triangulate(x1, x2, T1, T2, p)) {
+          keepLink();
+          continue;
+        }
       } else if (cos_depth1 < cos_depth2) {
         p = T1.inverse() * cam_.backProject(f1.points[i1].x, f1.points[i1].y, f1.depth[i1]);
       } else if (cos_depth2 < 2.0) {
         p = T2.inverse() * cam_.backProject(f2.points[i2].x, f2.points[i2].y, f2.depth[i2]);
       } else {
+        keepLink();
         continue;  // no parallax and no depth
       }
       if (!consistent(*kf, i1, p, cam_, scales_) || !consistent(*k2, i2, p, cam_, scales_)) continue;

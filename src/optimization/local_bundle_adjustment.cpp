@@ -7,12 +7,14 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <map>
 #include <memory>
 #include <unordered_map>
 
 #include <Eigen/Geometry>
 
-#include "geoyolo_slam/common/rotation.h"
+#include "geoyolo_slam/camera/depth_noise.h"
+#include "geoyolo_slam/optimization/ba_terms.h"
 #include "geoyolo_slam/optimization/reprojection_error.h"
 
 namespace geoyolo::optimization {
@@ -21,7 +23,25 @@ namespace {
 
 constexpr double kChi2Stereo = 7.815;
 constexpr double kChi2Mono = 5.991;
+constexpr double kChi2Segment = 12.592;  // 6 dof, 95 %
+constexpr double kChi2Epipolar = 3.841;  // 1 dof
 constexpr size_t kMaxDenseSchurPoses = 60;
+constexpr size_t kMaxLinkedFixedKeyFrames = 10;
+
+// A rigid-segment factor: the slots of its two keyframes and two points.
+struct BaSegment {
+  size_t kf_slot[2], point_slot[2];
+  SegmentMeasurement m[2];
+  ceres::ResidualBlockId block = nullptr;
+};
+
+// An epipolar factor between two keyframe slots.
+struct BaEpipolar {
+  size_t kf_slot[2];
+  Eigen::Vector2d x[2];
+  double sqrt_info;
+  ceres::ResidualBlockId block = nullptr;
+};
 
 struct BaObservation {
   size_t kf_slot, point_slot, feature_index;
@@ -30,72 +50,10 @@ struct BaObservation {
   ceres::ResidualBlockId block = nullptr;
 };
 
-// Pose parameters of the solve: R_cw row-major (9) and t_cw (3). The
-// rotation is stored as a matrix, so no residual evaluation computes a
-// rotation from angles.
-constexpr int kPoseSize = 12;
-using PoseParams = std::array<double, kPoseSize>;
-using RowMajor3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
-
-PoseParams toPoseParams(const Eigen::Isometry3d& T) {
-  PoseParams p;
-  Eigen::Map<RowMajor3> R(p.data());
-  Eigen::Map<Eigen::Vector3d> t(p.data() + 9);
-  R = T.rotation();
-  t = T.translation();
-  return p;
-}
-
-Eigen::Isometry3d fromPoseParams(const PoseParams& p) {
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear() = Eigen::Map<const RowMajor3>(p.data());
-  T.translation() = Eigen::Map<const Eigen::Vector3d>(p.data() + 9);
-  return T;
-}
-
 Eigen::Vector3d cameraPoint(const double* pose, const double* point) {
   return Eigen::Map<const RowMajor3>(pose) * Eigen::Map<const Eigen::Vector3d>(point) +
          Eigen::Map<const Eigen::Vector3d>(pose + 9);
 }
-
-// The pose update T <- exp(delta) T on the 12 stored parameters, delta =
-// (rotation, translation): the left perturbation of the pose optimizer.
-// The cost function gives its Jacobian with respect to delta in the first 6
-// of its 12 columns, so the Plus Jacobian is [I; 0] and Ceres' product of
-// the two is the Jacobian in the tangent space.
-class LeftPerturbedPose final : public ceres::Manifold {
- public:
-  int AmbientSize() const override { return kPoseSize; }
-  int TangentSize() const override { return 6; }
-  bool Plus(const double* x, const double* delta, double* out) const override {
-    const Eigen::Matrix3d dR = rotationFromVector(Eigen::Map<const Eigen::Vector3d>(delta));
-    const Eigen::Matrix3d R = dR * Eigen::Map<const RowMajor3>(x);
-    Eigen::Map<RowMajor3> R_out(out);
-    Eigen::Map<Eigen::Vector3d> t_out(out + 9);
-    R_out = Eigen::Quaterniond(R).normalized().toRotationMatrix();
-    t_out = dR * Eigen::Map<const Eigen::Vector3d>(x + 9) + Eigen::Map<const Eigen::Vector3d>(delta + 3);
-    return true;
-  }
-  bool PlusJacobian(const double*, double* J) const override {
-    Eigen::Map<Eigen::Matrix<double, kPoseSize, 6, Eigen::RowMajor>> m(J);
-    m.setZero();
-    m.topRows<6>().setIdentity();
-    return true;
-  }
-  bool Minus(const double* y, const double* x, double* delta) const override {
-    const Eigen::Matrix3d dR = Eigen::Map<const RowMajor3>(y) * Eigen::Map<const RowMajor3>(x).transpose();
-    Eigen::Map<Eigen::Vector3d> w(delta), dt(delta + 3);
-    w = rotationVector(dR);
-    dt = Eigen::Map<const Eigen::Vector3d>(y + 9) - dR * Eigen::Map<const Eigen::Vector3d>(x + 9);
-    return true;
-  }
-  bool MinusJacobian(const double*, double* J) const override {
-    Eigen::Map<Eigen::Matrix<double, 6, kPoseSize, Eigen::RowMajor>> m(J);
-    m.setZero();
-    m.leftCols<6>().setIdentity();
-    return true;
-  }
-};
 
 // Reprojection residual over (pose, point) with analytic Jacobians.
 class ReprojectionCost final : public ceres::CostFunction {
@@ -140,6 +98,166 @@ double observationChi2(const BaObservation& o, const double* pose, const double*
   return r[0] * r[0] + r[1] * r[1] + (o.stereo ? r[2] * r[2] : 0.0);
 }
 
+// Squared whitened residual of a block, without its loss.
+double blockChi2(const ceres::Problem& problem, ceres::ResidualBlockId block) {
+  double r[6] = {0, 0, 0, 0, 0, 0};
+  double cost = 0;
+  problem.EvaluateResidualBlock(block, /*apply_loss_function=*/false, &cost, r, nullptr);
+  return 2 * cost;
+}
+
+// Rigid segments (DESIGN.md 7, e_s): for each object followed across the
+// window's keyframes (track id) and judged static in two consecutive ones,
+// up to rigid_pairs_per_object pairs of its points that both keyframes
+// observe with a depth. Far depths count too, with their noise sigma(z):
+// beyond close_depth the reprojection term treats an observation as
+// monocular and leaves its depth out, the segment keeps it. An object whose newest state in the window
+// is not static gives no factor: one that starts moving drops them at once.
+void gatherSegments(const std::vector<map::KeyFrame*>& keyframes,
+                    const std::unordered_map<map::KeyFrame*, size_t>& slot,
+                    const std::vector<map::MapPointPtr>& points, const camera::PinholeCamera& cam,
+                    const features::ScaleInfo& scales, const LocalBaParams& params, std::vector<BaSegment>& out,
+                    std::vector<char>& centre_point) {
+  centre_point.assign(points.size(), 0);
+  struct Shared {  // a point of the object and its two measurements
+    size_t point;
+    Eigen::Vector3d pa, pb;
+    double sa2, sb2;
+  };
+  struct Sighting {
+    map::KeyFrame* kf;
+    uint16_t label;
+    map::MotionState state;
+  };
+  std::map<int, std::vector<Sighting>> tracks;  // by track id: ordered, deterministic
+  for (map::KeyFrame* k : keyframes) {
+    for (const map::TrackedObject& o : k->objects) {
+      if (o.track_id >= 0 && o.label != 0) tracks[o.track_id].push_back({k, o.label, o.state});
+    }
+  }
+  std::unordered_map<const map::MapPoint*, size_t> point_slot;
+  for (size_t p = 0; p < points.size(); ++p) point_slot[points[p].get()] = p;
+  // A feature's camera-frame point and its noise, when it has a depth.
+  auto measured = [&](const map::KeyFrame& k, size_t idx, Eigen::Vector3d& pc, double& sigma2) {
+    const auto& f = k.features();
+    if (!f.hasDepth(idx) || (!f.excluded.empty() && f.excluded[idx])) return false;
+    const double z = f.depth[idx];
+    pc = cam.backProject(f.points[idx].x, f.points[idx].y, z);
+    const double lateral = z * std::sqrt(scales.sigma2[static_cast<size_t>(f.keypoints[idx].octave)]) / cam.fx();
+    sigma2 = camera::depthSigma(z) * camera::depthSigma(z) + 2 * lateral * lateral;
+    return true;
+  };
+  const size_t per_object = static_cast<size_t>(std::max(0, params.rigid_pairs_per_object));
+  for (auto& [track, sightings] : tracks) {
+    std::sort(sightings.begin(), sightings.end(),
+              [](const Sighting& a, const Sighting& b) { return a.kf->id() < b.kf->id(); });
+    if (sightings.back().state != map::MotionState::kStatic) continue;
+    struct KeyFramePair {
+      map::KeyFrame *a, *b;
+      std::vector<Shared> shared;
+    };
+    std::vector<KeyFramePair> pairs;
+    std::unordered_map<size_t, int> shared_count;
+    for (size_t s = 0; s + 1 < sightings.size(); ++s) {
+      const Sighting& a = sightings[s];
+      const Sighting& b = sightings[s + 1];
+      if (a.state != map::MotionState::kStatic || b.state != map::MotionState::kStatic) continue;
+      // The object's points seen with depth in both keyframes.
+      std::vector<Shared> shared;
+      const auto& fa = a.kf->features();
+      for (size_t i = 0; i < a.kf->mapPoints().size(); ++i) {
+        const map::MapPointPtr& mp = a.kf->mapPoint(i);
+        if (!mp || fa.instance.empty() || fa.instance[i] != a.label) continue;
+        const auto ps = point_slot.find(mp.get());
+        if (ps == point_slot.end()) continue;
+        const auto ob = mp->observations().find(b.kf);
+        if (ob == mp->observations().end()) continue;
+        const auto& fb = b.kf->features();
+        if (fb.instance.empty() || fb.instance[ob->second] != b.label) continue;
+        Shared sh{ps->second, {}, {}, 0, 0};
+        if (!measured(*a.kf, i, sh.pa, sh.sa2) || !measured(*b.kf, ob->second, sh.pb, sh.sb2)) continue;
+        shared.push_back(sh);
+      }
+      if (shared.size() < 2) continue;
+      for (const Shared& sh : shared) ++shared_count[sh.point];
+      pairs.push_back({a.kf, b.kf, std::move(shared)});
+    }
+    // A star per keyframe pair: the centre is the point most keyframe pairs
+    // share (ties: the lowest id), the leaves up to rigid_pairs_per_object
+    // others spread over the id order. Each segment fixes the vector from the
+    // centre to a leaf, so a star holds its points in one rigid shape; and
+    // with the centres kept out of the Schur elimination every factor has
+    // at most one eliminated point.
+    for (auto& pair : pairs) {
+      std::vector<Shared>& shared = pair.shared;
+      std::sort(shared.begin(), shared.end(), [&](const Shared& x, const Shared& y) {
+        return points[x.point]->id() < points[y.point]->id();
+      });
+      size_t c = 0;
+      for (size_t i = 1; i < shared.size(); ++i) {
+        if (shared_count[shared[i].point] > shared_count[shared[c].point]) c = i;
+      }
+      const Shared centre = shared[c];
+      shared.erase(shared.begin() + static_cast<std::ptrdiff_t>(c));
+      const size_t picks = std::min(shared.size(), per_object);
+      for (size_t k = 0; k < picks; ++k) {
+        if (out.size() >= static_cast<size_t>(params.max_rigid_factors)) return;
+        const Shared& leaf = shared[picks == 1 ? 0 : k * (shared.size() - 1) / (picks - 1)];
+        if ((leaf.pa - centre.pa).norm() < params.rigid_min_separation_m) continue;
+        BaSegment sg;
+        sg.kf_slot[0] = slot.at(pair.a);
+        sg.kf_slot[1] = slot.at(pair.b);
+        sg.point_slot[0] = leaf.point;
+        sg.point_slot[1] = centre.point;
+        sg.m[0] = {leaf.pa - centre.pa, std::sqrt(leaf.sa2 + centre.sa2)};
+        sg.m[1] = {leaf.pb - centre.pb, std::sqrt(leaf.sb2 + centre.sb2)};
+        out.push_back(sg);
+        centre_point[centre.point] = 1;
+      }
+    }
+  }
+}
+
+// Epipolar factors (DESIGN.md 7, e_d): the links local mapping left on the
+// window's free keyframes, to keyframes in the window, where neither
+// feature has a map point by now (one that has is in the problem already).
+void gatherEpipolar(const std::vector<map::KeyFrame*>& keyframes, size_t n_local,
+                    const std::unordered_map<map::KeyFrame*, size_t>& slot, const map::Map& map,
+                    const camera::PinholeCamera& cam, const features::ScaleInfo& scales,
+                    const LocalBaParams& params, std::vector<BaEpipolar>& out) {
+  auto normalized = [&](const cv::Point2f& p) {
+    return Eigen::Vector2d((p.x - cam.cx()) / cam.fx(), (p.y - cam.cy()) / cam.fy());
+  };
+  auto usable = [](const map::KeyFrame& k, size_t i) {
+    const auto& f = k.features();
+    const map::MapPointPtr& mp = k.mapPoint(i);
+    return (!mp || mp->isBad()) && (f.excluded.empty() || !f.excluded[i]);
+  };
+  for (size_t s = 0; s < n_local; ++s) {
+    map::KeyFrame* k = keyframes[s];
+    for (const map::EpipolarLink& link : k->epipolar_links) {
+      if (out.size() >= static_cast<size_t>(params.max_epipolar_factors)) return;
+      const map::KeyFramePtr other = map.keyframeById(link.other_kf);
+      if (!other || other->isBad()) continue;
+      const auto it = slot.find(other.get());
+      if (it == slot.end()) continue;
+      if (link.index >= k->mapPoints().size() || link.other_index >= other->mapPoints().size()) continue;
+      if (!usable(*k, link.index) || !usable(*other, link.other_index)) continue;
+      const auto& f1 = other->features();
+      const auto& f2 = k->features();
+      const double sigma2 = 0.5 * (scales.sigma2[static_cast<size_t>(f1.keypoints[link.other_index].octave)] +
+                                   scales.sigma2[static_cast<size_t>(f2.keypoints[link.index].octave)]);
+      BaEpipolar ep;
+      ep.kf_slot[0] = it->second;
+      ep.kf_slot[1] = s;
+      ep.x[0] = normalized(f1.points[link.other_index]);
+      ep.x[1] = normalized(f2.points[link.index]);
+      ep.sqrt_info = 1.0 / std::sqrt(sigma2);
+      out.push_back(ep);
+    }
+  }
+}
+
 }  // namespace
 
 LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, const camera::PinholeCamera& cam,
@@ -151,6 +269,9 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
   std::vector<PoseParams> pose_params;
   std::vector<std::array<double, 3>> point_params;
   std::vector<BaObservation> observations;
+  std::vector<BaSegment> segments;
+  std::vector<char> centre_point;  // segment centres: not eliminated
+  std::vector<BaEpipolar> epipolar;
   {
     std::lock_guard<std::mutex> lock(map.mutex());
     const uint64_t tag = kf->id();
@@ -200,6 +321,20 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
       k->ba_fixed_kf = tag;
       addKeyFrame(k, true);
     }
+    // Keyframes the window's epipolar links reach enter as fixed poses too
+    // (a link needs both ends; the nearest first, as local mapping made them).
+    if (params.epipolar) {
+      size_t linked = 0;
+      for (size_t i = 0; i < n_local && linked < kMaxLinkedFixedKeyFrames; ++i) {
+        for (const map::EpipolarLink& link : keyframes[i]->epipolar_links) {
+          const map::KeyFramePtr other = map.keyframeById(link.other_kf);
+          if (!other || other->isBad() || slot.count(other.get())) continue;
+          other->ba_fixed_kf = tag;
+          addKeyFrame(other.get(), true);
+          if (++linked >= kMaxLinkedFixedKeyFrames) break;
+        }
+      }
+    }
     point_params.resize(points.size());
     for (size_t p = 0; p < points.size(); ++p) {
       const Eigen::Vector3d& x = points[p]->position();
@@ -218,10 +353,14 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
     }
     stats.keyframes = static_cast<int>(n_local);
     stats.fixed_keyframes = static_cast<int>(keyframes.size() - n_local);
+    if (params.rigid_segments) gatherSegments(keyframes, slot, points, cam, scales, params, segments, centre_point);
+    if (params.epipolar) gatherEpipolar(keyframes, n_local, slot, map, cam, scales, params, epipolar);
   }
   stats.points = static_cast<int>(points.size());
   stats.observations = static_cast<int>(observations.size());
-  if (points.empty() || observations.empty()) return stats;
+  stats.rigid_factors = static_cast<int>(segments.size());
+  stats.epipolar_factors = static_cast<int>(epipolar.size());
+  if (observations.empty() && epipolar.empty()) return stats;
 
   // --- solve without the map lock ---
   // One manifold and two loss functions serve every block (not owned by the
@@ -238,6 +377,16 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
                                        pose_params[o.kf_slot].data(),
                                        point_params[o.point_slot].data());
   }
+  static ceres::HuberLoss huber_segment(std::sqrt(kChi2Segment)), huber_epipolar(std::sqrt(kChi2Epipolar));
+  for (BaSegment& sg : segments) {
+    sg.block = problem.AddResidualBlock(new RigidSegmentCost(sg.m[0], sg.m[1]), &huber_segment,
+                                        pose_params[sg.kf_slot[0]].data(), pose_params[sg.kf_slot[1]].data(),
+                                        point_params[sg.point_slot[0]].data(), point_params[sg.point_slot[1]].data());
+  }
+  for (BaEpipolar& ep : epipolar) {
+    ep.block = problem.AddResidualBlock(new EpipolarCost(ep.x[0], ep.x[1], cam.fx(), ep.sqrt_info), &huber_epipolar,
+                                        pose_params[ep.kf_slot[0]].data(), pose_params[ep.kf_slot[1]].data());
+  }
   size_t n_free_poses = 0;
   for (size_t i = 0; i < keyframes.size(); ++i) {
     if (!problem.HasParameterBlock(pose_params[i].data())) continue;
@@ -253,17 +402,23 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
   // poses a dense Cholesky of it is faster than a sparse one (crowd 0-299:
   // local BA 196 -> 180 ms median); a window without a bound goes sparse.
   options.linear_solver_type = n_free_poses <= kMaxDenseSchurPoses ? ceres::DENSE_SCHUR : ceres::SPARSE_SCHUR;
+  // Poses alone (epipolar factors, no point): nothing to eliminate.
+  const bool schur = !point_params.empty();
+  if (!schur) options.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
   options.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
   // Built for each solve: the solver may prune the ordering it is given.
   auto eliminatePointsFirst = [&] {
     auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
-    for (auto& p : point_params) ordering->AddElementToGroup(p.data(), 0);
+    for (size_t p = 0; p < point_params.size(); ++p) {
+      const bool centre = !centre_point.empty() && centre_point[p];
+      ordering->AddElementToGroup(point_params[p].data(), centre ? 1 : 0);
+    }
     for (size_t i = 0; i < keyframes.size(); ++i) {
       if (problem.HasParameterBlock(pose_params[i].data())) ordering->AddElementToGroup(pose_params[i].data(), 1);
     }
     return ordering;
   };
-  options.linear_solver_ordering = eliminatePointsFirst();
+  if (schur) options.linear_solver_ordering = eliminatePointsFirst();
   options.num_threads = params.threads;
   options.max_num_iterations = params.first_iterations;
   options.logging_type = ceres::SILENT;
@@ -280,8 +435,20 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
       problem.RemoveResidualBlock(o.block);
     }
   }
+  for (BaSegment& sg : segments) {
+    if (blockChi2(problem, sg.block) > kChi2Segment) {
+      problem.RemoveResidualBlock(sg.block);
+      ++stats.rigid_outliers;
+    }
+  }
+  for (BaEpipolar& ep : epipolar) {
+    if (blockChi2(problem, ep.block) > kChi2Epipolar) {
+      problem.RemoveResidualBlock(ep.block);
+      ++stats.epipolar_outliers;
+    }
+  }
   options.max_num_iterations = params.second_iterations;
-  options.linear_solver_ordering = eliminatePointsFirst();
+  if (schur) options.linear_solver_ordering = eliminatePointsFirst();
   ceres::Solve(options, &problem, &summary);
   stats.final_cost = summary.final_cost;
 

@@ -127,9 +127,10 @@ SequenceSummary generateSequence(const SequenceOptions& o) {
   std::snprintf(info, sizeof(info),
                 "{\"generator\": \"geoyolo_synth\", \"scenario\": \"%s\", \"seed\": %u, \"frames\": %d, "
                 "\"fps\": %.3f, \"width\": %d, \"height\": %d, \"fx\": %.3f, \"fy\": %.3f, "
-                "\"cx\": %.3f, \"cy\": %.3f, \"depth_factor\": 5000}\n",
+                "\"cx\": %.3f, \"cy\": %.3f, \"depth_factor\": 5000, \"max_depth_m\": %.3f}\n",
                 jsonEscape(o.scenario).c_str(), o.seed, o.frames, o.fps, o.intrinsics.width,
-                o.intrinsics.height, o.intrinsics.fx, o.intrinsics.fy, o.intrinsics.cx, o.intrinsics.cy);
+                o.intrinsics.height, o.intrinsics.fx, o.intrinsics.fy, o.intrinsics.cx, o.intrinsics.cy,
+                o.sensor.max_depth_m);
   io::writeFileAtomically((dir / "info.json").string(), info);
 
   SequenceSummary summary;

@@ -124,6 +124,15 @@ SlamConfig loadSlamConfig(const std::string& path) {
   mp.read("ba_max_fixed_keyframes", c.mapping.ba.max_fixed_keyframes, 0, kManyFrames);
   mp.finish();
 
+  yaml::Section be(file, "backend");
+  be.read("rigid_segments", c.mapping.ba.rigid_segments);
+  be.read("rigid_pairs_per_object", c.mapping.ba.rigid_pairs_per_object, 1, 1000);
+  be.read("rigid_min_separation_m", c.mapping.ba.rigid_min_separation_m, 0.0, 10.0);
+  be.read("max_rigid_factors", c.mapping.ba.max_rigid_factors, 0, kManyFrames);
+  be.read("epipolar", c.mapping.ba.epipolar);
+  be.read("max_epipolar_factors", c.mapping.ba.max_epipolar_factors, 0, kManyFrames);
+  be.finish();
+
   yaml::Section lp(file, "loop");
   lp.read("enabled", c.loop.enabled);
   lp.read("correct", c.loop.correct);

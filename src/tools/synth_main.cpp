@@ -12,13 +12,15 @@ void usage(FILE* out) {
   std::string names;
   for (const auto& n : geoyolo::synth::scenarioNames()) names += " " + n;
   std::fprintf(out,
-               "usage: geoyolo_synth --out DIR [--scenario NAME] [--frames N] [--seed S]\n"
+               "usage: geoyolo_synth --out DIR [--scenario NAME] [--frames N] [--seed S] [--max-depth M]\n"
                "\n"
                "Renders a textured room seen by a moving RGB-D camera (640x480, 30 Hz, TUM layout,\n"
                "depth PNG / 5000) with ground-truth poses and instance masks.\n"
                "  --scenario  <content>_<motion> (default walking_xyz):%s\n"
                "  --frames    number of frames (default 300)\n"
-               "  --seed      noise / texture seed (default 1)\n",
+               "  --seed      noise / texture seed (default 1)\n"
+               "  --max-depth no depth beyond M metres (default 4.5, the Kinect's range; e.g. 2 leaves\n"
+               "              the far walls without depth, as black or distant surfaces do)\n",
                names.c_str());
 }
 }  // namespace
@@ -37,6 +39,11 @@ int main(int argc, char** argv) {
         o.scenario = args.value();
       } else if (a == "--frames") {
         o.frames = std::stoi(args.value());
+      } else if (a == "--max-depth") {
+        o.sensor.max_depth_m = std::stod(args.value());
+        if (!(o.sensor.max_depth_m > o.sensor.min_depth_m)) {
+          throw geoyolo::Error("--max-depth must be above the sensor's minimum range (0.4 m)");
+        }
       } else if (a == "--seed") {
         o.seed = static_cast<uint32_t>(std::stoul(args.value()));
       } else {

@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "geoyolo_slam/camera/depth_noise.h"
 #include "geoyolo_slam/camera/pinhole_camera.h"
 #include "geoyolo_slam/features/feature_set.h"
 #include "geoyolo_slam/map/map_point.h"
@@ -53,7 +54,7 @@ struct Residuals {
 };
 
 /// Kinect depth noise at z (metres), Nguyen et al. 2012.
-inline double depthSigma(double z) { return 0.0012 + 0.0019 * (z - 0.4) * (z - 0.4); }
+using camera::depthSigma;
 
 /// Joint depth + epipolar residuals of a correspondence under the relative
 /// pose T_21 (view 1 -> view 2) estimated from the static scene. The

@@ -14,6 +14,15 @@
 
 namespace geoyolo::map {
 
+/// A feature pair matched between two keyframes that gave no map point (no
+/// depth, too little parallax): the epipolar factor of local BA
+/// (DESIGN.md 7). Kept by the newer keyframe; `other` by id, since the other
+/// keyframe may be culled.
+struct EpipolarLink {
+  uint64_t other_kf;
+  uint32_t index, other_index;  ///< feature in this keyframe, in the other
+};
+
 /// A keyframe: features, the map points they observe, the pose, and its
 /// place in the covisibility graph and spanning tree. Accessed under
 /// Map::mutex() like MapPoint.
@@ -80,6 +89,10 @@ class KeyFrame {
                     const Eigen::Isometry3d& T_cp);
 
   std::vector<TrackedObject> objects;  ///< objects in view and their motion states at this keyframe
+  /// Local mapping's matches without a 3D point (LocalMapper, with
+  /// backend.epipolar on); not part of replicas or saved maps: only the
+  /// process that runs local BA makes and uses them.
+  std::vector<EpipolarLink> epipolar_links;
   bool not_erase = false;           ///< protected from culling while in use
   uint64_t ba_local_kf = 0;         ///< markers of local BA / local map passes
   uint64_t ba_fixed_kf = 0;

@@ -17,10 +17,21 @@ struct LocalBaParams {
   /// Keyframes outside the window that see its points enter as fixed
   /// poses, at most this many (those with the most such observations first).
   int max_fixed_keyframes = 20;
+  /// Rigid-segment factors e_s (ba_terms.h) between points of objects judged
+  /// static, consecutive window keyframes that both see the object.
+  bool rigid_segments = false;
+  int rigid_pairs_per_object = 6;     ///< pairs per object and keyframe pair
+  double rigid_min_separation_m = 0.1;  ///< shorter segments say little about rotation
+  int max_rigid_factors = 300;
+  /// Epipolar factors e_d on KeyFrame::epipolar_links between window keyframes.
+  bool epipolar = false;
+  int max_epipolar_factors = 1000;
 };
 
 struct LocalBaStats {
   int keyframes = 0, fixed_keyframes = 0, points = 0, observations = 0, outliers_removed = 0;
+  int rigid_factors = 0, epipolar_factors = 0;  ///< in the problem
+  int rigid_outliers = 0, epipolar_outliers = 0;  ///< dropped after the first pass
   double initial_cost = 0, final_cost = 0;
   bool rejected = false;  ///< the solve diverged (non-finite): nothing was written back
 };
@@ -35,7 +46,9 @@ struct LocalBaStats {
 /// analytic Jacobians for a left perturbation of each pose (the pose
 /// optimizer's), Huber kernels, information from the pyramid level;
 /// observations whose chi-square exceeds 7.815 / 5.991 after the first pass
-/// are dropped from the map.
+/// are dropped from the map. With params.rigid_segments / params.epipolar,
+/// the rigid-segment and epipolar factors of DESIGN.md 7 join the problem
+/// (ba_terms.h); theirs above 12.59 / 3.841 leave the second pass.
 ///
 /// Locking: the problem is gathered and the result written back under
 /// map.mutex(); the solve itself runs without the lock, so tracking goes on.

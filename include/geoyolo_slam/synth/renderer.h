@@ -5,6 +5,7 @@
 #include <opencv2/core.hpp>
 #include <vector>
 
+#include "geoyolo_slam/camera/depth_noise.h"
 #include "geoyolo_slam/camera/intrinsics.h"
 #include "geoyolo_slam/synth/scene.h"
 
@@ -41,6 +42,6 @@ void applySensorModel(const RenderedView& clean, const SensorModel& model, uint3
                       uint32_t frame, cv::Mat& bgr_out, cv::Mat& depth_m_out);
 
 /// Kinect depth noise standard deviation at depth z (metres).
-inline double kinectDepthSigma(double z) { return 0.0012 + 0.0019 * (z - 0.4) * (z - 0.4); }
+inline double kinectDepthSigma(double z) { return camera::depthSigma(z); }
 
 }  // namespace geoyolo::synth

@@ -46,6 +46,7 @@ mapping:
   ba_max_fixed_keyframes: 20   # fixed poses around it, most shared points first (0: all)
 backend:                       # factors of local BA beyond reprojection (DESIGN.md 7; docs/backend.md)
   rigid_segments: false        # e_s: point pairs on objects judged static keep their measured segment
+  rigid_prior_dynamic: false   #   people and animals too (no rigid bodies, even standing still)
   rigid_pairs_per_object: 6    #   per object and pair of consecutive keyframes that see it
   rigid_min_separation_m: 0.1
   max_rigid_factors: 300       #   per local BA

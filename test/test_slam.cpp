@@ -12,6 +12,10 @@
 #include <thread>
 
 #include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/detection/mask_source.h"
+#include "geoyolo_slam/io/trajectory_io.h"
+#include "geoyolo_slam/io/tum_dataset.h"
+#include "geoyolo_slam/synth/sequence.h"
 #include "geoyolo_slam/eval/trajectory_eval.h"
 #include "geoyolo_slam/mapping/local_mapper.h"
 #include "geoyolo_slam/mapping/mapping_server.h"
@@ -355,9 +359,15 @@ TEST(MapPointCulling, RecentPointRules) {
 // shared-map system's trajectory, and after every update the two maps must
 // agree on keyframes, associations, covisibility and points (tracking
 // counters included: local mapping's fusions add them up).
-TEST(Replication, TwoReplicasTrackLikeOneSharedMap) {
+// With the back-end factors on (docs/backend.md), local mapping's replica
+// must make the same factors as the shared map: the keyframe packets carry
+// the objects and instance labels the segments need, and the epipolar links
+// come from local mapping's own matching.
+void twoReplicasTrackLikeOneSharedMap(bool backend) {
   const synth::SyntheticScene scene = sceneNamed("sitting_xyz");
-  const system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
+  system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
+  config.mapping.ba.rigid_segments = config.mapping.ba.epipolar = backend;
+  config.mapping.ba.rigid_prior_dynamic = backend;  // the seated person too: more segments to agree on
   system::SlamSystem shared(config, system::MappingMode::kLockstep);
   system::SlamSystem tracking(config, system::MappingMode::kRemote);
   mapping::MappingServer server(tracking.camera(), config.orb, config.mapping);
@@ -381,14 +391,33 @@ TEST(Replication, TwoReplicasTrackLikeOneSharedMap) {
       },
       true);
   io::Trajectory gt;
-  for (int i = 0; i < 150; ++i) {
-    cv::Mat bgr, depth;
-    renderFrame(scene, i, bgr, depth);
-    const double stamp = 100.0 + i / 30.0;
-    shared.processFrame(bgr, depth, stamp);
-    const auto r = tracking.processFrame(bgr, depth, stamp);
-    EXPECT_TRUE(r.tracked) << "frame " << i;
-    gt.push_back({stamp, scene.cameraPose(i / 30.0)});
+  if (!backend) {
+    for (int i = 0; i < 150; ++i) {
+      cv::Mat bgr, depth;
+      renderFrame(scene, i, bgr, depth);
+      const double stamp = 100.0 + i / 30.0;
+      shared.processFrame(bgr, depth, stamp);
+      const auto r = tracking.processFrame(bgr, depth, stamp);
+      EXPECT_TRUE(r.tracked) << "frame " << i;
+      gt.push_back({stamp, scene.cameraPose(i / 30.0)});
+    }
+  } else {
+    // Segments need objects: a written sequence and its truth masks.
+    synth::SequenceOptions o;
+    o.scenario = "walking_xyz";
+    o.frames = 150;
+    o.out_dir = test::makeTempDir("replicas_backend");
+    synth::generateSequence(o);
+    io::TumDatasetReader reader(o.out_dir, {config.camera.max_association_dt_s, config.camera.depth});
+    detection::OracleMaskSource oracle(o.out_dir);
+    gt = io::readTumTrajectory(o.out_dir + "/groundtruth.txt");
+    for (size_t i = 0; i < reader.size(); ++i) {
+      const io::RgbdFrame f = reader.load(i);
+      const detection::Segmentation seg = oracle.masksFor(f.bgr, f.rgb_path);
+      shared.processFrame(f.bgr, f.depth_m, f.stamp, &seg);
+      const auto r = tracking.processFrame(f.bgr, f.depth_m, f.stamp, &seg);
+      EXPECT_TRUE(r.tracked || i < 2) << "frame " << i;
+    }
   }
   shared.finish();
   ASSERT_GT(updates, 4u);
@@ -406,7 +435,21 @@ TEST(Replication, TwoReplicasTrackLikeOneSharedMap) {
   EXPECT_LT(eval::evaluateTrajectory(gt, b, {}).ate.rmse, 0.01);
   std::printf("replicated: %zu updates, max pose difference to the shared map %.2e m, counters differ on %zu of %zu\n",
               updates, max_diff, counter_mismatches, compared_points);
+  const mapping::LocalMapper::BackendTotals& totals = server.localMapper().backendTotals();
+  if (backend) {
+    EXPECT_GT(totals.rigid, totals.solves) << "the seated person gives segments";
+    EXPECT_GT(totals.epipolar, 0u);
+    std::printf("back-end: %lu BAs, %lu rigid-segment and %lu epipolar factors\n",
+                static_cast<unsigned long>(totals.solves), static_cast<unsigned long>(totals.rigid),
+                static_cast<unsigned long>(totals.epipolar));
+  } else {
+    EXPECT_EQ(totals.rigid + totals.epipolar, 0u);
+  }
 }
+
+TEST(Replication, TwoReplicasTrackLikeOneSharedMap) { twoReplicasTrackLikeOneSharedMap(false); }
+
+TEST(Replication, TwoReplicasAgreeWithTheBackEndFactorsOn) { twoReplicasTrackLikeOneSharedMap(true); }
 
 // Local mapping dies at frame 20 (nothing answers from then on) and a new
 // one starts at frame 50 from tracking's snapshot, as a respawned

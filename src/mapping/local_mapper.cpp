@@ -61,7 +61,19 @@ LocalMapper::LocalMapper(map::Map& map, const camera::PinholeCamera& cam, const 
                          const LocalMappingParams& params, TimingLog* timing)
     : map_(map), cam_(cam), scales_(scales), params_(params), timing_(timing) {}
 
-LocalMapper::~LocalMapper() { stop(); }
+LocalMapper::~LocalMapper() {
+  stop();
+  // With a back-end factor on, say how much of it there was (docs/backend.md).
+  const BackendTotals& b = backend_totals_;
+  if ((params_.ba.rigid_segments || params_.ba.epipolar) && b.solves > 0) {
+    const double n = static_cast<double>(b.solves);
+    std::fprintf(stderr,
+                 "geoyolo: backend: %lu local BAs; per BA %.1f rigid-segment factors (%.1f dropped as outliers), "
+                 "%.1f epipolar (%.1f dropped)\n",
+                 static_cast<unsigned long>(b.solves), b.rigid / n, b.rigid_outliers / n, b.epipolar / n,
+                 b.epipolar_outliers / n);
+  }
+}
 
 void LocalMapper::start() {
   if (worker_.joinable()) return;
@@ -126,6 +138,12 @@ void LocalMapper::processKeyFrame(const map::KeyFramePtr& kf) {
   if (params_.bundle_adjustment && map_.numActiveKeyFrames() > 2) {
     ScopedTimer t(timing_, "mapping.local_ba");
     const auto stats = optimization::localBundleAdjustment(kf, map_, cam_, scales_, params_.ba);
+    BackendTotals& b = backend_totals_;
+    ++b.solves;
+    b.rigid += static_cast<uint64_t>(stats.rigid_factors);
+    b.rigid_outliers += static_cast<uint64_t>(stats.rigid_outliers);
+    b.epipolar += static_cast<uint64_t>(stats.epipolar_factors);
+    b.epipolar_outliers += static_cast<uint64_t>(stats.epipolar_outliers);
     if (stats.rejected && ++rejected_ba_ <= 5) {
       std::fprintf(stderr, "geoyolo: local BA at keyframe %lu diverged (non-finite): its result was dropped\n",
                    static_cast<unsigned long>(kf->id()));

@@ -132,7 +132,9 @@ void gatherSegments(const std::vector<map::KeyFrame*>& keyframes,
   std::map<int, std::vector<Sighting>> tracks;  // by track id: ordered, deterministic
   for (map::KeyFrame* k : keyframes) {
     for (const map::TrackedObject& o : k->objects) {
-      if (o.track_id >= 0 && o.label != 0) tracks[o.track_id].push_back({k, o.label, o.state});
+      if (o.track_id < 0 || o.label == 0) continue;
+      if (o.group == kPriorDynamicGroup && !params.rigid_prior_dynamic) continue;
+      tracks[o.track_id].push_back({k, o.label, o.state});
     }
   }
   std::unordered_map<const map::MapPoint*, size_t> point_slot;
@@ -183,16 +185,16 @@ void gatherSegments(const std::vector<map::KeyFrame*>& keyframes,
       pairs.push_back({a.kf, b.kf, std::move(shared)});
     }
     // A star per keyframe pair: the centre is the point most keyframe pairs
-    // share (ties: the lowest id), the leaves up to rigid_pairs_per_object
-    // others spread over the id order. Each segment fixes the vector from the
+    // share (ties: the first feature), the leaves up to rigid_pairs_per_object
+    // others spread over the feature order. Each segment fixes the vector from the
     // centre to a leaf, so a star holds its points in one rigid shape; and
     // with the centres kept out of the Schur elimination every factor has
     // at most one eliminated point.
     for (auto& pair : pairs) {
+      // In the first keyframe's feature order (as built): the same in every
+      // replica, where point ids are not (the shared map numbers tracking's
+      // temporary points too).
       std::vector<Shared>& shared = pair.shared;
-      std::sort(shared.begin(), shared.end(), [&](const Shared& x, const Shared& y) {
-        return points[x.point]->id() < points[y.point]->id();
-      });
       size_t c = 0;
       for (size_t i = 1; i < shared.size(); ++i) {
         if (shared_count[shared[i].point] > shared_count[shared[c].point]) c = i;
@@ -407,6 +409,9 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
   if (!schur) options.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
   options.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
   // Built for each solve: the solver may prune the ordering it is given.
+  // Segment centres (not eliminated) and poses in groups of their own: a
+  // group is ordered by address, and the two arrays' relative addresses
+  // change between runs.
   auto eliminatePointsFirst = [&] {
     auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
     for (size_t p = 0; p < point_params.size(); ++p) {
@@ -414,7 +419,7 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
       ordering->AddElementToGroup(point_params[p].data(), centre ? 1 : 0);
     }
     for (size_t i = 0; i < keyframes.size(); ++i) {
-      if (problem.HasParameterBlock(pose_params[i].data())) ordering->AddElementToGroup(pose_params[i].data(), 1);
+      if (problem.HasParameterBlock(pose_params[i].data())) ordering->AddElementToGroup(pose_params[i].data(), 2);
     }
     return ordering;
   };

@@ -6,8 +6,12 @@
 
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/common/yaml_read.h"
+#include "geoyolo_slam/detection/segmentation.h"
 
 namespace geoyolo::system {
+
+static_assert(static_cast<uint8_t>(detection::ClassGroup::kPriorDynamic) == optimization::kPriorDynamicGroup,
+              "local BA's copy of the prior-dynamic class group");
 
 namespace {
 constexpr int kManyFrames = 100000;        // an upper bound that only catches typos (frames, features)
@@ -126,6 +130,7 @@ SlamConfig loadSlamConfig(const std::string& path) {
 
   yaml::Section be(file, "backend");
   be.read("rigid_segments", c.mapping.ba.rigid_segments);
+  be.read("rigid_prior_dynamic", c.mapping.ba.rigid_prior_dynamic);
   be.read("rigid_pairs_per_object", c.mapping.ba.rigid_pairs_per_object, 1, 1000);
   be.read("rigid_min_separation_m", c.mapping.ba.rigid_min_separation_m, 0.0, 10.0);
   be.read("max_rigid_factors", c.mapping.ba.max_rigid_factors, 0, kManyFrames);

@@ -58,6 +58,12 @@ class LocalMapper {
   /// Where erased points are recorded, for a map replica elsewhere; null:
   /// not recorded.
   void setErasedLog(std::vector<ErasedPoint>* log) { erased_log_ = log; }
+  /// Sums over the local BA solves (the back-end line at the end); read
+  /// when the mapper is idle or stopped.
+  struct BackendTotals {
+    uint64_t solves = 0, rigid = 0, rigid_outliers = 0, epipolar = 0, epipolar_outliers = 0;
+  };
+  const BackendTotals& backendTotals() const { return backend_totals_; }
   /// Called at the end of processKeyFrame (in its thread), without the map
   /// lock: the next stage (loop detection) sees each keyframe once local
   /// mapping is done with it.
@@ -80,6 +86,7 @@ class LocalMapper {
   TimingLog* timing_;
   std::list<map::MapPointPtr> recent_points_;
   size_t rejected_ba_ = 0;  ///< local BA solves that diverged and were dropped
+  BackendTotals backend_totals_;
   std::vector<ErasedPoint>* erased_log_ = nullptr;
   KeyFrameDone done_;
 

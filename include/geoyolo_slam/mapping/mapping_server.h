@@ -54,6 +54,7 @@ class MappingServer {
   bool follows(uint64_t packet_id) const { return packet_id == last_id_ + 1; }
 
   map::Map& map() { return *map_; }
+  const LocalMapper& localMapper() const { return *mapper_; }
   const features::ScaleInfo& scales() const { return scales_; }
   size_t keyframes() const { return processed_; }
   size_t loads() const { return loads_; }

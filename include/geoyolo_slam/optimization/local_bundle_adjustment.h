@@ -20,6 +20,9 @@ struct LocalBaParams {
   /// Rigid-segment factors e_s (ba_terms.h) between points of objects judged
   /// static, consecutive window keyframes that both see the object.
   bool rigid_segments = false;
+  /// People and animals (the prior-dynamic class group) are no rigid bodies
+  /// even standing still: off, only other objects give segments.
+  bool rigid_prior_dynamic = false;
   int rigid_pairs_per_object = 6;     ///< pairs per object and keyframe pair
   double rigid_min_separation_m = 0.1;  ///< shorter segments say little about rotation
   int max_rigid_factors = 300;
@@ -27,6 +30,10 @@ struct LocalBaParams {
   bool epipolar = false;
   int max_epipolar_factors = 1000;
 };
+
+/// TrackedObject::group of detection::ClassGroup::kPriorDynamic (a layer
+/// above; system/slam_config.cpp checks that they agree).
+constexpr uint8_t kPriorDynamicGroup = 2;
 
 struct LocalBaStats {
   int keyframes = 0, fixed_keyframes = 0, points = 0, observations = 0, outliers_removed = 0;

@@ -44,13 +44,14 @@ mapping:
   ba_threads: 2
   ba_max_local_keyframes: 20   # local BA window: kf + best covisible (0: all)
   ba_max_fixed_keyframes: 20   # fixed poses around it, most shared points first (0: all)
-backend:                       # factors of local BA beyond reprojection (DESIGN.md 7; docs/backend.md)
-  rigid_segments: false        # e_s: point pairs on objects judged static keep their measured segment
+backend:                       # factors of local BA beyond reprojection (DESIGN.md 7; docs/backend.md: on, Bonn
+                               #   300-499 0.0186 -> 0.0154 m lockstep, live median 0.0230 -> 0.0209 m)
+  rigid_segments: true         # e_s: point pairs on objects judged static keep their measured segment
   rigid_prior_dynamic: false   #   people and animals too (no rigid bodies, even standing still)
   rigid_pairs_per_object: 6    #   per object and pair of consecutive keyframes that see it
   rigid_min_separation_m: 0.1
   max_rigid_factors: 300       #   per local BA
-  epipolar: false              # e_d: Sampson distance of keyframe matches that gave no point (no depth,
+  epipolar: true               # e_d: Sampson distance of keyframe matches that gave no point (no depth,
                                #   no parallax)
   max_epipolar_factors: 1000   #   per local BA
 dynamics:

@@ -20,14 +20,17 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from ablation import BIN, ROOT, config_for  # noqa: E402
 
-VARIANTS = (("reprojection", False, False), ("+rigid", True, False), ("+epipolar", False, True), ("both", True, True))
+# (label, rigid segments, epipolar, segments on people too)
+VARIANTS = (("reprojection", False, False, False), ("+rigid", True, False, False), ("+epipolar", False, True, False),
+            ("both", True, True, False), ("+rigid-people", True, False, True))
+DEFAULT_VARIANTS = "reprojection,+rigid,+epipolar,both"
 BACKEND_LINE = re.compile(r"per BA ([0-9.]+) rigid-segment factors .*?, ([0-9.]+) epipolar")
 
 
-def overlay(path, base, rigid, epipolar, init_features):
+def overlay(path, base, rigid, epipolar, people, init_features):
     with open(path, "w") as f:
-        f.write("base: %s\nbackend:\n  rigid_segments: %s\n  epipolar: %s\n" %
-                (base, str(rigid).lower(), str(epipolar).lower()))
+        f.write("base: %s\nbackend:\n  rigid_segments: %s\n  epipolar: %s\n  rigid_prior_dynamic: %s\n" %
+                (base, str(rigid).lower(), str(epipolar).lower(), str(people).lower()))
         if init_features:
             f.write("tracking:\n  min_init_features: %d\n" % init_features)
 
@@ -56,7 +59,7 @@ def main():
     ap.add_argument("sequences", nargs="+")
     ap.add_argument("--model", default=os.path.join(os.path.dirname(ROOT), "shared", "models", "yolov8n-seg-320.onnx"))
     ap.add_argument("--out", default=os.path.join(ROOT, "out", "backend_ablation"))
-    ap.add_argument("--variants", default=",".join(v[0] for v in VARIANTS),
+    ap.add_argument("--variants", default=DEFAULT_VARIANTS,
                     help="comma-separated subset of: " + ", ".join(v[0] for v in VARIANTS))
     a = ap.parse_args()
     wanted = a.variants.split(",")
@@ -77,13 +80,13 @@ def main():
         info = os.path.join(seq, "info.json")
         if os.path.exists(info) and json.load(open(info)).get("max_depth_m", 4.5) < 4.0:
             init = 100
-        for label, rigid, epipolar in VARIANTS:
+        for label, rigid, epipolar, people in VARIANTS:
             if label not in wanted:
                 continue
             out = os.path.join(a.out, name, label.strip("+"))
             os.makedirs(out, exist_ok=True)
             cfg = os.path.join(out, "config.yaml")
-            overlay(cfg, config_for(seq), rigid, epipolar, init)
+            overlay(cfg, config_for(seq), rigid, epipolar, people, init)
             r = subprocess.run([os.path.join(BIN, "geoyolo_run"), seq, "--config", cfg, "--out", out, "--quiet",
                                 "--masks", masks], capture_output=True, text=True)
             if r.returncode != 0:

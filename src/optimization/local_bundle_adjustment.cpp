@@ -108,11 +108,12 @@ double blockChi2(const ceres::Problem& problem, ceres::ResidualBlockId block) {
 
 // Rigid segments (DESIGN.md 7, e_s): for each object followed across the
 // window's keyframes (track id) and judged static in two consecutive ones,
-// up to rigid_pairs_per_object pairs of its points that both keyframes
+// up to rigid_pairs_per_object segments between points that both keyframes
 // observe with a depth. Far depths count too, with their noise sigma(z):
 // beyond close_depth the reprojection term treats an observation as
-// monocular and leaves its depth out, the segment keeps it. An object whose newest state in the window
-// is not static gives no factor: one that starts moving drops them at once.
+// monocular and leaves its depth out, the segment keeps it. An object whose
+// newest state in the window is not static gives no factor: one that starts
+// moving drops them at once.
 void gatherSegments(const std::vector<map::KeyFrame*>& keyframes,
                     const std::unordered_map<map::KeyFrame*, size_t>& slot,
                     const std::vector<map::MapPointPtr>& points, const camera::PinholeCamera& cam,
@@ -185,11 +186,11 @@ void gatherSegments(const std::vector<map::KeyFrame*>& keyframes,
       pairs.push_back({a.kf, b.kf, std::move(shared)});
     }
     // A star per keyframe pair: the centre is the point most keyframe pairs
-    // share (ties: the first feature), the leaves up to rigid_pairs_per_object
-    // others spread over the feature order. Each segment fixes the vector from the
-    // centre to a leaf, so a star holds its points in one rigid shape; and
-    // with the centres kept out of the Schur elimination every factor has
-    // at most one eliminated point.
+    // share (ties: the first feature), the leaves up to
+    // rigid_pairs_per_object others spread over the feature order. Each
+    // segment fixes the vector from the centre to a leaf, so a star holds its
+    // points in one rigid shape; and with the centres kept out of the Schur
+    // elimination every factor has at most one eliminated point.
     for (auto& pair : pairs) {
       // In the first keyframe's feature order (as built): the same in every
       // replica, where point ids are not (the shared map numbers tracking's

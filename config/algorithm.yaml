@@ -53,7 +53,7 @@ backend:                       # factors of local BA beyond reprojection (DESIGN
   max_rigid_factors: 300       #   per local BA
   epipolar: true               # e_d: Sampson distance of keyframe matches that gave no point (no depth,
                                #   no parallax)
-  max_epipolar_factors: 1000   #   per local BA
+  max_epipolar_factors: 300    #   per local BA (1000: the same ATE on the cut-depth sequences, 1.1-1.6x the time)
 dynamics:
   mode: full                   # off | semantic | geometry | full
   epipolar_thresh_sigma: 3.0   # epipolar distance / keypoint level sigma

@@ -28,7 +28,7 @@ struct LocalBaParams {
   int max_rigid_factors = 300;
   /// Epipolar factors e_d on KeyFrame::epipolar_links between window keyframes.
   bool epipolar = false;
-  int max_epipolar_factors = 1000;
+  int max_epipolar_factors = 300;
 };
 
 /// TrackedObject::group of detection::ClassGroup::kPriorDynamic (a layer

@@ -327,3 +327,29 @@ TEST(Sequence, WritesTumLayoutThatReadsBack) {
   EXPECT_EQ(cv::norm(a, b, cv::NORM_INF), 0.0);
   EXPECT_THROW(synth::generateSequence({"walking_nowhere", 3, 1, dir2}), Error);
 }
+
+TEST(Renderer, AShorterRangeLeavesTheFarWallsWithoutDepth) {
+  // geoyolo_synth --max-depth: nothing beyond the range, nothing else lost.
+  const SyntheticScene scene(synth::SceneContent::kWalking, synth::CameraMotion::kXyz, 2);
+  const camera::Intrinsics K;
+  const synth::RenderedView v = synth::renderView(scene.boxesAt(0.5), scene.cameraPose(0.5), K);
+  synth::SensorModel full, cut;
+  cut.max_depth_m = 3.0;
+  cv::Mat bgr, depth_full, depth_cut;
+  synth::applySensorModel(v, full, 2, 15, bgr, depth_full);
+  synth::applySensorModel(v, cut, 2, 15, bgr, depth_cut);
+  int valid_full = 0, valid_cut = 0, beyond = 0, near_lost = 0;
+  for (int r = 0; r < K.height; ++r) {
+    for (int c = 0; c < K.width; ++c) {
+      const float zf = depth_full.at<float>(r, c), zc = depth_cut.at<float>(r, c);
+      valid_full += zf > 0;
+      valid_cut += zc > 0;
+      beyond += zc > 3.0f + 0.05f;
+      near_lost += zf > 0 && zf < 2.8f && zc <= 0;
+    }
+  }
+  EXPECT_EQ(beyond, 0);
+  EXPECT_EQ(near_lost, 0) << "pixels well inside the range keep their depth";
+  EXPECT_GT(valid_full, 0.8 * K.width * K.height);
+  EXPECT_LT(valid_cut, 0.6 * valid_full) << "the far walls lose their depth";
+}

@@ -386,12 +386,15 @@ TEST(BackendFactors, TheEpipolarFactorAloneRecoversARotationWithoutDepth) {
     params.epipolar = with_epipolar;
     const auto stats = optimization::localBundleAdjustment(kf2, m, cam, scales, params);
     const double error = angleBetween(kf2->pose(), truth2);
+    std::printf("epipolar %s: %zu matches, %.3f degrees off (from %.3f)\n", with_epipolar ? "on" : "off", n, error,
+                angleBetween(start2, truth2));
     if (with_epipolar) {
       EXPECT_EQ(stats.epipolar_factors, static_cast<int>(n));
       EXPECT_LT(stats.epipolar_outliers, static_cast<int>(n / 20));
       // What is left is the two-view ambiguity between a turn and a sideways
-      // shift at 0.5 px noise (0.12 degrees: the least-squares optimum's own
-      // error, the truth's chi-square is no lower).
+      // shift at 0.5 px noise (measured 0.055 degrees; the least-squares
+      // optimum's own error: on other draws the truth's chi-square was no
+      // lower than the optimum's).
       EXPECT_LT(error, 0.1 * angleBetween(start2, truth2)) << "degrees, from " << angleBetween(start2, truth2);
     } else {
       EXPECT_EQ(stats.epipolar_factors, 0);

@@ -1,4 +1,5 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
+#include "geoyolo_slam/common/rotation.h"
 #include "geoyolo_slam/matching/orb_matcher.h"
 
 #include <algorithm>
@@ -194,10 +195,8 @@ Eigen::Matrix3d fundamental(const Eigen::Isometry3d& T_21, const camera::Pinhole
   Eigen::Matrix3d K;
   K << cam.fx(), 0, cam.cx(), 0, cam.fy(), cam.cy(), 0, 0, 1;
   const Eigen::Vector3d t = T_21.translation();
-  Eigen::Matrix3d tx;
-  tx << 0, -t.z(), t.y(), t.z(), 0, -t.x(), -t.y(), t.x(), 0;
   const Eigen::Matrix3d Kinv = K.inverse();
-  return Kinv.transpose() * tx * T_21.rotation() * Kinv;
+  return Kinv.transpose() * skew<double>(t) * T_21.rotation() * Kinv;
 }
 
 double epipolarDistance(const Eigen::Matrix3d& F21, const Eigen::Vector2d& x1, const Eigen::Vector2d& x2) {

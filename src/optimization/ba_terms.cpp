@@ -57,16 +57,6 @@ bool LeftPerturbedPose::MinusJacobian(const double*, double* J) const {
   return true;
 }
 
-namespace {
-
-Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d S;
-  S << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return S;
-}
-
-}  // namespace
-
 RigidSegmentCost::RigidSegmentCost(const SegmentMeasurement& k, const SegmentMeasurement& k2) : m_{k, k2} {
   set_num_residuals(6);
   for (int b : {kPoseSize, kPoseSize, 3, 3}) mutable_parameter_block_sizes()->push_back(b);
@@ -87,7 +77,7 @@ bool RigidSegmentCost::Evaluate(double const* const* params, double* r, double**
     // d(exp(w) R d) / dw = -[R d]x; the translation does not enter.
     Eigen::Map<Eigen::Matrix<double, 6, kPoseSize, Eigen::RowMajor>> J(jacobians[k]);
     J.setZero();
-    J.block<3, 3>(3 * k, 0) = -skew(Rd[k]) / m_[k].sigma;
+    J.block<3, 3>(3 * k, 0) = -skew<double>(Rd[k]) / m_[k].sigma;
   }
   for (int p = 0; p < 2; ++p) {
     if (!jacobians[2 + p]) continue;
@@ -121,17 +111,14 @@ bool EpipolarCost::Evaluate(double const* const* params, double* r, double** jac
       w(i) = Jet(0.0, 6 * k + i);
       v(i) = Jet(0.0, 6 * k + 3 + i);
     }
-    M3 W;
-    W << Jet(0.0), -w(2), w(1), w(2), Jet(0.0), -w(0), -w(1), w(0), Jet(0.0);
+    const M3 W = skew(w);
     const M3 R0j = R0.cast<Jet>();
     R[k] = R0j + W * R0j;
     t[k] = t0.cast<Jet>() + W * t0.cast<Jet>() + v;
   }
   const M3 R21 = R[1] * R[0].transpose();
   const V3 t21 = t[1] - R21 * t[0];
-  M3 tx;
-  tx << Jet(0.0), -t21(2), t21(1), t21(2), Jet(0.0), -t21(0), -t21(1), t21(0), Jet(0.0);
-  const M3 E = tx * R21;
+  const M3 E = skew(t21) * R21;
   const V3 p1(Jet(x1_.x()), Jet(x1_.y()), Jet(1.0));
   const V3 p2(Jet(x2_.x()), Jet(x2_.y()), Jet(1.0));
   const V3 l2 = E * p1;                // epipolar line in image 2

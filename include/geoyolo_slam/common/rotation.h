@@ -9,6 +9,14 @@ namespace geoyolo {
 
 using Vector6d = Eigen::Matrix<double, 6, 1>;
 
+/// [v]x, the cross-product matrix of v (any scalar: double or a ceres::Jet).
+template <typename T>
+Eigen::Matrix<T, 3, 3> skew(const Eigen::Matrix<T, 3, 1>& v) {
+  Eigen::Matrix<T, 3, 3> S;
+  S << T(0.0), -v(2), v(1), v(2), T(0.0), -v(0), -v(1), v(0), T(0.0);
+  return S;
+}
+
 /// exp of so(3): the rotation by |w| about w / |w|; the identity below 1e-15 rad.
 inline Eigen::Matrix3d rotationFromVector(const Eigen::Vector3d& w) {
   const double angle = w.norm();

@@ -219,7 +219,10 @@ def main():
         shutil.rmtree(out, ignore_errors=True)
         cmd = ["roslaunch", "-p", "11499", "geoyolo_slam", launch, f"{source_arg}:={os.path.abspath(a.dataset)}",
                f"config:={os.path.abspath(a.config)}", f"model:={os.path.abspath(a.model)}", "rviz:=false",
-               f"output_dir:={out}"] + a.launch_args
+               f"output_dir:={out}",
+               # slam.launch (a config not named bonn* / tum*) defaults to lockstep without
+               # detection: this bench is the live graph whatever the config's name.
+               "lockstep:=false", "detection:=true"] + a.launch_args
         try:
             kills = [(n, t) for n, t in (("geoyolo_local_mapping", a.kill_local_mapping_after),
                                          ("geoyolo_dense_mapping", a.kill_dense_after)) if t is not None]

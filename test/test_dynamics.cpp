@@ -438,6 +438,62 @@ TEST(JointCheck, WrongMatchesOnASmallObjectNeitherPassNorDecide) {
   EXPECT_NEAR(one_way.outlier_ratio, 1.0 / 6.0, 1e-9);
 }
 
+TEST(DynamicScenes, PointsTriangulatedFromAKeyframeWhoseMasksAreDueWaitForThem) {
+  // Real time, masks 4 frames after each keyframe: local mapping triangulates
+  // new points from the keyframe at once, before its masks could say which
+  // lie on the walker. Tracking leaves them out until the masks come
+  // (tracking.provisional_triangulated); switched off, it tracks them.
+  const std::string dir = makeSequence("dyn_tri", "walking_xyz", 120);
+  for (const bool wait : {true, false}) {
+    system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
+    config.tracking.late_keyframe_masks = true;
+    config.tracking.provisional_triangulated = wait;
+    config.tracking.provisional_only_with_people = false;  // every keyframe's new points wait, the walker or not
+    system::SlamSystem slam(config, system::MappingMode::kLockstep);
+    io::TumDatasetReader reader(dir, {config.camera.max_association_dt_s, config.camera.depth});
+    detection::OracleMaskSource oracle(dir);
+    struct Pending {
+      size_t at;
+      double stamp;
+      uint64_t keyframe;
+      detection::Segmentation seg;
+    };
+    std::deque<Pending> pending;
+    size_t early = 0, tracked_points = 0;  // tracked points first seen by a keyframe whose masks are due
+    uint64_t first_keyframe = 0;  // the map's first: built from the first frame as it is, nothing waits
+    for (size_t i = 0; i < reader.size(); ++i) {
+      while (!pending.empty() && pending.front().at <= i) {
+        slam.addKeyFrameMasks(pending.front().stamp, pending.front().seg);
+        pending.pop_front();
+      }
+      io::RgbdFrame f = reader.load(i);
+      const auto r = slam.processFrame(f.bgr, f.depth_m, f.stamp);
+      const map::Frame& last = slam.tracker().lastFrame();
+      if (r.tracked && last.id == i + 1) {
+        for (size_t k = 0; k < last.size(); ++k) {
+          const map::MapPointPtr& mp = last.map_points[k];
+          if (!mp || last.outlier[k]) continue;
+          ++tracked_points;
+          for (const Pending& p : pending) early += p.keyframe != first_keyframe && mp->firstKeyFrameId() == p.keyframe;
+        }
+      }
+      if (r.keyframe && first_keyframe == 0) first_keyframe = r.keyframe_id;
+      if (r.keyframe) pending.push_back({i + 4, f.stamp, r.keyframe_id, oracle.masksFor(f.bgr, f.rgb_path)});
+    }
+    slam.finish();
+    const double ate = eval::evaluateTrajectory(reader.groundtruth(), slam.frameTrajectory(), {}).ate.rmse;
+    std::printf("masks 4 frames late, triangulated points %s: %zu of %zu tracked points from keyframes awaiting "
+                "masks; ATE %.4f m\n", wait ? "wait" : "used at once", early, tracked_points, ate);
+    ASSERT_GT(tracked_points, 10000u);
+    if (wait) {
+      EXPECT_EQ(early, 0u);
+    } else {
+      EXPECT_GT(early, 100u) << "local mapping made points the frames could have tracked early";
+    }
+    EXPECT_LT(ate, 0.015);
+  }
+}
+
 TEST(DynamicScenes, RealTimeModeDoesNotStackKeyframesWhileMasksAreDue) {
   // Real time on a half-sphere camera path: while a keyframe's masks are due
   // its points are provisional; making keyframes on top of them again and

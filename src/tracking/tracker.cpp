@@ -440,9 +440,30 @@ void Tracker::collectLocalMap(const map::Frame& f) {
     for (const map::MapPointPtr& mp : kf->mapPoints()) {
       if (!mp || mp->isBad() || mp->track_reference_frame == f.id) continue;
       mp->track_reference_frame = f.id;
-      if (!mp->isExcluded()) local_points_.push_back(mp);
+      if (!mp->isExcluded() && !awaitsMasks(*mp)) local_points_.push_back(mp);
     }
   }
+}
+
+bool Tracker::awaitsMasks(const map::MapPoint& mp) const {
+  if (!params_.provisional_triangulated) return false;
+  const uint64_t first = mp.firstKeyFrameId();
+  if (std::find(points_wait_.begin(), points_wait_.end(), first) == points_wait_.end()) return false;
+  for (const map::KeyFramePtr& kf : awaiting_masks_) {
+    if (kf->id() == first) return true;
+  }
+  return false;
+}
+
+bool Tracker::peopleMayBeInView(uint64_t frame_id) const {
+  if (!params_.provisional_only_with_people || !last_masked_ ||
+      frame_id > last_masked_->frameId() + static_cast<uint64_t>(params_.provisional_points_frames)) {
+    return true;  // nothing recent says the view is clear
+  }
+  for (const auto& [label, dynamic] : last_masked_dynamic_) {
+    if (dynamic) return true;
+  }
+  return false;
 }
 
 bool Tracker::trackLocalMap(map::Frame& f, int& inliers) {
@@ -450,8 +471,8 @@ bool Tracker::trackLocalMap(map::Frame& f, int& inliers) {
   for (size_t i = 0; i < f.size(); ++i) {
     const map::MapPointPtr& mp = f.map_points[i];
     if (!mp) continue;
-    if (mp->numObservations() == 0) {
-      f.map_points[i].reset();  // temporary point: not part of the map
+    if (mp->numObservations() == 0 || awaitsMasks(*mp)) {
+      f.map_points[i].reset();  // temporary point: not part of the map; or not judged yet
       continue;
     }
     mp->increaseVisible();
@@ -637,8 +658,8 @@ map::KeyFramePtr Tracker::createKeyFrame(map::Frame& f) {
   const Eigen::Isometry3d T_wc = f.T_cw.inverse();
   int created = 0;
   // Without masks in use (dynamics off, geometry only) nothing waits for them.
-  const bool provisional =
-      params_.late_keyframe_masks && masksUsed() && params_.provisional_points_frames > 0 && f.objects.empty();
+  const bool awaits = params_.late_keyframe_masks && masksUsed() && f.objects.empty();
+  const bool provisional = awaits && params_.provisional_points_frames > 0 && peopleMayBeInView(f.id);
   for (const auto& [z, i] : featuresByDepth(f.features)) {
     if (!f.map_points[i] && !f.features.excluded[i]) {
       f.map_points[i] = newMapPoint(kf, i, T_wc);
@@ -654,7 +675,14 @@ map::KeyFramePtr Tracker::createKeyFrame(map::Frame& f) {
   reference_ = kf;
   f.reference = kf;
   recent_keyframes_.push_back(kf);
-  if (provisional) {
+  if (awaits && params_.provisional_points_frames > 0) {
+    points_wait_.erase(std::remove_if(points_wait_.begin(), points_wait_.end(),
+                                      [&](uint64_t id) {
+                                        return std::none_of(awaiting_masks_.begin(), awaiting_masks_.end(),
+                                                            [id](const map::KeyFramePtr& k) { return k->id() == id; });
+                                      }),
+                       points_wait_.end());
+    if (provisional) points_wait_.push_back(kf->id());
     awaiting_masks_.push_back(kf);
     if (params_.check_unsegmented_keyframes) unsegmented_.push_back(kf);
     // Bounded: a keyframe whose masks have not come within the recent

@@ -82,6 +82,14 @@ struct TrackingParams {
   /// Real-time mode: the points a keyframe creates stay out of tracking and
   /// BA until its masks come, at most this many frames (0: used at once).
   int provisional_points_frames = 15;
+  /// Real-time mode: the points local mapping triangulates from a keyframe
+  /// whose masks are due wait for them too (tracking leaves them out; they
+  /// are used once the masks have judged them, as its own new points).
+  bool provisional_triangulated = true;
+  /// Real-time mode: new points wait for the masks only while people may be
+  /// in view: the newest masked keyframe (at most provisional_points_frames
+  /// old) had a moving or undecided prior-dynamic object. Off: always.
+  bool provisional_only_with_people = true;
   /// Real-time mode: a keyframe whose masks do not come in time (the
   /// detector was busy and took a newer one, or the masks were lost) has the
   /// points it created judged from the nearest keyframe whose masks came
@@ -212,6 +220,11 @@ class Tracker {
   void collectLocalMap(const map::Frame& f);
   bool needNewKeyFrame(const map::Frame& f, int inliers) const;
   map::KeyFramePtr createKeyFrame(map::Frame& f);
+  /// Real-time mode: a point first seen by a keyframe whose masks are due
+  /// (TrackerParams::provisional_triangulated).
+  bool awaitsMasks(const map::MapPoint& mp) const;
+  /// Whether people may be in view (TrackerParams::provisional_only_with_people).
+  bool peopleMayBeInView(uint64_t frame_id) const;
   void discardOutliers(map::Frame& f) const;
   /// Drops the matches pose optimization flagged; returns the inliers on map points.
   int dropOutlierMatches(map::Frame& f) const;
@@ -289,6 +302,9 @@ class Tracker {
   map::KeyFramePtr last_masked_;
   cv::Mat last_masked_labels_;
   std::unordered_map<uint16_t, bool> last_masked_dynamic_;
+  /// Keyframes awaiting masks whose new points wait for them (all of them
+  /// unless provisional_only_with_people found nobody in view).
+  std::vector<uint64_t> points_wait_;
   bool record_checked_ = false;
   std::vector<uint64_t> checked_;  ///< see takeCheckedKeyFrames
   /// The depth images (half resolution) of the newest keyframes made while

@@ -2,7 +2,7 @@
      roslaunch geoyolo_slam camera.launch config:=/path/camera.yaml rgb:=... depth:=...
      (defaults: openni2 / astra topics; RealSense: rgb:=/camera/color/image_raw depth:=/camera/aligned_depth_to_color/image_raw) -->
 <launch>
-  <arg name="background_nice" default="10"
+  <arg name="background_nice" default="5"
        doc="nice level of detection and dense mapping (~nice: the node's autogroup too): tracking, which never waits, gets the CPU first (0: same priority)"/>
   <arg name="mapping_nice" default="5"
        doc="nice level of the local mapping node: below tracking, above detection and dense mapping"/>

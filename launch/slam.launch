@@ -1,7 +1,7 @@
 <!-- Shared by tum.launch / bonn.launch / synthetic use: player (folder or bag) + SLAM + optional rviz. -->
 <launch>
-  <arg name="background_nice" default="10"
-       doc="nice level of detection and dense mapping (~nice: the node's autogroup too): tracking, which never waits, gets the CPU first (0: same priority)"/>
+  <arg name="background_nice" default="5"
+       doc="nice level of detection and dense mapping (~nice: the node's autogroup too): tracking, which never waits, gets the CPU first (0: same priority; 5 beat 10 in docs/crowds.md, session 20)"/>
   <arg name="mapping_nice" default="5"
        doc="nice level of the local mapping node: below tracking, above detection and dense mapping"/>
   <arg name="source" doc="TUM/Bonn folder or TUM-layout bag"/>

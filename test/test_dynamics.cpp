@@ -52,6 +52,14 @@ void addFeature(features::FeatureSet& fs, const camera::PinholeCamera& cam, cons
   fs.descriptors.push_back(desc);
 }
 
+// A keyframe's masks, to be handed to the SLAM at frame `at` (real-time mode).
+struct PendingMasks {
+  size_t at;
+  double stamp;
+  uint64_t keyframe;
+  detection::Segmentation seg;
+};
+
 // A synthetic sequence of `frames` frames in a new temporary folder.
 std::string makeSequence(const std::string& tag, const std::string& scenario, int frames) {
   const std::string dir = test::makeTempDir(tag);
@@ -288,12 +296,7 @@ TEST(DynamicScenes, RealTimeKeyframeMasksArriveLateAndStillReachTracking) {
   system::SlamSystem slam(config, system::MappingMode::kLockstep);
   io::TumDatasetReader reader(dir, {config.camera.max_association_dt_s, config.camera.depth});
   detection::OracleMaskSource oracle(dir);
-  struct Pending {
-    size_t at;
-    double stamp;
-    detection::Segmentation seg;
-  };
-  std::deque<Pending> pending;
+  std::deque<PendingMasks> pending;
   size_t keyframes = 0, applied = 0, walker = 0, walker_moving = 0, seated = 0, seated_static = 0;
   size_t walker_points = 0, walker_points_excluded = 0, background_points = 0, background_excluded = 0;
   double last_plain_stamp = -1;
@@ -328,7 +331,7 @@ TEST(DynamicScenes, RealTimeKeyframeMasksArriveLateAndStillReachTracking) {
     EXPECT_TRUE(r.objects.empty());
     if (r.keyframe) {
       ++keyframes;
-      pending.push_back({i + 2, f.stamp, oracle.masksFor(f.bgr, f.rgb_path)});
+      pending.push_back({i + 2, f.stamp, r.keyframe_id, oracle.masksFor(f.bgr, f.rgb_path)});
       // A frame that is not a keyframe has nothing to attach masks to.
       if (last_plain_stamp > 0) EXPECT_EQ(slam.addKeyFrameMasks(last_plain_stamp, pending.back().seg), 0u);
     } else {
@@ -452,13 +455,7 @@ TEST(DynamicScenes, PointsTriangulatedFromAKeyframeWhoseMasksAreDueWaitForThem) 
     system::SlamSystem slam(config, system::MappingMode::kLockstep);
     io::TumDatasetReader reader(dir, {config.camera.max_association_dt_s, config.camera.depth});
     detection::OracleMaskSource oracle(dir);
-    struct Pending {
-      size_t at;
-      double stamp;
-      uint64_t keyframe;
-      detection::Segmentation seg;
-    };
-    std::deque<Pending> pending;
+    std::deque<PendingMasks> pending;
     size_t early = 0, tracked_points = 0;  // tracked points first seen by a keyframe whose masks are due
     uint64_t first_keyframe = 0;  // the map's first: built from the first frame as it is, nothing waits
     for (size_t i = 0; i < reader.size(); ++i) {
@@ -474,7 +471,7 @@ TEST(DynamicScenes, PointsTriangulatedFromAKeyframeWhoseMasksAreDueWaitForThem) 
           const map::MapPointPtr& mp = last.map_points[k];
           if (!mp || last.outlier[k]) continue;
           ++tracked_points;
-          for (const Pending& p : pending) early += p.keyframe != first_keyframe && mp->firstKeyFrameId() == p.keyframe;
+          for (const PendingMasks& p : pending) early += p.keyframe != first_keyframe && mp->firstKeyFrameId() == p.keyframe;
         }
       }
       if (r.keyframe && first_keyframe == 0) first_keyframe = r.keyframe_id;
@@ -618,7 +615,9 @@ CrowdRun runCrowd(const std::string& dir, const CrowdOptions& opt) {
     if (timing == system::MaskTiming::kEveryFrame) score(r.objects, f.rgb_path);
     if (opt.count_walker_points) {
       for (const map::MapPointPtr& mp : slam.map().mapPoints()) {
-        if (!mp->isBad() && !mp->isExcluded() && onWalker(*mp)) ++run.walker_point_frames;
+        if (!mp->isBad() && !mp->isExcluded() && !slam.tracker().awaitsMasks(*mp) && onWalker(*mp)) {
+          ++run.walker_point_frames;
+        }
       }
     }
   }

@@ -12,14 +12,6 @@ KeyFrame::KeyFrame(uint64_t id, uint64_t frame_id, double stamp, features::Featu
     : id_(id), frame_id_(frame_id), stamp_(stamp), features_(std::move(features)),
       map_points_(std::move(map_points)), T_cw_(T_cw), anchor_(id == 1) {}
 
-int KeyFrame::trackedMapPoints(size_t min_observations) const {
-  int n = 0;
-  for (const MapPointPtr& mp : map_points_) {
-    if (mp && !mp->isBad() && !mp->isExcluded() && mp->numObservations() >= min_observations) ++n;
-  }
-  return n;
-}
-
 int KeyFrame::weight(KeyFrame* other) const {
   const auto it = weights_.find(other);
   return it == weights_.end() ? 0 : it->second;

@@ -614,7 +614,7 @@ bool Tracker::needNewKeyFrame(const map::Frame& f, int inliers) const {
   const size_t n_kfs = std::min(map_.numActiveKeyFrames(), map_keyframes_);  // of the current map
   // Real-time mode: while a keyframe's masks are due, its new points are
   // provisional and cannot be tracked. They are not counted as the
-  // reference's points (KeyFrame::trackedMapPoints), and the features on
+  // reference's points (ref_matches below), and the features on
   // them, unmatched for now, do not call for close points: else each frame
   // would ask for a keyframe again, stacking duplicates on them.
   const bool masks_due = !awaiting_masks_.empty();
@@ -624,7 +624,15 @@ bool Tracker::needNewKeyFrame(const map::Frame& f, int inliers) const {
   }
   // ORB-SLAM counts an RGB-D observation twice and asks for 2 / 3 observations:
   // in keyframes that is 1 / 2.
-  const int ref_matches = reference_->trackedMapPoints(n_kfs <= 2 ? 1 : 2);
+  // Points waiting for a keyframe's masks are not the reference's either:
+  // tracking cannot match them, and counting them asks for a keyframe again.
+  const size_t min_obs = n_kfs <= 2 ? 1 : 2;
+  int ref_matches = 0;
+  for (const map::MapPointPtr& mp : reference_->mapPoints()) {
+    if (mp && !mp->isBad() && !mp->isExcluded() && mp->numObservations() >= min_obs && !awaitsMasks(*mp)) {
+      ++ref_matches;
+    }
+  }
   const bool idle = mapping_idle_ ? mapping_idle_() : true;
   // Features on moving (or not yet judged prior-dynamic) objects count
   // neither way: a person close to the camera is no reason for a keyframe,

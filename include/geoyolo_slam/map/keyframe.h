@@ -48,8 +48,6 @@ class KeyFrame {
   const MapPointPtr& mapPoint(size_t i) const { return map_points_[i]; }
   void setMapPoint(size_t i, MapPointPtr mp) { map_points_[i] = std::move(mp); }
   void eraseMapPoint(size_t i) { map_points_[i].reset(); }
-  /// Points with at least min_observations observations (provisional ones not counted).
-  int trackedMapPoints(size_t min_observations) const;
 
   /// Recomputes covisibility weights (shared map points, >= 15 or the best one)
   /// and, the first time, the spanning-tree parent.

@@ -85,7 +85,7 @@ struct TrackingParams {
   /// Real-time mode: the points local mapping triangulates from a keyframe
   /// whose masks are due wait for them too (tracking leaves them out; they
   /// are used once the masks have judged them, as its own new points).
-  bool provisional_triangulated = true;
+  bool provisional_triangulated = false;
   /// Real-time mode: new points wait for the masks only while people may be
   /// in view: the newest masked keyframe (at most provisional_points_frames
   /// old) had a moving or undecided prior-dynamic object. Off: always.
@@ -186,6 +186,12 @@ class Tracker {
   void setLocalizationOnly(bool on) { localization_only_ = on; }
   bool localizationOnly() const { return localization_only_; }
 
+  /// Real-time mode: the point was first seen by a keyframe whose masks are
+  /// due, and tracking leaves it out until they come
+  /// (TrackingParams::provisional_triangulated; tracking's own new points are
+  /// MapPoint::isProvisional as well). Under the map lock.
+  bool awaitsMasks(const map::MapPoint& mp) const;
+
   TrackingState state() const { return state_; }
   const features::ScaleInfo& scales() const { return scales_; }
   const map::Frame& lastFrame() const { return last_; }
@@ -220,9 +226,6 @@ class Tracker {
   void collectLocalMap(const map::Frame& f);
   bool needNewKeyFrame(const map::Frame& f, int inliers) const;
   map::KeyFramePtr createKeyFrame(map::Frame& f);
-  /// Real-time mode: a point first seen by a keyframe whose masks are due
-  /// (TrackerParams::provisional_triangulated).
-  bool awaitsMasks(const map::MapPoint& mp) const;
   /// Whether people may be in view (TrackerParams::provisional_only_with_people).
   bool peopleMayBeInView(uint64_t frame_id) const;
   void discardOutliers(map::Frame& f) const;

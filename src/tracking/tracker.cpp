@@ -684,13 +684,9 @@ map::KeyFramePtr Tracker::createKeyFrame(map::Frame& f) {
   f.reference = kf;
   recent_keyframes_.push_back(kf);
   if (awaits && params_.provisional_points_frames > 0) {
-    points_wait_.erase(std::remove_if(points_wait_.begin(), points_wait_.end(),
-                                      [&](uint64_t id) {
-                                        return std::none_of(awaiting_masks_.begin(), awaiting_masks_.end(),
-                                                            [id](const map::KeyFramePtr& k) { return k->id() == id; });
-                                      }),
-                       points_wait_.end());
     if (provisional) points_wait_.push_back(kf->id());
+    // Bounded; an id whose masks came is harmless (awaitsMasks also asks awaiting_masks_).
+    while (points_wait_.size() > 30) points_wait_.pop_front();
     awaiting_masks_.push_back(kf);
     if (params_.check_unsegmented_keyframes) unsegmented_.push_back(kf);
     // Bounded: a keyframe whose masks have not come within the recent

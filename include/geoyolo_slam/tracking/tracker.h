@@ -305,9 +305,9 @@ class Tracker {
   map::KeyFramePtr last_masked_;
   cv::Mat last_masked_labels_;
   std::unordered_map<uint16_t, bool> last_masked_dynamic_;
-  /// Keyframes awaiting masks whose new points wait for them (all of them
-  /// unless provisional_only_with_people found nobody in view).
-  std::vector<uint64_t> points_wait_;
+  /// The newest keyframes whose new points wait for their masks (all of
+  /// them unless provisional_only_with_people found nobody in view).
+  std::deque<uint64_t> points_wait_;
   bool record_checked_ = false;
   std::vector<uint64_t> checked_;  ///< see takeCheckedKeyFrames
   /// The depth images (half resolution) of the newest keyframes made while

@@ -21,9 +21,8 @@ tracking:
   keyframe_ref_ratio: 0.75
   lockstep_mapping_busy_frames: 0
   provisional_points_frames: 15 # real-time mode: new keyframe points unused until its masks come (at most N frames)
-  provisional_triangulated: false # real-time mode: points local mapping triangulates from a keyframe whose masks are
-                                #   due are not tracked until they come either. Better on Bonn 300-499, but the
-                                #   synthetic crowd's precision falls below 0.95: off (docs/crowds.md, session 20)
+  provisional_triangulated: true # real-time mode: points local mapping triangulates from a keyframe whose masks are
+                                #   due are not tracked until they come either (docs/crowds.md, sessions 20-21)
   provisional_only_with_people: true # real-time mode: new points wait only while the newest masked keyframe (at most
                                 #   provisional_points_frames old) had a moving or undecided person / animal
   check_unsegmented_keyframes: true # real-time mode: a keyframe whose masks do not come has its points judged from
@@ -68,6 +67,7 @@ dynamics:
   min_matches: 4                # fewer object matches: no decision from that view
   mutual_matches: true         # object matches must be each other's best
   min_moving_outliers: 3       # a moving verdict needs this many outlier matches
+  rigid_check_below_matches: 10 # below this many matches the outliers must fit one rigid motion (distinct corners)
   alpha: 0.9                   # p(z=d | m=d)
   beta: 0.9                    # p(z=s | m=s)
   moving_threshold: 0.5        # map points above are excluded

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "geoyolo_slam/dynamics/motion_check.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "geoyolo_slam/features/orb_extractor.h"
@@ -46,6 +47,45 @@ double outlierRatio(const std::vector<Correspondence>& matches, const Eigen::Iso
     if (residuals) residuals->push_back(r);
   }
   return outliers / static_cast<double>(matches.size());
+}
+
+int rigidOutliers(const std::vector<Correspondence>& matches, const std::vector<Residuals>& residuals,
+                  const Eigen::Isometry3d& T_21, const camera::PinholeCamera& cam) {
+  struct Moved {
+    Eigen::Vector3d predicted, measured;
+    Eigen::Vector2d px;
+    double sigma;
+  };
+  std::vector<Moved> out;
+  for (size_t k = 0; k < matches.size() && k < residuals.size(); ++k) {
+    const Correspondence& c = matches[k];
+    if (!residuals[k].outlier || c.z1 <= 0 || c.z2 <= 0) continue;
+    out.push_back({T_21 * cam.backProject(c.x1.x(), c.x1.y(), c.z1), cam.backProject(c.x2.x(), c.x2.y(), c.z2), c.x2,
+                   std::hypot(depthSigma(c.z1), depthSigma(c.z2))});
+  }
+  auto rigid = [&](const Moved& a, const Moved& b) {
+    const double change = std::abs((a.predicted - b.predicted).norm() - (a.measured - b.measured).norm());
+    return change < 3.0 * std::hypot(a.sigma, b.sigma) + 0.01;
+  };
+  constexpr double kDistinctPx = 4.0;
+  int best = 0;
+  std::vector<size_t> set;
+  for (size_t seed = 0; seed < out.size(); ++seed) {
+    set.assign(1, seed);
+    for (size_t j = 0; j < out.size(); ++j) {
+      if (j == seed) continue;
+      bool fits = true;
+      for (size_t m : set) {
+        if (!rigid(out[m], out[j]) || (out[m].px - out[j].px).norm() < kDistinctPx) {
+          fits = false;
+          break;
+        }
+      }
+      if (fits) set.push_back(j);
+    }
+    best = std::max(best, static_cast<int>(set.size()));
+  }
+  return best;
 }
 
 namespace {
@@ -106,6 +146,7 @@ ObjectDecision checkObject(const features::FeatureSet& cur, const Eigen::Isometr
   }
   if (static_cast<int>(mine.size()) < params.min_matches) return d;
   std::vector<Correspondence> matches;
+  std::vector<Residuals> rigid_residuals;
   for (size_t v = 0; v < views.size(); ++v) {
     const ReferenceView& view = views[v];
     if (!view.label || !view.features || view.features->instance.empty()) continue;
@@ -114,9 +155,16 @@ ObjectDecision checkObject(const features::FeatureSet& cur, const Eigen::Isometr
     const double ratio = outlierRatio(matches, T_21, cam, params, keep_residuals ? &d.residuals : nullptr);
     if (ratio < 0) continue;  // too few matches here: the next view back
     // A moving verdict needs min_moving_outliers outliers: on a few matches
-    // one or two wrong ones would pass the ratio.
+    // one or two wrong ones would pass the ratio. Below
+    // rigid_check_below_matches they must also move together.
     const double outliers = ratio * static_cast<double>(matches.size());
-    if (ratio > params.instance_outlier_ratio && outliers + 0.5 < params.min_moving_outliers) {
+    bool weak = ratio > params.instance_outlier_ratio && outliers + 0.5 < params.min_moving_outliers;
+    if (!weak && ratio > params.instance_outlier_ratio &&
+        static_cast<int>(matches.size()) < params.rigid_check_below_matches) {
+      outlierRatio(matches, T_21, cam, params, &rigid_residuals);
+      weak = rigidOutliers(matches, rigid_residuals, T_21, cam) < params.min_moving_outliers;
+    }
+    if (weak) {
       d.suspicious = true;  // too few to call it moving, too many to trust it static
       continue;
     }

@@ -109,6 +109,7 @@ SlamConfig loadSlamConfig(const std::string& path) {
   dy.read("min_matches", d.min_matches, 1, kManyFrames);
   dy.read("mutual_matches", d.mutual_matches);
   dy.read("min_moving_outliers", d.min_moving_outliers, 0, kManyFrames);
+  dy.read("rigid_check_below_matches", d.rigid_check_below_matches, 0, kManyFrames);
   // Open interval (0.5, 1): a sensor no better than chance, or a certain one, breaks the Bayes rule.
   const double above_half = 0.5 + 1e-9, below_one = 1.0 - 1e-9;
   dy.read("alpha", d.alpha, above_half, below_one);

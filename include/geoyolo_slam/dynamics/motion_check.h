@@ -23,6 +23,12 @@ struct MotionCheckParams {
   int min_matches = 4;                    ///< fewer: no decision from this pair
   bool mutual_matches = true;             ///< object matches must be each other's best
   int min_moving_outliers = 3;            ///< a moving verdict needs this many outliers
+  /// Below this many matches a moving verdict needs min_moving_outliers
+  /// outliers that one rigid motion explains (rigidOutliers); else the view
+  /// only makes the verdict suspicious. A still object half hidden by a
+  /// walker keeps a few corners, and its outliers are wrong matches or one
+  /// corner found at several pyramid levels (0: no such check).
+  int rigid_check_below_matches = 10;
   double alpha = 0.9;                     ///< p(z = d | m = d)
   double beta = 0.9;                      ///< p(z = s | m = s)
   double moving_threshold = 0.5;          ///< map points above are excluded
@@ -73,6 +79,15 @@ Residuals jointResiduals(const Correspondence& c, const Eigen::Isometry3d& T_21,
 double outlierRatio(const std::vector<Correspondence>& matches, const Eigen::Isometry3d& T_21,
                     const camera::PinholeCamera& cam, const MotionCheckParams& params,
                     std::vector<Residuals>* residuals = nullptr);
+
+/// The most outliers (by `residuals`) with depth in both views that one
+/// rigid motion of the object can explain: each pair keeps its 3-D distance
+/// (the static prediction T_21 p1 against the measured p2) within 3 sigma of
+/// the depth noise plus 1 cm, and no two lie within 4 px of each other in
+/// view 2 (one corner at two pyramid levels counts once). A carried box
+/// passes; wrong matches, which jump anywhere, do not.
+int rigidOutliers(const std::vector<Correspondence>& matches, const std::vector<Residuals>& residuals,
+                  const Eigen::Isometry3d& T_21, const camera::PinholeCamera& cam);
 
 /// A view to check an object against: its features, pose and the label the
 /// same object has there (0 = not in view).

@@ -85,7 +85,7 @@ struct TrackingParams {
   /// Real-time mode: the points local mapping triangulates from a keyframe
   /// whose masks are due wait for them too (tracking leaves them out; they
   /// are used once the masks have judged them, as its own new points).
-  bool provisional_triangulated = false;
+  bool provisional_triangulated = true;
   /// Real-time mode: new points wait for the masks only while people may be
   /// in view: the newest masked keyframe (at most provisional_points_frames
   /// old) had a moving or undecided prior-dynamic object. Off: always.

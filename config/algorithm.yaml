@@ -23,6 +23,7 @@ tracking:
   provisional_points_frames: 15 # real-time mode: new keyframe points unused until its masks come (at most N frames)
   provisional_triangulated: true # real-time mode: points local mapping triangulates from a keyframe whose masks are
                                 #   due are not tracked until they come either (docs/crowds.md, sessions 20-21)
+  observe_late_points: true     # points local mapping makes from a keyframe after its masks came get its observation
   provisional_only_with_people: true # real-time mode: new points wait only while the newest masked keyframe (at most
                                 #   provisional_points_frames old) had a moving or undecided person / animal
   check_unsegmented_keyframes: true # real-time mode: a keyframe whose masks do not come has its points judged from

@@ -14,6 +14,7 @@
 #include "geoyolo_slam/dynamics/motion_check.h"
 #include "geoyolo_slam/eval/trajectory_eval.h"
 #include "geoyolo_slam/io/tum_dataset.h"
+#include "geoyolo_slam/mapping/mapping_server.h"
 #include "geoyolo_slam/matching/orb_matcher.h"
 #include "geoyolo_slam/synth/renderer.h"
 #include "geoyolo_slam/synth/scene.h"
@@ -540,6 +541,74 @@ TEST(DynamicScenes, PointsTriangulatedFromAKeyframeWhoseMasksAreDueWaitForThem) 
     }
     EXPECT_LT(ate, 0.015);
   }
+}
+
+TEST(DynamicScenes, PointsLocalMappingMakesAfterTheMasksCameAreJudgedByThem) {
+  // The split graph on a loaded machine: local mapping answers a keyframe
+  // 6 frames after it, its masks come after 2. The points local mapping
+  // triangulated from the keyframe reach tracking's replica after the masks
+  // did, so the masks never observed them: on the walker they were used at
+  // moving probability 0.5. Tracking now observes them from the keyframe's
+  // masks when they arrive (tracking.observe_late_points).
+  const std::string dir = makeSequence("late_points", "walking_xyz", 150);
+  struct Run {
+    size_t late_frames = 0, walker_point_frames = 0;
+  };
+  auto run = [&](bool observe_late) {
+    system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
+    config.tracking.late_keyframe_masks = true;
+    config.tracking.observe_late_points = observe_late;
+    system::SlamSystem slam(config, system::MappingMode::kRemote);
+    mapping::MappingServer server(slam.camera(), config.orb, config.mapping);
+    io::TumDatasetReader reader(dir, {config.camera.max_association_dt_s, config.camera.depth});
+    detection::OracleMaskSource oracle(dir);
+    struct Answer {
+      size_t at;
+      mapping::MapUpdatePacket update;
+    };
+    std::deque<Answer> answers;
+    std::deque<PendingMasks> pending;
+    size_t frame = 0;
+    slam.setRemoteMapping([&](const mapping::KeyFramePacket& p) { answers.push_back({frame + 6, server.process(p)}); },
+                          false);
+    Run out;
+    for (size_t i = 0; i < reader.size(); ++i) {
+      frame = i;
+      while (!pending.empty() && pending.front().at <= i) {
+        slam.addKeyFrameMasks(pending.front().stamp, pending.front().seg);
+        pending.pop_front();
+      }
+      while (!answers.empty() && answers.front().at <= i) {
+        slam.applyMapUpdate(answers.front().update);
+        answers.pop_front();
+      }
+      io::RgbdFrame f = reader.load(i);
+      const auto r = slam.processFrame(f.bgr, f.depth_m, f.stamp);
+      if (r.keyframe) pending.push_back({i + 2, f.stamp, r.keyframe_id, oracle.masksFor(f.bgr, f.rgb_path)});
+      // Local mapping's points (even ids) first seen on the walker by a
+      // masked keyframe that tracking may use.
+      std::lock_guard<std::mutex> lock(slam.map().mutex());
+      for (const map::MapPointPtr& mp : slam.map().mapPoints()) {
+        if (mp->isBad() || mp->id() % 2 != 0 || mp->isExcluded() || slam.tracker().awaitsMasks(*mp)) continue;
+        for (const auto& [kf, idx] : mp->observations()) {
+          if (kf->id() != mp->firstKeyFrameId() || kf->objects.empty()) continue;
+          out.walker_point_frames += kf->features().instance[idx] == synth::SyntheticScene::kWalkingPerson;
+        }
+      }
+    }
+    slam.finish();
+    out.late_frames = slam.timing().summary("dynamics.late_points_observed").count;
+    return out;
+  };
+  const Run on = run(true), off = run(false);
+  std::printf("local mapping 6 frames behind, masks 2: late points in %zu frames; usable walker points of local "
+              "mapping, summed over the frames: %zu observed late, %zu not\n",
+              on.late_frames, on.walker_point_frames, off.walker_point_frames);
+  ASSERT_GT(on.late_frames, 3u) << "the case this is about happens";
+  EXPECT_EQ(off.late_frames, 0u);
+  // Measured: 18 observed late, 62 not.
+  ASSERT_GT(off.walker_point_frames, 40u);
+  EXPECT_LT(on.walker_point_frames, off.walker_point_frames / 2);
 }
 
 TEST(DynamicScenes, RealTimeModeDoesNotStackKeyframesWhileMasksAreDue) {

@@ -74,6 +74,7 @@ SlamConfig loadSlamConfig(const std::string& path) {
   tr.read("provisional_points_frames", t.provisional_points_frames, 0, kManyFrames);
   tr.read("check_unsegmented_keyframes", t.check_unsegmented_keyframes);
   tr.read("provisional_triangulated", t.provisional_triangulated);
+  tr.read("observe_late_points", t.observe_late_points);
   tr.read("provisional_only_with_people", t.provisional_only_with_people);
   tr.read("close_depth_m", t.close_depth_m, 0.1, 100.0);
   tr.read("motion_prior_sigma_m", t.motion_prior_sigma_m, 0.0, 10.0);

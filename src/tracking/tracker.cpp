@@ -466,7 +466,31 @@ bool Tracker::peopleMayBeInView(uint64_t frame_id) const {
   return false;
 }
 
+size_t Tracker::observeLatePoints(uint64_t frame_id) {
+  if (!params_.observe_late_points || !masksUsed()) return 0;
+  const dynamics::MotionCheckParams& P = params_.dynamics;
+  const bool semantic = params_.dynamics_mode == DynamicsMode::kSemanticOnly;
+  size_t n = 0;
+  for (const map::KeyFramePtr& kf : masked_keyframes_) {
+    if (kf->isBad() || kf->objects.empty()) continue;
+    const std::vector<uint8_t>& dynamic = kf->excludedFeatures();  // set from its masks
+    for (size_t i = 0; i < kf->mapPoints().size() && i < dynamic.size(); ++i) {
+      const map::MapPointPtr& mp = kf->mapPoint(i);
+      if (!mp || mp->isBad() || mp->firstKeyFrameId() != kf->id() || mp->masks_observed_kf == kf->id()) continue;
+      mp->masks_observed_kf = kf->id();
+      if (semantic && !dynamic[i]) continue;
+      dynamics::observeMotion(*mp, dynamic[i] != 0, P.alpha, P.beta, P.moving_threshold);
+      mp->track_reference_frame = frame_id;  // its belief travels in the next keyframe packet
+      ++n;
+    }
+  }
+  // How many, per frame that had any: a row of timing.csv (count = frames).
+  if (n > 0 && timing_) timing_->add("dynamics.late_points_observed", static_cast<double>(n));
+  return n;
+}
+
 bool Tracker::trackLocalMap(map::Frame& f, int& inliers) {
+  observeLatePoints(f.id);
   collectLocalMap(f);
   for (size_t i = 0; i < f.size(); ++i) {
     const map::MapPointPtr& mp = f.map_points[i];
@@ -885,6 +909,7 @@ uint64_t Tracker::applyKeyFrameMasks(double stamp, const detection::Segmentation
     const map::MapPointPtr& mp = kf->mapPoint(i);
     if (!mp || mp->isBad()) continue;
     if (!masks_used) continue;
+    if (mp->firstKeyFrameId() == kf->id()) mp->masks_observed_kf = kf->id();
     if (semantic) {
       if (d) dynamics::observeMotion(*mp, true, P.alpha, P.beta, P.moving_threshold);
     } else {

@@ -102,6 +102,7 @@ class MapPoint {
   uint64_t track_reference_frame = 0; ///< frame id for which it is in the local map
   uint64_t fuse_candidate_kf = 0;     ///< keyframe id of the last fusion pass
   uint64_t ba_local_kf = 0;           ///< keyframe id of the last local BA that included it
+  uint64_t masks_observed_kf = 0;     ///< keyframe id whose masks observed it (tracking)
 
  private:
   uint64_t id_;

@@ -86,6 +86,10 @@ struct TrackingParams {
   /// whose masks are due wait for them too (tracking leaves them out; they
   /// are used once the masks have judged them, as its own new points).
   bool provisional_triangulated = true;
+  /// Points local mapping makes from a keyframe after its masks came (it
+  /// lags behind them in the live graph) get that keyframe's observation
+  /// when they reach tracking (Tracker::observeLatePoints).
+  bool observe_late_points = true;
   /// Real-time mode: new points wait for the masks only while people may be
   /// in view: the newest masked keyframe (at most provisional_points_frames
   /// old) had a moving or undecided prior-dynamic object. Off: always.
@@ -224,6 +228,10 @@ class Tracker {
   bool relocalize(map::Frame& f);
   void updateLastFrame();
   void collectLocalMap(const map::Frame& f);
+  /// Points local mapping made from a masked keyframe after its masks had
+  /// come (it lags behind them in the live graph) get that keyframe's
+  /// observation now, as if they had been there. Returns how many.
+  size_t observeLatePoints(uint64_t frame_id);
   bool needNewKeyFrame(const map::Frame& f, int inliers) const;
   map::KeyFramePtr createKeyFrame(map::Frame& f);
   /// Whether people may be in view (TrackerParams::provisional_only_with_people).

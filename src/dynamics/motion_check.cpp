@@ -146,13 +146,14 @@ ObjectDecision checkObject(const features::FeatureSet& cur, const Eigen::Isometr
   }
   if (static_cast<int>(mine.size()) < params.min_matches) return d;
   std::vector<Correspondence> matches;
-  std::vector<Residuals> rigid_residuals;
+  std::vector<Residuals> scratch;  // each match's residuals, for the rigid check
+  std::vector<Residuals>& residuals = keep_residuals ? d.residuals : scratch;
   for (size_t v = 0; v < views.size(); ++v) {
     const ReferenceView& view = views[v];
     if (!view.label || !view.features || view.features->instance.empty()) continue;
     matchObject(cur, mine, *view.features, view.label, level_scale, params, matches);
     const Eigen::Isometry3d T_21 = T_cw * view.T_cw.inverse();
-    const double ratio = outlierRatio(matches, T_21, cam, params, keep_residuals ? &d.residuals : nullptr);
+    const double ratio = outlierRatio(matches, T_21, cam, params, &residuals);
     if (ratio < 0) continue;  // too few matches here: the next view back
     // A moving verdict needs min_moving_outliers outliers: on a few matches
     // one or two wrong ones would pass the ratio. Below
@@ -161,8 +162,7 @@ ObjectDecision checkObject(const features::FeatureSet& cur, const Eigen::Isometr
     bool weak = ratio > params.instance_outlier_ratio && outliers + 0.5 < params.min_moving_outliers;
     if (!weak && ratio > params.instance_outlier_ratio &&
         static_cast<int>(matches.size()) < params.rigid_check_below_matches) {
-      outlierRatio(matches, T_21, cam, params, &rigid_residuals);
-      weak = rigidOutliers(matches, rigid_residuals, T_21, cam) < params.min_moving_outliers;
+      weak = rigidOutliers(matches, residuals, T_21, cam) < params.min_moving_outliers;
     }
     if (weak) {
       d.suspicious = true;  // too few to call it moving, too many to trust it static

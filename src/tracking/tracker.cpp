@@ -447,10 +447,10 @@ void Tracker::collectLocalMap(const map::Frame& f) {
 
 bool Tracker::awaitsMasks(const map::MapPoint& mp) const {
   if (!params_.provisional_triangulated) return false;
+  // Called per point per frame: the keyframes awaiting masks (a few) first.
   const uint64_t first = mp.firstKeyFrameId();
-  if (std::find(points_wait_.begin(), points_wait_.end(), first) == points_wait_.end()) return false;
   for (const map::KeyFramePtr& kf : awaiting_masks_) {
-    if (kf->id() == first) return true;
+    if (kf->id() == first) return std::find(points_wait_.begin(), points_wait_.end(), first) != points_wait_.end();
   }
   return false;
 }
@@ -466,10 +466,15 @@ bool Tracker::peopleMayBeInView(uint64_t frame_id) const {
   return false;
 }
 
-size_t Tracker::observeLatePoints(uint64_t frame_id) {
-  if (!params_.observe_late_points || !masksUsed()) return 0;
+void Tracker::observeFromMasks(map::MapPoint& mp, bool dynamic) const {
   const dynamics::MotionCheckParams& P = params_.dynamics;
-  const bool semantic = params_.dynamics_mode == DynamicsMode::kSemanticOnly;
+  if (params_.dynamics_mode == DynamicsMode::kSemanticOnly && !dynamic) return;
+  dynamics::observeMotion(mp, dynamic, P.alpha, P.beta, P.moving_threshold);
+}
+
+size_t Tracker::observeLatePoints(uint64_t frame_id) {
+  if (!params_.observe_late_points || !masksUsed() || map_.pointsAdded() == late_scan_points_added_) return 0;
+  late_scan_points_added_ = map_.pointsAdded();  // no point made since the last scan: nothing can be late
   size_t n = 0;
   for (const map::KeyFramePtr& kf : masked_keyframes_) {
     if (kf->isBad() || kf->objects.empty()) continue;
@@ -478,8 +483,7 @@ size_t Tracker::observeLatePoints(uint64_t frame_id) {
       const map::MapPointPtr& mp = kf->mapPoint(i);
       if (!mp || mp->isBad() || mp->firstKeyFrameId() != kf->id() || mp->masks_observed_kf == kf->id()) continue;
       mp->masks_observed_kf = kf->id();
-      if (semantic && !dynamic[i]) continue;
-      dynamics::observeMotion(*mp, dynamic[i] != 0, P.alpha, P.beta, P.moving_threshold);
+      observeFromMasks(*mp, dynamic[i] != 0);
       mp->track_reference_frame = frame_id;  // its belief travels in the next keyframe packet
       ++n;
     }
@@ -910,11 +914,7 @@ uint64_t Tracker::applyKeyFrameMasks(double stamp, const detection::Segmentation
     if (!mp || mp->isBad()) continue;
     if (!masks_used) continue;
     if (mp->firstKeyFrameId() == kf->id()) mp->masks_observed_kf = kf->id();
-    if (semantic) {
-      if (d) dynamics::observeMotion(*mp, true, P.alpha, P.beta, P.moving_threshold);
-    } else {
-      dynamics::observeMotion(*mp, d, P.alpha, P.beta, P.moving_threshold);
-    }
+    observeFromMasks(*mp, d);
   }
   // Older keyframes still without masks will not get them: their points are
   // judged from this keyframe's view.

@@ -49,7 +49,10 @@ class Map {
   void addMapPoint(const MapPointPtr& mp) {
     points_.insert(mp);
     by_id_[mp->id()] = mp;
+    ++points_added_;
   }
+  /// How many points were ever added: changes whenever a point is made.
+  uint64_t pointsAdded() const { return points_added_; }
   void eraseMapPoint(const MapPointPtr& mp) {
     points_.erase(mp);
     const auto it = by_id_.find(mp->id());
@@ -71,7 +74,7 @@ class Map {
 
  private:
   mutable std::mutex mutex_;
-  uint64_t next_kf_id_ = 1, next_mp_id_ = 1, mp_id_stride_ = 1;
+  uint64_t next_kf_id_ = 1, next_mp_id_ = 1, mp_id_stride_ = 1, points_added_ = 0;
   std::vector<KeyFramePtr> all_keyframes_;
   std::set<MapPointPtr> points_;
   std::unordered_map<uint64_t, MapPointPtr> by_id_;

@@ -230,8 +230,12 @@ class Tracker {
   void collectLocalMap(const map::Frame& f);
   /// Points local mapping made from a masked keyframe after its masks had
   /// come (it lags behind them in the live graph) get that keyframe's
-  /// observation now, as if they had been there. Returns how many.
+  /// observation now, as if they had been there. Scans only when points
+  /// were added since the last scan. Returns how many.
   size_t observeLatePoints(uint64_t frame_id);
+  /// A keyframe's observation of one of its points from its masks: d on a
+  /// moving or undecided prior-dynamic object, else s (semantic-only: d only).
+  void observeFromMasks(map::MapPoint& mp, bool dynamic) const;
   bool needNewKeyFrame(const map::Frame& f, int inliers) const;
   map::KeyFramePtr createKeyFrame(map::Frame& f);
   /// Whether people may be in view (TrackerParams::provisional_only_with_people).
@@ -304,6 +308,7 @@ class Tracker {
   std::vector<map::MapPointPtr> temporary_points_;
   std::deque<map::Frame> window_;  ///< recent frames for the following dynamic window
   std::deque<map::KeyFramePtr> masked_keyframes_;  ///< real-time mode: keyframes whose masks came, newest last
+  uint64_t late_scan_points_added_ = 0;  ///< map_.pointsAdded() at the last observeLatePoints scan
   std::deque<map::KeyFramePtr> awaiting_masks_;    ///< real-time mode: keyframes with provisional points
   /// Real-time mode: keyframes whose masks have not come (yet), oldest first;
   /// checked against a newer keyframe's masks when those come first.

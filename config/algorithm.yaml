@@ -24,6 +24,8 @@ tracking:
   provisional_triangulated: true # real-time mode: points local mapping triangulates from a keyframe whose masks are
                                 #   due are not tracked until they come either (docs/crowds.md, sessions 20-21)
   observe_late_points: true     # points local mapping makes from a keyframe after its masks came get its observation
+  refine_recent_frames: true    # split / threaded local mapping: frames tracked while it worked on a keyframe are posed
+                                #   again against its answer (docs/crowds.md, session 22)
   provisional_only_with_people: true # real-time mode: new points wait only while the newest masked keyframe (at most
                                 #   provisional_points_frames old) had a moving or undecided person / animal
   check_unsegmented_keyframes: true # real-time mode: a keyframe whose masks do not come has its points judged from
@@ -47,6 +49,8 @@ loop:
 mapping:
   bundle_adjustment: true
   ba_threads: 2
+  ba_first_iterations: 5       # local BA: Levenberg-Marquardt iterations with Huber kernels, then
+  ba_second_iterations: 10     #   after outlier removal (ORB-SLAM's 5 + 10)
   ba_max_local_keyframes: 20   # local BA window: kf + best covisible (0: all)
   ba_max_fixed_keyframes: 20   # fixed poses around it, most shared points first (0: all)
 backend:                       # factors of local BA beyond reprojection (DESIGN.md 7; docs/backend.md: on, Bonn

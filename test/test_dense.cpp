@@ -859,6 +859,43 @@ TEST_F(SyntheticRun, ABadFrameIsSkippedAndARunOfThemStopsTheRunWithItsOutputs) {
   EXPECT_GT(std::filesystem::file_size(dir + "/rest/keyframe_trajectory.txt"), 0u);
 }
 
+// --mapping-frames: the split graph's local mapping, busy some frames per
+// keyframe (the live graph's lag, deterministic). Its answers come late, so
+// it is idle less often and fewer keyframes are made than in lockstep; every
+// frame is still tracked. It needs the replicated mapping whose answers it times.
+TEST_F(SyntheticRun, LocalMappingBusyFramesPerKeyframeIsTheSplitGraphsLag) {
+  const std::string dir = test::makeTempDir("mapping_frames");
+  const std::string bin = std::string(GEOYOLO_BIN_DIR) + "/geoyolo_run";
+  const std::string config = test::configPath("synthetic.yaml");
+  std::string log;
+  ASSERT_EQ(runCapturing({bin, sequence(), "--config", config, "--out", dir + "/lockstep", "--max-frames", "120"}, log), 0)
+      << log;
+  ASSERT_EQ(runCapturing({bin, sequence(), "--config", config, "--out", dir + "/late", "--max-frames", "120",
+                          "--mapping-frames", "8"},
+                         log),
+            0)
+      << log;
+  auto keyframes = [](const std::string& json) {
+    const size_t at = json.find("\"keyframes\": ");
+    return at == std::string::npos ? -1 : std::stoi(json.substr(at + 14));
+  };
+  const std::string lockstep = readRunJson(dir + "/lockstep"), late = readRunJson(dir + "/late");
+  std::printf("keyframes in 120 frames: %d lockstep, %d with local mapping busy 8 frames per keyframe\n",
+              keyframes(lockstep), keyframes(late));
+  // Measured: 5 and 2; 116 of 120 frames tracked in both (the first wait for their masks).
+  EXPECT_GE(keyframes(late), 2);
+  EXPECT_LT(keyframes(late), keyframes(lockstep));
+  EXPECT_GE(countPoses(dir + "/late/trajectory.txt"), 110u);
+  EXPECT_EQ(countPoses(dir + "/late/trajectory.txt"), countPoses(dir + "/lockstep/trajectory.txt"));
+  log.clear();
+  EXPECT_EQ(runCapturing({bin, sequence(), "--config", config, "--out", dir + "/bad", "--mapping", "threaded",
+                          "--mapping-frames", "4"},
+                         log),
+            1)
+      << log;
+  EXPECT_NE(log.find("--mapping-frames needs --mapping replicated"), std::string::npos) << log;
+}
+
 // An output folder that cannot be written is found before the first frame.
 TEST_F(SyntheticRun, AnUnwritableOutputFolderIsFoundBeforeTheFirstFrame) {
   std::string log;

@@ -101,6 +101,46 @@ TEST(PoseOptimization, RecoversKnownPoseWithThirtyPercentOutliers) {
   EXPECT_GT(inliers, 250);
 }
 
+TEST(PoseOptimization, KeptObservationsFollowTheirPointsAndSkipMovingOnes) {
+  // A tracked frame's matches kept for later (Tracker::refineRecentFrames):
+  // local BA then moves the map by 4 cm and 1 deg; posed again from its old
+  // pose against the points where they are now, the frame follows them.
+  // Points meanwhile believed moving (excluded) or bad are left out.
+  const camera::PinholeCamera cam(testCamera());
+  const features::ScaleInfo scales = testScales();
+  std::mt19937 rng(8);
+  const Eigen::Isometry3d truth = pose(0.05, 0.1, -0.02, 0.2, 0.1, -0.1);
+  std::vector<char> is_outlier;
+  map::Frame f = makeFrame(cam, truth, 300, 0.5, 0.0, rng, is_outlier);
+  std::vector<optimization::PoseObservation> obs;
+  for (size_t i = 0; i < f.size(); ++i) {
+    const cv::Point2f& p = f.features.points[i];
+    obs.push_back({f.map_points[i], Eigen::Vector3d(p.x, p.y, f.features.u_right[i]), 1.0});
+  }
+  const Eigen::Isometry3d shift = pose(0.0, 0.0175, 0.0, 0.04, 0.0, 0.0);  // the BA's correction of the map
+  for (const map::MapPointPtr& mp : f.map_points) mp->setPosition(shift * mp->position());
+  // A third of the points now on a moving object: they were moved 30 cm more.
+  for (size_t i = 0; i < f.size(); i += 3) {
+    f.map_points[i]->setPosition(f.map_points[i]->position() + Eigen::Vector3d(0.3, 0, 0));
+    f.map_points[i]->setMovingBelief(0.99, true);
+  }
+  f.map_points[1]->setBad();
+  ASSERT_TRUE(f.map_points[0]->isExcluded());
+  Eigen::Isometry3d T = truth;
+  const int inliers = optimization::optimizePose(obs, cam, T);
+  const Eigen::Isometry3d expected = truth * shift.inverse();  // the same view of the moved points
+  const Eigen::Isometry3d err = expected.inverse() * T;
+  EXPECT_LT(err.translation().norm(), 0.003);
+  EXPECT_LT(Eigen::AngleAxisd(err.rotation()).angle(), 0.001);
+  EXPECT_GT(inliers, 180);
+  EXPECT_LE(inliers, 199);  // 199 points neither excluded nor bad
+  // Too few points left: the pose stays and nothing is claimed.
+  std::vector<optimization::PoseObservation> few(obs.begin(), obs.begin() + 2);
+  Eigen::Isometry3d U = truth;
+  EXPECT_EQ(optimization::optimizePose(few, cam, U), 0);
+  EXPECT_TRUE(U.isApprox(truth));
+}
+
 TEST(PoseOptimization, NonFiniteInputNeverYieldsANaNPose) {
   // Map points with NaN positions (a corrupted map) or a NaN initial pose:
   // the optimizer must keep a finite pose and report no inliers.

@@ -678,3 +678,67 @@ TEST(Replication, LateAnswersKeepTrackingOnTrack) {
   // 8 frames 0.0200, 12 frames 0.0266.
   EXPECT_LT(ate, 0.025);
 }
+
+namespace {
+
+struct LateRun {
+  double ate = -1;
+  size_t tracked = 0, refined_updates = 0;
+};
+
+/// The split graph with local mapping answering `delay` frames after each
+/// keyframe (as in LateAnswersKeepTrackingOnTrack), with or without the
+/// frames tracked meanwhile posed again when the answer comes.
+LateRun runLateAnswers(const std::string& scenario, int frames, int delay, bool refine) {
+  const synth::SyntheticScene scene = sceneNamed(scenario);
+  system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
+  config.tracking.refine_recent_frames = refine;
+  system::SlamSystem tracking(config, system::MappingMode::kRemote);
+  mapping::MappingServer server(tracking.camera(), config.orb, config.mapping);
+  std::deque<std::pair<int, mapping::KeyFramePacket>> queue;
+  int frame = 0;
+  tracking.setRemoteMapping([&](const mapping::KeyFramePacket& p) { queue.emplace_back(frame, p); }, false);
+  io::Trajectory gt;
+  LateRun out;
+  for (frame = 0; frame < frames; ++frame) {
+    while (!queue.empty() && queue.front().first + delay <= frame) {
+      tracking.applyMapUpdate(server.process(queue.front().second));
+      queue.pop_front();
+    }
+    cv::Mat bgr, depth;
+    renderFrame(scene, frame, bgr, depth);
+    const double stamp = 100.0 + frame / 30.0;
+    out.tracked += tracking.processFrame(bgr, depth, stamp).tracked;
+    gt.push_back({stamp, scene.cameraPose(frame / 30.0)});
+  }
+  for (; !queue.empty(); queue.pop_front()) tracking.applyMapUpdate(server.process(queue.front().second));
+  out.ate = eval::evaluateTrajectory(gt, tracking.frameTrajectory(), {}).ate.rmse;
+  out.refined_updates = tracking.timing().summary("tracking.frames_refined").count;
+  return out;
+}
+
+}  // namespace
+
+// Late answers cost accuracy because the frames tracked while local mapping
+// worked were posed against the map before its local BA (Bonn crowd in the
+// runner, --mapping-frames 5: 0.0119 -> 0.0166 m on 0-299). When the answer
+// comes, tracking poses them again against the same points where the BA put
+// them (tracking.refine_recent_frames). Measured (sitting_rpy, no motion
+// prior, as synthetic.yaml): 0.0168 -> 0.0165 m with answers 4 frames late,
+// 0.0199 -> 0.0185 m 8 frames late. The gain on Bonn, with the prior, is
+// larger (docs/crowds.md, session 22).
+TEST(Replication, FramesTrackedWhileAnAnswerWasDueArePosedAgainWhenItComes) {
+  double sum_on = 0, sum_off = 0;
+  for (const int delay : {4, 8}) {
+    const LateRun on = runLateAnswers("sitting_rpy", 150, delay, true);
+    const LateRun off = runLateAnswers("sitting_rpy", 150, delay, false);
+    std::printf("answers %d frames late: ATE %.4f m posed again (%zu answers did), %.4f m not\n", delay, on.ate,
+                on.refined_updates, off.ate);
+    EXPECT_EQ(on.tracked, 150u);
+    EXPECT_GE(on.refined_updates, 3u) << "answers must come while frames wait for them";
+    EXPECT_EQ(off.refined_updates, 0u);
+    sum_on += on.ate;
+    sum_off += off.ate;
+  }
+  EXPECT_LT(sum_on, sum_off);
+}

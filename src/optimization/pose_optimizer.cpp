@@ -158,6 +158,24 @@ Eigen::Isometry3d solveRound(const std::vector<PoseTerm>& terms, const std::vect
   return T;
 }
 
+// The four rounds over the terms from T; inlier[k] says whether term k
+// fits at the end. Returns false (T untouched) when the solution is not finite.
+bool solveRounds(const std::vector<PoseTerm>& terms, const camera::PinholeCamera& cam, Eigen::Isometry3d& T_io,
+                 const PosePrior* prior, std::vector<char>& inlier) {
+  Eigen::Isometry3d T = T_io;
+  inlier.assign(terms.size(), 1);
+  for (int round = 0; round < kRounds; ++round) {
+    if (std::count(inlier.begin(), inlier.end(), 1) < 3) break;
+    T = solveRound(terms, inlier, cam, T, round < kRounds - 1, prior);
+    for (size_t k = 0; k < terms.size(); ++k) {
+      inlier[k] = chi2(terms[k], cam, T) <= (terms[k].stereo ? kChi2Stereo : kChi2Mono);
+    }
+  }
+  if (!T.matrix().allFinite()) return false;
+  T_io = T;
+  return true;
+}
+
 }  // namespace
 
 int optimizePose(map::Frame& frame, const camera::PinholeCamera& cam, const features::ScaleInfo& scales,
@@ -188,30 +206,39 @@ int optimizePose(map::Frame& frame, const camera::PinholeCamera& cam, const feat
                      Eigen::Vector3d(pt.x, pt.y, stereo ? frame.features.u_right[i] : 0.0)});
   }
   if (terms.size() < 3) return 0;
-
-  Eigen::Isometry3d T = frame.T_cw;
-  std::vector<char> inlier(terms.size(), 1);
-  for (int round = 0; round < kRounds; ++round) {
-    if (std::count(inlier.begin(), inlier.end(), 1) < 3) break;
-    T = solveRound(terms, inlier, cam, T, round < kRounds - 1, prior);
-    for (size_t k = 0; k < terms.size(); ++k) {
-      inlier[k] = chi2(terms[k], cam, T) <= (terms[k].stereo ? kChi2Stereo : kChi2Mono);
-    }
-  }
-  if (!T.matrix().allFinite()) {
+  std::vector<char> inlier;
+  if (!solveRounds(terms, cam, frame.T_cw, prior, inlier)) {
     // A degenerate problem diverged: keep the prior pose and report no
     // inliers, so tracking calls the frame lost instead of publishing a NaN
     // pose.
     std::fill(frame.outlier.begin(), frame.outlier.end(), 0);
     return 0;
   }
-  frame.T_cw = T;
   int inliers = 0;
   for (size_t k = 0; k < terms.size(); ++k) {
     frame.outlier[terms[k].index] = inlier[k] ? 0 : 1;
     inliers += inlier[k];
   }
   return inliers;
+}
+
+int optimizePose(const std::vector<PoseObservation>& observations, const camera::PinholeCamera& cam,
+                 Eigen::Isometry3d& T_cw, const PosePrior* prior) {
+  if (!T_cw.matrix().allFinite()) return 0;
+  std::vector<PoseTerm> terms;
+  terms.reserve(observations.size());
+  for (size_t i = 0; i < observations.size(); ++i) {
+    const PoseObservation& o = observations[i];
+    if (!o.point || o.point->isBad() || o.point->isExcluded()) continue;
+    const Eigen::Vector3d X = o.point->position();
+    if (!X.allFinite()) continue;
+    const bool stereo = o.obs.z() > 0;
+    terms.push_back({i, stereo, o.info, X, Eigen::Vector3d(o.obs.x(), o.obs.y(), stereo ? o.obs.z() : 0.0)});
+  }
+  if (terms.size() < 3) return 0;
+  std::vector<char> inlier;
+  if (!solveRounds(terms, cam, T_cw, prior, inlier)) return 0;
+  return static_cast<int>(std::count(inlier.begin(), inlier.end(), 1));
 }
 
 }  // namespace geoyolo::optimization

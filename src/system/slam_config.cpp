@@ -75,6 +75,7 @@ SlamConfig loadSlamConfig(const std::string& path) {
   tr.read("check_unsegmented_keyframes", t.check_unsegmented_keyframes);
   tr.read("provisional_triangulated", t.provisional_triangulated);
   tr.read("observe_late_points", t.observe_late_points);
+  tr.read("refine_recent_frames", t.refine_recent_frames);
   tr.read("provisional_only_with_people", t.provisional_only_with_people);
   tr.read("close_depth_m", t.close_depth_m, 0.1, 100.0);
   tr.read("motion_prior_sigma_m", t.motion_prior_sigma_m, 0.0, 10.0);
@@ -128,6 +129,8 @@ SlamConfig loadSlamConfig(const std::string& path) {
   mp.read("redundancy_ratio", c.mapping.redundancy_ratio, 0.05, 1.0);
   mp.read("bundle_adjustment", c.mapping.bundle_adjustment);
   mp.read("ba_threads", c.mapping.ba.threads, 1, 256);
+  mp.read("ba_first_iterations", c.mapping.ba.first_iterations, 0, 1000);
+  mp.read("ba_second_iterations", c.mapping.ba.second_iterations, 0, 1000);
   mp.read("ba_max_local_keyframes", c.mapping.ba.max_local_keyframes, 0, kManyFrames);
   mp.read("ba_max_fixed_keyframes", c.mapping.ba.max_fixed_keyframes, 0, kManyFrames);
   mp.finish();

@@ -3,7 +3,6 @@
 
 #include <algorithm>
 #include <cstdio>
-#include <cstdlib>
 #include <cstring>
 
 #include "geoyolo_slam/common/error.h"
@@ -39,8 +38,14 @@ SlamSystem::SlamSystem(const SlamConfig& config, MappingMode mode)
   mapper_ = std::make_unique<mapping::LocalMapper>(map_, camera_, tracker_->scales(), config_.mapping, &timing_);
   if (vocabulary && config_.loop.enabled) {
     loop_detector_ = std::make_unique<mapping::LoopDetector>(vocabulary, camera_, tracker_->scales(), config_.loop, &timing_);
+  }
+  if (loop_detector_ || mode_ == MappingMode::kThreaded) {
     mapper_->setKeyFrameDone([this](const map::KeyFramePtr& kf) {
       std::lock_guard<std::mutex> lock(map_.mutex());
+      // Threaded: the frames tracked while local mapping worked on kf (in
+      // lockstep there are none).
+      if (mode_ == MappingMode::kThreaded) tracker_->refineRecentFrames(kf->frameId());
+      if (!loop_detector_) return;
       auto loop = loop_detector_->process(kf, map_);
       if (!loop) return;
       if (config_.loop.correct) {
@@ -223,6 +228,8 @@ size_t SlamSystem::applyMapUpdate(const mapping::MapUpdatePacket& update) {
     ScopedTimer t(&timing_, "tracking.apply_map_update");
     std::lock_guard<std::mutex> lock(map_.mutex());
     n = mapping::applyMapUpdate(update, map_);
+    // The frames tracked while local mapping worked on this keyframe.
+    if (const map::KeyFramePtr kf = map_.keyframeById(update.keyframe_id)) tracker_->refineRecentFrames(kf->frameId());
   }
   noteAnswer(update.keyframe_id);
   return n;

@@ -69,7 +69,7 @@ void usage(FILE* out) {
                "                   [--mapping lockstep|threaded|replicated|replicated-threaded] [--masks none|oracle|yolo|DIR] [--model M.onnx]\n"
                "                   [--model-size S] [--dynamics off|semantic|geometry|full] [--dense] [--quiet]\n"
                "                   [--mode keyframes|every-frame] [--mask-delay FRAMES] [--detector-frames P]\n"
-               "                   [--blank A-B[,C-D...]] [--save-map FILE] [--load-map FILE [--localize-only]]\n"
+               "                   [--mapping-frames F] [--blank A-B[,C-D...]] [--save-map FILE] [--load-map FILE [--localize-only]]\n"
                "\n"
                "Runs RGB-D SLAM over a TUM/Bonn folder or a TUM-layout rosbag and writes, in DIR (default ./out/run):\n"
                "  trajectory.txt           every tracked frame, TUM format, camera-to-world\n"
@@ -86,6 +86,9 @@ void usage(FILE* out) {
                "  --mapping replicated  local mapping on its own map replica, exchanging keyframe and map-update\n"
                "                      packets as the tracking and local_mapping nodes do (lockstep)\n"
                "  --mapping replicated-threaded  the same with local mapping answering from its own thread\n"
+               "  --mapping-frames F  replicated local mapping that is busy F frames per keyframe (the local_mapping\n"
+               "              node beside tracking and detection on a loaded machine): keyframes queue, each\n"
+               "              answer reaches tracking when it is done; deterministic (implies --mapping replicated)\n"
                "  --masks     instance masks: none, oracle (synthetic ground truth), yolo (--model) or a folder\n"
                "              written by geoyolo_detect --masks-out; default: oracle for a synthetic sequence,\n"
                "              yolo when --model is given, else none\n"
@@ -126,6 +129,7 @@ int main(int argc, char** argv) {
   std::string timing_mode = "keyframes", motion_log_path;
   int mask_delay = 5;
   int detector_frames = 0;  // 0: every keyframe answered mask_delay frames later
+  int mapping_frames = 0;   // 0: local mapping answers before the next frame
   bool quiet = false;
   bool dense_on = false;
   std::string save_map, load_map;
@@ -161,6 +165,8 @@ int main(int argc, char** argv) {
         mask_delay = std::stoi(args.value());
       } else if (a == "--detector-frames") {
         detector_frames = std::stoi(args.value());
+      } else if (a == "--mapping-frames") {
+        mapping_frames = std::stoi(args.value());
       } else if (a == "--blank") {
         blank = parseFrameRanges(args.value());
       } else if (a == "--save-map") {
@@ -194,6 +200,10 @@ int main(int argc, char** argv) {
       throw geoyolo::Error("--mode must be keyframes or every-frame");
     if (mask_delay < 0) throw geoyolo::Error("--mask-delay must be >= 0");
     if (detector_frames < 0) throw geoyolo::Error("--detector-frames must be >= 0");
+    if (mapping_frames < 0) throw geoyolo::Error("--mapping-frames must be >= 0");
+    if (mapping_frames > 0 && mapping == "lockstep") mapping = "replicated";
+    if (mapping_frames > 0 && mapping != "replicated")
+      throw geoyolo::Error("--mapping-frames needs --mapping replicated (the answers' timing is set by frames)");
     if (localize_only && load_map.empty()) throw geoyolo::Error("--localize-only needs --load-map FILE");
     const bool realtime = timing_mode == "keyframes";
     geoyolo::system::SlamConfig config = geoyolo::system::loadSlamConfig(config_path);
@@ -242,6 +252,19 @@ int main(int argc, char** argv) {
     geoyolo::system::SlamSystem slam(config, mode);
     std::unique_ptr<geoyolo::mapping::MappingServer> server;
     std::unique_ptr<geoyolo::mapping::MappingWorker> worker;
+    // --mapping-frames: local mapping's answers, by the frame they reach tracking.
+    struct MappingAnswer {
+      size_t at;
+      geoyolo::mapping::MapUpdatePacket update;
+    };
+    std::deque<MappingAnswer> mapping_answers;
+    size_t mapping_free_at = 0, frame_index = 0;
+    auto applyMappingAnswers = [&](size_t now) {
+      while (!mapping_answers.empty() && mapping_answers.front().at <= now) {
+        slam.applyMapUpdate(mapping_answers.front().update);
+        mapping_answers.pop_front();
+      }
+    };
     if (mode == geoyolo::system::MappingMode::kRemote) {
       server = std::make_unique<geoyolo::mapping::MappingServer>(slam.camera(), config.orb, config.mapping, &slam.timing());
       if (!config.vocabulary.empty() && config.loop.enabled) {
@@ -250,7 +273,18 @@ int main(int argc, char** argv) {
             std::make_shared<const geoyolo::place::Vocabulary>(geoyolo::place::Vocabulary::load(config.vocabulary)),
             config.loop);
       }
-      if (mapping == "replicated") {
+      if (mapping == "replicated" && mapping_frames > 0) {
+        // The replica changes only through the packets, so answering each at
+        // once and holding the answer until local mapping would be done is
+        // the same computation as a node that works through its queue.
+        slam.setRemoteMapping(
+            [&](const geoyolo::mapping::KeyFramePacket& p) {
+              const size_t start = std::max(mapping_free_at, frame_index);
+              mapping_free_at = start + static_cast<size_t>(mapping_frames);
+              mapping_answers.push_back({mapping_free_at, server->process(p)});
+            },
+            false);
+      } else if (mapping == "replicated") {
         slam.setRemoteMapping([&](const geoyolo::mapping::KeyFramePacket& p) { slam.applyMapUpdate(server->process(p)); },
                               true);
       } else {  // replicated-threaded: answers come from another thread, late
@@ -340,7 +374,6 @@ int main(int argc, char** argv) {
     };
     geoyolo::system::DetectorQueue<Request> detector(static_cast<size_t>(detector_frames),
                                                      static_cast<size_t>(mask_delay));
-    size_t frame_index = 0;
     std::string frame_rgb_path;
     pipeline.setSegmentRequest([&](double stamp, const cv::Mat& bgr) {
       detector.request(frame_index, Request{stamp, frame_rgb_path, bgr.clone()});
@@ -362,6 +395,7 @@ int main(int argc, char** argv) {
     const auto t0 = std::chrono::steady_clock::now();
     for (size_t i = 0; i < n && !g_signal; ++i) {
       deliver(i);
+      applyMappingAnswers(i);
       geoyolo::io::RgbdFrame frame;
       std::string bad;  // why this frame cannot be used (empty: it can)
       try {
@@ -430,6 +464,7 @@ int main(int argc, char** argv) {
       }
     }
     deliver(geoyolo::system::DetectorQueue<Request>::kEnd);  // masks still in flight at the end
+    applyMappingAnswers(geoyolo::system::DetectorQueue<Request>::kEnd);
     pipeline.flush();
     const auto pstats = pipeline.stats();
     if (detector.skipped() > 0) {

@@ -238,6 +238,7 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
       }
     }
     history_.push_back({stamp, reference_, f.T_cw * reference_->pose().inverse()});
+    if (params_.refine_recent_frames && !new_kf) keepRecentFrame(f);
     discardOutliers(f);
     if (params_.dynamics_mode == DynamicsMode::kFull && use_masks) {
       map::Frame snapshot;  // what the window search needs: features, pose, objects
@@ -271,6 +272,58 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
   total.stop();
   if (new_kf && sink_) sink_(new_kf);
   return result;
+}
+
+void Tracker::keepRecentFrame(const map::Frame& f) {
+  if (recent_frames_.size() < kRefinedFrames) recent_frames_.resize(kRefinedFrames);
+  RecentFrame& r = recent_frames_[recent_next_];
+  recent_next_ = (recent_next_ + 1) % kRefinedFrames;
+  r.frame_id = f.id;
+  r.history_index = history_.size() - 1;
+  r.observations.clear();  // keeps its capacity: no allocation once warm
+  for (size_t i = 0; i < f.size(); ++i) {
+    const map::MapPointPtr& mp = f.map_points[i];
+    if (!mp || f.outlier[i] || mp->numObservations() == 0) continue;  // temporary depth points are not the map's
+    const cv::Point2f& pt = f.features.points[i];
+    r.observations.push_back({mp, Eigen::Vector3d(pt.x, pt.y, f.features.u_right[i]),
+                              scales_.inv_sigma2[static_cast<size_t>(f.features.keypoints[i].octave)]});
+  }
+}
+
+size_t Tracker::refineRecentFrames(uint64_t after_frame_id) {
+  if (!params_.refine_recent_frames || recent_frames_.empty()) return 0;
+  ScopedTimer t(timing_, "tracking.refine_recent_frames");
+  size_t n = 0;
+  for (RecentFrame& r : recent_frames_) {
+    if (r.frame_id <= after_frame_id || r.observations.empty() || r.history_index >= history_.size()) continue;
+    FrameRecord& h = history_[r.history_index];
+    const Eigen::Isometry3d T_rw = h.reference->poseThroughTree();
+    Eigen::Isometry3d T_cw = h.T_cr * T_rw;
+    // The pose it had, moved with its reference keyframe, holds it with the
+    // motion prior's strength: the sideways-shift-and-turn ambiguity of far
+    // points stays damped as it was when it was tracked.
+    optimization::PosePrior prior;
+    const bool with_prior = params_.motion_prior_sigma_m > 0 && params_.motion_prior_sigma_deg > 0;
+    if (with_prior) {
+      prior.T_cw = T_cw;
+      const double sr = params_.motion_prior_sigma_deg * M_PI / 180.0;
+      prior.inv_sigma2_rotation = 1.0 / (sr * sr);
+      prior.inv_sigma2_translation = 1.0 / (params_.motion_prior_sigma_m * params_.motion_prior_sigma_m);
+    }
+    // Points fused since are followed to the survivor.
+    for (optimization::PoseObservation& o : r.observations) {
+      for (int hops = 0; o.point && o.point->isBad() && hops < 4; ++hops) o.point = o.point->replacement();
+    }
+    if (optimization::optimizePose(r.observations, cam_, T_cw, with_prior ? &prior : nullptr) <
+        params_.min_inliers) {
+      continue;  // too few of its points left: its pose stays
+    }
+    h.T_cr = T_cw * T_rw.inverse();
+    ++n;
+  }
+  // Per answer that posed any again: a row of timing.csv (count = answers, values = frames).
+  if (n > 0 && timing_) timing_->add("tracking.frames_refined", static_cast<double>(n));
+  return n;
 }
 
 size_t Tracker::adoptLoadedMap() {

@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #pragma once
 
+#include <vector>
+
 #include <Eigen/Geometry>
 
 #include "geoyolo_slam/camera/pinhole_camera.h"
@@ -30,5 +32,21 @@ struct PosePrior {
 
 int optimizePose(map::Frame& frame, const camera::PinholeCamera& cam, const features::ScaleInfo& scales,
                  const PosePrior* prior = nullptr);
+
+/// One matched feature of a tracked frame, kept so that the frame's pose can
+/// be optimized again later against the same map points where they are
+/// then (Tracker::refineRecentFrames).
+struct PoseObservation {
+  map::MapPointPtr point;
+  Eigen::Vector3d obs;  ///< u, v (undistorted pixels), u_right (<= 0: no depth)
+  double info = 1;      ///< 1 / sigma^2 of the keypoint's pyramid level
+};
+
+/// The same optimization over kept observations, from T_cw and with the
+/// points' current positions; points that are bad, excluded or not finite
+/// are left out. Updates T_cw (unless the solution is not finite) and
+/// returns the number of inliers.
+int optimizePose(const std::vector<PoseObservation>& observations, const camera::PinholeCamera& cam,
+                 Eigen::Isometry3d& T_cw, const PosePrior* prior = nullptr);
 
 }  // namespace geoyolo::optimization

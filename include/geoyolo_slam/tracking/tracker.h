@@ -90,6 +90,12 @@ struct TrackingParams {
   /// lags behind them in the live graph) get that keyframe's observation
   /// when they reach tracking (Tracker::observeLatePoints).
   bool observe_late_points = true;
+  /// Split or threaded local mapping answers a keyframe some frames after
+  /// it (120 ms in median live, 4 frames): the frames tracked meanwhile were
+  /// posed against the map before its local BA. When the answer comes, they
+  /// are optimized again against the same points where the BA put them
+  /// (Tracker::refineRecentFrames); their published poses stay as they were.
+  bool refine_recent_frames = true;
   /// Real-time mode: new points wait for the masks only while people may be
   /// in view: the newest masked keyframe (at most provisional_points_frames
   /// old) had a moving or undecided prior-dynamic object. Off: always.
@@ -195,6 +201,16 @@ class Tracker {
   /// (TrackingParams::provisional_triangulated; tracking's own new points are
   /// MapPoint::isProvisional as well). Under the map lock.
   bool awaitsMasks(const map::MapPoint& mp) const;
+
+  /// Local mapping's answer for a keyframe made at frame `after_frame_id`
+  /// reached the map: the frames tracked after it (at most the last
+  /// kRefinedFrames) are posed again against the points they matched, where
+  /// they are now, from their pose through their reference keyframe and with
+  /// the motion prior's strength around it (TrackingParams::
+  /// refine_recent_frames). Changes frameTrajectory() and the last frame the
+  /// motion model starts from. Call under the map lock. Returns how many.
+  size_t refineRecentFrames(uint64_t after_frame_id);
+  static constexpr size_t kRefinedFrames = 30;
 
   TrackingState state() const { return state_; }
   const features::ScaleInfo& scales() const { return scales_; }
@@ -354,6 +370,16 @@ class Tracker {
     Eigen::Isometry3d T_cr;  // camera pose relative to the reference keyframe
   };
   std::vector<FrameRecord> history_;
+  /// The matches of the newest tracked frames (a ring of kRefinedFrames,
+  /// reused), for refineRecentFrames.
+  struct RecentFrame {
+    uint64_t frame_id = 0;
+    size_t history_index = 0;
+    std::vector<optimization::PoseObservation> observations;
+  };
+  std::vector<RecentFrame> recent_frames_;
+  size_t recent_next_ = 0;  ///< the ring's slot written next
+  void keepRecentFrame(const map::Frame& f);
   size_t frames_lost_ = 0, relocalizations_ = 0, restarts_ = 0;
   size_t lost_in_row_ = 0;
   size_t map_keyframes_ = 0;  ///< keyframes made in the current map (since its anchor)

@@ -26,6 +26,8 @@ tracking:
   observe_late_points: true     # points local mapping makes from a keyframe after its masks came get its observation
   refine_recent_frames: true    # split / threaded local mapping: frames tracked while it worked on a keyframe are posed
                                 #   again against its answer (docs/crowds.md, session 22)
+  busy_mapping_max_queued: -1   # local mapping busy: a needed keyframe only while fewer than N wait besides the one
+                                #   it works on (ORB-SLAM3: 3; -1: no bound; docs/crowds.md, session 22)
   provisional_only_with_people: true # real-time mode: new points wait only while the newest masked keyframe (at most
                                 #   provisional_points_frames old) had a moving or undecided person / animal
   check_unsegmented_keyframes: true # real-time mode: a keyframe whose masks do not come has its points judged from

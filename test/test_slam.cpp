@@ -684,15 +684,18 @@ namespace {
 struct LateRun {
   double ate = -1;
   size_t tracked = 0, refined_updates = 0;
+  size_t in_flight_max = 0, keyframes = 0;  ///< keyframes sent and not answered at most; sent in all
 };
 
 /// The split graph with local mapping answering `delay` frames after each
 /// keyframe (as in LateAnswersKeepTrackingOnTrack), with or without the
 /// frames tracked meanwhile posed again when the answer comes.
-LateRun runLateAnswers(const std::string& scenario, int frames, int delay, bool refine) {
+LateRun runLateAnswers(const std::string& scenario, int frames, int delay, bool refine,
+                       const std::function<void(system::SlamConfig&)>& edit = {}) {
   const synth::SyntheticScene scene = sceneNamed(scenario);
   system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
   config.tracking.refine_recent_frames = refine;
+  if (edit) edit(config);
   system::SlamSystem tracking(config, system::MappingMode::kRemote);
   mapping::MappingServer server(tracking.camera(), config.orb, config.mapping);
   std::deque<std::pair<int, mapping::KeyFramePacket>> queue;
@@ -709,8 +712,10 @@ LateRun runLateAnswers(const std::string& scenario, int frames, int delay, bool 
     renderFrame(scene, frame, bgr, depth);
     const double stamp = 100.0 + frame / 30.0;
     out.tracked += tracking.processFrame(bgr, depth, stamp).tracked;
+    out.in_flight_max = std::max(out.in_flight_max, queue.size());
     gt.push_back({stamp, scene.cameraPose(frame / 30.0)});
   }
+  out.keyframes = tracking.lastKeyFrameSent();
   for (; !queue.empty(); queue.pop_front()) tracking.applyMapUpdate(server.process(queue.front().second));
   out.ate = eval::evaluateTrajectory(gt, tracking.frameTrajectory(), {}).ate.rmse;
   out.refined_updates = tracking.timing().summary("tracking.frames_refined").count;
@@ -741,4 +746,24 @@ TEST(Replication, FramesTrackedWhileAnAnswerWasDueArePosedAgainWhenItComes) {
     sum_off += off.ate;
   }
   EXPECT_LT(sum_on, sum_off);
+}
+
+// While local mapping is busy, tracking makes the keyframes it needs (a weak
+// track, or 30 frames since the last) only while at most
+// tracking.busy_mapping_max_queued wait besides the one local mapping works
+// on (ORB-SLAM3 allows 3 waiting): a slow local mapping's queue, and its
+// lag, stay bounded.
+TEST(Replication, KeyframesWaitingForABusyLocalMappingAreBounded) {
+  auto bounded = [](system::SlamConfig& c) { c.tracking.busy_mapping_max_queued = 1; };
+  // Answers 70 frames (2.3 s) late: a stalled local mapping; the 30-frame
+  // rule asks for keyframes while it works.
+  const LateRun free = runLateAnswers("sitting_rpy", 150, 70, true);
+  const LateRun held = runLateAnswers("sitting_rpy", 150, 70, true, bounded);
+  std::printf("answers 70 frames late: at most %zu keyframes in flight (%zu sent) without a bound, %zu (%zu) with "
+              "one waiting at most; ATE %.4f / %.4f m\n",
+              free.in_flight_max, free.keyframes, held.in_flight_max, held.keyframes, free.ate, held.ate);
+  ASSERT_GT(free.in_flight_max, 2u) << "the queue must grow without the bound for this test to mean anything";
+  EXPECT_LE(held.in_flight_max, 2u);
+  EXPECT_EQ(held.tracked, 150u);
+  EXPECT_LT(held.ate, 0.03);
 }

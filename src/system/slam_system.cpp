@@ -27,11 +27,12 @@ SlamSystem::SlamSystem(const SlamConfig& config, MappingMode mode)
     map_.setMapPointIds(1, 2);  // local mapping's are even
     tracker_->setRecordCheckedKeyFrames(true);
     tracker_->setKeyFrameSink([this](const map::KeyFramePtr& kf) { sendKeyFrame(kf); },
-                              [this] {
-                                if (remoteMappingWaited()) return false;
-                                return !remote_lockstep_ ||
-                                       frames_ >= last_keyframe_frame_ +
-                                                      static_cast<size_t>(config_.tracking.lockstep_mapping_busy_frames);
+                              [this]() -> size_t {
+                                if (remoteMappingWaited()) return last_sent_.load() - last_answered_.load();
+                                const bool busy = remote_lockstep_ &&
+                                                  frames_ < last_keyframe_frame_ + static_cast<size_t>(
+                                                                config_.tracking.lockstep_mapping_busy_frames);
+                                return busy ? 1 : 0;
                               });
     return;
   }
@@ -57,15 +58,15 @@ SlamSystem::SlamSystem(const SlamConfig& config, MappingMode mode)
   if (mode_ == MappingMode::kThreaded) {
     mapper_->start();
     tracker_->setKeyFrameSink([this](const map::KeyFramePtr& kf) { mapper_->enqueue(kf); },
-                              [this] { return mapper_->idle(); });
+                              [this]() -> size_t { return mapper_->idle() ? 0 : mapper_->queued() + 1; });
   } else {
     tracker_->setKeyFrameSink(
         [this](const map::KeyFramePtr& kf) {
           last_keyframe_frame_ = frames_;
           mapper_->processKeyFrame(kf);
         },
-        [this] {
-          return frames_ >= last_keyframe_frame_ + static_cast<size_t>(config_.tracking.lockstep_mapping_busy_frames);
+        [this]() -> size_t {
+          return frames_ < last_keyframe_frame_ + static_cast<size_t>(config_.tracking.lockstep_mapping_busy_frames);
         });
   }
 }

@@ -714,7 +714,8 @@ bool Tracker::needNewKeyFrame(const map::Frame& f, int inliers) const {
       ++ref_matches;
     }
   }
-  const bool idle = mapping_idle_ ? mapping_idle_() : true;
+  const size_t unfinished = mapping_idle_ ? mapping_idle_() : 0;
+  const bool idle = unfinished == 0;
   // Features on moving (or not yet judged prior-dynamic) objects count
   // neither way: a person close to the camera is no reason for a keyframe,
   // and a keyframe would give them no map points anyway.
@@ -732,7 +733,10 @@ bool Tracker::needNewKeyFrame(const map::Frame& f, int inliers) const {
   const bool c1b = since >= static_cast<uint64_t>(params_.min_frames_between_keyframes) && idle;
   const bool c1c = inliers < ref_matches * 0.25f || need_close;
   const bool c2 = (inliers < ref_matches * ratio || need_close) && inliers > 15;
-  return (c1a || c1b || c1c) && c2;
+  if (!((c1a || c1b || c1c) && c2)) return false;
+  // Local mapping busy: a keyframe only while its queue is short.
+  return idle || params_.busy_mapping_max_queued < 0 ||
+         unfinished - 1 < static_cast<size_t>(params_.busy_mapping_max_queued);
 }
 
 map::KeyFramePtr Tracker::createKeyFrame(map::Frame& f) {

@@ -96,6 +96,11 @@ struct TrackingParams {
   /// are optimized again against the same points where the BA put them
   /// (Tracker::refineRecentFrames); their published poses stay as they were.
   bool refine_recent_frames = true;
+  /// While local mapping is busy, a keyframe that tracking needs (a weak
+  /// track, or max_frames_between_keyframes) is made only while fewer than
+  /// this many keyframes wait besides the one it works on (ORB-SLAM3: 3);
+  /// -1: no bound.
+  int busy_mapping_max_queued = -1;
   /// Real-time mode: new points wait for the masks only while people may be
   /// in view: the newest masked keyframe (at most provisional_points_frames
   /// old) had a moving or undecided prior-dynamic object. Off: always.
@@ -131,7 +136,8 @@ struct TrackingResult {
 class Tracker {
  public:
   using KeyFrameSink = std::function<void(const map::KeyFramePtr&)>;
-  using IdleQuery = std::function<bool()>;
+  /// How many keyframes handed to local mapping it has not finished (0: idle).
+  using IdleQuery = std::function<size_t()>;
 
   Tracker(map::Map& map, const camera::PinholeCamera& cam, const features::OrbParams& orb,
           const TrackingParams& params, TimingLog* timing = nullptr);

@@ -618,87 +618,30 @@ TEST(Replication, BadPacketsAreRefusedAndTheMapSurvives) {
   EXPECT_EQ(tracking.lastKeyFrameAnswered(), 999u);
 }
 
-// The real-time split: local mapping answers 6 frames (200 ms) after each keyframe,
-// while tracking goes on with a replica that has not heard of it (and may
-// make the next keyframe meanwhile). Deterministic: the answers are applied
-// between frames, as the tracking node's callback does. Tracking must stay
-// on track, every keyframe must be answered, and once the queue is drained
-// the replicas must agree on nearly every association.
-TEST(Replication, LateAnswersKeepTrackingOnTrack) {
-  const synth::SyntheticScene scene = sceneNamed("sitting_rpy");
-  const system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
-  system::SlamSystem tracking(config, system::MappingMode::kRemote);
-  mapping::MappingServer server(tracking.camera(), config.orb, config.mapping);
-  constexpr int kDelayFrames = 6;
-  std::deque<std::pair<int, mapping::KeyFramePacket>> queue;  // frame sent, packet
-  int frame = 0;
-  tracking.setRemoteMapping([&](const mapping::KeyFramePacket& p) { queue.emplace_back(frame, p); }, false);
-  io::Trajectory gt;
-  size_t tracked = 0, late = 0, in_flight_max = 0;
-  for (frame = 0; frame < 150; ++frame) {
-    while (!queue.empty() && queue.front().first + kDelayFrames <= frame) {
-      tracking.applyMapUpdate(server.process(queue.front().second));
-      queue.pop_front();
-    }
-    cv::Mat bgr, depth;
-    renderFrame(scene, frame, bgr, depth);
-    const double stamp = 100.0 + frame / 30.0;
-    const auto r = tracking.processFrame(bgr, depth, stamp);
-    tracked += r.tracked;
-    late += tracking.lastKeyFrameAnswered() < tracking.lastKeyFrameSent();
-    in_flight_max = std::max(in_flight_max, queue.size());
-    gt.push_back({stamp, scene.cameraPose(frame / 30.0)});
-  }
-  for (; !queue.empty(); queue.pop_front()) tracking.applyMapUpdate(server.process(queue.front().second));
-  EXPECT_EQ(tracked, 150u);
-  EXPECT_GE(late, 25u) << "answers must really come late for this test to mean anything";
-  EXPECT_EQ(tracking.lastKeyFrameAnswered(), tracking.lastKeyFrameSent());
-  size_t associations = 0, differing = 0;
-  {
-    std::lock_guard<std::mutex> a(tracking.map().mutex()), b(server.map().mutex());
-    for (const map::KeyFramePtr& kb : server.map().keyframes()) {
-      const map::KeyFramePtr ka = tracking.map().keyframeById(kb->id());
-      ASSERT_TRUE(ka);
-      for (size_t i = 0; i < kb->mapPoints().size(); ++i) {
-        const map::MapPointPtr& pa = ka->mapPoint(i);
-        const map::MapPointPtr& pb = kb->mapPoint(i);
-        if (!pb && !pa) continue;
-        ++associations;
-        differing += !pa || !pb || pa->id() != pb->id();
-      }
-    }
-  }
-  const double ate = eval::evaluateTrajectory(gt, tracking.frameTrajectory(), {}).ate.rmse;
-  std::printf("late answers: %zu frames tracked with one due (up to %zu keyframes in flight); %zu of %zu associations "
-              "differ after the drain; ATE %.4f m\n", late, in_flight_max, differing, associations, ate);
-  EXPECT_LT(differing, associations / 50 + 1);
-  // Later answers mean fewer keyframes (tracking asks for one only when
-  // local mapping is idle or tracking weakens, as ORB-SLAM). Measured ATE by
-  // answer delay: 0 frames 0.0091 m, 4 frames 0.0168, 6 frames 0.0105,
-  // 8 frames 0.0200, 12 frames 0.0266.
-  EXPECT_LT(ate, 0.025);
-}
-
 namespace {
 
 struct LateRun {
   double ate = -1;
   size_t tracked = 0, refined_updates = 0;
-  size_t in_flight_max = 0, keyframes = 0;  ///< keyframes sent and not answered at most; sent in all
+  size_t late = 0;           ///< frames tracked while an answer was due
+  size_t in_flight_max = 0;  ///< keyframes sent and not answered, at most
+  size_t keyframes = 0;      ///< sent in all
 };
 
 /// The split graph with local mapping answering `delay` frames after each
-/// keyframe (as in LateAnswersKeepTrackingOnTrack), with or without the
-/// frames tracked meanwhile posed again when the answer comes.
+/// keyframe, applied between frames as the tracking node's callback does
+/// (deterministic). `edit` changes the config (refine_recent_frames is
+/// `refine`); `at_end` sees both replicas once every answer is in.
 LateRun runLateAnswers(const std::string& scenario, int frames, int delay, bool refine,
-                       const std::function<void(system::SlamConfig&)>& edit = {}) {
+                       const std::function<void(system::SlamConfig&)>& edit = {},
+                       const std::function<void(system::SlamSystem&, mapping::MappingServer&)>& at_end = {}) {
   const synth::SyntheticScene scene = sceneNamed(scenario);
   system::SlamConfig config = system::loadSlamConfig(test::configPath("synthetic.yaml"));
   config.tracking.refine_recent_frames = refine;
   if (edit) edit(config);
   system::SlamSystem tracking(config, system::MappingMode::kRemote);
   mapping::MappingServer server(tracking.camera(), config.orb, config.mapping);
-  std::deque<std::pair<int, mapping::KeyFramePacket>> queue;
+  std::deque<std::pair<int, mapping::KeyFramePacket>> queue;  // frame sent, packet
   int frame = 0;
   tracking.setRemoteMapping([&](const mapping::KeyFramePacket& p) { queue.emplace_back(frame, p); }, false);
   io::Trajectory gt;
@@ -712,17 +655,57 @@ LateRun runLateAnswers(const std::string& scenario, int frames, int delay, bool 
     renderFrame(scene, frame, bgr, depth);
     const double stamp = 100.0 + frame / 30.0;
     out.tracked += tracking.processFrame(bgr, depth, stamp).tracked;
+    out.late += tracking.lastKeyFrameAnswered() < tracking.lastKeyFrameSent();
     out.in_flight_max = std::max(out.in_flight_max, queue.size());
     gt.push_back({stamp, scene.cameraPose(frame / 30.0)});
   }
-  out.keyframes = tracking.lastKeyFrameSent();
   for (; !queue.empty(); queue.pop_front()) tracking.applyMapUpdate(server.process(queue.front().second));
+  out.keyframes = tracking.lastKeyFrameSent();
   out.ate = eval::evaluateTrajectory(gt, tracking.frameTrajectory(), {}).ate.rmse;
   out.refined_updates = tracking.timing().summary("tracking.frames_refined").count;
+  if (at_end) at_end(tracking, server);
   return out;
 }
 
 }  // namespace
+
+// The real-time split: local mapping answers 6 frames (200 ms) after each keyframe,
+// while tracking goes on with a replica that has not heard of it (and may
+// make the next keyframe meanwhile). Tracking must stay on track, every
+// keyframe must be answered, and once the queue is drained the replicas
+// must agree on nearly every association.
+TEST(Replication, LateAnswersKeepTrackingOnTrack) {
+  size_t associations = 0, differing = 0;
+  bool all_answered = false;
+  const LateRun r = runLateAnswers("sitting_rpy", 150, 6, true, {}, [&](system::SlamSystem& tracking,
+                                                                      mapping::MappingServer& server) {
+    all_answered = tracking.lastKeyFrameAnswered() == tracking.lastKeyFrameSent();
+    std::lock_guard<std::mutex> a(tracking.map().mutex()), b(server.map().mutex());
+    for (const map::KeyFramePtr& kb : server.map().keyframes()) {
+      const map::KeyFramePtr ka = tracking.map().keyframeById(kb->id());
+      ASSERT_TRUE(ka);
+      for (size_t i = 0; i < kb->mapPoints().size(); ++i) {
+        const map::MapPointPtr& pa = ka->mapPoint(i);
+        const map::MapPointPtr& pb = kb->mapPoint(i);
+        if (!pb && !pa) continue;
+        ++associations;
+        differing += !pa || !pb || pa->id() != pb->id();
+      }
+    }
+  });
+  EXPECT_EQ(r.tracked, 150u);
+  EXPECT_GE(r.late, 25u) << "answers must really come late for this test to mean anything";
+  EXPECT_TRUE(all_answered);
+  std::printf("late answers: %zu frames tracked with one due (up to %zu keyframes in flight); %zu of %zu associations "
+              "differ after the drain; ATE %.4f m\n", r.late, r.in_flight_max, differing, associations, r.ate);
+  EXPECT_LT(differing, associations / 50 + 1);
+  // Later answers mean fewer keyframes (tracking asks for one only when
+  // local mapping is idle or tracking weakens, as ORB-SLAM). Measured ATE by
+  // answer delay: 0 frames 0.0091 m, 4 frames 0.0168, 6 frames 0.0105,
+  // 8 frames 0.0200, 12 frames 0.0266.
+  EXPECT_LT(r.ate, 0.025);
+}
+
 
 // Late answers cost accuracy because the frames tracked while local mapping
 // worked were posed against the map before its local BA (Bonn crowd in the

@@ -65,9 +65,9 @@ Tracker::Tracker(map::Map& map, const camera::PinholeCamera& cam, const features
   scales_ = extractor_.scaleInfo();
 }
 
-void Tracker::setKeyFrameSink(KeyFrameSink sink, IdleQuery mapping_idle) {
+void Tracker::setKeyFrameSink(KeyFrameSink sink, BacklogQuery mapping_backlog) {
   sink_ = std::move(sink);
-  mapping_idle_ = std::move(mapping_idle);
+  mapping_backlog_ = std::move(mapping_backlog);
 }
 
 DynamicsMode parseDynamicsMode(const std::string& s) {
@@ -238,7 +238,9 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
       }
     }
     history_.push_back({stamp, reference_, f.T_cw * reference_->pose().inverse()});
-    if (params_.refine_recent_frames && !new_kf) keepRecentFrame(f);
+    // Only a frame tracked while an answer is due can be posed again (in
+    // lockstep never): an answer that comes later is for a later keyframe.
+    if (params_.refine_recent_frames && !new_kf && mappingBacklog() > 0) keepRecentFrame(f);
     discardOutliers(f);
     if (params_.dynamics_mode == DynamicsMode::kFull && use_masks) {
       map::Frame snapshot;  // what the window search needs: features, pose, objects
@@ -274,6 +276,15 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
   return result;
 }
 
+bool Tracker::motionPriorSigmas(double frames, optimization::PosePrior& prior) const {
+  if (!(params_.motion_prior_sigma_m > 0 && params_.motion_prior_sigma_deg > 0)) return false;
+  const double sr = params_.motion_prior_sigma_deg * M_PI / 180.0 * std::max(frames, 1.0);
+  const double st = params_.motion_prior_sigma_m * std::max(frames, 1.0);
+  prior.inv_sigma2_rotation = 1.0 / (sr * sr);
+  prior.inv_sigma2_translation = 1.0 / (st * st);
+  return true;
+}
+
 void Tracker::keepRecentFrame(const map::Frame& f) {
   if (recent_frames_.size() < kRefinedFrames) recent_frames_.resize(kRefinedFrames);
   RecentFrame& r = recent_frames_[recent_next_];
@@ -303,13 +314,8 @@ size_t Tracker::refineRecentFrames(uint64_t after_frame_id) {
     // motion prior's strength: the sideways-shift-and-turn ambiguity of far
     // points stays damped as it was when it was tracked.
     optimization::PosePrior prior;
-    const bool with_prior = params_.motion_prior_sigma_m > 0 && params_.motion_prior_sigma_deg > 0;
-    if (with_prior) {
-      prior.T_cw = T_cw;
-      const double sr = params_.motion_prior_sigma_deg * M_PI / 180.0;
-      prior.inv_sigma2_rotation = 1.0 / (sr * sr);
-      prior.inv_sigma2_translation = 1.0 / (params_.motion_prior_sigma_m * params_.motion_prior_sigma_m);
-    }
+    prior.T_cw = T_cw;
+    const bool with_prior = motionPriorSigmas(1.0, prior);
     // Points fused since are followed to the survivor.
     for (optimization::PoseObservation& o : r.observations) {
       for (int hops = 0; o.point && o.point->isBad() && hops < 4; ++hops) o.point = o.point->replacement();
@@ -409,18 +415,12 @@ void Tracker::updateLastFrame() {
 
 bool Tracker::trackWithMotionModel(map::Frame& f) {
   f.T_cw = velocity_ * last_.T_cw;
-  if (params_.motion_prior_sigma_m > 0 && params_.motion_prior_sigma_deg > 0) {
-    // In frames of the camera's rate: a live graph drops frames while busy,
-    // so the prediction spans the real gap and the prior loosens with it.
-    const double frames = (f.stamp - last_.stamp) / params_.frame_interval_s;
-    if (smoothed_valid_ && frames > 0.2 && frames <= kMaxPriorGapFrames) {
-      has_prior_ = true;
-      prior_.T_cw = poseFromStep(smoothed_velocity_ * frames) * last_.T_cw;
-      const double sr = params_.motion_prior_sigma_deg * M_PI / 180.0 * std::max(frames, 1.0);
-      const double st = params_.motion_prior_sigma_m * std::max(frames, 1.0);
-      prior_.inv_sigma2_rotation = 1.0 / (sr * sr);
-      prior_.inv_sigma2_translation = 1.0 / (st * st);
-    }
+  // In frames of the camera's rate: a live graph drops frames while busy,
+  // so the prediction spans the real gap and the prior loosens with it.
+  const double frames = (f.stamp - last_.stamp) / params_.frame_interval_s;
+  if (smoothed_valid_ && frames > 0.2 && frames <= kMaxPriorGapFrames && motionPriorSigmas(frames, prior_)) {
+    has_prior_ = true;
+    prior_.T_cw = poseFromStep(smoothed_velocity_ * frames) * last_.T_cw;
   }
   int matches = matching::searchByProjection(f, last_, params_.motion_search_radius_px, cam_, scales_);
   if (matches < 20) {
@@ -714,7 +714,7 @@ bool Tracker::needNewKeyFrame(const map::Frame& f, int inliers) const {
       ++ref_matches;
     }
   }
-  const size_t unfinished = mapping_idle_ ? mapping_idle_() : 0;
+  const size_t unfinished = mappingBacklog();
   const bool idle = unfinished == 0;
   // Features on moving (or not yet judged prior-dynamic) objects count
   // neither way: a person close to the camera is no reason for a keyframe,

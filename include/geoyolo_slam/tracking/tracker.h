@@ -137,12 +137,12 @@ class Tracker {
  public:
   using KeyFrameSink = std::function<void(const map::KeyFramePtr&)>;
   /// How many keyframes handed to local mapping it has not finished (0: idle).
-  using IdleQuery = std::function<size_t()>;
+  using BacklogQuery = std::function<size_t()>;
 
   Tracker(map::Map& map, const camera::PinholeCamera& cam, const features::OrbParams& orb,
           const TrackingParams& params, TimingLog* timing = nullptr);
 
-  void setKeyFrameSink(KeyFrameSink sink, IdleQuery mapping_idle);
+  void setKeyFrameSink(KeyFrameSink sink, BacklogQuery mapping_backlog);
 
   /// Place recognition (docs/loop_closing.md): every keyframe's static
   /// features go into a keyframe database over this vocabulary (again when
@@ -303,7 +303,8 @@ class Tracker {
   features::ScaleInfo scales_;
   KeyFrameSink sink_;
   MotionCheckObserver observer_;
-  IdleQuery mapping_idle_;
+  BacklogQuery mapping_backlog_;
+  size_t mappingBacklog() const { return mapping_backlog_ ? mapping_backlog_() : 0; }
 
   TrackingState state_ = TrackingState::kNotInitialized;
   uint64_t next_frame_id_ = 1;
@@ -386,6 +387,9 @@ class Tracker {
   std::vector<RecentFrame> recent_frames_;
   size_t recent_next_ = 0;  ///< the ring's slot written next
   void keepRecentFrame(const map::Frame& f);
+  /// The constant-velocity prior's sigmas (motion_prior_sigma_*) over a gap
+  /// of `frames` camera frames (at least one); false when the prior is off.
+  bool motionPriorSigmas(double frames, optimization::PosePrior& prior) const;
   size_t frames_lost_ = 0, relocalizations_ = 0, restarts_ = 0;
   size_t lost_in_row_ = 0;
   size_t map_keyframes_ = 0;  ///< keyframes made in the current map (since its anchor)

@@ -53,6 +53,8 @@ mapping:
   ba_threads: 2
   ba_first_iterations: 5       # local BA: Levenberg-Marquardt iterations with Huber kernels, then
   ba_second_iterations: 10     #   after outlier removal (ORB-SLAM's 5 + 10)
+  ba_function_tolerance: 3.0e-4 #   a round stops once an iteration gains less than this share of the cost
+                               #   (Ceres' 1e-6: 9 iterations live, 5 with this; docs/crowds.md session 23)
   ba_max_local_keyframes: 20   # local BA window: kf + best covisible (0: all)
   ba_max_fixed_keyframes: 20   # fixed poses around it, most shared points first (0: all)
 backend:                       # factors of local BA beyond reprojection (DESIGN.md 7; docs/backend.md: on, Bonn

@@ -2,6 +2,7 @@
 // Pose-only optimization and local bundle adjustment on constructed problems.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -249,64 +250,102 @@ TEST(ReprojectionJacobians, MatchNumericDifferencesOfTheResidual) {
   }
 }
 
-TEST(LocalBundleAdjustment, ReducesErrorOfAPerturbedProblem) {
-  const camera::PinholeCamera cam(testCamera());
-  const features::ScaleInfo scales = testScales();
-  std::mt19937 rng(11);
-  std::normal_distribution<double> g(0, 0.3), perturb(0, 0.02);
-  std::uniform_real_distribution<double> ux(20, 620), uy(20, 460), uz(1.5, 4.0);
+namespace {
+
+// Four keyframes over 300 points with depth, 0.3 px noise; every pose but the
+// first (the gauge) and every point perturbed by about 2 cm.
+struct PerturbedProblem {
+  camera::PinholeCamera cam{testCamera()};
+  features::ScaleInfo scales = testScales();
   map::Map m;
-  const std::vector<Eigen::Isometry3d> truth = {pose(0, 0, 0, 0, 0, 0), pose(0.02, -0.05, 0.01, 0.15, 0.02, 0.05),
-                                                pose(-0.03, -0.1, 0.02, 0.3, -0.03, 0.08),
-                                                pose(0.01, -0.15, 0.0, 0.45, 0.0, 0.12)};
-  // World points seen from the first camera.
-  std::vector<Eigen::Vector3d> points;
-  for (int i = 0; i < 300; ++i) points.push_back(cam.backProject(ux(rng), uy(rng), uz(rng)));
+  std::vector<Eigen::Isometry3d> truth;
   std::vector<map::KeyFramePtr> kfs;
-  std::vector<map::MapPointPtr> mps;
-  for (size_t i = 0; i < points.size(); ++i) mps.push_back(std::make_shared<map::MapPoint>(i + 1, points[i], nullptr));
-  for (size_t k = 0; k < truth.size(); ++k) {
-    features::FeatureSet f;
-    std::vector<map::MapPointPtr> seen;
-    for (size_t i = 0; i < points.size(); ++i) {
-      const Eigen::Vector3d pc = truth[k] * points[i];
-      const Eigen::Vector2d uv = cam.project(pc);
-      if (pc.z() <= 0 || !cam.inImage(uv.x(), uv.y())) continue;
-      cv::KeyPoint kp(static_cast<float>(uv.x() + g(rng)), static_cast<float>(uv.y() + g(rng)), 31, 0, 1, 0);
-      f.keypoints.push_back(kp);
-      f.points.push_back(kp.pt);
-      f.depth.push_back(static_cast<float>(pc.z()));
-      f.u_right.push_back(static_cast<float>(kp.pt.x - cam.bf() / pc.z() + g(rng)));
-      seen.push_back(mps[i]);
+
+  PerturbedProblem() {
+    std::mt19937 rng(11);
+    std::normal_distribution<double> g(0, 0.3), perturb(0, 0.02);
+    std::uniform_real_distribution<double> ux(20, 620), uy(20, 460), uz(1.5, 4.0);
+    truth = {pose(0, 0, 0, 0, 0, 0), pose(0.02, -0.05, 0.01, 0.15, 0.02, 0.05),
+             pose(-0.03, -0.1, 0.02, 0.3, -0.03, 0.08), pose(0.01, -0.15, 0.0, 0.45, 0.0, 0.12)};
+    // World points seen from the first camera.
+    std::vector<Eigen::Vector3d> points;
+    for (int i = 0; i < 300; ++i) points.push_back(cam.backProject(ux(rng), uy(rng), uz(rng)));
+    std::vector<map::MapPointPtr> mps;
+    for (size_t i = 0; i < points.size(); ++i) mps.push_back(std::make_shared<map::MapPoint>(i + 1, points[i], nullptr));
+    for (size_t k = 0; k < truth.size(); ++k) {
+      features::FeatureSet f;
+      std::vector<map::MapPointPtr> seen;
+      for (size_t i = 0; i < points.size(); ++i) {
+        const Eigen::Vector3d pc = truth[k] * points[i];
+        const Eigen::Vector2d uv = cam.project(pc);
+        if (pc.z() <= 0 || !cam.inImage(uv.x(), uv.y())) continue;
+        cv::KeyPoint kp(static_cast<float>(uv.x() + g(rng)), static_cast<float>(uv.y() + g(rng)), 31, 0, 1, 0);
+        f.keypoints.push_back(kp);
+        f.points.push_back(kp.pt);
+        f.depth.push_back(static_cast<float>(pc.z()));
+        f.u_right.push_back(static_cast<float>(kp.pt.x - cam.bf() / pc.z() + g(rng)));
+        seen.push_back(mps[i]);
+      }
+      f.descriptors = cv::Mat::zeros(static_cast<int>(f.keypoints.size()), 32, CV_8U);
+      // Start from perturbed poses (the first stays: it fixes the gauge).
+      Eigen::Isometry3d start = truth[k];
+      if (k > 0) start = pose(perturb(rng) * 0.5, perturb(rng) * 0.5, perturb(rng) * 0.5, perturb(rng), perturb(rng), perturb(rng)) * truth[k];
+      auto kf = std::make_shared<map::KeyFrame>(m.newKeyFrameId(), k, static_cast<double>(k), f, seen, start);
+      for (size_t j = 0; j < seen.size(); ++j) seen[j]->addObservation(kf.get(), j);
+      m.addKeyFrame(kf);
+      kfs.push_back(kf);
     }
-    f.descriptors = cv::Mat::zeros(static_cast<int>(f.keypoints.size()), 32, CV_8U);
-    // Start from perturbed poses (the first stays: it fixes the gauge).
-    Eigen::Isometry3d start = truth[k];
-    if (k > 0) start = pose(perturb(rng) * 0.5, perturb(rng) * 0.5, perturb(rng) * 0.5, perturb(rng), perturb(rng), perturb(rng)) * truth[k];
-    auto kf = std::make_shared<map::KeyFrame>(m.newKeyFrameId(), k, static_cast<double>(k), f, seen, start);
-    for (size_t j = 0; j < seen.size(); ++j) seen[j]->addObservation(kf.get(), j);
-    m.addKeyFrame(kf);
-    kfs.push_back(kf);
+    for (auto& mp : mps) {
+      mp->setPosition(mp->position() + Eigen::Vector3d(perturb(rng), perturb(rng), perturb(rng)));
+      m.addMapPoint(mp);
+    }
+    for (auto& kf : kfs) kf->updateConnections();
+    for (auto& mp : mps) mp->updateNormalAndDepth(scales);
   }
-  for (auto& mp : mps) {
-    mp->setPosition(mp->position() + Eigen::Vector3d(perturb(rng), perturb(rng), perturb(rng)));
-    m.addMapPoint(mp);
-  }
-  for (auto& kf : kfs) kf->updateConnections();
-  for (auto& mp : mps) mp->updateNormalAndDepth(scales);
-  auto poseError = [&] {
+  double poseError() const {  // mean camera-centre error of the free keyframes, m
     double e = 0;
     for (size_t k = 1; k < kfs.size(); ++k) e += (kfs[k]->cameraCenter() - truth[k].inverse().translation()).norm();
-    return e / (kfs.size() - 1);
-  };
-  const double before = poseError();
-  const auto stats = optimization::localBundleAdjustment(kfs.back(), m, cam, scales);
+    return e / static_cast<double>(kfs.size() - 1);
+  }
+  optimization::LocalBaStats solve(const optimization::LocalBaParams& params = {}) {
+    return optimization::localBundleAdjustment(kfs.back(), m, cam, scales, params);
+  }
+};
+
+}  // namespace
+
+TEST(LocalBundleAdjustment, ReducesErrorOfAPerturbedProblem) {
+  PerturbedProblem p;
+  const double before = p.poseError();
+  const auto stats = p.solve();
   EXPECT_EQ(stats.keyframes, 4);
   EXPECT_GT(stats.points, 250);
   EXPECT_LT(stats.final_cost, 0.2 * stats.initial_cost);
   EXPECT_GT(before, 0.01);
-  EXPECT_LT(poseError(), 0.003) << "before " << before;
-  EXPECT_TRUE(kfs[0]->pose().isApprox(truth[0], 1e-12)) << "the first keyframe is the fixed gauge";
+  EXPECT_LT(p.poseError(), 0.003) << "before " << before;
+  EXPECT_TRUE(p.kfs[0]->pose().isApprox(p.truth[0], 1e-12)) << "the first keyframe is the fixed gauge";
+}
+
+// The function tolerance of the config (mapping.ba_function_tolerance)
+// stops each round once an iteration gains little: fewer iterations than
+// Ceres' own 1e-6, the same poses within a fraction of the error left.
+TEST(LocalBundleAdjustment, AFunctionToleranceStopsEarlyAtNearlyTheSameSolution) {
+  PerturbedProblem tight, loose;
+  optimization::LocalBaParams params;
+  params.function_tolerance = 1e-6;
+  const auto a = tight.solve(params);
+  params.function_tolerance = 3e-4;
+  const auto b = loose.solve(params);
+  EXPECT_EQ(a.initial_cost, b.initial_cost) << "the same problem";
+  EXPECT_LT(b.iterations, a.iterations);
+  EXPECT_GE(b.iterations, 2);
+  EXPECT_LT(b.final_cost, 1.01 * a.final_cost);
+  EXPECT_LT(loose.poseError(), 0.003);
+  double moved = 0;
+  for (size_t k = 1; k < tight.kfs.size(); ++k) {
+    moved = std::max(moved, (tight.kfs[k]->cameraCenter() - loose.kfs[k]->cameraCenter()).norm());
+  }
+  EXPECT_LT(moved, 5e-4) << "iterations " << a.iterations << " vs " << b.iterations;
 }
 
 namespace {

@@ -546,8 +546,12 @@ TEST(SavedMap, ASecondRunRelocalizesInItAndGoesOnInTheSameFrame) {
               extend.map().numActiveKeyFrames());
   EXPECT_LE(extended.begin()->first, 181);
   EXPECT_GE(extended.size(), 115u);
-  EXPECT_LT(median(from_first), 0.008);  // measured 0.0030
-  EXPECT_LT(worst(from_first), 0.03);     // 0.018: the first run's frames 191-196, between two keyframes
+  EXPECT_LT(median(from_first), 0.008);  // measured 0.0066 (0.0030 with Ceres' function tolerance 1e-6)
+  // The worst is the first run's own jitter between two keyframes: 0.042 m
+  // at frame 195, where its online error is 0.037 m against 0.02 around it
+  // (with the tolerance 1e-6: 0.018 m at frame 196, but the first run's
+  // worst error 0.058 m against 0.042 now, the extension's 0.071 against 0.050).
+  EXPECT_LT(worst(from_first), 0.05);
   EXPECT_LT(worst(extended), worst(first_error) + 0.03);
   EXPECT_GT(extend.map().numActiveKeyFrames(), saved_keyframes + 3);
   std::set<uint64_t> ids;

@@ -138,6 +138,8 @@ void LocalMapper::processKeyFrame(const map::KeyFramePtr& kf) {
   if (params_.bundle_adjustment && map_.numActiveKeyFrames() > 2) {
     ScopedTimer t(timing_, "mapping.local_ba");
     const auto stats = optimization::localBundleAdjustment(kf, map_, cam_, scales_, params_.ba);
+    // A row of timing.csv: count = solves, values = iterations per solve.
+    if (timing_) timing_->add("mapping.local_ba_iterations", static_cast<double>(stats.iterations));
     BackendTotals& b = backend_totals_;
     ++b.solves;
     b.rigid += static_cast<uint64_t>(stats.rigid_factors);

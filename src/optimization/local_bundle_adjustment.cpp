@@ -427,10 +427,12 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
   if (schur) options.linear_solver_ordering = eliminatePointsFirst();
   options.num_threads = params.threads;
   options.max_num_iterations = params.first_iterations;
+  options.function_tolerance = params.function_tolerance;
   options.logging_type = ceres::SILENT;
   ceres::Solver::Summary summary;
   ceres::Solve(options, &problem, &summary);
   stats.initial_cost = summary.initial_cost;
+  stats.iterations = summary.num_successful_steps + summary.num_unsuccessful_steps;
 
   std::vector<char> outlier(observations.size(), 0);
   for (size_t k = 0; k < observations.size(); ++k) {
@@ -457,6 +459,7 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
   if (schur) options.linear_solver_ordering = eliminatePointsFirst();
   ceres::Solve(options, &problem, &summary);
   stats.final_cost = summary.final_cost;
+  stats.iterations += summary.num_successful_steps + summary.num_unsuccessful_steps;
 
   // A diverged solve (non-finite parameters) is dropped whole: the map keeps
   // its poses and points rather than take NaNs.

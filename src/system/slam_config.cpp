@@ -132,6 +132,7 @@ SlamConfig loadSlamConfig(const std::string& path) {
   mp.read("ba_threads", c.mapping.ba.threads, 1, 256);
   mp.read("ba_first_iterations", c.mapping.ba.first_iterations, 0, 1000);
   mp.read("ba_second_iterations", c.mapping.ba.second_iterations, 0, 1000);
+  mp.read("ba_function_tolerance", c.mapping.ba.function_tolerance, 1e-12, 0.5);
   mp.read("ba_max_local_keyframes", c.mapping.ba.max_local_keyframes, 0, kManyFrames);
   mp.read("ba_max_fixed_keyframes", c.mapping.ba.max_fixed_keyframes, 0, kManyFrames);
   mp.finish();

@@ -9,6 +9,9 @@ namespace geoyolo::optimization {
 struct LocalBaParams {
   int first_iterations = 5;   ///< with Huber kernels, before outlier removal
   int second_iterations = 10; ///< after outlier removal
+  /// Each round stops early once an iteration lowers the cost by less than
+  /// this fraction (Ceres' function_tolerance; its own default is 1e-6).
+  double function_tolerance = 1e-6;
   int threads = 2;
   /// The window: kf and its best covisible keyframes, at most this many
   /// (0: every covisible one, as ORB-SLAM). Bounds the cost where a crowd
@@ -40,6 +43,7 @@ struct LocalBaStats {
   int rigid_factors = 0, epipolar_factors = 0;  ///< in the problem
   int rigid_outliers = 0, epipolar_outliers = 0;  ///< dropped after the first pass
   double initial_cost = 0, final_cost = 0;
+  int iterations = 0;  ///< Levenberg-Marquardt iterations of both rounds
   bool rejected = false;  ///< the solve diverged (non-finite): nothing was written back
 };
 

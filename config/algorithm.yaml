@@ -41,6 +41,8 @@ place:
 loop:
   enabled: true            # loop detection after local mapping (needs place.vocabulary); docs/loop_closing.md
   correct: true            # correct the map at each loop (essential graph; false: only report them)
+  global_ba: true          # then a global BA of the whole map, in local mapping's thread (docs/loop_closing.md)
+  global_ba_max_keyframes: 150  #   not on a larger map (0: no bound)
   consistency: 3           # keyframes in a row whose candidate groups agree before one is verified
   min_keyframes_between: 10
   min_matches: 20          # descriptor matches with the candidate's points, before SE(3) RANSAC

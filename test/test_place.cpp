@@ -644,24 +644,33 @@ TEST(LoopCorrection, ClosingTheTurnLowersTheTrajectoryError) {
   const RenderedFrames& r = sittingLoop();
   io::Trajectory truth;
   for (const auto& [i, T] : r.truth) truth.push_back({1700000000.0 + i / 30.0, T});
-  auto run = [&](bool correct, size_t& loops) {
+  int global_ba_iterations = -1;
+  auto run = [&](bool correct, bool global_ba, size_t& loops) {
     system::SlamConfig config = loopConfig(built);
     config.loop.correct = correct;
+    config.loop.global_ba = global_ba;
     system::SlamSystem slam(config, system::MappingMode::kLockstep);
     feedLoop(slam, 0, 449);
     loops = slam.loops().size();
+    if (global_ba && !slam.loopCorrections().empty()) global_ba_iterations = slam.loopCorrections().front().global_ba_iterations;
     return eval::evaluateTrajectory(truth, slam.frameTrajectory(), {}).ate.rmse;
   };
-  size_t loops_on = 0, loops_off = 0;
-  const double on = run(true, loops_on), off = run(false, loops_off);
-  std::printf("sitting_loop 450 frames: ATE %.4f m with the loop corrected (%zu loops), %.4f m without (%zu loops)\n",
-              on, loops_on, off, loops_off);
+  size_t loops_on = 0, loops_off = 0, loops_gba = 0;
+  const double on = run(true, false, loops_on), off = run(false, false, loops_off);
+  const double gba = run(true, true, loops_gba);
+  std::printf("sitting_loop 450 frames: ATE %.4f m with the loop corrected (%zu loops), %.4f m without (%zu loops), "
+              "%.4f m corrected and then a global BA (%d iterations)\n",
+              on, loops_on, off, loops_off, gba, global_ba_iterations);
   ASSERT_GE(loops_on, 1u);
-  EXPECT_LT(on, 0.7 * off);  // measured 0.0159 against 0.0313 m
+  EXPECT_LT(on, 0.7 * off);  // measured 0.0142 against 0.0208 m (session 17: 0.0159 against 0.0313)
+  ASSERT_GE(loops_gba, 1u);
+  EXPECT_GT(global_ba_iterations, 0);
+  EXPECT_LT(gba, on);  // measured 0.0117
 
   // The split graph: local mapping corrects its replica, and the map update
   // carries the correction to tracking's; the replicas stay equal.
   system::SlamConfig config = loopConfig(built);
+  config.loop.global_ba = true;  // its poses and points go out in the loop's whole-map update too
   system::SlamSystem split(config, system::MappingMode::kRemote);
   mapping::MappingServer server(split.camera(), config.orb, config.mapping);
   server.enableLoopDetection(std::make_shared<const place::Vocabulary>(place::Vocabulary::load(built)), config.loop);

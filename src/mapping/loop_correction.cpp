@@ -234,4 +234,26 @@ LoopCorrectionStats correctLoop(const LoopEvent& loop, map::Map& map, const came
   return stats;
 }
 
+int globalBundleAdjustmentAfterLoop(map::Map& map, const camera::PinholeCamera& cam,
+                                    const features::ScaleInfo& scales, const optimization::LocalBaParams& params,
+                                    int max_keyframes, TimingLog* timing) {
+  size_t active = 0;
+  {
+    std::lock_guard<std::mutex> lock(map.mutex());
+    active = map.numActiveKeyFrames();
+  }
+  if (max_keyframes > 0 && active > static_cast<size_t>(max_keyframes)) {
+    std::fprintf(stderr, "geoyolo: no global BA after the loop: %zu keyframes (loop.global_ba_max_keyframes %d)\n",
+                 active, max_keyframes);
+    return -1;
+  }
+  ScopedTimer t(timing, "loop.global_ba");
+  const optimization::LocalBaStats stats = optimization::globalBundleAdjustment(map, cam, scales, params);
+  if (stats.rejected) {
+    std::fprintf(stderr, "geoyolo: the global BA after a loop diverged (non-finite): its result was dropped\n");
+    return 0;
+  }
+  return stats.iterations;
+}
+
 }  // namespace geoyolo::mapping

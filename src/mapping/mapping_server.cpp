@@ -47,14 +47,22 @@ void MappingServer::startLoopDetection() {
   }
   mapper_->setKeyFrameDone([this](const map::KeyFramePtr& kf) {
     if (!loop_detector_) return;
-    std::lock_guard<std::mutex> lock(map_->mutex());
-    auto loop = loop_detector_->process(kf, *map_);
-    if (!loop) return;
-    if (loop_params_.correct) {
-      corrections_.push_back(correctLoop(*loop, *map_, cam_, scales_, loop_edges_, timing_, &erased_));
-      whole_map_update_ = corrections_.back().applied;
+    {
+      std::lock_guard<std::mutex> lock(map_->mutex());
+      auto loop = loop_detector_->process(kf, *map_);
+      if (!loop) return;
+      if (loop_params_.correct) {
+        corrections_.push_back(correctLoop(*loop, *map_, cam_, scales_, loop_edges_, timing_, &erased_));
+        whole_map_update_ = corrections_.back().applied;
+      }
+      loops_.push_back(std::move(*loop));
     }
-    loops_.push_back(std::move(*loop));
+    // The update that answers this keyframe carries the whole map: the
+    // global BA's poses and points too.
+    if (whole_map_update_ && loop_params_.global_ba) {
+      corrections_.back().global_ba_iterations =
+          globalBundleAdjustmentAfterLoop(*map_, cam_, scales_, params_.ba, loop_params_.global_ba_max_keyframes, timing_);
+    }
   });
 }
 

@@ -10,6 +10,7 @@
 #include <map>
 #include <memory>
 #include <unordered_map>
+#include <unordered_set>
 
 #include <Eigen/Geometry>
 
@@ -261,12 +262,10 @@ void gatherEpipolar(const std::vector<map::KeyFrame*>& keyframes, size_t n_local
   }
 }
 
-}  // namespace
-
-LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, const camera::PinholeCamera& cam,
-                                   const features::ScaleInfo& scales, const LocalBaParams& params) {
-  LocalBaStats stats;
-  std::vector<map::KeyFrame*> keyframes;  // local first, then fixed
+// What one solve works on: keyframes (free ones first, then fixed), the
+// points they see, and the factors between them.
+struct BaProblem {
+  std::vector<map::KeyFrame*> keyframes;
   std::vector<char> fixed;
   std::vector<map::MapPointPtr> points;
   std::vector<PoseParams> pose_params;
@@ -275,6 +274,43 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
   std::vector<BaSegment> segments;
   std::vector<char> centre_point;  // segment centres: not eliminated
   std::vector<BaEpipolar> epipolar;
+};
+
+// The points' parameters and every observation of them by a keyframe of the
+// problem (`slot`: keyframe -> index).
+void gatherObservations(BaProblem& b, const std::unordered_map<map::KeyFrame*, size_t>& slot,
+                        const camera::PinholeCamera& cam, const features::ScaleInfo& scales) {
+  b.point_params.resize(b.points.size());
+  for (size_t p = 0; p < b.points.size(); ++p) {
+    const Eigen::Vector3d& x = b.points[p]->position();
+    b.point_params[p] = {x.x(), x.y(), x.z()};
+    for (const auto& [k, idx] : b.points[p]->observations()) {
+      const auto it = slot.find(k);
+      if (it == slot.end()) continue;
+      const auto& f = k->features();
+      const bool stereo = f.u_right[idx] > 0;
+      const double info = scales.inv_sigma2[static_cast<size_t>(f.keypoints[idx].octave)];
+      b.observations.push_back({it->second, p, idx,
+                                Observation{f.points[idx].x, f.points[idx].y, stereo ? f.u_right[idx] : -1.0,
+                                            std::sqrt(info), cam.fx(), cam.fy(), cam.cx(), cam.cy(), cam.bf()},
+                                stereo});
+    }
+  }
+}
+
+LocalBaStats solveAndWriteBack(BaProblem& b, map::Map& map, const camera::PinholeCamera& cam,
+                               const features::ScaleInfo& scales, const LocalBaParams& params, LocalBaStats stats);
+
+}  // namespace
+
+LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, const camera::PinholeCamera& cam,
+                                   const features::ScaleInfo& scales, const LocalBaParams& params) {
+  LocalBaStats stats;
+  BaProblem b;  // local keyframes first, then fixed
+  auto& keyframes = b.keyframes;
+  auto& fixed = b.fixed;
+  auto& points = b.points;
+  auto& pose_params = b.pose_params;
   {
     std::lock_guard<std::mutex> lock(map.mutex());
     const uint64_t tag = kf->id();
@@ -338,27 +374,61 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
         }
       }
     }
-    point_params.resize(points.size());
-    for (size_t p = 0; p < points.size(); ++p) {
-      const Eigen::Vector3d& x = points[p]->position();
-      point_params[p] = {x.x(), x.y(), x.z()};
-      for (const auto& [k, idx] : points[p]->observations()) {
-        const auto it = slot.find(k);
-        if (it == slot.end()) continue;
-        const auto& f = k->features();
-        const bool stereo = f.u_right[idx] > 0;
-        const double info = scales.inv_sigma2[static_cast<size_t>(f.keypoints[idx].octave)];
-        observations.push_back({it->second, p, idx,
-                                Observation{f.points[idx].x, f.points[idx].y, stereo ? f.u_right[idx] : -1.0,
-                                            std::sqrt(info), cam.fx(), cam.fy(), cam.cx(), cam.cy(), cam.bf()},
-                                stereo});
-      }
-    }
+    gatherObservations(b, slot, cam, scales);
     stats.keyframes = static_cast<int>(n_local);
     stats.fixed_keyframes = static_cast<int>(keyframes.size() - n_local);
-    if (params.rigid_segments) gatherSegments(keyframes, slot, points, cam, scales, params, segments, centre_point);
-    if (params.epipolar) gatherEpipolar(keyframes, n_local, slot, map, cam, scales, params, epipolar);
+    if (params.rigid_segments) gatherSegments(keyframes, slot, points, cam, scales, params, b.segments, b.centre_point);
+    if (params.epipolar) gatherEpipolar(keyframes, n_local, slot, map, cam, scales, params, b.epipolar);
   }
+  return solveAndWriteBack(b, map, cam, scales, params, stats);
+}
+
+LocalBaStats globalBundleAdjustment(map::Map& map, const camera::PinholeCamera& cam,
+                                    const features::ScaleInfo& scales, const LocalBaParams& params) {
+  LocalBaStats stats;
+  BaProblem b;
+  {
+    std::lock_guard<std::mutex> lock(map.mutex());
+    std::unordered_map<map::KeyFrame*, size_t> slot;
+    // Every active keyframe, in creation order; the first of the map and
+    // the first of each new map (anchors) fix the gauge.
+    bool first = true;
+    for (const map::KeyFramePtr& k : map.keyframes()) {
+      if (k->isBad()) continue;
+      slot[k.get()] = b.keyframes.size();
+      b.keyframes.push_back(k.get());
+      b.fixed.push_back(first || k->isAnchor());
+      b.pose_params.push_back(toPoseParams(k->pose()));
+      first = false;
+    }
+    // Every static point they see, in the order of the keyframes' features
+    // (the map's set is ordered by address: not the same in every run).
+    std::unordered_set<const map::MapPoint*> taken;
+    for (map::KeyFrame* k : b.keyframes) {
+      for (const map::MapPointPtr& mp : k->mapPoints()) {
+        if (!mp || mp->isBad() || mp->isExcluded() || !taken.insert(mp.get()).second) continue;
+        b.points.push_back(mp);
+      }
+    }
+    gatherObservations(b, slot, cam, scales);
+    for (const char f : b.fixed) f ? ++stats.fixed_keyframes : ++stats.keyframes;
+  }
+  return solveAndWriteBack(b, map, cam, scales, params, stats);
+}
+
+namespace {
+
+LocalBaStats solveAndWriteBack(BaProblem& b, map::Map& map, const camera::PinholeCamera& cam,
+                               const features::ScaleInfo& scales, const LocalBaParams& params, LocalBaStats stats) {
+  auto& keyframes = b.keyframes;
+  auto& fixed = b.fixed;
+  auto& points = b.points;
+  auto& pose_params = b.pose_params;
+  auto& point_params = b.point_params;
+  auto& observations = b.observations;
+  auto& segments = b.segments;
+  auto& centre_point = b.centre_point;
+  auto& epipolar = b.epipolar;
   stats.points = static_cast<int>(points.size());
   stats.observations = static_cast<int>(observations.size());
   stats.rigid_factors = static_cast<int>(segments.size());
@@ -492,5 +562,7 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
   }
   return stats;
 }
+
+}  // namespace
 
 }  // namespace geoyolo::optimization

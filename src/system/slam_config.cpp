@@ -150,6 +150,8 @@ SlamConfig loadSlamConfig(const std::string& path) {
   yaml::Section lp(file, "loop");
   lp.read("enabled", c.loop.enabled);
   lp.read("correct", c.loop.correct);
+  lp.read("global_ba", c.loop.global_ba);
+  lp.read("global_ba_max_keyframes", c.loop.global_ba_max_keyframes, 0, kManyFrames);
   lp.read("consistency", c.loop.consistency, 0, 100);
   lp.read("min_keyframes_between", c.loop.min_keyframes_between, 0, kManyFrames);
   lp.read("min_matches", c.loop.min_matches, 3, kManyFrames);

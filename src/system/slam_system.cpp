@@ -42,17 +42,28 @@ SlamSystem::SlamSystem(const SlamConfig& config, MappingMode mode)
   }
   if (loop_detector_ || mode_ == MappingMode::kThreaded) {
     mapper_->setKeyFrameDone([this](const map::KeyFramePtr& kf) {
-      std::lock_guard<std::mutex> lock(map_.mutex());
-      // Threaded: the frames tracked while local mapping worked on kf (in
-      // lockstep there are none).
-      if (mode_ == MappingMode::kThreaded) tracker_->refineRecentFrames(kf->frameId());
-      if (!loop_detector_) return;
-      auto loop = loop_detector_->process(kf, map_);
-      if (!loop) return;
-      if (config_.loop.correct) {
-        corrections_.push_back(mapping::correctLoop(*loop, map_, camera_, tracker_->scales(), loop_edges_, &timing_));
+      const bool corrected = [&] {
+        std::lock_guard<std::mutex> lock(map_.mutex());
+        // Threaded: the frames tracked while local mapping worked on kf (in
+        // lockstep there are none).
+        if (mode_ == MappingMode::kThreaded) tracker_->refineRecentFrames(kf->frameId());
+        if (!loop_detector_) return false;
+        auto loop = loop_detector_->process(kf, map_);
+        if (!loop) return false;
+        bool applied = false;
+        if (config_.loop.correct) {
+          corrections_.push_back(mapping::correctLoop(*loop, map_, camera_, tracker_->scales(), loop_edges_, &timing_));
+          applied = corrections_.back().applied;
+        }
+        loops_.push_back(std::move(*loop));
+        return applied;
+      }();
+      // It takes the map's lock itself (not while it solves).
+      if (corrected && config_.loop.global_ba) {
+        corrections_.back().global_ba_iterations =
+            mapping::globalBundleAdjustmentAfterLoop(map_, camera_, tracker_->scales(), config_.mapping.ba,
+                                                     config_.loop.global_ba_max_keyframes, &timing_);
       }
-      loops_.push_back(std::move(*loop));
     });
   }
   if (mode_ == MappingMode::kThreaded) {

@@ -10,6 +10,7 @@
 #include "geoyolo_slam/map/map.h"
 #include "geoyolo_slam/mapping/loop_detector.h"
 #include "geoyolo_slam/mapping/replica_protocol.h"
+#include "geoyolo_slam/optimization/local_bundle_adjustment.h"
 
 namespace geoyolo::mapping {
 
@@ -22,6 +23,8 @@ struct LoopCorrectionStats {
   int iterations = 0;
   double max_keyframe_move_m = 0;  ///< largest change of a keyframe's camera centre
   size_t points_moved = 0;
+  /// The global BA after it (LoopParams::global_ba): iterations, -1 none.
+  int global_ba_iterations = -1;
 };
 
 /// ORB-SLAM's CorrectLoop for RGB-D (SE(3), no scale), under the map lock:
@@ -44,5 +47,14 @@ LoopCorrectionStats correctLoop(const LoopEvent& loop, map::Map& map, const came
                                 const features::ScaleInfo& scales,
                                 std::vector<std::pair<uint64_t, uint64_t>>& loop_edges, TimingLog* timing = nullptr,
                                 std::vector<ErasedPoint>* erased_log = nullptr, int strong_covisibility = 100);
+
+/// The global BA after a corrected loop (LoopParams::global_ba), timed as
+/// `loop.global_ba`; takes the map's lock itself, not while it solves.
+/// Skipped (returns -1) on a map with more than `max_keyframes` active
+/// keyframes (0: no bound). Returns its iterations (0 when it had nothing
+/// to solve or diverged and was dropped).
+int globalBundleAdjustmentAfterLoop(map::Map& map, const camera::PinholeCamera& cam,
+                                    const features::ScaleInfo& scales, const optimization::LocalBaParams& params,
+                                    int max_keyframes, TimingLog* timing = nullptr);
 
 }  // namespace geoyolo::mapping

@@ -21,6 +21,12 @@ namespace geoyolo::mapping {
 struct LoopParams {
   bool enabled = true;
   bool correct = true;       ///< correct the map (loop_correction.h), else only report the loops
+  /// After a correction, a global bundle adjustment of the whole map
+  /// (optimization::globalBundleAdjustment), in local mapping's thread.
+  bool global_ba = false;
+  /// Not on a map with more active keyframes than this (its cost grows
+  /// with the map; 0: no bound).
+  int global_ba_max_keyframes = 150;
   /// Consecutive keyframes whose candidate groups (a candidate and its
   /// covisible keyframes) must share a keyframe before one is verified.
   int consistency = 3;

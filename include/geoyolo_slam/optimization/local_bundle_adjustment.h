@@ -66,4 +66,12 @@ struct LocalBaStats {
 LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, const camera::PinholeCamera& cam,
                                    const features::ScaleInfo& scales, const LocalBaParams& params = {});
 
+/// Global bundle adjustment (ORB-SLAM's after a loop correction): every
+/// active keyframe and every static point they see, with the first keyframe
+/// of the map (and of each new map after a loss) fixed. The same residuals,
+/// rounds, outlier rule and locking as local BA; reprojection only (the
+/// back-end factors and the window bounds of `params` are not used).
+LocalBaStats globalBundleAdjustment(map::Map& map, const camera::PinholeCamera& cam,
+                                    const features::ScaleInfo& scales, const LocalBaParams& params = {});
+
 }  // namespace geoyolo::optimization

@@ -326,6 +326,21 @@ TEST(LocalBundleAdjustment, ReducesErrorOfAPerturbedProblem) {
   EXPECT_TRUE(p.kfs[0]->pose().isApprox(p.truth[0], 1e-12)) << "the first keyframe is the fixed gauge";
 }
 
+// The global BA takes every keyframe, not a window around one: all but the
+// first (the gauge) are free, and the perturbation is undone as by local BA.
+TEST(GlobalBundleAdjustment, AdjustsEveryKeyFrameButTheFirst) {
+  PerturbedProblem p;
+  const double before = p.poseError();
+  const auto stats = optimization::globalBundleAdjustment(p.m, p.cam, p.scales);
+  EXPECT_EQ(stats.keyframes, 3);
+  EXPECT_EQ(stats.fixed_keyframes, 1);
+  EXPECT_GT(stats.points, 250);
+  EXPECT_GT(stats.iterations, 0);
+  EXPECT_LT(stats.final_cost, 0.2 * stats.initial_cost);
+  EXPECT_LT(p.poseError(), 0.003) << "before " << before;
+  EXPECT_TRUE(p.kfs[0]->pose().isApprox(p.truth[0], 1e-12));
+}
+
 // The function tolerance of the config (mapping.ba_function_tolerance)
 // stops each round once an iteration gains little: fewer iterations than
 // Ceres' own 1e-6, the same poses within a fraction of the error left.

@@ -60,9 +60,10 @@ SlamSystem::SlamSystem(const SlamConfig& config, MappingMode mode)
       }();
       // It takes the map's lock itself (not while it solves).
       if (corrected && config_.loop.global_ba) {
-        corrections_.back().global_ba_iterations =
-            mapping::globalBundleAdjustmentAfterLoop(map_, camera_, tracker_->scales(), config_.mapping.ba,
-                                                     config_.loop.global_ba_max_keyframes, &timing_);
+        const int iterations = mapping::globalBundleAdjustmentAfterLoop(
+            map_, camera_, tracker_->scales(), config_.mapping.ba, config_.loop.global_ba_max_keyframes, &timing_);
+        std::lock_guard<std::mutex> lock(map_.mutex());  // as corrections_ grows
+        corrections_.back().global_ba_iterations = iterations;
       }
     });
   }

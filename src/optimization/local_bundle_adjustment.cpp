@@ -411,7 +411,8 @@ LocalBaStats globalBundleAdjustment(map::Map& map, const camera::PinholeCamera& 
       }
     }
     gatherObservations(b, slot, cam, scales);
-    for (const char f : b.fixed) f ? ++stats.fixed_keyframes : ++stats.keyframes;
+    stats.fixed_keyframes = static_cast<int>(std::count(b.fixed.begin(), b.fixed.end(), 1));
+    stats.keyframes = static_cast<int>(b.keyframes.size()) - stats.fixed_keyframes;
   }
   return solveAndWriteBack(b, map, cam, scales, params, stats);
 }

@@ -28,7 +28,10 @@ SlamSystem::SlamSystem(const SlamConfig& config, MappingMode mode)
     tracker_->setRecordCheckedKeyFrames(true);
     tracker_->setKeyFrameSink([this](const map::KeyFramePtr& kf) { sendKeyFrame(kf); },
                               [this]() -> size_t {
-                                if (remoteMappingWaited()) return last_sent_.load() - last_answered_.load();
+                                if (remoteMappingWaited()) {
+                                  const uint64_t sent = last_sent_.load(), answered = last_answered_.load();
+                                  return sent > answered ? sent - answered : 0;  // a snapshot may run ahead
+                                }
                                 const bool busy = remote_lockstep_ &&
                                                   frames_ < last_keyframe_frame_ + static_cast<size_t>(
                                                                 config_.tracking.lockstep_mapping_busy_frames);

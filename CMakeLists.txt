@@ -89,6 +89,28 @@ target_include_directories(geoyolo_dense PUBLIC include ${PCL_INCLUDE_DIRS} ${OC
 target_compile_definitions(geoyolo_dense PUBLIC ${PCL_DEFINITIONS})
 target_link_libraries(geoyolo_dense PUBLIC geoyolo_core ${PCL_LIBRARIES} ${OCTOMAP_LIBRARIES})
 
+# Operator archive (docs/archive.md): accounts, audit log, run catalogue over
+# SQLite (embedded) or MariaDB / MySQL (a shared server); Argon2id from libsodium.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(ARCHIVE_DEPS REQUIRED IMPORTED_TARGET sqlite3 libsodium libmariadb)
+add_library(geoyolo_archive
+  src/archive/database.cpp
+  src/archive/sqlite_database.cpp
+  src/archive/mariadb_database.cpp
+  src/archive/schema.cpp
+  src/archive/audit_log.cpp
+  src/archive/accounts.cpp
+  src/archive/catalogue.cpp
+  src/archive/archive.cpp
+)
+target_include_directories(geoyolo_archive PUBLIC include)
+target_link_libraries(geoyolo_archive PUBLIC geoyolo_core PRIVATE PkgConfig::ARCHIVE_DEPS)
+add_executable(geoyolo_archive_tool src/tools/archive_main.cpp)
+set_target_properties(geoyolo_archive_tool PROPERTIES OUTPUT_NAME geoyolo_archive)
+target_link_libraries(geoyolo_archive_tool geoyolo_archive)
+add_executable(geoyolo_bench_archive src/tools/bench_archive_main.cpp)
+target_link_libraries(geoyolo_bench_archive geoyolo_archive)
+
 # Command-line tools over the core.
 add_executable(geoyolo_evaluate src/tools/evaluate_main.cpp)
 target_link_libraries(geoyolo_evaluate geoyolo_core)
@@ -211,6 +233,7 @@ install(TARGETS geoyolo_core geoyolo_bag geoyolo_ros geoyolo_slam_ros geoyolo_ma
   dense_mapping_node measure_node map_viewer_node link_relay_node
   geoyolo_evaluate geoyolo_train_vocabulary geoyolo_synth geoyolo_run geoyolo_to_bag geoyolo_learn_orb_pattern geoyolo_bench_orb geoyolo_detect
   geoyolo_bench_dense geoyolo_bench_inpaint geoyolo_bench_pick geoyolo_convert_cloud geoyolo_dense
+  geoyolo_archive geoyolo_archive_tool geoyolo_bench_archive
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
@@ -283,6 +306,11 @@ if(CATKIN_ENABLE_TESTING)
   catkin_add_gtest(test_run_request test/test_run_request.cpp test/test_support.cpp)
   target_link_libraries(test_run_request geoyolo_run_request geoyolo_core gtest_main)
   target_compile_definitions(test_run_request PRIVATE ${test_defs})
+  # The operator archive on both back-ends (a throwaway MariaDB server).
+  catkin_add_gtest(test_archive test/test_archive.cpp test/archive_server.cpp test/test_support.cpp)
+  target_link_libraries(test_archive geoyolo_archive gtest_main)
+  target_compile_definitions(test_archive PRIVATE ${test_defs})
+  add_dependencies(test_archive geoyolo_archive_tool)
   catkin_add_gtest(test_to_bag test/test_to_bag.cpp test/test_support.cpp)
   target_link_libraries(test_to_bag geoyolo_ros gtest_main)
   target_compile_definitions(test_to_bag PRIVATE ${test_defs})

@@ -29,7 +29,8 @@ const std::vector<std::vector<std::string>> kLayers = {
     {"common"},                                  // errors, timing, YAML reading, CLI and JSON helpers
     {"camera"},                                  // calibration types, the pinhole model
     {"io"},                                      // datasets, depth decoding, trajectories, atomic files
-    {"features", "detection", "synth", "eval"},  // ORB and feature sets; YOLO masks; synthetic data; metrics
+    {"features", "detection", "synth", "eval", "archive"},  // ORB and feature sets; YOLO masks; synthetic data;
+                                                            // metrics; the operator archive (accounts, audit, catalogue)
     {"map"},                                     // map points, keyframes, the map, tracked objects
     {"matching", "optimization", "place"},       // descriptor search; pose optimization and local BA; place recognition
     {"dynamics", "mapping"},                     // motion check and moving belief; local mapping, replicas

@@ -8,7 +8,9 @@ namespace geoyolo::yaml {
 
 const std::vector<std::string>& knownSections() {
   static const std::vector<std::string> names = {"camera",   "depth",    "dataset", "orb",  "tracking",
-                                                 "dynamics", "mapping", "dense",   "place", "loop", "backend", "base"};
+                                                 "dynamics", "mapping", "dense",   "place", "loop", "backend", "base",
+                                                 // the operator archive's archive.yaml (docs/archive.md)
+                                                 "archive", "server", "accounts"};
   return names;
 }
 

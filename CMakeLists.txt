@@ -181,13 +181,16 @@ add_dependencies(player_node ${PROJECT_NAME}_generate_messages_cpp)
 # a library of its own, free of Qt and ROS, tested alone.
 add_library(geoyolo_run_request src/rviz/run_request.cpp)
 target_include_directories(geoyolo_run_request PUBLIC include)
+add_library(geoyolo_archive_link src/rviz/archive_link.cpp)
+target_link_libraries(geoyolo_archive_link PUBLIC geoyolo_run_request geoyolo_archive)
 find_package(rviz QUIET)
 find_package(Qt5 QUIET COMPONENTS Widgets)
 if(rviz_FOUND AND Qt5Widgets_FOUND)
-  add_library(geoyolo_rviz_panel src/rviz/run_panel.cpp src/rviz/run_panel.h)
+  add_library(geoyolo_rviz_panel src/rviz/run_panel.cpp src/rviz/run_panel.h src/rviz/archive_dialogs.cpp
+              src/rviz/archive_dialogs.h)
   set_target_properties(geoyolo_rviz_panel PROPERTIES AUTOMOC ON)
   target_include_directories(geoyolo_rviz_panel PUBLIC ${catkin_INCLUDE_DIRS} ${rviz_INCLUDE_DIRS})
-  target_link_libraries(geoyolo_rviz_panel geoyolo_run_request ${rviz_LIBRARIES} Qt5::Widgets ${catkin_LIBRARIES})
+  target_link_libraries(geoyolo_rviz_panel geoyolo_archive_link ${rviz_LIBRARIES} Qt5::Widgets ${catkin_LIBRARIES})
   add_dependencies(geoyolo_rviz_panel ${PROJECT_NAME}_generate_messages_cpp)
   install(TARGETS geoyolo_rviz_panel LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION})
   install(FILES rviz_plugins.xml DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
@@ -233,7 +236,7 @@ install(TARGETS geoyolo_core geoyolo_bag geoyolo_ros geoyolo_slam_ros geoyolo_ma
   dense_mapping_node measure_node map_viewer_node link_relay_node
   geoyolo_evaluate geoyolo_train_vocabulary geoyolo_synth geoyolo_run geoyolo_to_bag geoyolo_learn_orb_pattern geoyolo_bench_orb geoyolo_detect
   geoyolo_bench_dense geoyolo_bench_inpaint geoyolo_bench_pick geoyolo_convert_cloud geoyolo_dense
-  geoyolo_archive geoyolo_archive_tool geoyolo_bench_archive
+  geoyolo_archive geoyolo_archive_tool geoyolo_bench_archive geoyolo_archive_link geoyolo_run_request
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
@@ -304,7 +307,7 @@ if(CATKIN_ENABLE_TESTING)
     add_dependencies(tests test_run_panel)
   endif()
   catkin_add_gtest(test_run_request test/test_run_request.cpp test/test_support.cpp)
-  target_link_libraries(test_run_request geoyolo_run_request geoyolo_core gtest_main)
+  target_link_libraries(test_run_request geoyolo_archive_link geoyolo_core gtest_main)
   target_compile_definitions(test_run_request PRIVATE ${test_defs})
   # The operator archive on both back-ends (a throwaway MariaDB server).
   catkin_add_gtest(test_archive test/test_archive.cpp test/archive_server.cpp test/test_support.cpp)

@@ -14,10 +14,13 @@
 #include <unistd.h>
 
 #include <QApplication>
+#include <QPixmap>
 #include <algorithm>
 #include <filesystem>
 #include <functional>
 
+#include "archive_dialogs.h"
+#include "geoyolo_slam/archive/archive.h"
 #include "geoyolo_slam/synth/sequence.h"
 #include "run_panel.h"
 #include "ros_test_support.h"
@@ -172,6 +175,82 @@ TEST(RunPanel, StartsARunFollowsItAndListsItsOutputs) {
   pump([&] { return points > 0; }, 20.0);
   EXPECT_GT(points, 1000u) << "the map viewer published the run's cloud";
   EXPECT_TRUE(panel.statusText().startsWith("showing ")) << panel.statusText().toStdString();
+}
+
+/// The dialogs drawn to PNG for docs/images when GEOYOLO_SCREENSHOT_DIR is set.
+void screenshot(QWidget& w, const char* name) {
+  const QByteArray dir = qgetenv("GEOYOLO_SCREENSHOT_DIR");
+  if (dir.isEmpty()) return;
+  w.show();
+  QApplication::processEvents();
+  EXPECT_TRUE(w.grab().save(QString(dir) + "/" + name)) << name;
+}
+
+TEST(RunPanel, AnArchiveAsksForALoginAndRefusesWhatTheRoleDoesNotAllow) {
+  const std::string dir = test::makeTempDir("panel_archive");
+  {
+    archive::Archive a(archive::loadArchiveConfig(dir + "/archive"));
+    const archive::Session admin = a.accounts().registerAccount("ada", "ada's password");
+    a.accounts().createAccount(admin, "otto", "otto's password", archive::Role::Operator);
+    a.accounts().createAccount(admin, "vera", "vera's password", archive::Role::Viewer);
+    const archive::Session otto = a.accounts().login("otto", "otto's password");
+    std::filesystem::create_directories(dir + "/run1");
+    test::writeText(dir + "/run1/trajectory.txt", "abc");
+    const int64_t id = a.catalogue().startRun(otto, {"rgbd_bonn_crowd_300", "bonn.yaml", "yolov8n-seg-320.onnx", "live",
+                                                     dir + "/run1", ""});
+    a.catalogue().finishRun(otto, id, "completed", 0.0152);
+  }
+  synth::SequenceOptions o;
+  o.scenario = "walking_xyz";
+  o.frames = 5;
+  o.out_dir = dir + "/seq";
+  synth::generateSequence(o);
+  RunPanel panel;
+  panel.setArchive(QString::fromStdString(dir + "/archive"));
+  EXPECT_EQ(panel.archiveText().toStdString(), "not logged in");
+  panel.setDataset(QString::fromStdString(o.out_dir));
+  panel.start();
+  EXPECT_FALSE(panel.running());
+  EXPECT_NE(panel.statusText().indexOf("refused: log in to the archive first"), -1) << panel.statusText().toStdString();
+
+  EXPECT_EQ(panel.loginArchive("vera", "vera's password").toStdString(), "");
+  EXPECT_EQ(panel.archiveText().toStdString(), "vera (viewer)");
+  panel.start();
+  EXPECT_FALSE(panel.running());
+  EXPECT_NE(panel.statusText().indexOf("only operators and administrators may start a run"), -1)
+      << panel.statusText().toStdString();
+  panel.saveMap();
+  EXPECT_NE(panel.saveText().indexOf("may save a map"), -1) << panel.saveText().toStdString();
+
+  // The login dialog: a refusal stays in it; the right password closes it.
+  rviz_panel::LoginDialog login(panel.archiveLink());
+  login.fill("otto", "a wrong password");
+  login.logIn();
+  EXPECT_NE(login.errorText().indexOf("wrong account name or password"), -1) << login.errorText().toStdString();
+  screenshot(login, "archive_login.png");
+  login.fill("ada", "ada's password");
+  login.logIn();
+  EXPECT_EQ(login.result(), QDialog::Accepted) << login.errorText().toStdString();
+  EXPECT_EQ(panel.archiveLink().who(), "ada (administrator)");
+
+  rviz_panel::RunsDialog runs(panel.archiveLink());
+  EXPECT_EQ(runs.rows(), 1) << runs.errorText().toStdString();
+  screenshot(runs, "archive_runs.png");
+  rviz_panel::AuditDialog audit(panel.archiveLink());
+  EXPECT_GT(audit.rows(), 8) << audit.errorText().toStdString();
+  screenshot(audit, "archive_audit.png");
+  audit.setFilter("", "vera", "permission_denied");
+  EXPECT_EQ(audit.rows(), 2) << "vera's start and save";
+  const std::string csv = dir + "/audit.csv";
+  EXPECT_EQ(audit.exportCsv(QString::fromStdString(csv)).toStdString(), "");
+  EXPECT_EQ(test::readText(csv).substr(0, 20), "id,time_utc,level,co");
+
+  // A viewer has no audit view.
+  ASSERT_EQ(panel.loginArchive("vera", "vera's password").toStdString(), "");
+  rviz_panel::AuditDialog refused(panel.archiveLink());
+  EXPECT_EQ(refused.rows(), 0);
+  EXPECT_NE(refused.errorText().indexOf("only administrators may view the audit log"), -1)
+      << refused.errorText().toStdString();
 }
 
 int main(int argc, char** argv) {

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "geoyolo_slam/common/error.h"
+#include "geoyolo_slam/rviz/archive_link.h"
 #include "geoyolo_slam/rviz/run_request.h"
 #include "test_support.h"
 
@@ -116,3 +117,72 @@ TEST(RunRequest, DescribesRunStates) {
             "completed: 300 / 300 frames; outputs in /o; /geoyolo_tracking: local mapping: lost 1 time");
   EXPECT_EQ(rviz_panel::describeRunState(9, 0, 0, "", {}), "unknown run state 9");
 }
+
+// ---------------------------------------------------------------------------
+// The panel's tie to the operator archive (docs/archive.md).
+
+TEST(ArchiveLink, WithoutAnArchiveNothingIsAskedAndWithOneEachActionNeedsALoginAndItsRole) {
+  rviz_panel::ArchiveLink none;
+  EXPECT_EQ(none.who(), "no archive");
+  EXPECT_EQ(none.refusal(archive::Permission::DeleteRun, "run 1"), "");
+  none.measured(1.0, "0 0 0; 1 0 0");  // nothing to record, no error
+
+  const std::string dir = test::makeTempDir("archive_link");
+  {
+    archive::Archive a(archive::loadArchiveConfig(dir));
+    const archive::Session admin = a.accounts().registerAccount("ada", "ada's password");
+    a.accounts().createAccount(admin, "otto", "otto's password", archive::Role::Operator);
+    a.accounts().createAccount(admin, "vera", "vera's password", archive::Role::Viewer);
+  }
+  rviz_panel::ArchiveLink link;
+  link.setFolder(dir);
+  EXPECT_EQ(link.who(), "not logged in");
+  EXPECT_NE(link.refusal(archive::Permission::OpenMap, "map").find("log in to the archive first"), std::string::npos);
+  EXPECT_THROW(link.login("vera", "wrong password"), archive::AccessDenied);
+  link.login("vera", "vera's password");
+  EXPECT_EQ(link.who(), "vera (viewer)");
+  EXPECT_EQ(link.refusal(archive::Permission::OpenMap, "map"), "");
+  EXPECT_NE(link.refusal(archive::Permission::StartRun, "crowd").find("only operators and administrators may start a run"),
+            std::string::npos);
+  EXPECT_NE(link.refusal(archive::Permission::SaveMap, "out").find("may save a map"), std::string::npos);
+  EXPECT_THROW(link.audit({}), archive::AccessDenied);
+
+  // An operator's run: started, its cloud saved, ended; the viewer measures on it.
+  link.login("otto", "otto's password");
+  ASSERT_EQ(link.refusal(archive::Permission::StartRun, "crowd"), "");
+  const std::string out = dir + "/runs/a";
+  std::filesystem::create_directories(out);
+  RunRequest r;
+  r.dataset = "/data/crowd";
+  link.runStarted(r, "bonn.yaml", out);
+  test::writeText(out + "/static_cloud.ply", "ply");
+  test::writeText(out + "/trajectory.txt", "abc");
+  EXPECT_EQ(link.mapSaved(out).size(), 1u);
+  link.logout();  // the run still ends under otto
+  link.runEnded("completed");
+  link.login("vera", "vera's password");
+  link.mapOpened(out);
+  link.measured(0.721, "0.02 0 1; 0.62 0.4 1");
+  const std::vector<archive::RunRecord> runs = link.runs(false);
+  ASSERT_EQ(runs.size(), 1u);
+  EXPECT_EQ(runs[0].status, "completed");
+  EXPECT_EQ(runs[0].account, "otto");
+  EXPECT_EQ(runs[0].start.mode, "live");
+  EXPECT_EQ(runs[0].outputs.size(), 2u);
+  EXPECT_THROW(link.deleteRun(runs[0].id), archive::AccessDenied);
+
+  link.login("ada", "ada's password");
+  archive::AuditFilter f;
+  f.action = "measurement";
+  const std::vector<archive::AuditEntry> m = link.audit(f);
+  ASSERT_EQ(m.size(), 1u);
+  EXPECT_EQ(m[0].account, "vera");
+  EXPECT_EQ(m[0].object, "map 1");  // the saved cloud, found from the run folder
+  f.action = "permission_denied";
+  EXPECT_EQ(link.audit(f).size(), 4u);  // start, save, audit (vera), delete (vera)
+  link.deleteRun(runs[0].id);
+  EXPECT_TRUE(link.runs(false).empty());
+  link.setFolder("");
+  EXPECT_EQ(link.who(), "no archive");
+}
+

@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <sstream>
 
 #include "geoyolo_slam/common/json.h"
@@ -107,7 +108,15 @@ std::vector<RunRecord> Catalogue::listRuns(const Session& s, bool include_trashe
   std::string sql = std::string("SELECT ") + kRunColumns + " FROM runs r JOIN accounts a ON a.id = r.account_id";
   if (!include_trashed) sql += " WHERE r.trashed_ms IS NULL";
   std::vector<RunRecord> out;
-  for (const Row& r : db_.query(sql + " ORDER BY r.id")) out.push_back(runOf(r));
+  std::map<int64_t, size_t> index;
+  for (const Row& r : db_.query(sql + " ORDER BY r.id")) {
+    index[r.integer(0)] = out.size();
+    out.push_back(runOf(r));
+  }
+  for (const Row& o : db_.query("SELECT run_id, path, size_bytes, sha256 FROM run_outputs ORDER BY run_id, path")) {
+    const auto it = index.find(o.integer(0));
+    if (it != index.end()) out[it->second].outputs.push_back({o.text(1), o.integer(2), o.text(3)});
+  }
   return out;
 }
 
@@ -190,7 +199,7 @@ int64_t Catalogue::registerMap(const Session& s, const std::string& path, int64_
   const std::string sha = sha256OfFile(path);
   const int64_t id = db_.insert(
       "INSERT INTO maps (run_id, path, format, size_bytes, sha256, created_ms, account_id, comment) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-      {run_id > 0 ? Value{run_id} : Value{nullptr}, fs::absolute(path).string(), ext, size, sha, clock_(), s.account_id,
+      {run_id > 0 ? Value{run_id} : Value{nullptr}, fs::absolute(path).lexically_normal().string(), ext, size, sha, clock_(), s.account_id,
        comment});
   audit_.info("maps", "map_" + (action.empty() ? std::string("save") : action), s.account, "map " + std::to_string(id),
               path + ", " + std::to_string(size) + " bytes, sha256 " + sha.substr(0, 16));
@@ -223,10 +232,23 @@ void Catalogue::deleteMap(const Session& s, int64_t map_id) {
               trash.empty() ? "the file was already gone" : "moved to " + trash);
 }
 
+int64_t Catalogue::openMap(const Session& s, const std::string& path) {
+  accounts_.require(s, Permission::OpenMap, path);
+  std::string where = fs::absolute(path).lexically_normal().string();
+  while (where.size() > 1 && where.back() == '/') where.pop_back();
+  // A run folder stands for the clouds in it.
+  const std::vector<Row> r = db_.query(
+      "SELECT id FROM maps WHERE trashed_ms IS NULL AND (path = ? OR path = ? OR path = ?) ORDER BY id DESC LIMIT 1",
+      {where, where + "/static_cloud.ply", where + "/static_cloud.pcd"});
+  const int64_t id = r.empty() ? 0 : r[0].integer(0);
+  audit_.info("maps", "map_open", s.account, id ? "map " + std::to_string(id) : where, id ? where : "not catalogued");
+  return id;
+}
+
 int64_t Catalogue::recordMeasurement(const Session& s, int64_t map_id, const std::string& kind, double value,
                                      const std::string& points, const std::string& comment) {
   accounts_.require(s, Permission::Measure, "map " + std::to_string(map_id));
-  if (db_.query("SELECT id FROM maps WHERE id = ?", {map_id}).empty()) {
+  if (map_id != 0 && db_.query("SELECT id FROM maps WHERE id = ?", {map_id}).empty()) {
     throw Error("archive: no map " + std::to_string(map_id));
   }
   const int64_t id = db_.insert(
@@ -234,7 +256,8 @@ int64_t Catalogue::recordMeasurement(const Session& s, int64_t map_id, const std
       {map_id, s.account_id, clock_(), kind, value, points, comment});
   char v[32];
   std::snprintf(v, sizeof v, "%.4f", value);
-  audit_.info("maps", "measurement", s.account, "map " + std::to_string(map_id), kind + " " + v + " at " + points);
+  audit_.info("maps", "measurement", s.account, map_id ? "map " + std::to_string(map_id) : comment,
+              kind + " " + v + " at " + points);
   return id;
 }
 

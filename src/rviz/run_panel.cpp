@@ -19,8 +19,10 @@
 #include <algorithm>
 #include <csignal>
 #include <cmath>
+#include <cstdio>
 #include <pluginlib/class_list_macros.hpp>
 
+#include "archive_dialogs.h"
 #include "geoyolo_slam/rviz/run_request.h"
 
 namespace geoyolo::rviz_panel {
@@ -64,6 +66,22 @@ RunPanel::RunPanel(QWidget* parent) : rviz::Panel(parent) {
   mode->addWidget(new QLabel("rate"));
   mode->addWidget(rate_);
   form->addRow("Mode", mode);
+  archive_dir_ = new QLineEdit;
+  archive_dir_->setPlaceholderText("none: single user, nothing catalogued ($GEOYOLO_ARCHIVE)");
+  archive_dir_->setToolTip("an operator archive folder (docs/archive.md): logins, roles, run catalogue, audit log");
+  login_ = new QPushButton("Log in...");
+  auto* archive_row = new QHBoxLayout;
+  archive_row->addWidget(archive_dir_);
+  archive_row->addWidget(login_);
+  form->addRow("Archive", archive_row);
+  who_ = new QLabel;
+  runs_ = new QPushButton("Runs...");
+  audit_ = new QPushButton("Audit log...");
+  auto* who_row = new QHBoxLayout;
+  who_row->addWidget(who_, 1);
+  who_row->addWidget(runs_);
+  who_row->addWidget(audit_);
+  form->addRow("Account", who_row);
 
   start_ = new QPushButton("Start");
   stop_ = new QPushButton("Stop");
@@ -111,8 +129,20 @@ RunPanel::RunPanel(QWidget* parent) : rviz::Panel(parent) {
   connect(save, &QPushButton::clicked, this, &RunPanel::saveMap);
   connect(open, &QPushButton::clicked, this, &RunPanel::browseRun);
   connect(lockstep_, &QCheckBox::toggled, rate_, &QWidget::setDisabled);
-  for (QLineEdit* e : {dataset_, model_, output_})
+  for (QLineEdit* e : {dataset_, model_, output_, archive_dir_})
     connect(e, &QLineEdit::textChanged, this, [this] { Q_EMIT configChanged(); });
+  connect(archive_dir_, &QLineEdit::editingFinished, this, [this] { setArchive(archive_dir_->text().trimmed()); });
+  connect(login_, &QPushButton::clicked, this, [this] {
+    if (archive_.loggedIn()) {
+      archive_.logout();
+      updateArchiveWidgets();
+    } else {
+      showLogin();
+    }
+  });
+  connect(runs_, &QPushButton::clicked, this, &RunPanel::showRuns);
+  connect(audit_, &QPushButton::clicked, this, &RunPanel::showAudit);
+  setArchive(QString::fromLocal8Bit(qgetenv("GEOYOLO_ARCHIVE")));
 
   run_state_sub_ = nh_.subscribe("geoyolo/run_state", 10, &RunPanel::onRunState, this);
   tracking_sub_ = nh_.subscribe("geoyolo/tracking_state", 10, &RunPanel::onTracking, this);
@@ -137,6 +167,65 @@ QString RunPanel::statusText() const { return status_->text(); }
 QString RunPanel::trackingText() const { return tracking_->text(); }
 QString RunPanel::pickText() const { return pick_->text(); }
 QString RunPanel::saveText() const { return save_->text(); }
+QString RunPanel::archiveText() const { return who_->text(); }
+
+void RunPanel::setArchive(const QString& dir) {
+  if (archive_dir_->text().trimmed() != dir) archive_dir_->setText(dir);
+  try {
+    archive_.setFolder(dir.toStdString());
+  } catch (const std::exception& e) {
+    setStatus(QString("cannot open the archive: ") + e.what(), "#d04040");
+  }
+  updateArchiveWidgets();
+}
+
+void RunPanel::updateArchiveWidgets() {
+  who_->setText(QString::fromStdString(archive_.who()));
+  login_->setEnabled(archive_.enabled());
+  login_->setText(archive_.loggedIn() ? "Log out" : "Log in...");
+  const archive::Session* s = archive_.session();
+  runs_->setEnabled(s != nullptr);
+  audit_->setEnabled(s && s->role == archive::Role::Administrator);
+}
+
+QString RunPanel::loginArchive(const QString& name, const QString& password) {
+  try {
+    archive_.login(name.toStdString(), password.toStdString());
+    updateArchiveWidgets();
+    return "";
+  } catch (const std::exception& e) {
+    updateArchiveWidgets();
+    return e.what();
+  }
+}
+
+void RunPanel::showLogin() {
+  if (!archive_.enabled()) {
+    setStatus("no archive: set the Archive folder first", "#e0a030");
+    return;
+  }
+  LoginDialog dialog(archive_, this);
+  dialog.exec();
+  updateArchiveWidgets();
+}
+
+void RunPanel::showRuns() {
+  RunsDialog dialog(archive_, this);
+  dialog.exec();
+}
+
+void RunPanel::showAudit() {
+  AuditDialog dialog(archive_, this);
+  dialog.exec();
+}
+
+bool RunPanel::allowed(archive::Permission p, const std::string& object) {
+  const std::string why = archive_.refusal(p, object);
+  updateArchiveWidgets();
+  if (why.empty()) return true;
+  setStatus("refused: " + QString::fromStdString(why), "#d04040");
+  return false;
+}
 
 void RunPanel::setStatus(const QString& text, const char* colour) {
   status_->setText(text);
@@ -169,6 +258,13 @@ void RunPanel::openRun(const QString& dir) {
   const QDir d(dir);
   if (!d.exists() || (!d.exists("static_cloud.ply") && !d.exists("static_cloud.pcd"))) {
     setStatus("cannot open " + dir + ": no static_cloud.ply or static_cloud.pcd in it", "#d04040");
+    return;
+  }
+  if (!allowed(archive::Permission::OpenMap, d.absolutePath().toStdString())) return;
+  try {
+    archive_.mapOpened(d.absolutePath().toStdString());
+  } catch (const std::exception& e) {
+    setStatus(QString("archive: ") + e.what(), "#d04040");
     return;
   }
   stopViewer();
@@ -218,6 +314,7 @@ void RunPanel::start() {
     setStatus(QString("cannot start: ") + e.what(), "#d04040");
     return;
   }
+  if (!allowed(archive::Permission::StartRun, r.dataset)) return;
   stopViewer();  // the run publishes its own map
   QStringList qargs;
   for (const auto& a : args) qargs << QString::fromStdString(a);
@@ -238,6 +335,12 @@ void RunPanel::start() {
   start_->setEnabled(false);
   stop_->setEnabled(true);
   setStatus("starting: roslaunch " + qargs.join(' '), "#c0c0c0");
+  try {
+    archive_.runStarted(r, r.config.empty() ? guessConfig(r.dataset, configDir().toStdString()) : r.config,
+                        output_dir_.toStdString());
+  } catch (const std::exception& e) {
+    setStatus(QString("the run started, but the archive did not record it: ") + e.what(), "#e0a030");
+  }
 }
 
 void RunPanel::stop() {
@@ -251,6 +354,13 @@ void RunPanel::onProcessFinished(int exit_code, QProcess::ExitStatus status) {
   stop_->setEnabled(false);
   const QStringList files = QDir(output_dir_).entryList(QDir::Files, QDir::Name);
   const QString where = output_dir_ + (files.isEmpty() ? QString(" (nothing written)") : ": " + files.join(", "));
+  try {
+    archive_.runEnded(completed_                                              ? "completed"
+                      : status == QProcess::NormalExit && exit_code == 0 ? "stopped"
+                                                                         : "failed");
+  } catch (const std::exception& e) {
+    setStatus(QString("archive: ") + e.what(), "#d04040");
+  }
   if (completed_)
     setStatus("completed. Outputs in " + where, "#40c040");
   else if (status == QProcess::NormalExit && exit_code == 0)
@@ -290,6 +400,17 @@ void RunPanel::onPicked(const geometry_msgs::PointStampedConstPtr& msg) {
   if (picks_ > 1) {
     const double d = std::hypot(p[0] - last_pick_[0], p[1] - last_pick_[1], p[2] - last_pick_[2]);
     text += QString(", %1 m from P%2").arg(d, 0, 'f', 3).arg(picks_ - 1);
+    if (archive_.loggedIn()) {
+      char points[160];
+      std::snprintf(points, sizeof points, "%.4f %.4f %.4f; %.4f %.4f %.4f", last_pick_[0], last_pick_[1],
+                    last_pick_[2], p[0], p[1], p[2]);
+      try {
+        archive_.measured(d, points);
+        text += " (recorded)";
+      } catch (const std::exception& e) {
+        text += QString(" (not recorded: ") + e.what() + ")";
+      }
+    }
   }
   std::copy(p, p + 3, last_pick_);
   pick_->setText(text);
@@ -306,11 +427,25 @@ void RunPanel::resetMeasurement() {
 }
 
 void RunPanel::saveMap() {
+  const std::string why = archive_.refusal(archive::Permission::SaveMap, output_dir_.toStdString());
+  if (!why.empty()) {
+    save_->setText("refused: " + QString::fromStdString(why));
+    updateArchiveWidgets();
+    return;
+  }
   std_srvs::Trigger t;
-  if (!ros::service::call("geoyolo/dense_mapping/save", t))
+  if (!ros::service::call("geoyolo/dense_mapping/save", t)) {
     save_->setText("no dense mapping node (geoyolo/dense_mapping/save) is running");
-  else
-    save_->setText(QString::fromStdString((t.response.success ? "" : "not saved: ") + t.response.message));
+    return;
+  }
+  save_->setText(QString::fromStdString((t.response.success ? "" : "not saved: ") + t.response.message));
+  if (t.response.success && !output_dir_.isEmpty()) {
+    try {
+      archive_.mapSaved(output_dir_.toStdString());
+    } catch (const std::exception& e) {
+      save_->setText(save_->text() + QString(" (not catalogued: ") + e.what() + ")");
+    }
+  }
 }
 
 void RunPanel::load(const rviz::Config& config) {
@@ -325,6 +460,7 @@ void RunPanel::load(const rviz::Config& config) {
   }
   bool b = false;
   if (config.mapGetBool("Lockstep", &b)) lockstep_->setChecked(b);
+  if (config.mapGetString("Archive", &s) && !s.isEmpty()) setArchive(s);
 }
 
 void RunPanel::save(rviz::Config config) const {
@@ -334,6 +470,7 @@ void RunPanel::save(rviz::Config config) const {
   config.mapSetValue("Output", output_->text());
   config.mapSetValue("Config", config_->currentText());
   config.mapSetValue("Lockstep", lockstep_->isChecked());
+  config.mapSetValue("Archive", archive_dir_->text());
 }
 
 }  // namespace geoyolo::rviz_panel

@@ -12,6 +12,8 @@
 #include <QProcess>
 #include <memory>
 
+#include "geoyolo_slam/rviz/archive_link.h"
+
 class QCheckBox;
 class QComboBox;
 class QDoubleSpinBox;
@@ -28,7 +30,10 @@ namespace geoyolo::rviz_panel {
 /// see its progress (geoyolo/run_state, geoyolo/tracking_state), stop it
 /// (SIGINT: the nodes write their outputs), and see where the outputs went.
 /// It also shows the last pick of the measure node and resets the
-/// measurement. All callbacks run in rviz's GUI thread (rviz spins the global
+/// measurement. With an archive folder (the Archive field, or
+/// $GEOYOLO_ARCHIVE) every action asks for a login and a role that allows
+/// it, and runs, saved maps and measurements are catalogued under the
+/// account (docs/archive.md). All callbacks run in rviz's GUI thread (rviz spins the global
 /// callback queue there), so no locks.
 class RunPanel : public rviz::Panel {
   Q_OBJECT
@@ -48,6 +53,8 @@ class RunPanel : public rviz::Panel {
   QString saveText() const;
   bool running() const { return process_ && process_->state() != QProcess::NotRunning; }
   bool showingRun() const { return viewer_ && viewer_->state() != QProcess::NotRunning; }
+  QString archiveText() const;
+  ArchiveLink& archiveLink() { return archive_; }
 
  public Q_SLOTS:
   void setDataset(const QString& path);
@@ -63,6 +70,13 @@ class RunPanel : public rviz::Panel {
   /// Shows a finished run's folder (map_viewer_node as a child process:
   /// static cloud, OctoMap, trajectory), for picking and measuring on it.
   void openRun(const QString& dir);
+  /// The archive folder ("" : none); the status line says why one cannot be opened.
+  void setArchive(const QString& dir);
+  /// Logs in without the dialog (tests); "" or the refusal.
+  QString loginArchive(const QString& name, const QString& password);
+  void showLogin();
+  void showRuns();
+  void showAudit();
 
  private Q_SLOTS:
   void browseDataset();
@@ -75,16 +89,21 @@ class RunPanel : public rviz::Panel {
   void onTracking(const std_msgs::StringConstPtr& msg);
   void onPicked(const geometry_msgs::PointStampedConstPtr& msg);
   void setStatus(const QString& text, const char* colour);
+  /// True when the archive allows `p`; otherwise the refusal is shown.
+  bool allowed(archive::Permission p, const std::string& object);
+  void updateArchiveWidgets();
 
   ros::NodeHandle nh_;
   ros::Subscriber run_state_sub_, tracking_sub_, picked_sub_;
-  QLineEdit *dataset_ = nullptr, *model_ = nullptr, *output_ = nullptr;
+  QLineEdit *dataset_ = nullptr, *model_ = nullptr, *output_ = nullptr, *archive_dir_ = nullptr;
   QComboBox* config_ = nullptr;
   QCheckBox* lockstep_ = nullptr;
   QDoubleSpinBox* rate_ = nullptr;
   QPushButton *start_ = nullptr, *stop_ = nullptr;
   QProgressBar* progress_ = nullptr;
-  QLabel *status_ = nullptr, *tracking_ = nullptr, *pick_ = nullptr, *save_ = nullptr;
+  QLabel *status_ = nullptr, *tracking_ = nullptr, *pick_ = nullptr, *save_ = nullptr, *who_ = nullptr;
+  QPushButton *login_ = nullptr, *runs_ = nullptr, *audit_ = nullptr;
+  ArchiveLink archive_;
   std::unique_ptr<QProcess> process_, viewer_;
   void stopViewer();
   QString output_dir_;

@@ -79,7 +79,11 @@ class Catalogue {
   std::vector<MapRecord> listMaps(const Session& s, bool include_trashed);
   /// Administrators: moves the map file into the trash.
   void deleteMap(const Session& s, int64_t map_id);
+  /// Anyone logged in: a map (a file or a run folder) opened for viewing,
+  /// audited; the id of the newest catalogued map at that path, or 0.
+  int64_t openMap(const Session& s, const std::string& path);
   /// Anyone logged in: a measurement on a map, attributed to its taker.
+  /// map_id 0: a map not in the catalogue (`comment` names its file).
   int64_t recordMeasurement(const Session& s, int64_t map_id, const std::string& kind, double value,
                             const std::string& points, const std::string& comment);
 

@@ -33,6 +33,8 @@ catkin_package(
 # ROS-free core library: never includes a ROS header.
 add_library(geoyolo_core
   src/io/atomic_file.cpp
+  src/io/cloud_stream.cpp
+  src/io/cloud_lod.cpp
   src/io/camera_config.cpp
   src/io/depth.cpp
   src/io/trajectory_io.cpp
@@ -262,6 +264,10 @@ if(CATKIN_ENABLE_TESTING)
   target_compile_definitions(test_layers PRIVATE GEOYOLO_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                              GEOYOLO_BIN_DIR="${CATKIN_DEVEL_PREFIX}/lib/${PROJECT_NAME}")
   add_dependencies(test_layers geoyolo_run)  # it reads the runner's libraries
+  catkin_add_gtest(test_cloud_stream test/test_cloud_stream.cpp test/test_support.cpp)
+  target_link_libraries(test_cloud_stream geoyolo_dense gtest_main)
+  target_compile_definitions(test_cloud_stream PRIVATE ${test_defs})
+  add_dependencies(test_cloud_stream geoyolo_convert_cloud)
   catkin_add_gtest(test_dense test/test_dense.cpp test/test_support.cpp)
   target_link_libraries(test_dense geoyolo_dense ${OpenCV_LIBS} gtest_main)
   target_compile_definitions(test_dense PRIVATE ${test_defs})

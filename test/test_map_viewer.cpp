@@ -14,13 +14,19 @@
 #include <unistd.h>
 #include <visualization_msgs/Marker.h>
 
+#include <filesystem>
 #include <fstream>
 #include <functional>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include <std_msgs/String.h>
+
+#include <random>
+
 #include "geoyolo_slam/dense/dense_mapper.h"
+#include "geoyolo_slam/io/cloud_stream.h"
 #include "geoyolo_slam/io/trajectory_io.h"
 #include "test_support.h"
 #include "ros_test_support.h"
@@ -128,6 +134,65 @@ TEST(MapViewer, ShowsARunsOutputsAndTheMeasureNodePicksOnThem) {
 
   kill(viewer, SIGINT);
   EXPECT_EQ(exitCode(viewer, 10.0), 0) << test::readText(dir + "/viewer.log");
+}
+
+TEST(MapViewer, ALargeCloudShowsAPreviewAtOnceAndPicksAnswerFromItsFullResolution) {
+  const std::string dir = test::makeTempDir("viewer_large");
+  // 300 000 points on a 6 x 2.5 m wall at y = 3 (a "large" cloud for a
+  // ~large_cloud_mb of 1): the preview has one point in 60 of them.
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<float> u(0.f, 1.f);
+  std::vector<io::CloudPoint> pts(300'000);
+  for (io::CloudPoint& p : pts) p.x = 6 * u(rng), p.y = 3.f, p.z = 2.5f * u(rng), p.r = 90;
+  {
+    io::CloudWriter w(dir + "/site.ply", pts.size());
+    w.write(pts.data(), pts.size());
+    w.finish();
+  }
+  ros::NodeHandle nh;
+  std::vector<size_t> shown;
+  std::string source;
+  auto cloud_sub = nh.subscribe<sensor_msgs::PointCloud2>(
+      "geoyolo/static_cloud", 5, [&](const sensor_msgs::PointCloud2ConstPtr& m) { shown.push_back(m->width * m->height); });
+  auto source_sub = nh.subscribe<std_msgs::String>("geoyolo/static_cloud_source", 1,
+                                                   [&](const std_msgs::StringConstPtr& m) { source = m->data; });
+  std::vector<geometry_msgs::PointStamped> picked;
+  auto picked_sub = nh.subscribe<geometry_msgs::PointStamped>(
+      "geoyolo/measurement/picked", 10, [&](const geometry_msgs::PointStampedConstPtr& m) { picked.push_back(*m); });
+  const pid_t viewer = startViewer({"__name:=viewer_large", "_cloud:=" + dir + "/site.ply", "_large_cloud_mb:=1",
+                                    "_preview_points:=5000", "_max_display_points:=100000"},
+                                   dir + "/viewer.log");
+  test::waitFor([&] { return !source.empty(); }, 60.0);
+  ASSERT_EQ(source, dir + "/site.ply") << test::readText(dir + "/viewer.log");
+  ASSERT_FALSE(shown.empty());
+  EXPECT_LE(shown.front(), 5000u) << "the first cloud shown is the preview";
+  EXPECT_GE(shown.front(), 4000u);
+  EXPECT_TRUE(std::filesystem::exists(dir + "/site.ply.lod"));
+
+  // A click 1 cm in front of the wall: the pick is the nearest of all the
+  // points, not of the 5000 shown.
+  auto click_pub = nh.advertise<geometry_msgs::PointStamped>("clicked_point", 10);
+  test::waitFor([&] { return click_pub.getNumSubscribers() > 0; }, 10.0);
+  ros::WallDuration(1.0).sleep();  // the measure node opens the cache on the source message
+  geometry_msgs::PointStamped c;
+  c.header.frame_id = "map";
+  c.point.x = 2.345, c.point.y = 2.99, c.point.z = 1.234;
+  click_pub.publish(c);
+  test::waitFor([&] { return !picked.empty(); }, 5.0);
+  ASSERT_EQ(picked.size(), 1u);
+  double best = 1e9;
+  io::CloudPoint nearest;
+  for (const io::CloudPoint& p : pts) {
+    const double d = std::hypot(p.x - c.point.x, p.y - c.point.y, p.z - c.point.z);
+    if (d < best) best = d, nearest = p;
+  }
+  EXPECT_NEAR(picked[0].point.x, nearest.x, 1e-6);
+  EXPECT_NEAR(picked[0].point.z, nearest.z, 1e-6);
+  EXPECT_NEAR(picked[0].point.y, 3.0, 1e-6);
+  kill(viewer, SIGINT);
+  EXPECT_EQ(exitCode(viewer, 10.0), 0) << test::readText(dir + "/viewer.log");
+  EXPECT_NE(test::readText(dir + "/viewer.log").find("picks answer from all 300000 points"), std::string::npos)
+      << test::readText(dir + "/viewer.log");  // read once the node ended: its log is flushed then
 }
 
 TEST(MapViewer, MissingOrCorruptFilesEndTheNodeWithAMessage) {

@@ -29,7 +29,18 @@ const Pick& PointPicker::pick(const Eigen::Vector3d& clicked) {
   Pick p;
   p.index = static_cast<int>(picks_.size()) + 1;
   p.clicked = p.point = clicked;
-  if (!cloud_->empty()) {
+  if (lod_) {
+    io::CloudPoint c;
+    double d = 0;
+    const std::array<float, 3> q{static_cast<float>(clicked.x()), static_cast<float>(clicked.y()),
+                                 static_cast<float>(clicked.z())};
+    if (lod_->nearest(q, static_cast<float>(snap_radius_m_), c, &d)) {
+      p.point = Eigen::Vector3d(c.x, c.y, c.z);
+      p.snapped = true;
+      p.snap_distance_m = (p.point - clicked).norm();
+      p.r = c.r, p.g = c.g, p.b = c.b;
+    }
+  } else if (!cloud_->empty()) {
     if (index_stale_) {
       // An octree with leaves of the snap radius builds 2-4x faster than a
       // kd-tree on large maps (scripts/geoyolo bench pick); its search is exact.

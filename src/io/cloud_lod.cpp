@@ -4,17 +4,18 @@
 // border tiles), then the tiles assembled from a spill file.
 #include "geoyolo_slam/io/cloud_lod.h"
 
+#include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <functional>
 #include <limits>
-#include <unordered_set>
 
 #include "geoyolo_slam/common/error.h"
 
@@ -70,16 +71,65 @@ int64_t mtimeNs(const std::string& path) {
   return static_cast<int64_t>(st.st_mtim.tv_sec) * 1'000'000'000 + st.st_mtim.tv_nsec;
 }
 
+/// A set of voxel keys with open addressing in one flat array: no node
+/// allocations (std::unordered_set spent 2 us a point here, mostly in
+/// malloc). Capacity fixed at construction, a power of two over twice the
+/// keys it may hold.
+class FlatKeySet {
+ public:
+  explicit FlatKeySet(size_t max_keys) {
+    size_t cap = 16;
+    while (cap < 2 * max_keys + 2) cap <<= 1;
+    const size_t bytes = ((cap * sizeof(uint64_t) + kHuge - 1) / kHuge) * kHuge;
+    slots_.reset(static_cast<uint64_t*>(std::aligned_alloc(kHuge, bytes)));
+    if (!slots_) throw Error("out of memory for a " + std::to_string(bytes >> 20) + " MB voxel table");
+    // Huge pages where the kernel grants them, asked for before the first
+    // touch: a random probe then misses the cache but not also the TLB.
+    ::madvise(slots_.get(), bytes, MADV_HUGEPAGE);
+    cap_ = cap;
+    mask_ = cap - 1;
+    clear();
+  }
+  /// True when `key` was not in the set (it is now).
+  bool insert(uint64_t key) {
+    size_t i = mix(key) & mask_;
+    while (slots_[i] != kEmpty) {
+      if (slots_[i] == key) return false;
+      i = (i + 1) & mask_;
+    }
+    slots_[i] = key;
+    return true;
+  }
+  void clear() { std::fill(slots_.get(), slots_.get() + cap_, kEmpty); }
+
+ private:
+  static constexpr size_t kHuge = size_t{2} << 20;
+  static constexpr uint64_t kEmpty = ~uint64_t{0};  // never a key: keys use 63 bits
+  static uint64_t mix(uint64_t k) {  // splitmix64's finaliser: lattice keys spread over the slots
+    k ^= k >> 30;
+    k *= 0xbf58476d1ce4e5b9ULL;
+    k ^= k >> 27;
+    k *= 0x94d049bb133111ebULL;
+    return k ^ (k >> 31);
+  }
+  struct Free {
+    void operator()(uint64_t* p) const { std::free(p); }
+  };
+  std::unique_ptr<uint64_t[], Free> slots_;
+  size_t cap_ = 0, mask_ = 0;
+};
+
 /// One preview level: a point per voxel, the voxel doubled whenever the
 /// level outgrows its budget. Voxels are `base * 2^j` aligned at the same
 /// origin for every level, so a finer level's voxel lies in one of each
 /// coarser level's: a point that is not new at the finest level is new at
 /// none (the build probes the finest first).
 struct LevelBuilder {
+  explicit LevelBuilder(size_t budget_points) : budget(budget_points), seen(budget_points + 1) {}
   size_t budget = 0;
   float voxel = 0;
   std::array<float, 3> origin{};
-  std::unordered_set<uint64_t> seen;
+  FlatKeySet seen;
   std::vector<CloudPoint> points;
 
   uint64_t key(const CloudPoint& p) const {
@@ -90,14 +140,18 @@ struct LevelBuilder {
     return (axis(p.x, origin[0]) << 42) | (axis(p.y, origin[1]) << 21) | axis(p.z, origin[2]);
   }
   bool add(const CloudPoint& p) {
-    if (!seen.insert(key(p)).second) return false;
+    if (!seen.insert(key(p))) return false;
     points.push_back(p);
-    while (points.size() > budget) {  // too dense: double the voxel, keep a point per new voxel
+    if (points.size() <= budget) return true;
+    // Too dense: double the voxel, keep a point per new voxel, until half the
+    // budget is left -- rebuilding only to just under it would rebuild again
+    // a few points later (near the point spacing a doubling merges little).
+    while (points.size() > budget / 2) {
       voxel *= 2;
       seen.clear();
       std::vector<CloudPoint> kept;
       for (const CloudPoint& q : points) {
-        if (seen.insert(key(q)).second) kept.push_back(q);
+        if (seen.insert(key(q))) kept.push_back(q);
       }
       points.swap(kept);
     }
@@ -162,12 +216,12 @@ void CloudLod::build(const std::string& cloud, const std::string& out, const Lod
     return t;
   };
 
-  std::vector<LevelBuilder> levels(o.level_points.size());
+  std::vector<LevelBuilder> levels;
   const float diag = std::sqrt(extent[0] * extent[0] + extent[1] * extent[1] + extent[2] * extent[2]);
-  for (size_t k = 0; k < levels.size(); ++k) {
-    levels[k].budget = o.level_points[k];
-    levels[k].origin = lo;
-    levels[k].voxel = diag / float(1 << 19);  // grown as the level fills
+  for (size_t budget : o.level_points) {
+    levels.emplace_back(budget);
+    levels.back().origin = lo;
+    levels.back().voxel = diag / float(1 << 19);  // grown as the level fills
   }
   std::vector<size_t> by_budget(levels.size());
   for (size_t k = 0; k < by_budget.size(); ++k) by_budget[k] = k;
@@ -198,11 +252,18 @@ void CloudLod::build(const std::string& cloud, const std::string& out, const Lod
     spilled += packed.size();
     v.clear();
   };
+  // The levels look at every point of a cloud of up to 16x the finest
+  // level, and at an even share of the points beyond: each look is a miss in
+  // a table of many MB (0.3 us), and a denser look changes few voxels.
+  size_t finest = 1;
+  for (size_t b : o.level_points) finest = std::max(finest, b);
+  const uint64_t level_stride = std::max<uint64_t>(1, n / (16 * uint64_t{finest}));
   std::vector<CloudPoint> block;
   uint64_t done = 0;
   try {
     while (reader.read(block, 1 << 20) > 0) {
-      for (const CloudPoint& p : block) {
+      for (size_t i = 0; i < block.size(); ++i) {
+        const CloudPoint& p = block[i];
         const size_t t = tileOf(p);
         Tile& tile = tiles[t];
         const float c[3] = {p.x, p.y, p.z};
@@ -210,6 +271,7 @@ void CloudLod::build(const std::string& cloud, const std::string& out, const Lod
         ++tile.points;
         pending[t].push_back(p);
         if (pending[t].size() >= chunk_points) flush(t);
+        if ((done + i) % level_stride != 0) continue;
         for (size_t k : by_budget) {
           if (!levels[k].add(p)) break;  // not new at this level: new at no coarser one
         }

@@ -57,6 +57,7 @@ MeasureRos::MeasureRos(ros::NodeHandle nh, ros::NodeHandle pnh)
   picked_pub_ = nh_.advertise<geometry_msgs::PointStamped>("geoyolo/measurement/picked", 10);
   markers_pub_ = nh_.advertise<visualization_msgs::MarkerArray>("geoyolo/measurement/markers", 1, true);
   cloud_sub_ = nh_.subscribe("geoyolo/static_cloud", 1, &MeasureRos::onCloud, this);
+  source_sub_ = nh_.subscribe("geoyolo/static_cloud_source", 1, &MeasureRos::onSource, this);
   click_sub_ = nh_.subscribe("clicked_point", 10, &MeasureRos::onClick, this);
   reset_srv_ = nh_.advertiseService("geoyolo/measurement/reset", &MeasureRos::onReset, this);
   ROS_INFO("geoyolo measure: click points with rviz's Publish Point tool (%s); picks snap to the static cloud "
@@ -101,7 +102,27 @@ void MeasureRos::onCloud(const sensor_msgs::PointCloud2ConstPtr& msg) {
   ROS_DEBUG("geoyolo measure: picking on %zu points", picker_.cloudSize());
 }
 
+void MeasureRos::onSource(const std_msgs::StringConstPtr& msg) {
+  if (msg->data.empty()) {
+    picker_.setFullResolution(nullptr);
+    return;
+  }
+  try {
+    const auto t0 = ros::WallTime::now();
+    auto lod = std::make_shared<io::CloudLod>(io::CloudLod::openOrBuild(msg->data));
+    picker_.setFullResolution(lod);
+    ROS_INFO("geoyolo measure: picks snap to the full resolution of %s (%llu points, %zu tiles; %.0f ms to open)",
+             msg->data.c_str(), static_cast<unsigned long long>(lod->points()), lod->tiles(),
+             (ros::WallTime::now() - t0).toSec() * 1e3);
+  } catch (const std::exception& e) {
+    picker_.setFullResolution(nullptr);
+    ROS_WARN("geoyolo measure: picks snap to the displayed cloud: %s", e.what());
+  }
+}
+
 void MeasureRos::onClick(const geometry_msgs::PointStampedConstPtr& msg) {
+  // The viewer that named the large cloud is gone (a live run now): its file no longer is the map shown.
+  if (picker_.fullResolution() && source_sub_.getNumPublishers() == 0) picker_.setFullResolution(nullptr);
   Eigen::Isometry3d T;
   if (!toMap(msg->header.frame_id, msg->header.stamp, T, "click")) return;
   const Eigen::Vector3d clicked = T * Eigen::Vector3d(msg->point.x, msg->point.y, msg->point.z);
@@ -114,8 +135,8 @@ void MeasureRos::onClick(const geometry_msgs::PointStampedConstPtr& msg) {
   }
   char where[160];
   if (p.snapped)
-    std::snprintf(where, sizeof(where), "on the static cloud, %.3f m from the click, rgb %u %u %u", p.snap_distance_m,
-                  p.r, p.g, p.b);
+    std::snprintf(where, sizeof(where), "on the static cloud%s, %.3f m from the click, rgb %u %u %u", picker_.fullResolution() ? " (full resolution)" : "",
+                  p.snap_distance_m, p.r, p.g, p.b);
   else if (picker_.cloudSize() == 0)
     std::snprintf(where, sizeof(where), "no static cloud yet: the click as it is");
   else

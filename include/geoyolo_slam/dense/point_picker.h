@@ -10,6 +10,8 @@
 #include <string>
 #include <vector>
 
+#include "geoyolo_slam/io/cloud_lod.h"
+
 namespace geoyolo::dense {
 
 /// One picked point of a measurement (docs/architecture.md 9: point picking and
@@ -47,6 +49,10 @@ class PointPicker {
   /// republished every few seconds and clicked far less often.
   void setCloud(const Cloud& cloud);
   size_t cloudSize() const { return cloud_->size(); }
+  /// Picks snap to the full resolution of a large cloud's LOD cache instead
+  /// of the displayed cloud (a preview of it); nullptr: back to the cloud.
+  void setFullResolution(std::shared_ptr<io::CloudLod> lod) { lod_ = std::move(lod); }
+  bool fullResolution() const { return lod_ != nullptr; }
 
   /// Adds a pick at `clicked` (map frame). Throws geoyolo::Error for a
   /// non-finite point; the picks so far are unchanged then.
@@ -74,6 +80,7 @@ class PointPicker {
  private:
   double snap_radius_m_;
   Cloud::Ptr cloud_;
+  std::shared_ptr<io::CloudLod> lod_;
   std::unique_ptr<pcl::octree::OctreePointCloudSearch<pcl::PointXYZRGB>> tree_;
   bool index_stale_ = false;
   std::vector<Pick> picks_;

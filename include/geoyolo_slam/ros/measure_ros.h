@@ -3,6 +3,7 @@
 
 #include <geometry_msgs/PointStamped.h>
 #include <ros/ros.h>
+#include <std_msgs/String.h>
 #include <sensor_msgs/PointCloud2.h>
 #include <std_srvs/Trigger.h>
 #include <tf2_ros/buffer.h>
@@ -35,6 +36,9 @@ class MeasureRos {
  private:
   void onClick(const geometry_msgs::PointStampedConstPtr& msg);
   void onCloud(const sensor_msgs::PointCloud2ConstPtr& msg);
+  /// geoyolo/static_cloud_source: the file of a large cloud the map viewer
+  /// shows a preview of; picks then snap to its full resolution ("" : none).
+  void onSource(const std_msgs::StringConstPtr& msg);
   bool onReset(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res);
   /// The transform from `frame` to the map frame at `stamp`; false (and a
   /// warning naming both frames) when tf does not have it.
@@ -47,7 +51,7 @@ class MeasureRos {
   double tf_timeout_s_ = 0.2, marker_size_m_ = 0.06;
   tf2_ros::Buffer tf_buffer_;
   tf2_ros::TransformListener tf_listener_;
-  ros::Subscriber click_sub_, cloud_sub_;
+  ros::Subscriber click_sub_, cloud_sub_, source_sub_;
   ros::Publisher picked_pub_, markers_pub_;
   ros::ServiceServer reset_srv_;
 };

@@ -158,7 +158,8 @@ Session Accounts::registerAccount(const std::string& name, const std::string& pa
     // registrations at once, one becomes the administrator. A refusal is
     // recorded after it, so that the rollback does not take its audit line.
     Transaction tx(db_);
-    const bool first = accountCount() == 0;
+    const bool first =
+        db_.query("SELECT COUNT(*) FROM accounts" + db_.dialect().for_update)[0].integer(0) == 0;
     if (!first && !policy_.open_registration) {
       refusal = "registration is closed: an administrator creates accounts";
     } else if (find(name).id != 0) {

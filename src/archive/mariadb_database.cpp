@@ -33,6 +33,7 @@ class MariaDatabase final : public Database {
     dialect_.auto_id = "BIGINT PRIMARY KEY AUTO_INCREMENT";
     dialect_.key_text = "VARCHAR(255)";
     dialect_.table_options = " ENGINE=InnoDB DEFAULT CHARSET=utf8mb4";
+    dialect_.for_update = " FOR UPDATE";  // SQLite's BEGIN IMMEDIATE locks the whole file instead
     dialect_.append_only_triggers = {
         "CREATE TRIGGER IF NOT EXISTS audit_log_no_update BEFORE UPDATE ON audit_log FOR EACH ROW "
         "SIGNAL SQLSTATE '45000' SET MESSAGE_TEXT = 'the audit log is append-only'",

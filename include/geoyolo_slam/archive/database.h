@@ -40,6 +40,7 @@ struct Dialect {
   std::string key_text;              ///< a text column that may be UNIQUE or indexed
   std::string table_options;         ///< after CREATE TABLE (...), e.g. the engine and charset
   std::vector<std::string> append_only_triggers;  ///< refuse UPDATE / DELETE of the audit log
+  std::string for_update;            ///< after a SELECT inside a write transaction that must lock what it read
 };
 
 /// A connection to the archive's database: SQLite (embedded, a file) or

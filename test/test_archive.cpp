@@ -476,6 +476,15 @@ TEST(ArchiveTool, AccountsRunsAndTheAuditFromTheCommandLine) {
   ASSERT_EQ(r.rc, 0) << r.out;
   EXPECT_NE(r.out.find("permission_denied"), std::string::npos) << r.out;
   EXPECT_EQ(tool(dir + " audit" + std::string(" --user vera"), kPassword + "\n").rc, 3);
+  // A map catalogued, then opened: the opening names it.
+  geoyolo::test::writeText(dir + "/out1/static_cloud.ply", "ply");
+  r = tool(dir + " map-add " + dir + "/out1/static_cloud.ply --run 1 --action convert" + as_ada);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_EQ(r.out, "1\n");
+  r = tool(dir + " map-open " + dir + "/out1" + as_ada);
+  EXPECT_EQ(r.out, "1\n") << "a run folder stands for its cloud";
+  r = tool(dir + " audit --action map_convert" + as_ada);
+  EXPECT_NE(r.out.find("static_cloud.ply"), std::string::npos) << r.out;
   EXPECT_EQ(tool(dir + " frobnicate" + as_ada).rc, 2);
   EXPECT_EQ(tool(dir + " whoami").rc, 3);  // no session
 }

@@ -416,15 +416,19 @@ CloudLod CloudLod::openOrBuild(const std::string& cloud, const LodOptions& optio
   return lod;
 }
 
+std::vector<CloudPoint> CloudLod::readPoints(uint64_t offset, uint64_t count) const {
+  File f = openFile(path_, "rb");
+  std::vector<char> buf(count * kRecord);
+  if (std::fseek(f.get(), static_cast<long>(offset), SEEK_SET) != 0) throw Error("cannot seek in " + path_);
+  get(f.get(), buf.data(), buf.size(), path_);
+  std::vector<CloudPoint> out(count);
+  unpackPoints(buf.data(), count, out.data());
+  return out;
+}
+
 std::vector<CloudPoint> CloudLod::readLevel(size_t k) const {
   const Level& l = levels_.at(k);
-  File f = openFile(path_, "rb");
-  std::vector<char> buf(l.points * kRecord);
-  if (std::fseek(f.get(), static_cast<long>(l.offset), SEEK_SET) != 0) throw Error("cannot seek in " + path_);
-  get(f.get(), buf.data(), buf.size(), path_);
-  std::vector<CloudPoint> out(l.points);
-  unpackPoints(buf.data(), l.points, out.data());
-  return out;
+  return readPoints(l.offset, l.points);
 }
 
 const std::vector<CloudPoint>& CloudLod::tilePoints(size_t t) {
@@ -434,14 +438,7 @@ const std::vector<CloudPoint>& CloudLod::tilePoints(size_t t) {
       return tile_cache_.front().second;
     }
   }
-  const Tile& tile = tiles_[t];
-  File f = openFile(path_, "rb");
-  std::vector<char> buf(tile.points * kRecord);
-  if (std::fseek(f.get(), static_cast<long>(tile.offset), SEEK_SET) != 0) throw Error("cannot seek in " + path_);
-  get(f.get(), buf.data(), buf.size(), path_);
-  std::vector<CloudPoint> points(tile.points);
-  unpackPoints(buf.data(), tile.points, points.data());
-  tile_cache_.emplace_front(t, std::move(points));
+  tile_cache_.emplace_front(t, readPoints(tiles_[t].offset, tiles_[t].points));
   if (tile_cache_.size() > 8) tile_cache_.pop_back();
   return tile_cache_.front().second;
 }

@@ -41,6 +41,7 @@ Runs:
   list [--all]  |  show ID  |  export ID [--out FILE]  |  delete ID  |  trash-empty
 Maps:
   map-add FILE [--run ID] [--action save|import|export|convert] [--comment T]
+  map-open FILE|DIR               a map opened for viewing (audited); prints its id, 0 when not catalogued
   maps [--all]  |  map-delete ID
   measure MAP_ID --kind distance --value METRES --points "x y z; x y z" [--comment T]
 Audit log (administrators):
@@ -244,6 +245,8 @@ int runCommand(ga::Archive& a, const Options& o) {
     const int64_t run = o.get("--run").empty() ? 0 : number(o.get("--run"), "--run");
     std::printf("%lld\n", static_cast<long long>(cat.registerMap(s, arg(o, 0, "a map file"), run,
                                                                  o.get("--action", "save"), o.get("--comment"))));
+  } else if (c == "map-open") {
+    std::printf("%lld\n", static_cast<long long>(cat.openMap(s, arg(o, 0, "a map file or folder"))));
   } else if (c == "maps") {
     for (const ga::MapRecord& m : cat.listMaps(s, o.all)) {
       std::printf("%6lld  %s  %-14s  %12lld  %s%s\n", static_cast<long long>(m.id), ga::formatUtc(m.created_ms).c_str(),

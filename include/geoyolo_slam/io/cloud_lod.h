@@ -62,6 +62,7 @@ class CloudLod {
     std::array<float, 3> min{}, max{};
   };
   const std::vector<CloudPoint>& tilePoints(size_t t);
+  std::vector<CloudPoint> readPoints(uint64_t offset, uint64_t count) const;
   static void build(const std::string& cloud, const std::string& out, const LodOptions& o,
                     const std::function<void(double)>& progress);
   void load(const std::string& cache, uint64_t source_bytes, int64_t source_mtime);

@@ -245,6 +245,29 @@ TEST(RunPanel, AnArchiveAsksForALoginAndRefusesWhatTheRoleDoesNotAllow) {
   EXPECT_EQ(audit.exportCsv(QString::fromStdString(csv)).toStdString(), "");
   EXPECT_EQ(test::readText(csv).substr(0, 20), "id,time_utc,level,co");
 
+  // Account management: a new operator, then disabled; a refusal stays in the dialog.
+  rviz_panel::AccountsDialog accounts(panel.archiveLink());
+  EXPECT_EQ(accounts.rows(), 3) << accounts.errorText().toStdString();
+  accounts.fill("nina", "nina's password", "operator");
+  accounts.create();
+  EXPECT_EQ(accounts.rows(), 4) << accounts.errorText().toStdString();
+  EXPECT_EQ(accounts.errorText().toStdString(), "");
+  accounts.fill("nina", "", "operator");
+  accounts.toggleDisabled();
+  screenshot(accounts, "archive_accounts.png");
+  accounts.fill("ada", "", "viewer");
+  accounts.changeRole();
+  EXPECT_NE(accounts.errorText().indexOf("cannot demote their own account"), -1) << accounts.errorText().toStdString();
+  accounts.fill("x'); DROP TABLE accounts; --", "short", "viewer");
+  accounts.create();
+  EXPECT_NE(accounts.errorText().indexOf("8 to 1024 characters"), -1) << accounts.errorText().toStdString();
+  EXPECT_EQ(accounts.rows(), 4);
+  {
+    rviz_panel::ArchiveLink other;
+    other.setFolder(dir + "/archive");
+    EXPECT_THROW(other.login("nina", "nina's password"), archive::AccessDenied) << "nina is disabled";
+  }
+
   // A viewer has no audit view.
   ASSERT_EQ(panel.loginArchive("vera", "vera's password").toStdString(), "");
   rviz_panel::AuditDialog refused(panel.archiveLink());

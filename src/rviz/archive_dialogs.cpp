@@ -3,6 +3,7 @@
 
 #include <QCheckBox>
 #include <QColor>
+#include <QComboBox>
 #include <QFileDialog>
 #include <QFormLayout>
 #include <QHBoxLayout>
@@ -11,6 +12,7 @@
 #include <QLineEdit>
 #include <QMessageBox>
 #include <QPushButton>
+#include <QSignalBlocker>
 #include <QTableWidget>
 #include <QVBoxLayout>
 
@@ -115,12 +117,16 @@ RunsDialog::RunsDialog(ArchiveLink& link, QWidget* parent) : QDialog(parent), li
   auto* remove = new QPushButton("Delete (to the trash)");
   remove->setEnabled(link.session() && link.session()->role == archive::Role::Administrator);
   remove->setToolTip("administrators only");
+  auto* empty = new QPushButton("Empty the trash");
+  empty->setEnabled(remove->isEnabled());
+  empty->setToolTip("administrators only: removes the files of the deleted runs and maps");
   auto* close = new QPushButton("Close");
   error_ = errorLabel();
   auto* buttons = new QHBoxLayout;
   buttons->addWidget(trash_);
   buttons->addStretch();
   buttons->addWidget(remove);
+  buttons->addWidget(empty);
   buttons->addWidget(close);
   auto* layout = new QVBoxLayout(this);
   layout->addWidget(table_);
@@ -128,6 +134,7 @@ RunsDialog::RunsDialog(ArchiveLink& link, QWidget* parent) : QDialog(parent), li
   layout->addLayout(buttons);
   connect(trash_, &QCheckBox::toggled, this, &RunsDialog::refresh);
   connect(remove, &QPushButton::clicked, this, &RunsDialog::deleteSelected);
+  connect(empty, &QPushButton::clicked, this, &RunsDialog::emptyTrash);
   connect(close, &QPushButton::clicked, this, &QDialog::accept);
   refresh();
 }
@@ -174,6 +181,132 @@ void RunsDialog::deleteSelected() {
   } catch (const std::exception& e) {
     error_->setText(e.what());
   }
+}
+
+void RunsDialog::emptyTrash() {
+  if (QMessageBox::question(this, "Empty the trash", "Remove the files of every deleted run and map for good?") !=
+      QMessageBox::Yes) {
+    return;
+  }
+  try {
+    const int n = link_.emptyTrash();
+    refresh();
+    error_->setText(QString("%1 items removed from the trash").arg(n));
+  } catch (const std::exception& e) {
+    error_->setText(e.what());
+  }
+}
+
+// ---------------------------------------------------------------------------
+AccountsDialog::AccountsDialog(ArchiveLink& link, QWidget* parent) : QDialog(parent), link_(link) {
+  setWindowTitle("GeoYOLO archive: accounts");
+  resize(640, 380);
+  table_ = table({"id", "account", "role", "state", "failed logins"});
+  name_ = new QLineEdit;
+  name_->setPlaceholderText("account");
+  password_ = new QLineEdit;
+  password_->setEchoMode(QLineEdit::Password);
+  password_->setPlaceholderText("password (create, reset)");
+  role_ = new QComboBox;
+  for (const char* r : {"viewer", "operator", "administrator"}) role_->addItem(r);
+  auto* fields = new QHBoxLayout;
+  fields->addWidget(name_);
+  fields->addWidget(password_);
+  fields->addWidget(role_);
+  auto* create = new QPushButton("Create");
+  auto* toggle = new QPushButton("Disable / enable");
+  auto* reset = new QPushButton("Reset password");
+  auto* role = new QPushButton("Set role");
+  auto* close = new QPushButton("Close");
+  auto* buttons = new QHBoxLayout;
+  for (QPushButton* b : {create, toggle, reset, role}) buttons->addWidget(b);
+  buttons->addStretch();
+  buttons->addWidget(close);
+  error_ = errorLabel();
+  auto* layout = new QVBoxLayout(this);
+  layout->addWidget(table_);
+  layout->addLayout(fields);
+  layout->addWidget(error_);
+  layout->addLayout(buttons);
+  // A click fills the fields; not the table's own current cell (set when it takes the focus).
+  connect(table_, &QTableWidget::cellClicked, this, [this](int row, int) {
+    if (row >= 0 && table_->item(row, 1)) {
+      name_->setText(table_->item(row, 1)->text());
+      role_->setCurrentText(table_->item(row, 2)->text());
+    }
+  });
+  connect(create, &QPushButton::clicked, this, &AccountsDialog::create);
+  connect(toggle, &QPushButton::clicked, this, &AccountsDialog::toggleDisabled);
+  connect(reset, &QPushButton::clicked, this, &AccountsDialog::resetPassword);
+  connect(role, &QPushButton::clicked, this, &AccountsDialog::changeRole);
+  connect(close, &QPushButton::clicked, this, &QDialog::accept);
+  refresh();
+}
+
+int AccountsDialog::rows() const { return table_->rowCount(); }
+QString AccountsDialog::errorText() const { return error_->text(); }
+
+void AccountsDialog::fill(const QString& name, const QString& password, const QString& role) {
+  name_->setText(name);
+  password_->setText(password);
+  role_->setCurrentText(role);
+}
+
+void AccountsDialog::refresh() {
+  const QSignalBlocker quiet(table_);  // refilling the table must not overwrite the fields being edited
+  table_->setRowCount(0);
+  try {
+    const std::vector<archive::AccountInfo> accounts = link_.accounts();
+    table_->setRowCount(static_cast<int>(accounts.size()));
+    for (size_t i = 0; i < accounts.size(); ++i) {
+      const archive::AccountInfo& a = accounts[i];
+      setRow(table_, static_cast<int>(i),
+             {QString::number(a.id), q(a.name), q(archive::roleName(a.role)), a.disabled ? "disabled" : "active",
+              QString::number(a.failed_logins)});
+    }
+    table_->resizeColumnsToContents();
+  } catch (const std::exception& e) {
+    error_->setText(e.what());
+  }
+}
+
+void AccountsDialog::attempt(const std::function<void()>& action) {
+  try {
+    action();
+    error_->clear();
+    refresh();
+  } catch (const std::exception& e) {
+    error_->setText(e.what());
+  }
+  password_->clear();  // the clear password does not outlive the attempt in the widget
+}
+
+void AccountsDialog::create() {
+  attempt([this] {
+    link_.createAccount(name_->text().toStdString(), password_->text().toStdString(),
+                        archive::parseRole(role_->currentText().toStdString()));
+  });
+}
+
+void AccountsDialog::toggleDisabled() {
+  attempt([this] {
+    const std::string name = name_->text().toStdString();
+    bool disabled = false;
+    for (const archive::AccountInfo& a : link_.accounts()) {
+      if (a.name == name) disabled = a.disabled;
+    }
+    link_.setDisabled(name, !disabled);
+  });
+}
+
+void AccountsDialog::resetPassword() {
+  attempt([this] { link_.resetPassword(name_->text().toStdString(), password_->text().toStdString()); });
+}
+
+void AccountsDialog::changeRole() {
+  attempt([this] {
+    link_.setRole(name_->text().toStdString(), archive::parseRole(role_->currentText().toStdString()));
+  });
 }
 
 // ---------------------------------------------------------------------------

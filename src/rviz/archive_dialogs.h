@@ -4,10 +4,12 @@
 #pragma once
 
 #include <QDialog>
+#include <functional>
 
 #include "geoyolo_slam/rviz/archive_link.h"
 
 class QCheckBox;
+class QComboBox;
 class QLabel;
 class QLineEdit;
 class QTableWidget;
@@ -45,6 +47,7 @@ class RunsDialog : public QDialog {
  public Q_SLOTS:
   void refresh();
   void deleteSelected();
+  void emptyTrash();
 
  private:
   ArchiveLink& link_;
@@ -74,6 +77,33 @@ class AuditDialog : public QDialog {
   QTableWidget* table_ = nullptr;
   QLabel* error_ = nullptr;
   std::vector<archive::AuditEntry> shown_;
+};
+
+/// Administrators: the accounts; create one, disable or enable, reset its
+/// password (which unlocks it), change its role. Refusals stay in the dialog.
+class AccountsDialog : public QDialog {
+  Q_OBJECT
+ public:
+  AccountsDialog(ArchiveLink& link, QWidget* parent = nullptr);
+  int rows() const;
+  QString errorText() const;
+  /// For the tests: the fields, then a button.
+  void fill(const QString& name, const QString& password, const QString& role);
+ public Q_SLOTS:
+  void refresh();
+  void create();
+  void toggleDisabled();
+  void resetPassword();
+  void changeRole();
+
+ private:
+  /// Runs `action` and shows its refusal, or refreshes the table.
+  void attempt(const std::function<void()>& action);
+  ArchiveLink& link_;
+  QTableWidget* table_ = nullptr;
+  QLineEdit *name_ = nullptr, *password_ = nullptr;
+  QComboBox* role_ = nullptr;
+  QLabel* error_ = nullptr;
 };
 
 }  // namespace geoyolo::rviz_panel

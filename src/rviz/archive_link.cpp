@@ -97,19 +97,60 @@ void ArchiveLink::measured(double distance_m, const std::string& points) {
                                           map_id_ ? "" : (map_path_.empty() ? "live map" : map_path_));
 }
 
-std::vector<archive::RunRecord> ArchiveLink::runs(bool include_trashed) {
+const archive::Session& ArchiveLink::current() {
   if (!archive_ || !session_) throw archive::AccessDenied("log in to the archive first");
-  return archive_->catalogue().listRuns(*session_, include_trashed);
+  try {
+    *session_ = archive_->accounts().authenticate(session_->token);
+  } catch (const archive::AccessDenied&) {
+    session_.reset();
+    throw;
+  }
+  return *session_;
+}
+
+std::vector<archive::RunRecord> ArchiveLink::runs(bool include_trashed) {
+  const archive::Session& s = current();
+  return archive_->catalogue().listRuns(s, include_trashed);
 }
 
 void ArchiveLink::deleteRun(int64_t id) {
-  if (!archive_ || !session_) throw archive::AccessDenied("log in to the archive first");
-  archive_->catalogue().deleteRun(*session_, id);
+  const archive::Session& s = current();
+  archive_->catalogue().deleteRun(s, id);
+}
+
+int ArchiveLink::emptyTrash() {
+  const archive::Session& s = current();
+  return archive_->catalogue().emptyTrash(s);
 }
 
 std::vector<archive::AuditEntry> ArchiveLink::audit(const archive::AuditFilter& filter) {
-  if (!archive_ || !session_) throw archive::AccessDenied("log in to the archive first");
-  return archive_->auditFor(*session_, filter);
+  const archive::Session& s = current();
+  return archive_->auditFor(s, filter);
+}
+
+std::vector<archive::AccountInfo> ArchiveLink::accounts() {
+  const archive::Session& s = current();
+  return archive_->accounts().list(s);
+}
+
+void ArchiveLink::createAccount(const std::string& name, const std::string& password, archive::Role role) {
+  const archive::Session& s = current();
+  archive_->accounts().createAccount(s, name, password, role);
+}
+
+void ArchiveLink::setDisabled(const std::string& name, bool disabled) {
+  const archive::Session& s = current();
+  archive_->accounts().setDisabled(s, name, disabled);
+}
+
+void ArchiveLink::resetPassword(const std::string& name, const std::string& password) {
+  const archive::Session& s = current();
+  archive_->accounts().resetPassword(s, name, password);
+}
+
+void ArchiveLink::setRole(const std::string& name, archive::Role role) {
+  const archive::Session& s = current();
+  archive_->accounts().setRole(s, name, role);
 }
 
 }  // namespace geoyolo::rviz_panel

@@ -77,10 +77,12 @@ RunPanel::RunPanel(QWidget* parent) : rviz::Panel(parent) {
   who_ = new QLabel;
   runs_ = new QPushButton("Runs...");
   audit_ = new QPushButton("Audit log...");
+  accounts_ = new QPushButton("Accounts...");
   auto* who_row = new QHBoxLayout;
   who_row->addWidget(who_, 1);
   who_row->addWidget(runs_);
   who_row->addWidget(audit_);
+  who_row->addWidget(accounts_);
   form->addRow("Account", who_row);
 
   start_ = new QPushButton("Start");
@@ -142,6 +144,7 @@ RunPanel::RunPanel(QWidget* parent) : rviz::Panel(parent) {
   });
   connect(runs_, &QPushButton::clicked, this, &RunPanel::showRuns);
   connect(audit_, &QPushButton::clicked, this, &RunPanel::showAudit);
+  connect(accounts_, &QPushButton::clicked, this, &RunPanel::showAccounts);
   setArchive(QString::fromLocal8Bit(qgetenv("GEOYOLO_ARCHIVE")));
 
   run_state_sub_ = nh_.subscribe("geoyolo/run_state", 10, &RunPanel::onRunState, this);
@@ -186,6 +189,7 @@ void RunPanel::updateArchiveWidgets() {
   const archive::Session* s = archive_.session();
   runs_->setEnabled(s != nullptr);
   audit_->setEnabled(s && s->role == archive::Role::Administrator);
+  accounts_->setEnabled(s && s->role == archive::Role::Administrator);
 }
 
 QString RunPanel::loginArchive(const QString& name, const QString& password) {
@@ -217,6 +221,12 @@ void RunPanel::showRuns() {
 void RunPanel::showAudit() {
   AuditDialog dialog(archive_, this);
   dialog.exec();
+}
+
+void RunPanel::showAccounts() {
+  AccountsDialog dialog(archive_, this);
+  dialog.exec();
+  updateArchiveWidgets();
 }
 
 bool RunPanel::allowed(archive::Permission p, const std::string& object) {

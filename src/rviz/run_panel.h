@@ -77,6 +77,7 @@ class RunPanel : public rviz::Panel {
   void showLogin();
   void showRuns();
   void showAudit();
+  void showAccounts();
 
  private Q_SLOTS:
   void browseDataset();
@@ -102,7 +103,7 @@ class RunPanel : public rviz::Panel {
   QPushButton *start_ = nullptr, *stop_ = nullptr;
   QProgressBar* progress_ = nullptr;
   QLabel *status_ = nullptr, *tracking_ = nullptr, *pick_ = nullptr, *save_ = nullptr, *who_ = nullptr;
-  QPushButton *login_ = nullptr, *runs_ = nullptr, *audit_ = nullptr;
+  QPushButton *login_ = nullptr, *runs_ = nullptr, *audit_ = nullptr, *accounts_ = nullptr;
   ArchiveLink archive_;
   std::unique_ptr<QProcess> process_, viewer_;
   void stopViewer();

@@ -51,9 +51,20 @@ class ArchiveLink {
 
   std::vector<archive::RunRecord> runs(bool include_trashed);
   void deleteRun(int64_t id);
+  /// Administrators: removes what the trash holds; the number of items.
+  int emptyTrash();
+  /// Administrators: the accounts, and what may be done to them.
+  std::vector<archive::AccountInfo> accounts();
+  void createAccount(const std::string& name, const std::string& password, archive::Role role);
+  void setDisabled(const std::string& name, bool disabled);
+  void resetPassword(const std::string& name, const std::string& password);
+  void setRole(const std::string& name, archive::Role role);
   std::vector<archive::AuditEntry> audit(const archive::AuditFilter& filter);
 
  private:
+  /// The current session, checked again (throws AccessDenied when there is none or it ended).
+  const archive::Session& current();
+
   std::string folder_;
   std::unique_ptr<archive::Archive> archive_;
   std::optional<archive::Session> session_;

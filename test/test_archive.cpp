@@ -266,6 +266,20 @@ TEST_P(ArchiveTest, SqlMetacharactersAndAMegabyteNameAreDataNotCommands) {
   EXPECT_EQ(r.start.output_dir, out);
   EXPECT_EQ(r.start.comment, nasty[3]);
   EXPECT_FALSE(r.ate_m.has_value());
+  // A map and a measurement with the same texts in their path, comment and points.
+  const std::string map_path = out + "/cloud'; DELETE FROM maps; --.ply";
+  geoyolo::test::writeText(map_path, "ply");
+  const int64_t map = a().catalogue().registerMap(op_, map_path, run, "import", nasty[4]);
+  a().catalogue().recordMeasurement(viewer_, map, nasty[2], 1.5, nasty[0], nasty[1]);
+  const std::vector<ga::MapRecord> maps = a().catalogue().listMaps(viewer_, false);
+  ASSERT_EQ(maps.size(), 1u);
+  EXPECT_EQ(maps[0].path, map_path);
+  EXPECT_EQ(maps[0].comment, nasty[4]);
+  const std::vector<ga::Row> m = a().database().query("SELECT kind, points, comment FROM measurements");
+  ASSERT_EQ(m.size(), 1u);
+  EXPECT_EQ(m[0].text(0), nasty[2]);
+  EXPECT_EQ(m[0].text(1), nasty[0]);
+  EXPECT_EQ(m[0].text(2), nasty[1]);
   EXPECT_EQ(count("accounts"), 3u + nasty.size());
   EXPECT_EQ(count("runs"), 1u);
   ga::AuditFilter f;

@@ -480,6 +480,9 @@ TEST(ArchiveTool, AccountsRunsAndTheAuditFromTheCommandLine) {
   r = tool(dir + " run-start --dataset crowd --config bonn.yaml --mode lockstep --out " + dir + "/out1" + as_ada);
   ASSERT_EQ(r.rc, 0) << r.out;
   EXPECT_EQ(r.out, "1\n");
+  r = tool(dir + " run-end 1 --status completed --ate 0.01x" + as_ada);
+  EXPECT_EQ(r.rc, 2) << r.out;
+  EXPECT_NE(r.out.find("--ate must be a finite number, not '0.01x'"), std::string::npos) << r.out;
   ASSERT_EQ(tool(dir + " run-end 1 --status completed --ate 0.0152" + as_ada).rc, 0);
   r = tool(dir + " show 1" + as_ada);
   EXPECT_NE(r.out.find("ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"), std::string::npos) << r.out;

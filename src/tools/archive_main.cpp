@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -136,6 +137,16 @@ int64_t number(const std::string& s, const char* what) {
   throw Usage(std::string(what) + " must be a number, not '" + s.substr(0, 40) + "'");
 }
 
+double real(const std::string& s, const char* what) {
+  try {
+    size_t used = 0;
+    const double v = std::stod(s, &used);
+    if (used == s.size() && std::isfinite(v)) return v;
+  } catch (const std::exception&) {
+  }
+  throw Usage(std::string(what) + " must be a finite number, not '" + s.substr(0, 40) + "'");
+}
+
 const std::string& arg(const Options& o, size_t i, const char* what) {
   if (o.positional.size() <= i) throw Usage(o.command + " needs " + what);
   return o.positional[i];
@@ -223,7 +234,7 @@ int runCommand(ga::Archive& a, const Options& o) {
                                   o.get("--out"), o.get("--comment")})));
   } else if (c == "run-end") {
     std::optional<double> ate;
-    if (!o.get("--ate").empty()) ate = std::stod(o.get("--ate"));
+    if (!o.get("--ate").empty()) ate = real(o.get("--ate"), "--ate");
     cat.finishRun(s, number(arg(o, 0, "a run id"), "the run id"), o.get("--status", "completed"), ate);
   } else if (c == "list") {
     for (const ga::RunRecord& r : cat.listRuns(s, o.all)) printRun(r);
@@ -257,7 +268,7 @@ int runCommand(ga::Archive& a, const Options& o) {
   } else if (c == "measure") {
     std::printf("%lld\n", static_cast<long long>(cat.recordMeasurement(
                               s, number(arg(o, 0, "a map id"), "the map id"), o.get("--kind", "distance"),
-                              std::stod(o.get("--value", "0")), o.get("--points"), o.get("--comment"))));
+                              real(o.get("--value", "0"), "--value"), o.get("--points"), o.get("--comment"))));
   } else if (c == "audit") {
     ga::AuditFilter f;
     if (!o.get("--since").empty()) f.since_ms = ga::parseUtc(o.get("--since"));

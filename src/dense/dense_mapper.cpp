@@ -19,6 +19,7 @@
 
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/io/atomic_file.h"
+#include "geoyolo_slam/io/cloud_stream.h"
 
 namespace geoyolo::dense {
 
@@ -438,37 +439,23 @@ RestoredImage DenseMapper::lastRestored() const {
 }
 
 void saveCloud(const Cloud& cloud, const std::string& path) {
-  const std::string ext = fs::path(path).extension().string();
-  if (ext != ".ply" && ext != ".pcd") throw Error("cannot write " + path + ": the extension must be .ply or .pcd");
+  // The block-wise writer of io (PCL's layout, fsync then rename; an empty
+  // map is a valid file too, which PCL refuses to write).
   const fs::path parent = fs::path(path).parent_path();
   if (!parent.empty()) io::ensureDirectory(parent.string());
-  const std::string tmp = tempSibling(path);
-  int rc = 0;
-  if (cloud.empty()) {
-    // PCL refuses to write empty clouds; an empty map is still a valid file.
-    std::string text;
-    if (ext == ".ply") {
-      text = "ply\nformat binary_little_endian 1.0\nelement vertex 0\nproperty float x\nproperty float y\n"
-             "property float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n";
-    } else {
-      text = "# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z rgb\nSIZE 4 4 4 4\n"
-             "TYPE F F F U\nCOUNT 1 1 1 1\nWIDTH 0\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 0\nDATA binary\n";
+  io::CloudWriter writer(path, cloud.size());
+  std::vector<io::CloudPoint> block;
+  constexpr size_t kBlock = 1 << 16;
+  for (size_t first = 0; first < cloud.size(); first += kBlock) {
+    const size_t n = std::min(kBlock, cloud.size() - first);
+    block.resize(n);
+    for (size_t i = 0; i < n; ++i) {
+      const pcl::PointXYZRGB& p = cloud.points[first + i];
+      block[i] = {p.x, p.y, p.z, p.r, p.g, p.b};
     }
-    io::writeFileAtomically(path, text);
-    return;
+    writer.write(block.data(), n);
   }
-  if (ext == ".ply") {
-    pcl::PLYWriter writer;  // without PCL's camera element, which other readers warn about
-    rc = writer.write(tmp, cloud, true, false);
-  } else {
-    rc = pcl::io::savePCDFileBinary(tmp, cloud);
-  }
-  if (rc != 0) {
-    std::error_code ec;
-    fs::remove(tmp, ec);
-    throw Error("cannot write " + path);
-  }
-  commit(tmp, path);
+  writer.finish();
 }
 
 namespace {

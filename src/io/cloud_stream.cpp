@@ -203,12 +203,13 @@ double CloudReader::value(const char* at, const Field& f) {
 }
 
 bool CloudReader::readAsciiPoint(CloudPoint& p) {
-  std::string line;
+  std::string& line = ascii_line_;
   do {
     if (!std::getline(in_, line)) return false;
   } while (line.find_first_not_of(" \t\r") == std::string::npos);
   const char* c = line.c_str();
-  std::vector<double> v;
+  std::vector<double>& v = ascii_values_;  // one buffer for every line
+  v.clear();
   uint32_t packed = 0;
   for (size_t i = 0; i < fields_.size(); ++i) {
     for (int k = 0; k < fields_[i].count; ++k) {

@@ -47,19 +47,21 @@ void MappingServer::startLoopDetection() {
   }
   mapper_->setKeyFrameDone([this](const map::KeyFramePtr& kf) {
     if (!loop_detector_) return;
+    bool corrected = false;  // this keyframe's loop, not an earlier one whose update is still due
     {
       std::lock_guard<std::mutex> lock(map_->mutex());
       auto loop = loop_detector_->process(kf, *map_);
       if (!loop) return;
       if (loop_params_.correct) {
         corrections_.push_back(correctLoop(*loop, *map_, cam_, scales_, loop_edges_, timing_, &erased_));
-        whole_map_update_ = corrections_.back().applied;
+        corrected = corrections_.back().applied;
+        whole_map_update_ = whole_map_update_ || corrected;
       }
       loops_.push_back(std::move(*loop));
     }
     // The update that answers this keyframe carries the whole map: the
     // global BA's poses and points too.
-    if (whole_map_update_ && loop_params_.global_ba) {
+    if (corrected && loop_params_.global_ba) {
       corrections_.back().global_ba_iterations =
           globalBundleAdjustmentAfterLoop(*map_, cam_, scales_, params_.ba, loop_params_.global_ba_max_keyframes, timing_);
     }

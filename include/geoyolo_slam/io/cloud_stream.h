@@ -61,6 +61,8 @@ class CloudReader {
   int ix_ = -1, iy_ = -1, iz_ = -1, ir_ = -1, ig_ = -1, ib_ = -1, irgb_ = -1;
   uint64_t points_ = 0, done_ = 0, file_bytes_ = 0, data_start_ = 0;
   std::vector<char> block_;
+  std::string ascii_line_;
+  std::vector<double> ascii_values_;
 };
 
 /// Writes a binary PLY (x y z float, red green blue uchar, as PCL writes

@@ -41,8 +41,10 @@ place:
 loop:
   enabled: true            # loop detection after local mapping (needs place.vocabulary); docs/loop_closing.md
   correct: true            # correct the map at each loop (essential graph; false: only report them)
-  global_ba: true          # then a global BA of the whole map, in local mapping's thread (docs/loop_closing.md)
+  global_ba: true          # then a global BA of the whole map (docs/loop_closing.md)
   global_ba_max_keyframes: 150  #   not on a larger map (0: no bound)
+  global_ba_factors: true  #   with the back-end factors of local BA (backend.*; docs/backend.md)
+  global_ba_thread: true   #   in its own thread in the live modes (lockstep: local mapping's thread)
   consistency: 3           # keyframes in a row whose candidate groups agree before one is verified
   min_keyframes_between: 10
   min_matches: 20          # descriptor matches with the candidate's points, before SE(3) RANSAC
@@ -69,6 +71,8 @@ backend:                       # factors of local BA beyond reprojection (DESIGN
   epipolar: true               # e_d: Sampson distance of keyframe matches that gave no point (no depth,
                                #   no parallax)
   max_epipolar_factors: 300    #   per local BA (1000: the same ATE on the cut-depth sequences, 1.1-1.6x the time)
+  time_reprojection_only: false  # benchmark: also solve each window without the factors, unwritten, and time
+                               #   both (timing.csv mapping.local_ba_paired_*; bench backend --paired)
 dynamics:
   mode: full                   # off | semantic | geometry | full
   epipolar_thresh_sigma: 3.0   # epipolar distance / keypoint level sigma

@@ -3,9 +3,11 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <mutex>
 #include <random>
 
 #include "geoyolo_slam/io/camera_config.h"
@@ -341,6 +343,59 @@ TEST(GlobalBundleAdjustment, AdjustsEveryKeyFrameButTheFirst) {
   EXPECT_TRUE(p.kfs[0]->pose().isApprox(p.truth[0], 1e-12));
 }
 
+// Beside local mapping (mapping::GlobalBaThread) keyframes and points are
+// made while the global BA solves: the keyframe keeps its pose relative to
+// its spanning-tree parent, the point its position in its reference
+// keyframe, as ORB-SLAM's merge after a global BA.
+TEST(GlobalBundleAdjustment, KeyFramesAndPointsMadeWhileItSolvesFollowTheCorrection) {
+  PerturbedProblem p;
+  map::KeyFramePtr late;
+  map::MapPointPtr late_point;
+  Eigen::Isometry3d late_to_parent = Eigen::Isometry3d::Identity();
+  Eigen::Isometry3d parent_before = Eigen::Isometry3d::Identity();
+  const Eigen::Vector3d in_late(0.2, -0.1, 2.5);
+  auto meanwhile = [&] {
+    std::lock_guard<std::mutex> lock(p.m.mutex());
+    const map::KeyFramePtr& last = p.kfs.back();
+    late = std::make_shared<map::KeyFrame>(p.m.newKeyFrameId(), 99, 99.0, last->features(), last->mapPoints(),
+                                           pose(0.01, -0.02, 0.01, 0.05, 0.0, 0.02) * last->pose());
+    p.m.addKeyFrame(late);
+    // Its parent the newest keyframe (the first, which sees every point,
+    // would be chosen by covisibility, and it is fixed).
+    late->restoreGraph({{last.get(), 100}}, last.get(), false, Eigen::Isometry3d::Identity());
+    ASSERT_EQ(late->parent(), last.get());
+    parent_before = late->parent()->pose();
+    late_to_parent = late->pose() * parent_before.inverse();
+    late_point = std::make_shared<map::MapPoint>(1000, late->pose().inverse() * in_late, late.get());
+    late_point->addObservation(late.get(), 0);
+    p.m.addMapPoint(late_point);
+  };
+  const auto stats = optimization::globalBundleAdjustment(p.m, p.cam, p.scales, {}, nullptr, meanwhile);
+  ASSERT_TRUE(late);
+  EXPECT_EQ(stats.keyframes, 3) << "the late keyframe was not in the problem";
+  EXPECT_EQ(stats.keyframes_followed, 1);
+  EXPECT_EQ(stats.points_followed, 1);
+  EXPECT_LT(p.poseError(), 0.003);
+  EXPECT_GT((late->parent()->pose().translation() - parent_before.translation()).norm(), 1e-3)
+      << "its parent was moved by the BA";
+  EXPECT_TRUE((late->pose() * late->parent()->pose().inverse()).isApprox(late_to_parent, 1e-9));
+  EXPECT_LT((late->pose() * late_point->position() - in_late).norm(), 1e-9);
+}
+
+// A loop corrected while it solves aborts it: nothing is written back.
+TEST(GlobalBundleAdjustment, AnAbortedOneWritesNothing) {
+  PerturbedProblem p;
+  std::vector<Eigen::Isometry3d> before;
+  for (const auto& kf : p.kfs) before.push_back(kf->pose());
+  const Eigen::Vector3d point_before = (*p.m.mapPoints().begin())->position();
+  std::atomic<bool> abort{false};
+  const auto stats =
+      optimization::globalBundleAdjustment(p.m, p.cam, p.scales, {}, &abort, [&] { abort = true; });
+  EXPECT_TRUE(stats.aborted);
+  for (size_t k = 0; k < p.kfs.size(); ++k) EXPECT_TRUE(p.kfs[k]->pose().isApprox(before[k], 0.0)) << k;
+  EXPECT_EQ((*p.m.mapPoints().begin())->position(), point_before);
+}
+
 // The function tolerance of the config (mapping.ba_function_tolerance)
 // stops each round once an iteration gains little: fewer iterations than
 // Ceres' own 1e-6, the same poses within a fraction of the error left.
@@ -501,7 +556,8 @@ TEST(BackendFactors, TheEpipolarFactorAloneRecoversARotationWithoutDepth) {
 TEST(BackendFactors, RigidSegmentsHoldAStaticObjectTogether) {
   // A chair 3.6-4.2 m away, beyond close_depth: reprojection takes its
   // features as monocular and, over a 4 cm baseline, hardly fixes how far
-  // along their rays its points lie. They start pulled apart along the rays;
+  // along their rays its points lie. They start pulled apart along the rays
+  // by the depth noise;
   // the rigid-segment factors bring the depths back in (with their noise)
   // and the pairs return to their measured length. When the newest keyframe
   // judges the chair moving, no factor is made.
@@ -510,7 +566,10 @@ TEST(BackendFactors, RigidSegmentsHoldAStaticObjectTogether) {
   const std::vector<Eigen::Isometry3d> truth = {pose(0, 0, 0, 0, 0, 0), pose(0, -0.01, 0, 0.015, 0, 0),
                                                 pose(0, -0.02, 0.005, 0.03, 0.005, 0),
                                                 pose(0.005, -0.025, 0.005, 0.04, 0.005, 0.01)};
-  auto run = [&](bool segments, bool moving_at_end, double* mean_error, optimization::LocalBaStats* out) {
+  // outline: the first chair point is a corner on the chair's outline, its
+  // depth in every keyframe that of the wall 1.2 m behind.
+  auto run = [&](bool segments, bool moving_at_end, double* mean_error, optimization::LocalBaStats* out,
+                 bool outline = false) {
     std::mt19937 rng(3);
     std::uniform_real_distribution<double> ux(40, 600), uy(40, 440), uz(1.2, 2.5), chair_u(250, 390),
         chair_v(180, 300), chair_z(3.6, 4.2);
@@ -534,7 +593,7 @@ TEST(BackendFactors, RigidSegmentsHoldAStaticObjectTogether) {
         cv::KeyPoint kp(static_cast<float>(uv.x() + g(rng)), static_cast<float>(uv.y() + g(rng)), 31, 0, 1, 0);
         f.keypoints.push_back(kp);
         f.points.push_back(kp.pt);
-        const double z = pc.z() + camera::depthSigma(pc.z()) * unit(rng);
+        const double z = pc.z() + camera::depthSigma(pc.z()) * unit(rng) + (outline && i == 150 ? 1.2 : 0.0);
         f.depth.push_back(static_cast<float>(z));
         // The chair is beyond close_depth: a monocular observation with a depth.
         f.u_right.push_back(on_chair[i] ? -1.0f : static_cast<float>(kp.pt.x - cam.bf() / z));
@@ -553,10 +612,12 @@ TEST(BackendFactors, RigidSegmentsHoldAStaticObjectTogether) {
       m.addKeyFrame(kf);
       kfs.push_back(kf);
     }
-    // Chair points pulled apart along the first camera's rays, alternately
-    // 0.25 m nearer and farther.
+    // Chair points pulled apart along the first camera's rays by noise,
+    // alternately 2.5 sigma(z) nearer and farther (6-8 cm): within what a
+    // segment's depths may correct (kChi2DepthAgreement).
     for (size_t i = 0; i < mps.size(); ++i) {
-      if (on_chair[i]) mps[i]->setPosition(world[i] * (1.0 + ((i % 2) ? 0.25 : -0.25) / world[i].norm()));
+      const double shift = 1.5 * camera::depthSigma(world[i].z());
+      if (on_chair[i]) mps[i]->setPosition(world[i] * (1.0 + ((i % 2) ? shift : -shift) / world[i].norm()));
       m.addMapPoint(mps[i]);
     }
     for (auto& kf : kfs) kf->updateConnections();
@@ -590,5 +651,18 @@ TEST(BackendFactors, RigidSegmentsHoldAStaticObjectTogether) {
   EXPECT_GT(off, 0.1) << "monocular reprojection alone leaves the chair pulled apart";
   EXPECT_LT(on, 0.5 * off) << "segments hold it together: off " << off << " m, on " << on << " m";
   EXPECT_EQ(s_on.rigid_outliers, 0);
-  EXPECT_LT(on, 0.02);  // measured: off 0.106 m, on 0.0059 m
+  EXPECT_LT(on, 0.02);
+
+  // The outline corner's depth is 30 % behind its map point: its segments
+  // are not made (they would pull the chair towards the wall until the
+  // outlier rule dropped them), the others still hold the chair.
+  double outlined = 0;
+  optimization::LocalBaStats s_outline;
+  run(true, false, &outlined, &s_outline, true);
+  EXPECT_LT(s_outline.rigid_factors, s_on.rigid_factors);
+  EXPECT_GE(s_outline.rigid_factors, 9);
+  EXPECT_EQ(s_outline.rigid_outliers, 0);
+  EXPECT_LT(outlined, 0.5 * off) << "outline: " << outlined << " m";
+  std::printf("chair pairs' length error: off %.4f m, on %.4f m (%d segments), outline corner %.4f m (%d segments)\n",
+              off, on, s_on.rigid_factors, outlined, s_outline.rigid_factors);
 }

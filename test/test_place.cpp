@@ -671,6 +671,7 @@ TEST(LoopCorrection, ClosingTheTurnLowersTheTrajectoryError) {
   // carries the correction to tracking's; the replicas stay equal.
   system::SlamConfig config = loopConfig(built);
   config.loop.global_ba = true;  // its poses and points go out in the loop's whole-map update too
+  config.loop.global_ba_thread = false;  // lockstep: in local mapping's thread, before the answer
   system::SlamSystem split(config, system::MappingMode::kRemote);
   mapping::MappingServer server(split.camera(), config.orb, config.mapping);
   server.enableLoopDetection(std::make_shared<const place::Vocabulary>(place::Vocabulary::load(built)), config.loop);

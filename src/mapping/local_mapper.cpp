@@ -140,6 +140,14 @@ void LocalMapper::processKeyFrame(const map::KeyFramePtr& kf) {
     const auto stats = optimization::localBundleAdjustment(kf, map_, cam_, scales_, params_.ba);
     // A row of timing.csv: count = solves, values = iterations per solve.
     if (timing_) timing_->add("mapping.local_ba_iterations", static_cast<double>(stats.iterations));
+    if (timing_ && stats.reprojection_only_ms >= 0) {
+      // backend.time_reprojection_only: the factors' cost on identical windows.
+      timing_->add("mapping.local_ba_paired_with_factors", stats.with_factors_ms);
+      timing_->add("mapping.local_ba_paired_reprojection_only", stats.reprojection_only_ms);
+      if (stats.reprojection_only_ms > 0) {
+        timing_->add("mapping.local_ba_paired_ratio", stats.with_factors_ms / stats.reprojection_only_ms);
+      }
+    }
     BackendTotals& b = backend_totals_;
     ++b.solves;
     b.rigid += static_cast<uint64_t>(stats.rigid_factors);

@@ -236,7 +236,8 @@ LoopCorrectionStats correctLoop(const LoopEvent& loop, map::Map& map, const came
 
 int globalBundleAdjustmentAfterLoop(map::Map& map, const camera::PinholeCamera& cam,
                                     const features::ScaleInfo& scales, const optimization::LocalBaParams& params,
-                                    int max_keyframes, TimingLog* timing) {
+                                    int max_keyframes, bool with_factors, TimingLog* timing,
+                                    const std::atomic<bool>* abort) {
   size_t active = 0;
   {
     std::lock_guard<std::mutex> lock(map.mutex());
@@ -247,13 +248,56 @@ int globalBundleAdjustmentAfterLoop(map::Map& map, const camera::PinholeCamera& 
                  active, max_keyframes);
     return -1;
   }
+  optimization::LocalBaParams p = params;
+  p.time_reprojection_only = false;
+  if (!with_factors) p.rigid_segments = p.epipolar = false;
   ScopedTimer t(timing, "loop.global_ba");
-  const optimization::LocalBaStats stats = optimization::globalBundleAdjustment(map, cam, scales, params);
+  const optimization::LocalBaStats stats = optimization::globalBundleAdjustment(map, cam, scales, p, abort);
+  if (stats.aborted) return 0;
+  if (timing) {
+    timing->add("loop.global_ba_rigid_factors", stats.rigid_factors);
+    timing->add("loop.global_ba_epipolar_factors", stats.epipolar_factors);
+  }
   if (stats.rejected) {
     std::fprintf(stderr, "geoyolo: the global BA after a loop diverged (non-finite): its result was dropped\n");
     return 0;
   }
+  if (timing && (stats.keyframes_followed > 0 || stats.points_followed > 0)) {
+    timing->add("loop.global_ba_keyframes_followed", stats.keyframes_followed);
+    timing->add("loop.global_ba_points_followed", stats.points_followed);
+  }
   return stats.iterations;
+}
+
+GlobalBaThread::GlobalBaThread(map::Map& map, const camera::PinholeCamera& cam, const features::ScaleInfo& scales,
+                               TimingLog* timing)
+    : map_(map), cam_(cam), scales_(scales), timing_(timing) {}
+
+GlobalBaThread::~GlobalBaThread() { stop(); }
+
+void GlobalBaThread::start(const optimization::LocalBaParams& params, int max_keyframes, bool with_factors,
+                           Done done) {
+  stop();
+  abort_ = false;
+  running_ = true;
+  thread_ = std::thread([this, params, max_keyframes, with_factors, done = std::move(done)] {
+    const int iterations =
+        globalBundleAdjustmentAfterLoop(map_, cam_, scales_, params, max_keyframes, with_factors, timing_, &abort_);
+    if (abort_.load()) {
+      if (timing_) timing_->add("loop.global_ba_aborted", 1.0);
+    }
+    if (done) done(abort_.load() ? 0 : iterations);
+    running_ = false;
+  });
+}
+
+void GlobalBaThread::stop() {
+  abort_ = true;
+  if (thread_.joinable()) thread_.join();
+}
+
+void GlobalBaThread::wait() {
+  if (thread_.joinable()) thread_.join();
 }
 
 }  // namespace geoyolo::mapping

@@ -16,6 +16,7 @@ MappingServer::MappingServer(const camera::PinholeCamera& cam, const features::O
 }
 
 void MappingServer::reset() {
+  global_ba_.reset();  // aborted: it works on the map about to go
   mapper_.reset();
   map_ = std::make_unique<map::Map>();
   map_->setMapPointIds(2, 2);
@@ -41,6 +42,10 @@ void MappingServer::startLoopDetection() {
   loop_detector_.reset();
   if (!vocabulary_ || vocabulary_->empty() || !loop_params_.enabled || !mapper_) return;
   loop_detector_ = std::make_unique<LoopDetector>(vocabulary_, cam_, scales_, loop_params_, timing_);
+  global_ba_.reset();
+  if (loop_params_.correct && loop_params_.global_ba && loop_params_.global_ba_thread) {
+    global_ba_ = std::make_unique<GlobalBaThread>(*map_, cam_, scales_, timing_);
+  }
   {
     std::lock_guard<std::mutex> lock(map_->mutex());
     for (const map::KeyFramePtr& kf : map_->keyframes()) loop_detector_->add(*kf);  // a loaded snapshot's
@@ -53,6 +58,7 @@ void MappingServer::startLoopDetection() {
       auto loop = loop_detector_->process(kf, *map_);
       if (!loop) return;
       if (loop_params_.correct) {
+        if (global_ba_) global_ba_->requestAbort();  // its result predates this correction
         corrections_.push_back(correctLoop(*loop, *map_, cam_, scales_, loop_edges_, timing_, &erased_));
         corrected = corrections_.back().applied;
         whole_map_update_ = whole_map_update_ || corrected;
@@ -61,9 +67,23 @@ void MappingServer::startLoopDetection() {
     }
     // The update that answers this keyframe carries the whole map: the
     // global BA's poses and points too.
-    if (corrected && loop_params_.global_ba) {
+    if (corrected && global_ba_) {
+      // Beside local mapping; the update after it ends carries the whole map.
+      size_t index = 0;
+      {
+        std::lock_guard<std::mutex> lock(map_->mutex());
+        index = corrections_.size() - 1;
+      }
+      global_ba_->start(params_.ba, loop_params_.global_ba_max_keyframes, loop_params_.global_ba_factors,
+                        [this, index](int iterations) {
+                          std::lock_guard<std::mutex> lock(map_->mutex());
+                          corrections_[index].global_ba_iterations = iterations;
+                          whole_map_update_ = true;
+                        });
+    } else if (corrected && loop_params_.global_ba) {
       corrections_.back().global_ba_iterations =
-          globalBundleAdjustmentAfterLoop(*map_, cam_, scales_, params_.ba, loop_params_.global_ba_max_keyframes, timing_);
+          globalBundleAdjustmentAfterLoop(*map_, cam_, scales_, params_.ba, loop_params_.global_ba_max_keyframes,
+                                          loop_params_.global_ba_factors, timing_);
     }
   });
 }

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <array>
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <map>
@@ -26,6 +27,8 @@ constexpr double kChi2Stereo = 7.815;
 constexpr double kChi2Mono = 5.991;
 constexpr double kChi2Segment = 12.592;  // 6 dof, 95 %
 constexpr double kChi2Epipolar = 3.841;  // 1 dof
+constexpr double kChi2SegmentAgreement = 16.27;  // 3 dof, 99.9 %
+constexpr double kChi2DepthAgreement = 10.83;    // 1 dof, 99.9 %
 constexpr size_t kMaxDenseSchurPoses = 60;
 constexpr size_t kMaxLinkedFixedKeyFrames = 10;
 
@@ -141,11 +144,22 @@ void gatherSegments(const std::vector<map::KeyFrame*>& keyframes,
   }
   std::unordered_map<const map::MapPoint*, size_t> point_slot;
   for (size_t p = 0; p < points.size(); ++p) point_slot[points[p].get()] = p;
-  // A feature's camera-frame point and its noise, when it has a depth.
-  auto measured = [&](const map::KeyFrame& k, size_t idx, Eigen::Vector3d& pc, double& sigma2) {
+  // A feature's camera-frame point and its noise, when it has a depth that
+  // agrees with its map point's within the depth noise (kChi2DepthAgreement
+  // in sigma(z)). A corner on an object's outline takes the depth of what
+  // lies behind it: the map point, matched from several keyframes, is on
+  // the object, the depth 25-35 % farther, and such a segment only slows
+  // the solve until the outlier rule drops it (walking_xyz: 8 iterations a
+  // BA instead of 5). A segment's depths then refine points within their
+  // noise, and the rotation; a point off by more is left to reprojection.
+  auto measured = [&](const map::KeyFrame& k, size_t idx, const map::MapPoint& mp, Eigen::Vector3d& pc,
+                      double& sigma2) {
     const auto& f = k.features();
     if (!f.hasDepth(idx) || (!f.excluded.empty() && f.excluded[idx])) return false;
     const double z = f.depth[idx];
+    const double z_map = (k.pose() * mp.position()).z();
+    const double sz = camera::depthSigma(z);
+    if ((z - z_map) * (z - z_map) > kChi2DepthAgreement * sz * sz) return false;
     pc = cam.backProject(f.points[idx].x, f.points[idx].y, z);
     const double lateral = z * std::sqrt(scales.sigma2[static_cast<size_t>(f.keypoints[idx].octave)]) / cam.fx();
     sigma2 = camera::depthSigma(z) * camera::depthSigma(z) + 2 * lateral * lateral;
@@ -179,7 +193,7 @@ void gatherSegments(const std::vector<map::KeyFrame*>& keyframes,
         const auto& fb = b.kf->features();
         if (fb.instance.empty() || fb.instance[ob->second] != b.label) continue;
         Shared sh{ps->second, {}, {}, 0, 0};
-        if (!measured(*a.kf, i, sh.pa, sh.sa2) || !measured(*b.kf, ob->second, sh.pb, sh.sb2)) continue;
+        if (!measured(*a.kf, i, *mp, sh.pa, sh.sa2) || !measured(*b.kf, ob->second, *mp, sh.pb, sh.sb2)) continue;
         shared.push_back(sh);
       }
       if (shared.size() < 2) continue;
@@ -208,6 +222,14 @@ void gatherSegments(const std::vector<map::KeyFrame*>& keyframes,
         if (out.size() >= static_cast<size_t>(params.max_rigid_factors)) return;
         const Shared& leaf = shared[picks == 1 ? 0 : k * (shared.size() - 1) / (picks - 1)];
         if ((leaf.pa - centre.pa).norm() < params.rigid_min_separation_m) continue;
+        // The two keyframes must measure one segment: in the world frame
+        // (their current poses) the vectors agree within their noise, or a
+        // point is matched to another one in one of them. Such a factor
+        // only slows the solve until the outlier rule drops it.
+        const double s2 = leaf.sa2 + centre.sa2 + leaf.sb2 + centre.sb2;
+        const Eigen::Vector3d wa = pair.a->pose().linear().transpose() * (leaf.pa - centre.pa);
+        const Eigen::Vector3d wb = pair.b->pose().linear().transpose() * (leaf.pb - centre.pb);
+        if ((wa - wb).squaredNorm() / s2 > kChi2SegmentAgreement) continue;
         BaSegment sg;
         sg.kf_slot[0] = slot.at(pair.a);
         sg.kf_slot[1] = slot.at(pair.b);
@@ -274,7 +296,55 @@ struct BaProblem {
   std::vector<BaSegment> segments;
   std::vector<char> centre_point;  // segment centres: not eliminated
   std::vector<BaEpipolar> epipolar;
+  // A global BA that may run beside local mapping: the map's newest
+  // keyframe and its points when gathered, so that what is made while it
+  // solves follows the correction (follow_new).
+  bool follow_new = false;
+  uint64_t newest_keyframe = 0;
+  std::unordered_set<uint64_t> gathered_points;
+  const std::atomic<bool>* abort = nullptr;
 };
+
+// Stops a solve once `abort` is set.
+class AbortCallback final : public ceres::IterationCallback {
+ public:
+  explicit AbortCallback(const std::atomic<bool>* abort) : abort_(abort) {}
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary&) override {
+    return abort_ && abort_->load() ? ceres::SOLVER_ABORT : ceres::SOLVER_CONTINUE;
+  }
+
+ private:
+  const std::atomic<bool>* abort_;
+};
+
+// Keyframes made after the gathering take their spanning-tree parent's
+// correction (the nearest ancestor with one), points made after it their
+// reference keyframe's. `moved`: keyframe -> (pose before, after).
+void followCorrection(const BaProblem& b, map::Map& map, const features::ScaleInfo& scales,
+                      std::unordered_map<const map::KeyFrame*, std::pair<Eigen::Isometry3d, Eigen::Isometry3d>>& moved,
+                      LocalBaStats& stats) {
+  for (const map::KeyFramePtr& k : map.keyframes()) {  // creation order: parents first
+    if (k->id() <= b.newest_keyframe || moved.count(k.get())) continue;
+    const map::KeyFrame* a = k->parent();
+    while (a && !moved.count(a)) a = a->parent();
+    if (!a) continue;
+    const auto& [a_before, a_after] = moved.at(a);
+    const Eigen::Isometry3d before = k->pose();
+    const Eigen::Isometry3d after = before * a_before.inverse() * a_after;
+    k->setPose(after);
+    moved[k.get()] = {before, after};
+    ++stats.keyframes_followed;
+  }
+  for (const map::MapPointPtr& mp : map.mapPoints()) {
+    if (mp->isBad() || b.gathered_points.count(mp->id())) continue;
+    const auto it = moved.find(mp->referenceKeyFrame());
+    if (it == moved.end()) continue;
+    const auto& [before, after] = it->second;
+    mp->setPosition(after.inverse() * (before * mp->position()));
+    mp->updateNormalAndDepth(scales);
+    ++stats.points_followed;
+  }
+}
 
 // The points' parameters and every observation of them by a keyframe of the
 // problem (`slot`: keyframe -> index).
@@ -298,22 +368,26 @@ void gatherObservations(BaProblem& b, const std::unordered_map<map::KeyFrame*, s
   }
 }
 
+// Solves b; writes the result back into the map unless `write_back` is
+// false. `solve_ms`, when given, receives the time up to the write-back.
 LocalBaStats solveAndWriteBack(BaProblem& b, map::Map& map, const camera::PinholeCamera& cam,
-                               const features::ScaleInfo& scales, const LocalBaParams& params, LocalBaStats stats);
+                               const features::ScaleInfo& scales, const LocalBaParams& params, LocalBaStats stats,
+                               bool write_back = true, double* solve_ms = nullptr);
 
-}  // namespace
+double msSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
 
-LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, const camera::PinholeCamera& cam,
-                                   const features::ScaleInfo& scales, const LocalBaParams& params) {
-  LocalBaStats stats;
-  BaProblem b;  // local keyframes first, then fixed
+// kf's window into b (local keyframes first, then fixed), under the map's
+// lock; `tag` marks the keyframes and points taken (unique per gathering).
+void gatherLocalWindow(const map::KeyFramePtr& kf, map::Map& map, const camera::PinholeCamera& cam,
+                       const features::ScaleInfo& scales, const LocalBaParams& params, uint64_t tag, BaProblem& b,
+                       LocalBaStats& stats) {
   auto& keyframes = b.keyframes;
   auto& fixed = b.fixed;
   auto& points = b.points;
   auto& pose_params = b.pose_params;
   {
-    std::lock_guard<std::mutex> lock(map.mutex());
-    const uint64_t tag = kf->id();
     std::unordered_map<map::KeyFrame*, size_t> slot;
     auto addKeyFrame = [&](map::KeyFrame* k, bool is_fixed) {
       slot[k] = keyframes.size();
@@ -380,15 +454,63 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
     if (params.rigid_segments) gatherSegments(keyframes, slot, points, cam, scales, params, b.segments, b.centre_point);
     if (params.epipolar) gatherEpipolar(keyframes, n_local, slot, map, cam, scales, params, b.epipolar);
   }
-  return solveAndWriteBack(b, map, cam, scales, params, stats);
+}
+
+}  // namespace
+
+LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, const camera::PinholeCamera& cam,
+                                   const features::ScaleInfo& scales, const LocalBaParams& params) {
+  LocalBaStats stats;
+  BaProblem b;
+  const uint64_t tag = kf->id();
+  if (!params.time_reprojection_only || (!params.rigid_segments && !params.epipolar)) {
+    {
+      std::lock_guard<std::mutex> lock(map.mutex());
+      gatherLocalWindow(kf, map, cam, scales, params, tag, b, stats);
+    }
+    return solveAndWriteBack(b, map, cam, scales, params, stats);
+  }
+  // Paired timing: the same window without the factors, gathered from the
+  // same map state (its own tag), solved and dropped.
+  LocalBaParams plain = params;
+  plain.rigid_segments = plain.epipolar = false;
+  BaProblem shadow;
+  LocalBaStats shadow_stats;
+  double gather_ms[2];
+  {
+    std::lock_guard<std::mutex> lock(map.mutex());
+    // The shadow first: the window's own tags are left as without it.
+    auto t0 = std::chrono::steady_clock::now();
+    gatherLocalWindow(kf, map, cam, scales, plain, tag | (uint64_t{1} << 63), shadow, shadow_stats);
+    gather_ms[1] = msSince(t0);
+    t0 = std::chrono::steady_clock::now();
+    gatherLocalWindow(kf, map, cam, scales, params, tag, b, stats);
+    gather_ms[0] = msSince(t0);
+  }
+  // The order alternates, so that neither solve gains from caches the other
+  // warmed.
+  double solve_ms[2] = {0, 0};
+  if (kf->id() % 2) shadow_stats = solveAndWriteBack(shadow, map, cam, scales, plain, shadow_stats, false, &solve_ms[1]);
+  stats = solveAndWriteBack(b, map, cam, scales, params, stats, true, &solve_ms[0]);
+  if (kf->id() % 2 == 0) shadow_stats = solveAndWriteBack(shadow, map, cam, scales, plain, shadow_stats, false, &solve_ms[1]);
+  stats.with_factors_ms = gather_ms[0] + solve_ms[0];
+  stats.reprojection_only_ms = gather_ms[1] + solve_ms[1];
+  return stats;
 }
 
 LocalBaStats globalBundleAdjustment(map::Map& map, const camera::PinholeCamera& cam,
-                                    const features::ScaleInfo& scales, const LocalBaParams& params) {
+                                    const features::ScaleInfo& scales, const LocalBaParams& params,
+                                    const std::atomic<bool>* abort,
+                                    const std::function<void()>& after_gathering) {
   LocalBaStats stats;
   BaProblem b;
+  b.follow_new = true;
+  b.abort = abort;
   {
     std::lock_guard<std::mutex> lock(map.mutex());
+    for (const map::KeyFramePtr& k : map.allKeyFrames()) b.newest_keyframe = std::max(b.newest_keyframe, k->id());
+    b.gathered_points.reserve(map.mapPoints().size());
+    for (const map::MapPointPtr& mp : map.mapPoints()) b.gathered_points.insert(mp->id());
     std::unordered_map<map::KeyFrame*, size_t> slot;
     // Every active keyframe, in creation order; the first of the map and
     // the first of each new map (anchors) fix the gauge.
@@ -411,16 +533,32 @@ LocalBaStats globalBundleAdjustment(map::Map& map, const camera::PinholeCamera& 
       }
     }
     gatherObservations(b, slot, cam, scales);
+    // The factors as in a local window, with caps for the whole map: one
+    // window's per max_local_keyframes keyframes.
+    LocalBaParams whole = params;
+    const size_t windows = params.max_local_keyframes > 0
+                               ? (b.keyframes.size() + static_cast<size_t>(params.max_local_keyframes) - 1) /
+                                     static_cast<size_t>(params.max_local_keyframes)
+                               : 1;
+    whole.max_rigid_factors = params.max_rigid_factors * static_cast<int>(std::max<size_t>(1, windows));
+    whole.max_epipolar_factors = params.max_epipolar_factors * static_cast<int>(std::max<size_t>(1, windows));
+    if (params.rigid_segments) {
+      gatherSegments(b.keyframes, slot, b.points, cam, scales, whole, b.segments, b.centre_point);
+    }
+    if (params.epipolar) gatherEpipolar(b.keyframes, b.keyframes.size(), slot, map, cam, scales, whole, b.epipolar);
     stats.fixed_keyframes = static_cast<int>(std::count(b.fixed.begin(), b.fixed.end(), 1));
     stats.keyframes = static_cast<int>(b.keyframes.size()) - stats.fixed_keyframes;
   }
+  if (after_gathering) after_gathering();
   return solveAndWriteBack(b, map, cam, scales, params, stats);
 }
 
 namespace {
 
 LocalBaStats solveAndWriteBack(BaProblem& b, map::Map& map, const camera::PinholeCamera& cam,
-                               const features::ScaleInfo& scales, const LocalBaParams& params, LocalBaStats stats) {
+                               const features::ScaleInfo& scales, const LocalBaParams& params, LocalBaStats stats,
+                               bool write_back, double* solve_ms) {
+  const auto t_start = std::chrono::steady_clock::now();
   auto& keyframes = b.keyframes;
   auto& fixed = b.fixed;
   auto& points = b.points;
@@ -500,10 +638,17 @@ LocalBaStats solveAndWriteBack(BaProblem& b, map::Map& map, const camera::Pinhol
   options.max_num_iterations = params.first_iterations;
   options.function_tolerance = params.function_tolerance;
   options.logging_type = ceres::SILENT;
+  AbortCallback abort_callback(b.abort);
+  if (b.abort) options.callbacks.push_back(&abort_callback);
+  auto aborted = [&] { return b.abort && b.abort->load(); };
   ceres::Solver::Summary summary;
   ceres::Solve(options, &problem, &summary);
   stats.initial_cost = summary.initial_cost;
   stats.iterations = summary.num_successful_steps + summary.num_unsuccessful_steps;
+  if (aborted()) {
+    stats.aborted = true;
+    return stats;
+  }
 
   std::vector<char> outlier(observations.size(), 0);
   for (size_t k = 0; k < observations.size(); ++k) {
@@ -531,18 +676,30 @@ LocalBaStats solveAndWriteBack(BaProblem& b, map::Map& map, const camera::Pinhol
   ceres::Solve(options, &problem, &summary);
   stats.final_cost = summary.final_cost;
   stats.iterations += summary.num_successful_steps + summary.num_unsuccessful_steps;
+  if (aborted()) {
+    stats.aborted = true;
+    return stats;
+  }
 
   // A diverged solve (non-finite parameters) is dropped whole: the map keeps
   // its poses and points rather than take NaNs.
   bool finite = true;
   for (const auto& p : pose_params) finite = finite && Eigen::Map<const Eigen::Matrix<double, kPoseSize, 1>>(p.data()).allFinite();
   for (const auto& p : point_params) finite = finite && std::isfinite(p[0] + p[1] + p[2]);
+  if (solve_ms) *solve_ms = msSince(t_start);
   if (!finite) {
     stats.rejected = true;
     return stats;
   }
+  if (!write_back) return stats;
   // --- write back under the lock ---
   std::lock_guard<std::mutex> lock(map.mutex());
+  // Checked again under the lock: a loop corrected meanwhile sets it there,
+  // and a result from before that correction must not overwrite it.
+  if (aborted()) {
+    stats.aborted = true;
+    return stats;
+  }
   for (size_t k = 0; k < observations.size(); ++k) {
     const BaObservation& o = observations[k];
     const double c = observationChi2(o, pose_params[o.kf_slot].data(), point_params[o.point_slot].data());
@@ -553,14 +710,19 @@ LocalBaStats solveAndWriteBack(BaProblem& b, map::Map& map, const camera::Pinhol
     mp->eraseObservation(k_frame);
     ++stats.outliers_removed;
   }
+  std::unordered_map<const map::KeyFrame*, std::pair<Eigen::Isometry3d, Eigen::Isometry3d>> moved;
   for (size_t i = 0; i < keyframes.size(); ++i) {
-    if (!fixed[i] && !keyframes[i]->isBad()) keyframes[i]->setPose(fromPoseParams(pose_params[i]));
+    if (keyframes[i]->isBad()) continue;
+    const Eigen::Isometry3d before = keyframes[i]->pose();
+    if (!fixed[i]) keyframes[i]->setPose(fromPoseParams(pose_params[i]));
+    if (b.follow_new) moved[keyframes[i]] = {before, keyframes[i]->pose()};
   }
   for (size_t p = 0; p < points.size(); ++p) {
     if (points[p]->isBad()) continue;
     points[p]->setPosition(Eigen::Vector3d(point_params[p][0], point_params[p][1], point_params[p][2]));
     points[p]->updateNormalAndDepth(scales);
   }
+  if (b.follow_new) followCorrection(b, map, scales, moved, stats);
   return stats;
 }
 

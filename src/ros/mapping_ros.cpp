@@ -141,6 +141,7 @@ void MappingRos::writeOutputs() {
   outputs_written_ = true;
   if (output_dir_.empty()) return;
   std::lock_guard<std::mutex> guard(mutex_);
+  server_->waitForGlobalBa();  // its timing row
   io::ensureDirectory(output_dir_);
   const std::string path = (std::filesystem::path(output_dir_) / "mapping_timing.csv").string();
   io::writeFileAtomically(path, timing_.csv());

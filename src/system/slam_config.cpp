@@ -145,6 +145,7 @@ SlamConfig loadSlamConfig(const std::string& path) {
   be.read("max_rigid_factors", c.mapping.ba.max_rigid_factors, 0, kManyFrames);
   be.read("epipolar", c.mapping.ba.epipolar);
   be.read("max_epipolar_factors", c.mapping.ba.max_epipolar_factors, 0, kManyFrames);
+  be.read("time_reprojection_only", c.mapping.ba.time_reprojection_only);
   be.finish();
 
   yaml::Section lp(file, "loop");
@@ -152,6 +153,8 @@ SlamConfig loadSlamConfig(const std::string& path) {
   lp.read("correct", c.loop.correct);
   lp.read("global_ba", c.loop.global_ba);
   lp.read("global_ba_max_keyframes", c.loop.global_ba_max_keyframes, 0, kManyFrames);
+  lp.read("global_ba_factors", c.loop.global_ba_factors);
+  lp.read("global_ba_thread", c.loop.global_ba_thread);
   lp.read("consistency", c.loop.consistency, 0, 100);
   lp.read("min_keyframes_between", c.loop.min_keyframes_between, 0, kManyFrames);
   lp.read("min_matches", c.loop.min_matches, 3, kManyFrames);

@@ -43,6 +43,10 @@ SlamSystem::SlamSystem(const SlamConfig& config, MappingMode mode)
   if (vocabulary && config_.loop.enabled) {
     loop_detector_ = std::make_unique<mapping::LoopDetector>(vocabulary, camera_, tracker_->scales(), config_.loop, &timing_);
   }
+  if (loop_detector_ && mode_ == MappingMode::kThreaded && config_.loop.correct && config_.loop.global_ba &&
+      config_.loop.global_ba_thread) {
+    global_ba_ = std::make_unique<mapping::GlobalBaThread>(map_, camera_, tracker_->scales(), &timing_);
+  }
   if (loop_detector_ || mode_ == MappingMode::kThreaded) {
     mapper_->setKeyFrameDone([this](const map::KeyFramePtr& kf) {
       const bool corrected = [&] {
@@ -55,6 +59,7 @@ SlamSystem::SlamSystem(const SlamConfig& config, MappingMode mode)
         if (!loop) return false;
         bool applied = false;
         if (config_.loop.correct) {
+          if (global_ba_) global_ba_->requestAbort();  // its result predates this correction
           corrections_.push_back(mapping::correctLoop(*loop, map_, camera_, tracker_->scales(), loop_edges_, &timing_));
           applied = corrections_.back().applied;
         }
@@ -62,9 +67,21 @@ SlamSystem::SlamSystem(const SlamConfig& config, MappingMode mode)
         return applied;
       }();
       // It takes the map's lock itself (not while it solves).
-      if (corrected && config_.loop.global_ba) {
+      if (corrected && global_ba_) {
+        size_t index = 0;
+        {
+          std::lock_guard<std::mutex> lock(map_.mutex());
+          index = corrections_.size() - 1;
+        }
+        global_ba_->start(config_.mapping.ba, config_.loop.global_ba_max_keyframes, config_.loop.global_ba_factors,
+                          [this, index](int iterations) {
+                            std::lock_guard<std::mutex> lock(map_.mutex());
+                            corrections_[index].global_ba_iterations = iterations;
+                          });
+      } else if (corrected && config_.loop.global_ba) {
         const int iterations = mapping::globalBundleAdjustmentAfterLoop(
-            map_, camera_, tracker_->scales(), config_.mapping.ba, config_.loop.global_ba_max_keyframes, &timing_);
+            map_, camera_, tracker_->scales(), config_.mapping.ba, config_.loop.global_ba_max_keyframes,
+            config_.loop.global_ba_factors, &timing_);
         std::lock_guard<std::mutex> lock(map_.mutex());  // as corrections_ grows
         corrections_.back().global_ba_iterations = iterations;
       }
@@ -96,6 +113,7 @@ tracking::TrackingResult SlamSystem::processFrame(const cv::Mat& bgr, const cv::
 
 void SlamSystem::finish() {
   if (mapper_) mapper_->stop();
+  if (global_ba_) global_ba_->wait();  // its result belongs to the run's map
 }
 
 uint64_t SlamSystem::addKeyFrameMasks(double stamp, const detection::Segmentation& masks,

@@ -268,10 +268,14 @@ int main(int argc, char** argv) {
     if (mode == geoyolo::system::MappingMode::kRemote) {
       server = std::make_unique<geoyolo::mapping::MappingServer>(slam.camera(), config.orb, config.mapping, &slam.timing());
       if (!config.vocabulary.empty() && config.loop.enabled) {
-        // Loop detection where the split graph has it: beside local mapping.
+        // Loop detection where the split graph has it: beside local mapping;
+        // its global BA in a thread of its own only where local mapping has
+        // one (lockstep: the same result in every run).
+        geoyolo::mapping::LoopParams loop = config.loop;
+        loop.global_ba_thread = loop.global_ba_thread && mapping == "replicated-threaded";
         server->enableLoopDetection(
             std::make_shared<const geoyolo::place::Vocabulary>(geoyolo::place::Vocabulary::load(config.vocabulary)),
-            config.loop);
+            loop);
       }
       if (mapping == "replicated" && mapping_frames > 0) {
         // The replica changes only through the packets, so answering each at
@@ -486,6 +490,7 @@ int main(int argc, char** argv) {
     }
     slam.finish();
     if (worker) worker->drain();
+    if (server) server->waitForGlobalBa();  // replicated-threaded: its last one
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
     const auto traj = slam.frameTrajectory();

@@ -1,7 +1,10 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #pragma once
 
+#include <atomic>
 #include <cstdint>
+#include <functional>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -52,9 +55,49 @@ LoopCorrectionStats correctLoop(const LoopEvent& loop, map::Map& map, const came
 /// `loop.global_ba`; takes the map's lock itself, not while it solves.
 /// Skipped (returns -1) on a map with more than `max_keyframes` active
 /// keyframes (0: no bound). Returns its iterations (0 when it had nothing
-/// to solve or diverged and was dropped).
+/// to solve or diverged and was dropped). `with_factors` false leaves out
+/// the back-end factors `params` turns on for local BA
+/// (LoopParams::global_ba_factors).
+/// `abort` as optimization::globalBundleAdjustment's (then it returns 0).
 int globalBundleAdjustmentAfterLoop(map::Map& map, const camera::PinholeCamera& cam,
                                     const features::ScaleInfo& scales, const optimization::LocalBaParams& params,
-                                    int max_keyframes, TimingLog* timing = nullptr);
+                                    int max_keyframes, bool with_factors, TimingLog* timing = nullptr,
+                                    const std::atomic<bool>* abort = nullptr);
+
+/// The global BA after a loop in a thread of its own (ORB-SLAM3's), so that
+/// local mapping goes on meanwhile: keyframes and points made while it
+/// solves follow its correction when it writes back. A loop corrected while
+/// one runs aborts it (its result, from before that correction, is
+/// dropped) and starts another. `done` is called in the BA's thread after
+/// the write-back, with its iterations (0: nothing solved, dropped or
+/// aborted; -1: skipped, the map too large).
+class GlobalBaThread {
+ public:
+  using Done = std::function<void(int iterations)>;
+  GlobalBaThread(map::Map& map, const camera::PinholeCamera& cam, const features::ScaleInfo& scales,
+                 TimingLog* timing = nullptr);
+  ~GlobalBaThread();
+  GlobalBaThread(const GlobalBaThread&) = delete;
+  GlobalBaThread& operator=(const GlobalBaThread&) = delete;
+
+  void start(const optimization::LocalBaParams& params, int max_keyframes, bool with_factors, Done done);
+  /// Aborts a running one and waits for its thread.
+  void stop();
+  /// Aborts a running one without waiting: call it under the map's lock
+  /// before correcting the map, so that its older result is not written
+  /// over the correction (it checks under that lock before writing).
+  void requestAbort() { abort_ = true; }
+  /// Waits until the running one is done (a run's end: its result kept).
+  void wait();
+  bool running() const { return running_.load(); }
+
+ private:
+  map::Map& map_;
+  const camera::PinholeCamera& cam_;
+  const features::ScaleInfo& scales_;
+  TimingLog* timing_;
+  std::thread thread_;
+  std::atomic<bool> abort_{false}, running_{false};
+};
 
 }  // namespace geoyolo::mapping

@@ -27,6 +27,12 @@ struct LoopParams {
   /// Not on a map with more active keyframes than this (its cost grows
   /// with the map; 0: no bound).
   int global_ba_max_keyframes = 150;
+  /// The global BA with the back-end factors local BA uses (backend.*).
+  bool global_ba_factors = true;
+  /// In a thread of its own (GlobalBaThread) where local mapping runs beside
+  /// tracking (threaded mapping, the local mapping node); lockstep runs it
+  /// in local mapping's thread: the same result in every run.
+  bool global_ba_thread = false;
   /// Consecutive keyframes whose candidate groups (a candidate and its
   /// covisible keyframes) must share a keyframe before one is verified.
   int consistency = 3;

@@ -66,8 +66,14 @@ class MappingServer {
   void enableLoopDetection(std::shared_ptr<const place::Vocabulary> vocabulary, const LoopParams& params);
   /// Loops found since the last call.
   std::vector<LoopEvent> takeLoops() { return std::exchange(loops_, {}); }
-  /// The corrections made, one per loop when params.correct (in order).
+  /// The corrections made, one per loop when params.correct (in order);
+  /// read them under the map's lock while a global BA may run.
   const std::vector<LoopCorrectionStats>& corrections() const { return corrections_; }
+  /// Waits for a global BA in its own thread (LoopParams::global_ba_thread)
+  /// to end; its result goes out with the next update, as a whole map.
+  void waitForGlobalBa() {
+    if (global_ba_) global_ba_->wait();
+  }
 
  private:
   void reset();
@@ -95,6 +101,9 @@ class MappingServer {
   std::unordered_set<uint64_t> reported_bad_;
   uint64_t last_id_ = 0;
   size_t processed_ = 0, loads_ = 0;
+  /// The global BA after a loop when LoopParams::global_ba_thread; last, so
+  /// that it is stopped before the map goes.
+  std::unique_ptr<GlobalBaThread> global_ba_;
 };
 
 /// A MappingServer on its own thread: keyframe packets queue up and are

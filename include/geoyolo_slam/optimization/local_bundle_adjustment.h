@@ -1,6 +1,9 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #pragma once
 
+#include <atomic>
+#include <functional>
+
 #include "geoyolo_slam/camera/pinhole_camera.h"
 #include "geoyolo_slam/map/map.h"
 
@@ -32,6 +35,12 @@ struct LocalBaParams {
   /// Epipolar factors e_d on KeyFrame::epipolar_links between window keyframes.
   bool epipolar = false;
   int max_epipolar_factors = 300;
+  /// Benchmark only (`backend.time_reprojection_only`): with a factor on,
+  /// also solve the same window with reprojection alone, from the same
+  /// start and without writing it back, so the factors' cost is measured
+  /// on identical problems (LocalBaStats::*_ms) rather than across runs
+  /// whose keyframes differ.
+  bool time_reprojection_only = false;
 };
 
 /// TrackedObject::group of detection::ClassGroup::kPriorDynamic (a layer
@@ -45,6 +54,14 @@ struct LocalBaStats {
   double initial_cost = 0, final_cost = 0;
   int iterations = 0;  ///< Levenberg-Marquardt iterations of both rounds
   bool rejected = false;  ///< the solve diverged (non-finite): nothing was written back
+  bool aborted = false;   ///< stopped on request (globalBundleAdjustment's `abort`): nothing was written back
+  /// Global BA: keyframes and points made while it solved, moved with
+  /// their spanning-tree parent's / reference keyframe's correction.
+  int keyframes_followed = 0, points_followed = 0;
+  /// With LocalBaParams::time_reprojection_only and a factor on: the
+  /// gathering and solve of this window with the factors, and of the same
+  /// window with reprojection only (ms); otherwise negative.
+  double with_factors_ms = -1, reprojection_only_ms = -1;
 };
 
 /// Local bundle adjustment around `kf` (ORB-SLAM's LocalBundleAdjustment):
@@ -69,9 +86,22 @@ LocalBaStats localBundleAdjustment(const map::KeyFramePtr& kf, map::Map& map, co
 /// Global bundle adjustment (ORB-SLAM's after a loop correction): every
 /// active keyframe and every static point they see, with the first keyframe
 /// of the map (and of each new map after a loss) fixed. The same residuals,
-/// rounds, outlier rule and locking as local BA; reprojection only (the
-/// back-end factors and the window bounds of `params` are not used).
+/// rounds, outlier rule and locking as local BA, and the back-end factors
+/// `params` turns on, over every keyframe of the map (their caps scaled by
+/// the map's keyframes over max_local_keyframes); the window bounds of
+/// `params` are not used.
+///
+/// It may run beside local mapping (mapping::GlobalBaThread): keyframes made
+/// while it solved then take their spanning-tree parent's correction, and
+/// points made meanwhile their reference keyframe's (ORB-SLAM's merge after
+/// a global BA); a keyframe local BA moved meanwhile takes the global
+/// result. `abort`, when set during the solve, stops it and nothing is
+/// written back. `after_gathering` runs once the problem is gathered,
+/// before the solve, without the map's lock (tests: local mapping's work
+/// meanwhile).
 LocalBaStats globalBundleAdjustment(map::Map& map, const camera::PinholeCamera& cam,
-                                    const features::ScaleInfo& scales, const LocalBaParams& params = {});
+                                    const features::ScaleInfo& scales, const LocalBaParams& params = {},
+                                    const std::atomic<bool>* abort = nullptr,
+                                    const std::function<void()>& after_gathering = {});
 
 }  // namespace geoyolo::optimization

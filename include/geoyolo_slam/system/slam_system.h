@@ -133,6 +133,8 @@ class SlamSystem {
   std::vector<mapping::LoopEvent> loops_;  ///< map lock
   std::vector<mapping::LoopCorrectionStats> corrections_;  ///< map lock, one per loop when loop.correct
   std::vector<std::pair<uint64_t, uint64_t>> loop_edges_;
+  /// The global BA after a loop, threaded mapping (loop.global_ba_thread).
+  std::unique_ptr<mapping::GlobalBaThread> global_ba_;
   uint64_t vocabulary_checksum_ = 0;  ///< of the vocabulary in use, 0 none
   size_t frames_ = 0, last_keyframe_frame_ = 0;
   // kRemote

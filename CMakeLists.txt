@@ -37,6 +37,7 @@ add_library(geoyolo_core
   src/io/cloud_lod.cpp
   src/io/camera_config.cpp
   src/io/depth.cpp
+  src/io/image_folder.cpp
   src/io/trajectory_io.cpp
   src/io/tum_dataset.cpp
   src/eval/trajectory_eval.cpp
@@ -118,6 +119,8 @@ add_executable(geoyolo_evaluate src/tools/evaluate_main.cpp)
 target_link_libraries(geoyolo_evaluate geoyolo_core)
 add_executable(geoyolo_train_vocabulary src/tools/train_vocabulary_main.cpp)
 target_link_libraries(geoyolo_train_vocabulary geoyolo_core)
+add_executable(geoyolo_bench_loop src/tools/bench_loop_main.cpp)
+target_link_libraries(geoyolo_bench_loop geoyolo_core)
 add_executable(geoyolo_synth src/tools/synth_main.cpp)
 target_link_libraries(geoyolo_synth geoyolo_core)
 add_executable(geoyolo_detect src/tools/detect_main.cpp)
@@ -236,7 +239,7 @@ target_link_libraries(geoyolo_run geoyolo_bag geoyolo_dense)
 
 install(TARGETS geoyolo_core geoyolo_bag geoyolo_ros geoyolo_slam_ros geoyolo_mapping_ros geoyolo_dense_ros geoyolo_detection_ros geoyolo_nodelets slam_node local_mapping_node player_node detection_node
   dense_mapping_node measure_node map_viewer_node link_relay_node
-  geoyolo_evaluate geoyolo_train_vocabulary geoyolo_synth geoyolo_run geoyolo_to_bag geoyolo_learn_orb_pattern geoyolo_bench_orb geoyolo_detect
+  geoyolo_evaluate geoyolo_train_vocabulary geoyolo_bench_loop geoyolo_synth geoyolo_run geoyolo_to_bag geoyolo_learn_orb_pattern geoyolo_bench_orb geoyolo_detect
   geoyolo_bench_dense geoyolo_bench_inpaint geoyolo_bench_pick geoyolo_convert_cloud geoyolo_dense
   geoyolo_archive geoyolo_archive_tool geoyolo_bench_archive geoyolo_archive_link geoyolo_run_request
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}

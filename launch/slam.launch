@@ -149,6 +149,8 @@
           args="load geoyolo_slam/DenseNodelet geoyolo_manager" output="screen">
       <param name="config" value="$(arg config)"/>
       <param name="output_dir" value="$(arg output_dir)"/>
+      <param name="load_map" value="$(arg load_map)"/>
+      <param name="save_map" value="$(arg save_map)"/>
     </node>
   </group>
   <!-- respawn: a dense mapping node that dies is started again and re-fed by the tracking node with the newest
@@ -160,6 +162,8 @@
     <param name="nice" value="$(arg background_nice)"/>
     <param name="config" value="$(arg config)"/>
     <param name="output_dir" value="$(arg output_dir)"/>
+    <param name="load_map" value="$(arg load_map)"/>
+    <param name="save_map" value="$(arg save_map)"/>
   </node>
 
   <node if="$(arg here_camera)" pkg="geoyolo_slam" type="player_node" name="geoyolo_player" output="screen" required="true">

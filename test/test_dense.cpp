@@ -619,6 +619,38 @@ TEST(DenseMapper, SavesCloudAndOctoMapThatLoadBack) {
   EXPECT_THROW(dense::loadCloud(dir + "/junk.ply"), Error);
 }
 
+// A map saved with its static cloud (--save-map with --dense) and loaded
+// again: the new run's dense map starts from the saved cloud, in the saved
+// map's frame, and fuses new keyframes on top of it.
+TEST(DenseMapper, AStaticCloudSavedWithAMapLoadsBackAndGrowsWithNewKeyFrames) {
+  const std::string dir = test::makeTempDir("dense_beside");
+  const std::string map_file = dir + "/room.gymap";
+  EXPECT_EQ(dense::staticCloudBeside(map_file), map_file + ".static_cloud.pcd");
+  const View first = renderView(mappedScene().scene, 2.0, 60);
+  size_t saved = 0;
+  {
+    dense::DenseMapper mapper(denseK(), dense::DenseParams{});
+    ASSERT_TRUE(mapper.addKeyFrame(input(first, 1)).accepted);
+    saved = mapper.cloud()->size();
+    dense::saveCloud(*mapper.cloud(), dense::staticCloudBeside(map_file));
+  }
+  ASSERT_GT(saved, 1000u);
+  dense::DenseMapper reloaded(denseK(), dense::DenseParams{});
+  const size_t loaded = reloaded.loadStaticCloud(*dense::loadCloud(dense::staticCloudBeside(map_file)));
+  EXPECT_EQ(loaded, saved) << "the saved cloud is on the voxel grid already";
+  EXPECT_EQ(reloaded.keyframes(), 0u);
+  const auto start = reloaded.cloud();
+  // The outlier filter runs on every fused cloud: on the saved one again it
+  // takes another few per cent of its edge points.
+  EXPECT_NEAR(static_cast<double>(start->size()), static_cast<double>(saved), 0.06 * saved);
+  ASSERT_NE(reloaded.octree(), nullptr);
+  EXPECT_GT(reloaded.octree()->getNumLeafNodes(), 100u) << "its voxels are occupied";
+  // Another view of the room adds what the first did not see.
+  const View second = renderView(mappedScene().scene, 0.5, 15);
+  ASSERT_TRUE(reloaded.addKeyFrame(input(second, 2)).accepted);
+  EXPECT_GT(reloaded.cloud()->size(), start->size() + 500);
+}
+
 TEST(DenseConfig, ReadsTheDenseSectionAndRejectsBadValues) {
   const std::string dir = test::makeTempDir("dense_cfg");
   test::writeText(dir + "/ok.yaml", "dense:\n  voxel_m: 0.03\n  lambda_colour: 0.0\n  carve_cloud: false\n");

@@ -292,6 +292,17 @@ void DenseMapper::appendInMapFrame(const Entry& e, Cloud& out) const {
   out += moved;
 }
 
+size_t DenseMapper::loadStaticCloud(const Cloud& cloud) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  *frozen_ += cloud;
+  frozen_ = voxelize(frozen_, params_.voxel_m);
+  octree_stale_ = true;
+  cached_.reset();
+  return frozen_->size();
+}
+
+std::string staticCloudBeside(const std::string& map_file) { return map_file + ".static_cloud.pcd"; }
+
 void DenseMapper::freezeOldClouds() {
   if (params_.max_cloud_keyframes <= 0) return;
   const size_t keep = static_cast<size_t>(params_.max_cloud_keyframes);

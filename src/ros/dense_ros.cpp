@@ -5,6 +5,8 @@
 #include <sensor_msgs/PointCloud2.h>
 #include <visualization_msgs/Marker.h>
 
+#include <fstream>
+
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/dense/dense_config.h"
 #include "geoyolo_slam/io/camera_config.h"
@@ -22,6 +24,21 @@ DenseRos::DenseRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh)
   mapper_ = std::make_unique<dense::DenseMapper>(dense::intrinsicsOf(camera), dense::loadDenseParams(config_path));
   pnh_.param<std::string>("map_frame", map_frame_, "map");
   pnh_.param<std::string>("output_dir", output_dir_, "");
+  // ~load_map / ~save_map: the tracking node's map file; the static cloud
+  // lives beside it (dense::staticCloudBeside).
+  std::string load_map;
+  pnh_.param<std::string>("load_map", load_map, "");
+  pnh_.param<std::string>("save_map", save_map_, "");
+  if (!load_map.empty()) {
+    const std::string cloud = dense::staticCloudBeside(load_map);
+    if (std::ifstream(cloud).good()) {
+      const size_t n = mapper_->loadStaticCloud(*dense::loadCloud(cloud));  // a bad file throws: the node does not start
+      ROS_INFO("geoyolo dense: %zu points of the static cloud saved with the map (%s)", n, cloud.c_str());
+      dirty_ = true;  // published at the first tick
+    } else {
+      ROS_WARN("geoyolo dense: no static cloud beside the map (%s): the dense map starts empty", cloud.c_str());
+    }
+  }
   double period = 2.0;
   pnh_.param("publish_period_s", period, 2.0);
   if (!(period > 0)) throw Error("~publish_period_s must be positive");
@@ -127,6 +144,11 @@ void DenseRos::writeOutputs() {
   std::lock_guard<std::mutex> lock(mutex_);
   if (outputs_written_ || !mapper_) return;
   outputs_written_ = true;
+  if (!save_map_.empty()) {
+    const std::string cloud = dense::staticCloudBeside(save_map_);
+    dense::saveCloud(*mapper_->cloud(), cloud);
+    std::fprintf(stderr, "geoyolo dense: the static cloud saved beside the map: %s\n", cloud.c_str());
+  }
   if (output_dir_.empty()) return;
   mapper_->save(output_dir_);
   std::fprintf(stderr, "geoyolo dense: %zu keyframes received (%zu rejected), %zu points saved to %s\n", received_,

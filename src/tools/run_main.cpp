@@ -96,9 +96,11 @@ void usage(FILE* out) {
                "  --blank A-B  frames A to B (indices from 0, inclusive) become black with no depth, as if\n"
                "              the lens were covered: tracking is lost there and must relocalize after (frames.csv)\n"
                "  --save-map FILE  the final map (keyframes, points with moving probabilities, covisibility,\n"
-               "              spanning tree) in a versioned binary file, written atomically (Ctrl-C too)\n"
+               "              spanning tree) in a versioned binary file, written atomically (Ctrl-C too);\n"
+               "              with --dense, the dense static cloud beside it (FILE.static_cloud.pcd)\n"
                "  --load-map FILE  start from a saved map (every --mapping mode):\n"
-               "              tracking starts lost and relocalizes in it, then maps on into it\n"
+               "              tracking starts lost and relocalizes in it, then maps on into it; with --dense,\n"
+               "              the dense map starts from FILE.static_cloud.pcd when it is there\n"
                "  --localize-only  with --load-map: no keyframe is added, the map stays as saved\n"
                "  --dynamics  moving-object handling (default: the config's, normally full)\n"
                "  --mode keyframes  the live graph's computation (default): tracking never waits, keyframes are\n"
@@ -313,6 +315,17 @@ int main(int argc, char** argv) {
     if (dense_on) {
       dense = std::make_unique<geoyolo::dense::DenseMapper>(geoyolo::dense::intrinsicsOf(config.camera),
                                                             geoyolo::dense::loadDenseParams(config_path));
+      if (!load_map.empty()) {
+        // The dense static cloud saved beside the map, in its frame.
+        const std::string cloud = geoyolo::dense::staticCloudBeside(load_map);
+        if (fs::exists(cloud)) {
+          const size_t n = dense->loadStaticCloud(*geoyolo::dense::loadCloud(cloud));
+          std::printf("loaded the dense static cloud %s: %zu points\n", cloud.c_str(), n);
+        } else {
+          std::fprintf(stderr, "geoyolo_run: note: no dense static cloud beside the map (%s): the dense map starts empty\n",
+                       cloud.c_str());
+        }
+      }
     }
     size_t dense_skipped = 0;
     // --motion-log: the truth of the frame being tracked, for the observer.
@@ -513,6 +526,11 @@ int main(int argc, char** argv) {
       dense->updatePoses(slam.keyframePoses());
       dense->save(out_dir);
       dense_points = dense->cloud()->size();
+      if (!save_map.empty()) {
+        const std::string cloud = geoyolo::dense::staticCloudBeside(save_map);
+        geoyolo::dense::saveCloud(*dense->cloud(), cloud);
+        std::printf("saved the dense static cloud beside the map: %s (%zu points)\n", cloud.c_str(), dense_points);
+      }
     }
     geoyolo::io::writeFileAtomically((fs::path(out_dir) / "timing.csv").string(), slam.timing().csv());
     geoyolo::io::writeFileAtomically((fs::path(out_dir) / "frames.csv").string(), frames_csv);

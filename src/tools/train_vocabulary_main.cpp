@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
-#include <filesystem>
 #include <opencv2/imgcodecs.hpp>
 #include <string>
 #include <vector>
@@ -11,9 +10,8 @@
 #include "geoyolo_slam/common/cli.h"
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/features/orb_extractor.h"
+#include "geoyolo_slam/io/image_folder.h"
 #include "geoyolo_slam/place/vocabulary.h"
-
-namespace fs = std::filesystem;
 
 namespace {
 
@@ -32,23 +30,6 @@ void usage(FILE* out) {
                "  --max-images M at most M images in all, spread over the folders (default 0: all)\n"
                "  --features F   ORB features per image (default 1000, as tracking)\n"
                "  --iterations I k-majority rounds per node (default 10)\n");
-}
-
-/// The colour images of a folder (of its rgb/ for a TUM folder), in name order.
-std::vector<std::string> imagesOf(const std::string& dir) {
-  std::vector<std::string> out;
-  fs::path root(dir);
-  if (!fs::is_directory(root)) throw geoyolo::Error(dir + ": not a folder");
-  if (fs::exists(root / "rgb")) root /= "rgb";
-  for (const auto& e : fs::directory_iterator(root)) {
-    if (!e.is_regular_file() && !e.is_symlink()) continue;
-    std::string ext = e.path().extension().string();
-    std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
-    if (ext == ".png" || ext == ".jpg" || ext == ".jpeg") out.push_back(e.path().string());
-  }
-  std::sort(out.begin(), out.end());
-  if (out.empty()) throw geoyolo::Error(dir + ": no .png or .jpg images (nor in its rgb/ folder)");
-  return out;
 }
 
 }  // namespace
@@ -97,7 +78,7 @@ int main(int argc, char** argv) {
 
     std::vector<std::string> paths;
     for (const std::string& d : dirs) {
-      const std::vector<std::string> all = imagesOf(d);
+      const std::vector<std::string> all = geoyolo::io::colourImagesOf(d);
       for (size_t i = 0; i < all.size(); i += static_cast<size_t>(step)) paths.push_back(all[i]);
     }
     if (max_images > 0 && paths.size() > static_cast<size_t>(max_images)) {

@@ -94,6 +94,11 @@ class DenseMapper {
   PoseUpdateReport updatePoses(const std::map<uint64_t, Eigen::Isometry3d>& T_wc);
   /// Forgets keyframes (their points leave the map).
   size_t removeKeyFrames(const std::vector<uint64_t>& ids);
+  /// A static cloud saved with a map (map frame; staticCloudBeside): it
+  /// joins the frozen cloud, its voxels occupied in the OctoMap, and the
+  /// keyframes of the new run fuse and carve on top of it. Returns the
+  /// points it holds after the voxel grid.
+  size_t loadStaticCloud(const Cloud& cloud);
 
   /// The fused static cloud in the map frame (voxel grid, SOR, carving).
   Cloud::Ptr cloud();
@@ -143,6 +148,10 @@ class DenseMapper {
   Cloud::Ptr cached_;
   RestoredImage last_;
 };
+
+/// Where the dense static cloud of a saved map file lives: beside it,
+/// `<map file>.static_cloud.pcd` (`--save-map`, `~save_map`).
+std::string staticCloudBeside(const std::string& map_file);
 
 /// Cloud files: .ply and .pcd (binary), chosen by extension. Saving is atomic.
 void saveCloud(const Cloud& cloud, const std::string& path);

@@ -43,6 +43,7 @@ class DenseRos {
   ros::NodeHandle nh_, pnh_;
   std::unique_ptr<dense::DenseMapper> mapper_;
   std::string map_frame_, output_dir_;
+  std::string save_map_;  ///< ~save_map: the static cloud goes beside it at shutdown
   ros::Subscriber keyframe_sub_, update_sub_;
   ros::Publisher cloud_pub_, voxels_pub_;
   ros::Timer timer_;

@@ -56,6 +56,7 @@ add_library(geoyolo_core
   src/map/map.cpp
   src/matching/orb_matcher.cpp
   src/place/vocabulary.cpp
+  src/place/training_images.cpp
   src/place/keyframe_database.cpp
   src/optimization/pose_optimizer.cpp
   src/optimization/ba_terms.cpp

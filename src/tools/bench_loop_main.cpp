@@ -7,7 +7,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
-#include <opencv2/imgcodecs.hpp>
 #include <random>
 #include <sstream>
 #include <string>
@@ -15,8 +14,8 @@
 
 #include "geoyolo_slam/common/cli.h"
 #include "geoyolo_slam/common/error.h"
-#include "geoyolo_slam/features/orb_extractor.h"
 #include "geoyolo_slam/io/image_folder.h"
+#include "geoyolo_slam/place/training_images.h"
 #include "geoyolo_slam/place/keyframe_database.h"
 #include "geoyolo_slam/place/vocabulary.h"
 
@@ -39,7 +38,7 @@ void usage(FILE* out) {
                "  --queries   queries per size (default 200)\n"
                "  --step      every N-th image (default 5)\n"
                "  --branching, --levels  the vocabulary's shape (default 10, 4: the default vocabulary's)\n"
-               "  --seed      training and generation seed (default 1)\n"
+               "  --seed      training and generation seed (default 1); --iterations I as geoyolo_train_vocabulary\n"
                "  --bits      bits flipped per descriptor in a generated view (default 10 of 256)\n"
                "  --new-share share of a view's descriptors taken from other images (default 0.3)\n");
 }
@@ -109,12 +108,7 @@ int main(int argc, char** argv) {
         queries = static_cast<size_t>(std::stoul(args.value()));
       } else if (a == "--step") {
         step = std::stol(args.value());
-      } else if (a == "--branching") {
-        params.branching = std::stoi(args.value());
-      } else if (a == "--levels") {
-        params.levels = std::stoi(args.value());
-      } else if (a == "--seed") {
-        params.seed = static_cast<uint32_t>(std::stoul(args.value()));
+      } else if (geoyolo::place::readVocabularyOption(args, params)) {
       } else if (a == "--bits") {
         bits = std::stoi(args.value());
       } else if (a == "--new-share") {
@@ -135,25 +129,12 @@ int main(int argc, char** argv) {
     if (!(new_share >= 0 && new_share <= 1)) throw geoyolo::Error("--new-share must be in 0-1");
 
     // Descriptors of the images.
-    std::vector<std::string> paths;
-    for (const std::string& d : dirs) {
-      const std::vector<std::string> all = geoyolo::io::colourImagesOf(d);
-      for (size_t i = 0; i < all.size(); i += static_cast<size_t>(step)) paths.push_back(all[i]);
-    }
     auto t0 = std::chrono::steady_clock::now();
-    geoyolo::features::OrbExtractor extractor(geoyolo::features::OrbParams{});
-    std::vector<cv::Mat> images;
     size_t descriptors = 0;
-    for (const std::string& p : paths) {
-      const cv::Mat grey = cv::imread(p, cv::IMREAD_GRAYSCALE);
-      if (grey.empty()) throw geoyolo::Error(p + ": cannot read the image");
-      std::vector<cv::KeyPoint> kps;
-      cv::Mat d;
-      extractor.extract(grey, kps, d);
-      if (d.rows == 0) continue;
-      descriptors += static_cast<size_t>(d.rows);
-      images.push_back(d);
-    }
+    std::vector<cv::Mat> images = geoyolo::place::orbDescriptorsOf(
+        geoyolo::place::everyNthImage(dirs, static_cast<size_t>(step)), geoyolo::features::OrbParams{}, &descriptors);
+    images.erase(std::remove_if(images.begin(), images.end(), [](const cv::Mat& d) { return d.rows == 0; }),
+                 images.end());
     if (images.size() < 2) throw geoyolo::Error("fewer than 2 images with ORB features");
     const double orb_s = msSince(t0) / 1000.0;
     t0 = std::chrono::steady_clock::now();

@@ -3,14 +3,13 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
-#include <opencv2/imgcodecs.hpp>
 #include <string>
 #include <vector>
 
 #include "geoyolo_slam/common/cli.h"
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/features/orb_extractor.h"
-#include "geoyolo_slam/io/image_folder.h"
+#include "geoyolo_slam/place/training_images.h"
 #include "geoyolo_slam/place/vocabulary.h"
 
 namespace {
@@ -46,16 +45,9 @@ int main(int argc, char** argv) {
       if (args.help()) {
         usage(stdout);
         return 0;
+      } else if (geoyolo::place::readVocabularyOption(args, params)) {
       } else if (a == "--out") {
         out_path = args.value();
-      } else if (a == "--branching") {
-        params.branching = std::stoi(args.value());
-      } else if (a == "--levels") {
-        params.levels = std::stoi(args.value());
-      } else if (a == "--seed") {
-        params.seed = static_cast<uint32_t>(std::stoul(args.value()));
-      } else if (a == "--iterations") {
-        params.max_iterations = std::stoi(args.value());
       } else if (a == "--step") {
         step = std::stol(args.value());
       } else if (a == "--max-images") {
@@ -76,29 +68,15 @@ int main(int argc, char** argv) {
     if (max_images < 0) throw geoyolo::Error("--max-images must be >= 0");
     if (orb.n_features < 50) throw geoyolo::Error("--features must be >= 50");
 
-    std::vector<std::string> paths;
-    for (const std::string& d : dirs) {
-      const std::vector<std::string> all = geoyolo::io::colourImagesOf(d);
-      for (size_t i = 0; i < all.size(); i += static_cast<size_t>(step)) paths.push_back(all[i]);
-    }
+    std::vector<std::string> paths = geoyolo::place::everyNthImage(dirs, static_cast<size_t>(step));
     if (max_images > 0 && paths.size() > static_cast<size_t>(max_images)) {
       std::vector<std::string> spread;
       for (long i = 0; i < max_images; ++i) spread.push_back(paths[static_cast<size_t>(i) * paths.size() / max_images]);
       paths.swap(spread);
     }
     const auto t0 = std::chrono::steady_clock::now();
-    geoyolo::features::OrbExtractor extractor(orb);
-    std::vector<cv::Mat> descriptors;
     size_t total = 0;
-    for (const std::string& p : paths) {
-      const cv::Mat grey = cv::imread(p, cv::IMREAD_GRAYSCALE);
-      if (grey.empty()) throw geoyolo::Error(p + ": cannot read the image");
-      std::vector<cv::KeyPoint> kps;
-      cv::Mat d;
-      extractor.extract(grey, kps, d);
-      total += static_cast<size_t>(d.rows);
-      descriptors.push_back(d);
-    }
+    const std::vector<cv::Mat> descriptors = geoyolo::place::orbDescriptorsOf(paths, orb, &total);
     const auto t1 = std::chrono::steady_clock::now();
     const geoyolo::place::Vocabulary voc = geoyolo::place::Vocabulary::train(descriptors, params);
     const auto t2 = std::chrono::steady_clock::now();

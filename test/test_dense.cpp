@@ -513,8 +513,9 @@ TEST(DenseMapper, BoundsMemoryAndRefusesOnPoseUpdate) {
 
 TEST(DenseMapper, OldCloudsAreFrozenIntoOneWithoutChangingTheMap) {
   // Keeping 8 keyframe clouds apart: the other 8 are merged into the frozen
-  // cloud. The map is the same as with every cloud kept apart; only pose
-  // updates of frozen keyframes no longer move their points.
+  // cloud. The map is the same as with every cloud kept apart, and a pose
+  // update (a loop's correction) moves the frozen keyframes' points too:
+  // each frozen point carries the keyframe it came from.
   const MappedScene& s = mappedScene();
   dense::DenseParams all, bounded;
   all.max_cloud_keyframes = 0;
@@ -534,8 +535,8 @@ TEST(DenseMapper, OldCloudsAreFrozenIntoOneWithoutChangingTheMap) {
   EXPECT_NEAR(static_cast<double>(m_bounded.points), static_cast<double>(m_all.points), 0.03 * m_all.points);
   EXPECT_LT(m_bounded.ghost_ratio, 0.005);
   EXPECT_GT(m_bounded.completeness, m_all.completeness - 0.01);
-  // Every keyframe moves by 1 m along x: the 8 kept apart follow, the
-  // frozen ones do not.
+  // Every keyframe moves by 1 m along x: the 8 kept apart follow, and so
+  // do the frozen ones.
   const auto before = mapper->cloud();
   std::map<uint64_t, Eigen::Isometry3d> poses;
   for (size_t k = 0; k < s.views.size(); ++k) {
@@ -545,6 +546,7 @@ TEST(DenseMapper, OldCloudsAreFrozenIntoOneWithoutChangingTheMap) {
   }
   const auto rep = mapper->updatePoses(poses);
   EXPECT_EQ(rep.frozen, s.views.size() - 8);
+  EXPECT_EQ(rep.frozen_moved, s.views.size() - 8);
   EXPECT_EQ(rep.updated, 8u);
   const auto after = mapper->cloud();
   auto meanX = [](const dense::Cloud& c) {
@@ -553,8 +555,18 @@ TEST(DenseMapper, OldCloudsAreFrozenIntoOneWithoutChangingTheMap) {
     return x / static_cast<double>(c.size());
   };
   const double shift = meanX(*after) - meanX(*before);
-  EXPECT_GT(shift, 0.1);
-  EXPECT_LT(shift, 0.9);
+  EXPECT_NEAR(shift, 1.0, 0.02);
+  // The OctoMap is rebuilt after the move, and frozen keyframes cast no
+  // rays there any more: a little less is carved (measured +4.8 %).
+  EXPECT_NEAR(static_cast<double>(after->size()), static_cast<double>(before->size()), 0.07 * before->size());
+  // One frozen keyframe alone turned by 10 degrees about its own centre:
+  // only its points move, and the same update again changes nothing.
+  std::map<uint64_t, Eigen::Isometry3d> one;
+  Eigen::Isometry3d T = poses.at(0);
+  T.linear() = T.linear() * Eigen::AngleAxisd(10 * M_PI / 180, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  one[0] = T;
+  EXPECT_EQ(mapper->updatePoses(one).frozen_moved, 1u);
+  EXPECT_EQ(mapper->updatePoses(one).frozen_moved, 0u);
 }
 
 TEST(DenseMapper, BadKeyFramesAreReportedAndTheMapSurvives) {

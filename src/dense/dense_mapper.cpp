@@ -2,6 +2,7 @@
 #include "geoyolo_slam/dense/dense_mapper.h"
 
 #include <octomap/OcTree.h>
+#include <pcl/common/io.h>
 #include <pcl/common/transforms.h>
 #include <pcl/filters/statistical_outlier_removal.h>
 #include <pcl/filters/voxel_grid.h>
@@ -16,6 +17,7 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <unordered_map>
 
 #include "geoyolo_slam/common/error.h"
 #include "geoyolo_slam/io/atomic_file.h"
@@ -44,6 +46,63 @@ Cloud::Ptr voxelize(const Cloud::Ptr& in, double leaf) {
   return out;
 }
 
+// The voxel grid of `voxelize` for the frozen cloud, whose points carry the
+// keyframe they came from: a voxel averages its points' position and colour
+// and keeps the label of its first point (PCL's VoxelGrid would average the
+// labels too).
+pcl::PointCloud<pcl::PointXYZRGBL>::Ptr voxelizeLabelled(const pcl::PointCloud<pcl::PointXYZRGBL>& in, double leaf) {
+  struct Sum {
+    double x = 0, y = 0, z = 0, r = 0, g = 0, b = 0;
+    uint32_t n = 0, label = 0;
+  };
+  std::unordered_map<uint64_t, Sum> voxels;
+  std::vector<uint64_t> order;  // first seen first: the same cloud in every run
+  voxels.reserve(in.size());
+  const double inv = 1.0 / leaf;
+  for (const auto& p : in.points) {
+    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) continue;
+    // 21 bits a coordinate: +-1 million voxels around the origin.
+    auto cell = [&](float v) { return static_cast<uint64_t>(static_cast<int64_t>(std::floor(v * inv)) + (1 << 20)) & 0x1FFFFF; };
+    const uint64_t key = cell(p.x) << 42 | cell(p.y) << 21 | cell(p.z);
+    auto [it, fresh] = voxels.try_emplace(key);
+    Sum& s = it->second;
+    if (fresh) {
+      order.push_back(key);
+      s.label = p.label;
+    }
+    s.x += p.x, s.y += p.y, s.z += p.z, s.r += p.r, s.g += p.g, s.b += p.b;
+    ++s.n;
+  }
+  auto out = std::make_shared<pcl::PointCloud<pcl::PointXYZRGBL>>();
+  out->reserve(order.size());
+  for (const uint64_t key : order) {
+    const Sum& s = voxels.at(key);
+    pcl::PointXYZRGBL q;
+    q.x = static_cast<float>(s.x / s.n), q.y = static_cast<float>(s.y / s.n), q.z = static_cast<float>(s.z / s.n);
+    q.r = static_cast<uint8_t>(std::lround(s.r / s.n));
+    q.g = static_cast<uint8_t>(std::lround(s.g / s.n));
+    q.b = static_cast<uint8_t>(std::lround(s.b / s.n));
+    q.label = s.label;
+    out->push_back(q);
+  }
+  return out;
+}
+
+// Appends `cloud` to the frozen cloud, every point labelled `label`.
+void appendLabelled(const Cloud& cloud, uint32_t label, pcl::PointCloud<pcl::PointXYZRGBL>& out) {
+  out.reserve(out.size() + cloud.size());
+  for (const auto& p : cloud.points) {
+    pcl::PointXYZRGBL q;
+    q.x = p.x, q.y = p.y, q.z = p.z, q.r = p.r, q.g = p.g, q.b = p.b;
+    q.label = label;
+    out.push_back(q);
+  }
+}
+
+// The frozen cloud's label of a keyframe id: id + 1 (0 is the loaded
+// cloud's, and an id beyond 32 bits gets 0 too: its points stay).
+uint32_t frozenLabel(uint64_t id) { return id < 0xFFFFFFFFull ? static_cast<uint32_t>(id + 1) : 0; }
+
 std::string tempSibling(const std::string& path) {
   const fs::path p(path);
   return (p.parent_path() / ("." + p.filename().string() + ".tmp")).string();
@@ -61,7 +120,10 @@ void commit(const std::string& tmp, const std::string& path) {
 }  // namespace
 
 DenseMapper::DenseMapper(const camera::Intrinsics& K, const DenseParams& params)
-    : K_(K), params_(params), frozen_(std::make_shared<Cloud>()), cached_(std::make_shared<Cloud>()) {
+    : K_(K),
+      params_(params),
+      frozen_(std::make_shared<pcl::PointCloud<pcl::PointXYZRGBL>>()),
+      cached_(std::make_shared<Cloud>()) {
   if (params_.voxel_m <= 0 || params_.octomap_resolution_m <= 0 || params_.pixel_step < 1)
     throw Error("dense mapping: voxel_m, octomap_resolution_m and pixel_step must be positive");
   if (params_.octomap) octree_ = std::make_unique<octomap::OcTree>(params_.octomap_resolution_m);
@@ -234,6 +296,7 @@ PoseUpdateReport DenseMapper::updatePoses(const std::map<uint64_t, Eigen::Isomet
   PoseUpdateReport rep;
   std::lock_guard<std::mutex> lock(mutex_);
   const double max_angle = params_.repose_rotation_deg * M_PI / 180.0;
+  std::unordered_map<uint32_t, Eigen::Affine3f> frozen_moves;  // by label: world-frame correction
   for (const auto& [id, T] : T_wc) {
     auto it = entries_.find(id);
     if (it == entries_.end()) {
@@ -245,11 +308,24 @@ PoseUpdateReport DenseMapper::updatePoses(const std::map<uint64_t, Eigen::Isomet
       continue;
     }
     Entry& e = it->second;
-    if (e.frozen) {  // its points stay where they were frozen
+    const Eigen::Isometry3d delta = e.T_wc.inverse() * T;
+    if (e.frozen) {
+      // Its points in the frozen cloud move with it, once the move is worth
+      // a pass over that cloud (0.1 mm, 0.1 mrad); they are always where
+      // e.T_wc puts them.
       ++rep.frozen;
+      if (delta.translation().norm() < 1e-4 && Eigen::AngleAxisd(delta.linear()).angle() < 1e-4) continue;
+      const uint32_t label = frozenLabel(id);
+      if (label == 0) continue;
+      frozen_moves[label] = Eigen::Affine3f((T * e.T_wc.inverse()).cast<float>().matrix());
+      e.T_wc = T;
+      ++rep.frozen_moved;
+      const Eigen::Isometry3d moved = e.T_wc_fused.inverse() * T;
+      if (moved.translation().norm() > params_.repose_translation_m ||
+          Eigen::AngleAxisd(moved.linear()).angle() > max_angle)
+        octree_stale_ = true;
       continue;
     }
-    const Eigen::Isometry3d delta = e.T_wc.inverse() * T;
     if (delta.translation().norm() < 1e-9 && Eigen::AngleAxisd(delta.linear()).angle() < 1e-9) {
       ++rep.unchanged;
       continue;
@@ -261,7 +337,14 @@ PoseUpdateReport DenseMapper::updatePoses(const std::map<uint64_t, Eigen::Isomet
         Eigen::AngleAxisd(moved.linear()).angle() > max_angle)
       octree_stale_ = true;
   }
-  if (rep.updated) cached_.reset();
+  if (!frozen_moves.empty()) {
+    for (auto& p : frozen_->points) {
+      const auto m = frozen_moves.find(p.label);
+      if (m == frozen_moves.end()) continue;
+      p.getVector3fMap() = m->second * p.getVector3fMap();
+    }
+  }
+  if (rep.updated || rep.frozen_moved) cached_.reset();
   return rep;
 }
 
@@ -294,8 +377,8 @@ void DenseMapper::appendInMapFrame(const Entry& e, Cloud& out) const {
 
 size_t DenseMapper::loadStaticCloud(const Cloud& cloud) {
   std::lock_guard<std::mutex> lock(mutex_);
-  *frozen_ += cloud;
-  frozen_ = voxelize(frozen_, params_.voxel_m);
+  appendLabelled(cloud, 0, *frozen_);
+  frozen_ = voxelizeLabelled(*frozen_, params_.voxel_m);
   octree_stale_ = true;
   cached_.reset();
   return frozen_->size();
@@ -314,7 +397,10 @@ void DenseMapper::freezeOldClouds() {
   for (auto& [id, e] : entries_) {
     if (to_freeze == 0) break;
     if (e.frozen) continue;
-    appendInMapFrame(e, *frozen_);
+    Cloud in_map;
+    appendInMapFrame(e, in_map);
+    appendLabelled(in_map, frozenLabel(id), *frozen_);
+    e.T_wc_fused = e.T_wc;  // where the OctoMap will have its points
     e.frozen = true;
     e.local.reset();
     e.objects.clear();
@@ -326,7 +412,7 @@ void DenseMapper::freezeOldClouds() {
     ++frozen_count_;
     --to_freeze;
   }
-  frozen_ = voxelize(frozen_, params_.voxel_m);
+  frozen_ = voxelizeLabelled(*frozen_, params_.voxel_m);
 }
 
 void DenseMapper::insertIntoOctree(const Entry& e) {
@@ -351,9 +437,14 @@ void DenseMapper::rebuildOctreeIfStale() {
   if (!params_.octomap || !octree_stale_) return;
   octree_ = std::make_unique<octomap::OcTree>(params_.octomap_resolution_m);
   // Frozen keyframes cast no rays any more: their points are occupied.
-  for (const auto& p : voxelize(frozen_, params_.octomap_resolution_m)->points) octree_->updateNode(p.x, p.y, p.z, true);
+  for (const auto& p : voxelizeLabelled(*frozen_, params_.octomap_resolution_m)->points) {
+    octree_->updateNode(p.x, p.y, p.z, true);
+  }
   for (auto& [id, e] : entries_) {
-    if (e.frozen) continue;
+    if (e.frozen) {
+      e.T_wc_fused = e.T_wc;
+      continue;
+    }
     insertIntoOctree(e);
     e.T_wc_fused = e.T_wc;
   }
@@ -367,7 +458,8 @@ Cloud::Ptr DenseMapper::fuseLocked() {
   // Voxelized every few keyframes on the way (the grid is absolute, so a
   // voxel's points stay together): the union of every cloud is never held
   // at once.
-  auto all = std::make_shared<Cloud>(*frozen_);
+  auto all = std::make_shared<Cloud>();
+  pcl::copyPointCloud(*frozen_, *all);
   size_t since = 0;
   for (const auto& [id, e] : entries_) {
     appendInMapFrame(e, *all);

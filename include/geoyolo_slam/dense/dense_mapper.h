@@ -69,7 +69,10 @@ struct KeyFrameReport {
 
 struct PoseUpdateReport {
   size_t updated = 0, unchanged = 0;
-  size_t frozen = 0;                  ///< poses of frozen keyframes: their points stay where they were frozen
+  /// Poses of frozen keyframes. Their points are in the frozen cloud, each
+  /// with the keyframe it came from, and move with it: `frozen_moved` of
+  /// them changed (a loop's correction reaches the whole cloud).
+  size_t frozen = 0, frozen_moved = 0;
   std::vector<uint64_t> unknown_ids;  ///< poses for keyframes the mapper never received
 };
 
@@ -140,7 +143,10 @@ class DenseMapper {
   DenseParams params_;
   mutable std::mutex mutex_;
   std::map<uint64_t, Entry> entries_;
-  Cloud::Ptr frozen_;           ///< map frame, voxelized: the points of frozen keyframes
+  /// Map frame, voxelized: the points of frozen keyframes, each labelled
+  /// with its keyframe's id (0: a cloud loaded with a saved map) so that a
+  /// pose update moves it with that keyframe.
+  pcl::PointCloud<pcl::PointXYZRGBL>::Ptr frozen_;
   size_t frozen_count_ = 0;
   std::set<int> moved_tracks_;  ///< objects ever judged moving
   std::unique_ptr<octomap::OcTree> octree_;

@@ -296,6 +296,14 @@ PoseUpdateReport DenseMapper::updatePoses(const std::map<uint64_t, Eigen::Isomet
   PoseUpdateReport rep;
   std::lock_guard<std::mutex> lock(mutex_);
   const double max_angle = params_.repose_rotation_deg * M_PI / 180.0;
+  auto below = [](const Eigen::Isometry3d& d, double metres, double radians) {
+    return d.translation().norm() < metres && Eigen::AngleAxisd(d.linear()).angle() < radians;
+  };
+  // The OctoMap is rebuilt once a keyframe moved past the repose bound
+  // since it went in.
+  auto markIfReposed = [&](const Entry& e) {
+    if (!below(e.T_wc_fused.inverse() * e.T_wc, params_.repose_translation_m, max_angle)) octree_stale_ = true;
+  };
   std::unordered_map<uint32_t, Eigen::Affine3f> frozen_moves;  // by label: world-frame correction
   for (const auto& [id, T] : T_wc) {
     auto it = entries_.find(id);
@@ -314,28 +322,22 @@ PoseUpdateReport DenseMapper::updatePoses(const std::map<uint64_t, Eigen::Isomet
       // a pass over that cloud (0.1 mm, 0.1 mrad); they are always where
       // e.T_wc puts them.
       ++rep.frozen;
-      if (delta.translation().norm() < 1e-4 && Eigen::AngleAxisd(delta.linear()).angle() < 1e-4) continue;
+      if (below(delta, 1e-4, 1e-4)) continue;
       const uint32_t label = frozenLabel(id);
       if (label == 0) continue;
       frozen_moves[label] = Eigen::Affine3f((T * e.T_wc.inverse()).cast<float>().matrix());
       e.T_wc = T;
       ++rep.frozen_moved;
-      const Eigen::Isometry3d moved = e.T_wc_fused.inverse() * T;
-      if (moved.translation().norm() > params_.repose_translation_m ||
-          Eigen::AngleAxisd(moved.linear()).angle() > max_angle)
-        octree_stale_ = true;
+      markIfReposed(e);
       continue;
     }
-    if (delta.translation().norm() < 1e-9 && Eigen::AngleAxisd(delta.linear()).angle() < 1e-9) {
+    if (below(delta, 1e-9, 1e-9)) {
       ++rep.unchanged;
       continue;
     }
     e.T_wc = T;
     ++rep.updated;
-    const Eigen::Isometry3d moved = e.T_wc_fused.inverse() * T;
-    if (moved.translation().norm() > params_.repose_translation_m ||
-        Eigen::AngleAxisd(moved.linear()).angle() > max_angle)
-      octree_stale_ = true;
+    markIfReposed(e);
   }
   if (!frozen_moves.empty()) {
     for (auto& p : frozen_->points) {

@@ -279,7 +279,6 @@ void GlobalBaThread::start(const optimization::LocalBaParams& params, int max_ke
                            Done done) {
   stop();
   abort_ = false;
-  running_ = true;
   thread_ = std::thread([this, params, max_keyframes, with_factors, done = std::move(done)] {
     const int iterations =
         globalBundleAdjustmentAfterLoop(map_, cam_, scales_, params, max_keyframes, with_factors, timing_, &abort_);
@@ -287,7 +286,6 @@ void GlobalBaThread::start(const optimization::LocalBaParams& params, int max_ke
       if (timing_) timing_->add("loop.global_ba_aborted", 1.0);
     }
     if (done) done(abort_.load() ? 0 : iterations);
-    running_ = false;
   });
 }
 

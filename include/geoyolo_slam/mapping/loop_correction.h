@@ -89,7 +89,6 @@ class GlobalBaThread {
   void requestAbort() { abort_ = true; }
   /// Waits until the running one is done (a run's end: its result kept).
   void wait();
-  bool running() const { return running_.load(); }
 
  private:
   map::Map& map_;
@@ -97,7 +96,7 @@ class GlobalBaThread {
   const features::ScaleInfo& scales_;
   TimingLog* timing_;
   std::thread thread_;
-  std::atomic<bool> abort_{false}, running_{false};
+  std::atomic<bool> abort_{false};
 };
 
 }  // namespace geoyolo::mapping

@@ -26,6 +26,10 @@ tracking:
   observe_late_points: true     # points local mapping makes from a keyframe after its masks came get its observation
   refine_recent_frames: true    # split / threaded local mapping: frames tracked while it worked on a keyframe are posed
                                 #   again against its answer (docs/crowds.md, session 22)
+  refine_final_frames: true     # at the end of a run every frame is posed again against the map as it is then
+                                #   (docs/crowds.md, session 26)
+  refine_final_kept_frames: 1800  # the frames whose matches wait for the end (60 s at 30 Hz, ~25 MB); older ones are
+                                #   posed again as they leave
   busy_mapping_max_queued: -1   # local mapping busy: a needed keyframe only while fewer than N wait besides the one
                                 #   it works on (ORB-SLAM3: 3; -1: no bound; docs/crowds.md, session 22)
   provisional_only_with_people: true # real-time mode: new points wait only while the newest masked keyframe (at most

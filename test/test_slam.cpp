@@ -731,6 +731,50 @@ TEST(Replication, FramesTrackedWhileAnAnswerWasDueArePosedAgainWhenItComes) {
   EXPECT_LT(sum_on, sum_off);
 }
 
+// At the end of a run (SlamSystem::finish) every tracked frame that is not a
+// keyframe is posed again against the map as it is then: the frames tracked
+// before local BA moved their points and their keyframes, here answers 6
+// frames late, are no longer off by what it moved. With only 100 frames'
+// matches kept the older frames are posed as they leave, to nearly the same
+// result here (with 20-60 kept, posed 0.7-2 s after they were tracked, they
+// gain nothing: their points still move).
+TEST(Replication, EveryFrameIsPosedAgainAgainstTheMapAsTheRunEnds) {
+  const synth::SyntheticScene scene = sceneNamed("sitting_rpy");
+  io::Trajectory gt;
+  for (int frame = 0; frame < 150; ++frame) gt.push_back({100.0 + frame / 30.0, scene.cameraPose(frame / 30.0)});
+  struct Ends {
+    double before = -1, after = -1;
+    size_t posed = 0;
+  };
+  auto run = [&](bool refine_final, int kept) {
+    Ends e;
+    runLateAnswers("sitting_rpy", 150, 6, true,
+                   [&](system::SlamConfig& c) {
+                     c.tracking.refine_final_frames = refine_final;
+                     c.tracking.refine_final_kept_frames = kept;
+                   },
+                   [&](system::SlamSystem& tracking, mapping::MappingServer&) {
+                     e.before = eval::evaluateTrajectory(gt, tracking.frameTrajectory(), {}).ate.rmse;
+                     tracking.finish();
+                     e.after = eval::evaluateTrajectory(gt, tracking.frameTrajectory(), {}).ate.rmse;
+                     e.posed = tracking.timing().summary("tracking.refine_settled_frame").count;
+                     tracking.finish();  // a second call poses nothing again
+                     EXPECT_DOUBLE_EQ(eval::evaluateTrajectory(gt, tracking.frameTrajectory(), {}).ate.rmse, e.after);
+                   });
+    return e;
+  };
+  const Ends off = run(false, 1800), all = run(true, 1800), kept100 = run(true, 100);
+  std::printf("ATE before / after finish: off %.4f / %.4f m, every frame kept %.4f / %.4f m, 100 kept %.4f / %.4f m "
+              "(%zu posed as they left)\n",
+              off.before, off.after, all.before, all.after, kept100.before, kept100.after, kept100.posed);
+  EXPECT_DOUBLE_EQ(off.after, off.before);
+  EXPECT_EQ(all.posed, 0u);
+  EXPECT_LT(all.after, 0.9 * all.before);
+  EXPECT_GE(kept100.posed, 40u);
+  EXPECT_LT(kept100.after, 0.9 * kept100.before);
+  EXPECT_LT(kept100.after, 1.1 * all.after);
+}
+
 // While local mapping is busy, tracking makes the keyframes it needs (a weak
 // track, or 30 frames since the last) only while at most
 // tracking.busy_mapping_max_queued wait besides the one local mapping works

@@ -76,6 +76,8 @@ SlamConfig loadSlamConfig(const std::string& path) {
   tr.read("provisional_triangulated", t.provisional_triangulated);
   tr.read("observe_late_points", t.observe_late_points);
   tr.read("refine_recent_frames", t.refine_recent_frames);
+  tr.read("refine_final_frames", t.refine_final_frames);
+  tr.read("refine_final_kept_frames", t.refine_final_kept_frames, 0, kManyFrames);
   tr.read("busy_mapping_max_queued", t.busy_mapping_max_queued, -1, 1000);
   tr.read("provisional_only_with_people", t.provisional_only_with_people);
   tr.read("close_depth_m", t.close_depth_m, 0.1, 100.0);

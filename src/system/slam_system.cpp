@@ -114,6 +114,10 @@ tracking::TrackingResult SlamSystem::processFrame(const cv::Mat& bgr, const cv::
 void SlamSystem::finish() {
   if (mapper_) mapper_->stop();
   if (global_ba_) global_ba_->wait();  // its result belongs to the run's map
+  // The trajectory's frames against the map as it ends (a second call finds
+  // none left to pose).
+  std::lock_guard<std::mutex> lock(map_.mutex());
+  tracker_->refineAllFrames();
 }
 
 uint64_t SlamSystem::addKeyFrameMasks(double stamp, const detection::Segmentation& masks,

@@ -162,7 +162,7 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
     result.objects = f.objects;
     if (result.keyframe) result.keyframe_id = last_keyframe_->id();
     if (result.tracked) {
-      history_.push_back({stamp, reference_, Eigen::Isometry3d::Identity()});
+      history_.push_back({stamp, reference_, Eigen::Isometry3d::Identity(), {}});
       last_ = f;
     }
     lock.unlock();
@@ -237,7 +237,20 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
         while (keyframe_depths_.size() > kKeptKeyframeDepths) keyframe_depths_.pop_front();
       }
     }
-    history_.push_back({stamp, reference_, f.T_cw * reference_->pose().inverse()});
+    history_.push_back({stamp, reference_, f.T_cw * reference_->pose().inverse(), {}});
+    if (params_.refine_final_frames && !new_kf) {
+      collectObservations(f, history_.back().observations);
+      final_pending_.push_back(history_.size() - 1);
+      if (final_pending_.size() > static_cast<size_t>(std::max(params_.refine_final_kept_frames, 0))) {
+        // The oldest kept frame's points have long left local BA's window:
+        // it is posed now, and its matches are let go (bounded memory).
+        ScopedTimer t(timing_, "tracking.refine_settled_frame");
+        FrameRecord& h = history_[final_pending_.front()];
+        final_pending_.pop_front();
+        reposeFrame(h, h.observations);
+        std::vector<optimization::PoseObservation>().swap(h.observations);
+      }
+    }
     // Only a frame tracked while an answer is due can be posed again (in
     // lockstep never): an answer that comes later is for a later keyframe.
     if (params_.refine_recent_frames && !new_kf && mappingBacklog() > 0) keepRecentFrame(f);
@@ -285,20 +298,44 @@ bool Tracker::motionPriorSigmas(double frames, optimization::PosePrior& prior) c
   return true;
 }
 
+void Tracker::collectObservations(const map::Frame& f, std::vector<optimization::PoseObservation>& out) const {
+  out.clear();  // keeps its capacity: no allocation once warm
+  for (size_t i = 0; i < f.size(); ++i) {
+    const map::MapPointPtr& mp = f.map_points[i];
+    if (!mp || f.outlier[i] || mp->numObservations() == 0) continue;  // temporary depth points are not the map's
+    const cv::Point2f& pt = f.features.points[i];
+    out.push_back({mp, Eigen::Vector3d(pt.x, pt.y, f.features.u_right[i]),
+                   scales_.inv_sigma2[static_cast<size_t>(f.features.keypoints[i].octave)]});
+  }
+}
+
 void Tracker::keepRecentFrame(const map::Frame& f) {
   if (recent_frames_.size() < kRefinedFrames) recent_frames_.resize(kRefinedFrames);
   RecentFrame& r = recent_frames_[recent_next_];
   recent_next_ = (recent_next_ + 1) % kRefinedFrames;
   r.frame_id = f.id;
   r.history_index = history_.size() - 1;
-  r.observations.clear();  // keeps its capacity: no allocation once warm
-  for (size_t i = 0; i < f.size(); ++i) {
-    const map::MapPointPtr& mp = f.map_points[i];
-    if (!mp || f.outlier[i] || mp->numObservations() == 0) continue;  // temporary depth points are not the map's
-    const cv::Point2f& pt = f.features.points[i];
-    r.observations.push_back({mp, Eigen::Vector3d(pt.x, pt.y, f.features.u_right[i]),
-                              scales_.inv_sigma2[static_cast<size_t>(f.features.keypoints[i].octave)]});
+  collectObservations(f, r.observations);
+}
+
+bool Tracker::reposeFrame(FrameRecord& h, std::vector<optimization::PoseObservation>& observations) const {
+  const Eigen::Isometry3d T_rw = h.reference->poseThroughTree();
+  Eigen::Isometry3d T_cw = h.T_cr * T_rw;
+  // The pose it had, moved with its reference keyframe, holds it with the
+  // motion prior's strength: the sideways-shift-and-turn ambiguity of far
+  // points stays damped as it was when it was tracked.
+  optimization::PosePrior prior;
+  prior.T_cw = T_cw;
+  const bool with_prior = motionPriorSigmas(1.0, prior);
+  // Points fused since are followed to the survivor.
+  for (optimization::PoseObservation& o : observations) {
+    for (int hops = 0; o.point && o.point->isBad() && hops < 4; ++hops) o.point = o.point->replacement();
   }
+  if (optimization::optimizePose(observations, cam_, T_cw, with_prior ? &prior : nullptr) < params_.min_inliers) {
+    return false;  // too few of its points left: its pose stays
+  }
+  h.T_cr = T_cw * T_rw.inverse();
+  return true;
 }
 
 size_t Tracker::refineRecentFrames(uint64_t after_frame_id) {
@@ -307,28 +344,23 @@ size_t Tracker::refineRecentFrames(uint64_t after_frame_id) {
   size_t n = 0;
   for (RecentFrame& r : recent_frames_) {
     if (r.frame_id <= after_frame_id || r.observations.empty() || r.history_index >= history_.size()) continue;
-    FrameRecord& h = history_[r.history_index];
-    const Eigen::Isometry3d T_rw = h.reference->poseThroughTree();
-    Eigen::Isometry3d T_cw = h.T_cr * T_rw;
-    // The pose it had, moved with its reference keyframe, holds it with the
-    // motion prior's strength: the sideways-shift-and-turn ambiguity of far
-    // points stays damped as it was when it was tracked.
-    optimization::PosePrior prior;
-    prior.T_cw = T_cw;
-    const bool with_prior = motionPriorSigmas(1.0, prior);
-    // Points fused since are followed to the survivor.
-    for (optimization::PoseObservation& o : r.observations) {
-      for (int hops = 0; o.point && o.point->isBad() && hops < 4; ++hops) o.point = o.point->replacement();
-    }
-    if (optimization::optimizePose(r.observations, cam_, T_cw, with_prior ? &prior : nullptr) <
-        params_.min_inliers) {
-      continue;  // too few of its points left: its pose stays
-    }
-    h.T_cr = T_cw * T_rw.inverse();
-    ++n;
+    n += reposeFrame(history_[r.history_index], r.observations);
   }
   // Per answer that posed any again: a row of timing.csv (count = answers, values = frames).
   if (n > 0 && timing_) timing_->add("tracking.frames_refined", static_cast<double>(n));
+  return n;
+}
+
+size_t Tracker::refineAllFrames() {
+  if (!params_.refine_final_frames) return 0;
+  ScopedTimer t(timing_, "tracking.refine_final_frames");
+  size_t n = 0;
+  for (size_t index : final_pending_) {
+    FrameRecord& h = history_[index];
+    n += reposeFrame(h, h.observations);
+    std::vector<optimization::PoseObservation>().swap(h.observations);
+  }
+  final_pending_.clear();
   return n;
 }
 

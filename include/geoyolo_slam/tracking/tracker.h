@@ -96,6 +96,13 @@ struct TrackingParams {
   /// are optimized again against the same points where the BA put them
   /// (Tracker::refineRecentFrames); their published poses stay as they were.
   bool refine_recent_frames = true;
+  /// At the end of a run every frame is posed again against the map as it
+  /// is then (Tracker::refineAllFrames); its matches are kept until then.
+  bool refine_final_frames = true;
+  /// The frames whose matches wait for the end, at most (1800: 60 s at
+  /// 30 Hz, about 25 MB): an older one is posed again as it leaves, its
+  /// points long out of local BA's window.
+  int refine_final_kept_frames = 1800;
   /// While local mapping is busy, a keyframe that tracking needs (a weak
   /// track, or max_frames_between_keyframes) is made only while fewer than
   /// this many keyframes wait besides the one it works on (ORB-SLAM3: 3);
@@ -217,6 +224,11 @@ class Tracker {
   /// motion model starts from. Call under the map lock. Returns how many.
   size_t refineRecentFrames(uint64_t after_frame_id);
   static constexpr size_t kRefinedFrames = 30;
+  /// At the end of a run (SlamSystem::finish): every tracked frame that is
+  /// not a keyframe is posed again the same way against the map as it is
+  /// now (TrackingParams::refine_final_frames). Under the map lock, with
+  /// local mapping stopped. Returns how many.
+  size_t refineAllFrames();
 
   TrackingState state() const { return state_; }
   const features::ScaleInfo& scales() const { return scales_; }
@@ -375,8 +387,14 @@ class Tracker {
     double stamp;
     map::KeyFramePtr reference;
     Eigen::Isometry3d T_cr;  // camera pose relative to the reference keyframe
+    /// Its inlier matches, kept for refineAllFrames (refine_final_frames).
+    std::vector<optimization::PoseObservation> observations;
   };
   std::vector<FrameRecord> history_;
+  /// history_ indices of the frames whose matches are kept for
+  /// refineAllFrames, oldest first; at most refine_final_kept_frames (older ones are
+  /// posed again as they leave, their points settled).
+  std::deque<size_t> final_pending_;
   /// The matches of the newest tracked frames (a ring of kRefinedFrames,
   /// reused), for refineRecentFrames.
   struct RecentFrame {
@@ -387,6 +405,10 @@ class Tracker {
   std::vector<RecentFrame> recent_frames_;
   size_t recent_next_ = 0;  ///< the ring's slot written next
   void keepRecentFrame(const map::Frame& f);
+  void collectObservations(const map::Frame& f, std::vector<optimization::PoseObservation>& out) const;
+  /// Poses h again against `observations` (see refineRecentFrames); false
+  /// when too few of its points are left (its pose stays).
+  bool reposeFrame(FrameRecord& h, std::vector<optimization::PoseObservation>& observations) const;
   /// The constant-velocity prior's sigmas (motion_prior_sigma_*) over a gap
   /// of `frames` camera frames (at least one); false when the prior is off.
   bool motionPriorSigmas(double frames, optimization::PosePrior& prior) const;

@@ -42,6 +42,18 @@ TEST(RunRequest, GuessesTheConfigLikeTheRunCommand) {
   EXPECT_EQ(rviz_panel::guessConfig("/data/rgbd_dataset_freiburg3_walking_xyz", cfg), cfg + "/tum_fr3.yaml");
   test::writeText(dir + "/info.json", "{\"generator\": \"geoyolo_synth\"}");
   EXPECT_EQ(rviz_panel::guessConfig(dir, cfg), cfg + "/synthetic.yaml");
+  // A folder whose name says nothing, of links into a Bonn recording (as
+  // make_crowd_500.sh makes), is Bonn; the same folder of plain files is not.
+  const std::string bonn = dir + "/rgbd_bonn_crowd_300", joined = dir + "/crowd500";
+  std::filesystem::create_directories(bonn + "/rgb");
+  std::filesystem::create_directories(joined + "/rgb");
+  test::writeText(bonn + "/rgb/1.5.png", "x");
+  test::writeText(joined + "/rgb.txt", "# color images\n# timestamp filename\n1.5 rgb/1.5.png\n");
+  test::writeText(joined + "/rgb/1.5.png", "x");
+  EXPECT_EQ(rviz_panel::guessConfig(joined, cfg), cfg + "/tum_fr3.yaml");
+  std::filesystem::remove(joined + "/rgb/1.5.png");
+  std::filesystem::create_symlink(bonn + "/rgb/1.5.png", joined + "/rgb/1.5.png");
+  EXPECT_EQ(rviz_panel::guessConfig(joined, cfg), cfg + "/bonn.yaml");
 }
 
 TEST(RunRequest, BuildsRoslaunchArgumentsAndRefusesBadRequests) {

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <iterator>
 
 #include "geoyolo_slam/common/error.h"
@@ -39,7 +40,21 @@ std::string guessConfig(const std::string& dataset, const std::string& config_di
     const std::string text((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
     if (contains(text, "geoyolo_synth")) return (fs::path(config_dir) / "synthetic.yaml").string();
   }
-  const std::string name = lower(dataset);
+  // A folder of links into a recording (make_crowd_500.sh's) is that
+  // recording's camera: the first image's real path counts as well.
+  std::string name = lower(dataset);
+  std::ifstream list(fs::path(dataset) / "rgb.txt");
+  for (std::string line; std::getline(list, line);) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream fields(line);
+    std::string stamp, image;
+    if (fields >> stamp >> image) {
+      std::error_code ec;
+      const fs::path real = fs::canonical(fs::path(dataset) / image, ec);
+      if (!ec) name += " " + lower(real.string());
+    }
+    break;
+  }
   const char* file = contains(name, "bonn")                                     ? "bonn.yaml"
                      : (contains(name, "freiburg1") || contains(name, "fr1")) ? "tum_fr1.yaml"
                      : (contains(name, "freiburg2") || contains(name, "fr2")) ? "tum_fr2.yaml"

@@ -15,6 +15,14 @@
 #include "geoyolo_slam/matching/orb_matcher.h"
 #include "geoyolo_slam/optimization/pose_optimizer.h"
 
+namespace {
+// Without the motion prior, the pass at the end keeps a frame's new pose only
+// when at least this share of the matches it was tracked with are still
+// inliers (synthetic sitting_loop in LoopCorrection.ClosingTheTurn...: frames
+// 330-343 slid to 0.06 m off without it).
+constexpr double kFinalMinKeptShare = 0.8;
+}  // namespace
+
 namespace geoyolo::tracking {
 
 namespace {
@@ -247,7 +255,7 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
         ScopedTimer t(timing_, "tracking.refine_settled_frame");
         FrameRecord& h = history_[final_pending_.front()];
         final_pending_.pop_front();
-        reposeFrame(h, h.observations);
+        reposeFrame(h, h.observations, kFinalMinKeptShare);
         std::vector<optimization::PoseObservation>().swap(h.observations);
       }
     }
@@ -318,7 +326,8 @@ void Tracker::keepRecentFrame(const map::Frame& f) {
   collectObservations(f, r.observations);
 }
 
-bool Tracker::reposeFrame(FrameRecord& h, std::vector<optimization::PoseObservation>& observations) const {
+bool Tracker::reposeFrame(FrameRecord& h, std::vector<optimization::PoseObservation>& observations,
+                          double min_kept_share) const {
   const Eigen::Isometry3d T_rw = h.reference->poseThroughTree();
   Eigen::Isometry3d T_cw = h.T_cr * T_rw;
   // The pose it had, moved with its reference keyframe, holds it with the
@@ -331,8 +340,12 @@ bool Tracker::reposeFrame(FrameRecord& h, std::vector<optimization::PoseObservat
   for (optimization::PoseObservation& o : observations) {
     for (int hops = 0; o.point && o.point->isBad() && hops < 4; ++hops) o.point = o.point->replacement();
   }
-  if (optimization::optimizePose(observations, cam_, T_cw, with_prior ? &prior : nullptr) < params_.min_inliers) {
-    return false;  // too few of its points left: its pose stays
+  const int inliers = optimization::optimizePose(observations, cam_, T_cw, with_prior ? &prior : nullptr);
+  // Without the prior nothing holds a frame whose points no longer agree
+  // (a weakly held view after a loop's fusion): its solve can slide off.
+  if (inliers < params_.min_inliers ||
+      (!with_prior && inliers < min_kept_share * static_cast<double>(observations.size()))) {
+    return false;  // too few of its points left, or they no longer agree: its pose stays
   }
   h.T_cr = T_cw * T_rw.inverse();
   return true;
@@ -357,7 +370,7 @@ size_t Tracker::refineAllFrames() {
   size_t n = 0;
   for (size_t index : final_pending_) {
     FrameRecord& h = history_[index];
-    n += reposeFrame(h, h.observations);
+    n += reposeFrame(h, h.observations, kFinalMinKeptShare);
     std::vector<optimization::PoseObservation>().swap(h.observations);
   }
   final_pending_.clear();

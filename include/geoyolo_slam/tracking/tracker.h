@@ -407,8 +407,12 @@ class Tracker {
   void keepRecentFrame(const map::Frame& f);
   void collectObservations(const map::Frame& f, std::vector<optimization::PoseObservation>& out) const;
   /// Poses h again against `observations` (see refineRecentFrames); false
-  /// when too few of its points are left (its pose stays).
-  bool reposeFrame(FrameRecord& h, std::vector<optimization::PoseObservation>& observations) const;
+  /// when too few of its points are left, fewer than min_inliers or (without
+  /// the motion prior) than `min_kept_share` of the observations: its pose
+  /// stays.
+  bool reposeFrame(FrameRecord& h, std::vector<optimization::PoseObservation>& observations,
+                   double min_kept_share = 0) const;
+
   /// The constant-velocity prior's sigmas (motion_prior_sigma_*) over a gap
   /// of `frames` camera frames (at least one); false when the prior is off.
   bool motionPriorSigmas(double frames, optimization::PosePrior& prior) const;

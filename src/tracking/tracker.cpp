@@ -15,17 +15,15 @@
 #include "geoyolo_slam/matching/orb_matcher.h"
 #include "geoyolo_slam/optimization/pose_optimizer.h"
 
+namespace geoyolo::tracking {
+
 namespace {
 // Without the motion prior, the pass at the end keeps a frame's new pose only
 // when at least this share of the matches it was tracked with are still
 // inliers (synthetic sitting_loop in LoopCorrection.ClosingTheTurn...: frames
 // 330-343 slid to 0.06 m off without it).
 constexpr double kFinalMinKeptShare = 0.8;
-}  // namespace
 
-namespace geoyolo::tracking {
-
-namespace {
 // A frame further than this (in camera frames) from the last tracked one
 // gets no motion prior: the velocity says little over such a gap.
 constexpr double kMaxPriorGapFrames = 10.0;
@@ -246,22 +244,28 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
       }
     }
     history_.push_back({stamp, reference_, f.T_cw * reference_->pose().inverse(), {}});
-    if (params_.refine_final_frames && !new_kf) {
-      collectObservations(f, history_.back().observations);
-      final_pending_.push_back(history_.size() - 1);
-      if (final_pending_.size() > static_cast<size_t>(std::max(params_.refine_final_kept_frames, 0))) {
+    const bool keep_final = params_.refine_final_frames && !new_kf && params_.refine_final_kept_frames > 0;
+    if (keep_final) {
+      std::vector<optimization::PoseObservation> storage;
+      if (final_pending_.size() >= static_cast<size_t>(params_.refine_final_kept_frames)) {
         // The oldest kept frame's points have long left local BA's window:
-        // it is posed now, and its matches are let go (bounded memory).
+        // it is posed now, and its matches' storage goes to this frame (no
+        // allocation once the window is full).
         ScopedTimer t(timing_, "tracking.refine_settled_frame");
         FrameRecord& h = history_[final_pending_.front()];
         final_pending_.pop_front();
         reposeFrame(h, h.observations, kFinalMinKeptShare);
-        std::vector<optimization::PoseObservation>().swap(h.observations);
+        storage.swap(h.observations);
       }
+      collectObservations(f, storage);
+      history_.back().observations.swap(storage);
+      final_pending_.push_back(history_.size() - 1);
     }
     // Only a frame tracked while an answer is due can be posed again (in
     // lockstep never): an answer that comes later is for a later keyframe.
-    if (params_.refine_recent_frames && !new_kf && mappingBacklog() > 0) keepRecentFrame(f);
+    if (params_.refine_recent_frames && !new_kf && mappingBacklog() > 0) {
+      keepRecentFrame(f, keep_final ? &history_.back().observations : nullptr);
+    }
     discardOutliers(f);
     if (params_.dynamics_mode == DynamicsMode::kFull && use_masks) {
       map::Frame snapshot;  // what the window search needs: features, pose, objects
@@ -317,13 +321,17 @@ void Tracker::collectObservations(const map::Frame& f, std::vector<optimization:
   }
 }
 
-void Tracker::keepRecentFrame(const map::Frame& f) {
+void Tracker::keepRecentFrame(const map::Frame& f, const std::vector<optimization::PoseObservation>* collected) {
   if (recent_frames_.size() < kRefinedFrames) recent_frames_.resize(kRefinedFrames);
   RecentFrame& r = recent_frames_[recent_next_];
   recent_next_ = (recent_next_ + 1) % kRefinedFrames;
   r.frame_id = f.id;
   r.history_index = history_.size() - 1;
-  collectObservations(f, r.observations);
+  if (collected) {
+    r.observations.assign(collected->begin(), collected->end());  // reuses its capacity
+  } else {
+    collectObservations(f, r.observations);
+  }
 }
 
 bool Tracker::reposeFrame(FrameRecord& h, std::vector<optimization::PoseObservation>& observations,

@@ -404,7 +404,8 @@ class Tracker {
   };
   std::vector<RecentFrame> recent_frames_;
   size_t recent_next_ = 0;  ///< the ring's slot written next
-  void keepRecentFrame(const map::Frame& f);
+  /// `collected`: f's matches, already gathered for refineAllFrames.
+  void keepRecentFrame(const map::Frame& f, const std::vector<optimization::PoseObservation>* collected);
   void collectObservations(const map::Frame& f, std::vector<optimization::PoseObservation>& out) const;
   /// Poses h again against `observations` (see refineRecentFrames); false
   /// when too few of its points are left, fewer than min_inliers or (without

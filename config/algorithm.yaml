@@ -28,7 +28,7 @@ tracking:
                                 #   again against its answer (docs/crowds.md, session 22)
   refine_final_frames: true     # at the end of a run every frame is posed again against the map as it is then
                                 #   (docs/crowds.md, session 26)
-  refine_final_kept_frames: 1800  # the frames whose matches wait for the end (60 s at 30 Hz, ~25 MB); older ones are
+  refine_final_kept_frames: 1800  # the frames whose matches wait for the end (60 s at 30 Hz, 25-50 MB); older ones are
                                 #   posed again as they leave
   busy_mapping_max_queued: -1   # local mapping busy: a needed keyframe only while fewer than N wait besides the one
                                 #   it works on (ORB-SLAM3: 3; -1: no bound; docs/crowds.md, session 22)

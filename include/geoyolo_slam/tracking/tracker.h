@@ -100,7 +100,7 @@ struct TrackingParams {
   /// is then (Tracker::refineAllFrames); its matches are kept until then.
   bool refine_final_frames = true;
   /// The frames whose matches wait for the end, at most (1800: 60 s at
-  /// 30 Hz, about 25 MB): an older one is posed again as it leaves, its
+  /// 30 Hz, 25-50 MB): an older one is posed again as it leaves, its
   /// points long out of local BA's window.
   int refine_final_kept_frames = 1800;
   /// While local mapping is busy, a keyframe that tracking needs (a weak

@@ -30,6 +30,8 @@ tracking:
                                 #   (docs/crowds.md, session 26)
   refine_final_kept_frames: 1800  # the frames whose matches wait for the end (60 s at 30 Hz, 25-50 MB); older ones are
                                 #   posed again as they leave
+  refine_final_sigma_m: 0.02    # in that pass each frame is held near its pose through its reference keyframe, motion
+  refine_final_sigma_deg: 1.0   #   prior or not (0: not held; docs/crowds.md, session 27)
   busy_mapping_max_queued: -1   # local mapping busy: a needed keyframe only while fewer than N wait besides the one
                                 #   it works on (ORB-SLAM3: 3; -1: no bound; docs/crowds.md, session 22)
   provisional_only_with_people: true # real-time mode: new points wait only while the newest masked keyframe (at most

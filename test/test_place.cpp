@@ -662,12 +662,13 @@ TEST(LoopCorrection, ClosingTheTurnLowersTheTrajectoryError) {
               "%.4f m corrected and then a global BA (%d iterations)\n",
               on, loops_on, off, loops_off, gba, global_ba_iterations);
   ASSERT_GE(loops_on, 1u);
-  // Measured 0.0143 against 0.0200 m; before session 26's pass over every
-  // frame at the end, 0.0142 against 0.0208 (session 17: 0.0159 against 0.0313).
+  // Measured 0.0135 against 0.0199 m (session 27, frames held in the pass at
+  // the end; 0.0143 against 0.0200 with session 26's inlier-share guard);
+  // before that pass, 0.0142 against 0.0208 (session 17: 0.0159 against 0.0313).
   EXPECT_LT(on, 0.75 * off);
   ASSERT_GE(loops_gba, 1u);
   EXPECT_GT(global_ba_iterations, 0);
-  EXPECT_LT(gba, on);  // measured 0.0121
+  EXPECT_LT(gba, on);  // measured 0.0118
 
   // The split graph: local mapping corrects its replica, and the map update
   // carries the correction to tracking's; the replicas stay equal.

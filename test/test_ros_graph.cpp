@@ -30,6 +30,7 @@
 #include <set>
 
 #include "geoyolo_slam/eval/trajectory_eval.h"
+#include "geoyolo_slam/io/trajectory_io.h"
 #include "geoyolo_slam/mapping/map_file.h"
 #include <geoyolo_slam/SaveMap.h>
 #include "geoyolo_slam/common/error.h"
@@ -376,6 +377,54 @@ TEST(RosGraph, LockstepSyntheticTrajectory) {
   std::printf("ROS graph, %s, %s, %d frames: ATE RMSE %.4f m (bound %.3f)\n", live ? "live" : "lockstep",
               scenario.c_str(), frames, result.ate.rmse, max_ate);
   EXPECT_LT(result.ate.rmse, max_ate);
+  // "The run has ended" (~finish on the SLAM / tracking node): the outputs
+  // of shutdown, written now, with every frame posed again against the final
+  // map. Their trajectory is scored too (the figure the runner reports).
+  std::string finish_node, finish_dir;
+  if (pnh.getParam("finish_node", finish_node) && !finish_node.empty()) {
+    const std::string finish_service = finish_node + "/finish";
+    ASSERT_TRUE(nh.getParam(finish_node + "/output_dir", finish_dir)) << finish_node << " has no ~output_dir";
+    double max_final_ate = max_ate;
+    pnh.param("max_final_ate_m", max_final_ate, max_ate);
+    std_srvs::Trigger finish;
+    ASSERT_TRUE(ros::service::waitForService(finish_service, ros::Duration(5.0))) << finish_service;
+    ASSERT_TRUE(ros::service::call(finish_service, finish));
+    ASSERT_TRUE(finish.response.success) << finish.response.message;
+    std::printf("finish: %s\n", finish.response.message.c_str());
+    EXPECT_NE(finish.response.message.find(finish_dir), std::string::npos) << finish.response.message;
+    const io::Trajectory final_traj = io::readTumTrajectory(finish_dir + "/trajectory.txt");
+    // Every tracked frame is in it (the node may have taken a frame or two
+    // whose pose had not reached this node before the drain ended).
+    EXPECT_GE(final_traj.size(), poses.size());
+    for (const auto& p : final_traj) {  // to the file's microseconds
+      const auto near = image_stamps.lower_bound(p.stamp - 1e-5);
+      EXPECT_TRUE(near != image_stamps.end() && *near < p.stamp + 1e-5) << "trajectory stamp " << p.stamp;
+    }
+    const auto final_result = eval::evaluateTrajectory(gt, final_traj, {});
+    std::printf("ROS graph, %s, %s, %d frames: final trajectory (after ~finish) ATE RMSE %.4f m (bound %.3f), "
+                "published poses %.4f m\n", live ? "live" : "lockstep", scenario.c_str(), frames,
+                final_result.ate.rmse, max_final_ate, result.ate.rmse);
+    EXPECT_LT(final_result.ate.rmse, max_final_ate);
+    // Once only: a second call says the run has ended and writes nothing.
+    const auto written = std::filesystem::last_write_time(finish_dir + "/trajectory.txt");
+    ros::WallDuration(0.05).sleep();
+    std_srvs::Trigger again;
+    ASSERT_TRUE(ros::service::call(finish_service, again));
+    EXPECT_FALSE(again.response.success);
+    EXPECT_NE(again.response.message.find("already ended"), std::string::npos) << again.response.message;
+    EXPECT_TRUE(std::filesystem::last_write_time(finish_dir + "/trajectory.txt") == written);
+    if (!HasFailure()) std::filesystem::remove_all(finish_dir);  // kept to look at when the test fails
+  }
+  // A node with nowhere to write refuses ~finish (its run is not ended).
+  std::string refusing_node;
+  if (pnh.getParam("finish_refused_node", refusing_node) && !refusing_node.empty()) {
+    std_srvs::Trigger finish;
+    ASSERT_TRUE(ros::service::waitForService(refusing_node + "/finish", ros::Duration(5.0)));
+    ASSERT_TRUE(ros::service::call(refusing_node + "/finish", finish));
+    EXPECT_FALSE(finish.response.success);
+    EXPECT_NE(finish.response.message.find("nothing to write"), std::string::npos) << finish.response.message;
+    std::printf("finish refused: %s\n", finish.response.message.c_str());
+  }
   // "Save the map now" on the SLAM / tracking node: a file that loads, with
   // the keyframes the graph made.
   std::string save_map_service;

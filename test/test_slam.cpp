@@ -736,7 +736,7 @@ TEST(Replication, FramesTrackedWhileAnAnswerWasDueArePosedAgainWhenItComes) {
 // keyframe is posed again against the map as it is then: the frames tracked
 // before local BA moved their points and their keyframes, here answers 6
 // frames late, are no longer off by what it moved (measured 0.0088 ->
-// 0.0052 m). With only 100 frames' matches kept the older frames are posed as
+// 0.0041 m). With only 100 frames' matches kept the older frames are posed as
 // they leave, to the same result here.
 TEST(Replication, EveryFrameIsPosedAgainAgainstTheMapAsTheRunEnds) {
   const synth::SyntheticScene scene = sceneNamed("sitting_rpy");

@@ -146,6 +146,7 @@ SlamRos::SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
     loop_marker_pub_ = nh_.advertise<visualization_msgs::Marker>("geoyolo/loop_markers", 1, true);
   }
   save_map_srv_ = pnh_.advertiseService("save_map", &SlamRos::onSaveMap, this);
+  finish_srv_ = pnh_.advertiseService("finish", &SlamRos::onFinish, this);
   path_.header.frame_id = map_frame_;
 
   // Small queues: frames that arrive while tracking is busy are dropped, as a
@@ -230,6 +231,7 @@ void SlamRos::onMasks(const geoyolo_slam::ObjectMasksConstPtr& masks) {
 }
 
 void SlamRos::onKeyframeMasks(const geoyolo_slam::ObjectMasksConstPtr& masks) {
+  if (outputs_written_) return;  // after ~finish: the map is final
   detection::Segmentation seg;
   try {
     seg = fromMasksMsg(*masks);
@@ -267,6 +269,10 @@ void SlamRos::onFrame(const sensor_msgs::ImageConstPtr& rgb, const sensor_msgs::
 void SlamRos::onFrameWithMasks(const sensor_msgs::ImageConstPtr& rgb, const sensor_msgs::ImageConstPtr& depth,
                                const geoyolo_slam::ObjectMasksConstPtr& masks_msg) {
   const double stamp = rgb->header.stamp.toSec();
+  if (outputs_written_) {  // after ~finish: the run is over, its outputs are written
+    if (++after_finish_ == 1) ROS_WARN("geoyolo: the run has ended (~finish): frames that still come are dropped");
+    return;
+  }
   if (stamp <= last_stamp_) {
     if (++out_of_order_ <= 5) ROS_WARN("geoyolo: frame %.6f is older than the last one: dropped", stamp);
     return;
@@ -660,8 +666,28 @@ void SlamRos::publishTrackingImage(const sensor_msgs::ImageConstPtr& rgb, const 
   image_pub_.publish(toImageMsg(canvas, "bgr8", rgb->header.stamp, rgb->header.frame_id));
 }
 
-void SlamRos::writeOutputs() {
-  if (outputs_written_ || !slam_) return;
+bool SlamRos::onFinish(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res) {
+  res.success = false;
+  if (outputs_written_) {
+    res.message = "the run has already ended: its outputs were written";
+    return true;
+  }
+  if (output_dir_.empty() && save_map_path_.empty()) {
+    res.message = "neither ~output_dir nor ~save_map is set: nothing to write, the run goes on";
+    return true;
+  }
+  try {
+    res.message = writeOutputs();
+    res.success = true;
+  } catch (const std::exception& e) {
+    res.message = std::string("the run has ended, but its outputs were not all written: ") + e.what();
+  }
+  ROS_INFO("geoyolo: ~finish: %s", res.message.c_str());
+  return true;
+}
+
+std::string SlamRos::writeOutputs() {
+  if (outputs_written_ || !slam_) return "";
   outputs_written_ = true;
   pipeline_->flush();
   slam_->finish();
@@ -690,25 +716,32 @@ void SlamRos::writeOutputs() {
                    detection_feed_.gone.empty() ? "" : (" (" + detection_feed_.gone + " gone)").c_str());
     }
   }
+  std::string summary;
   if (!save_map_path_.empty()) {
     try {
       const size_t bytes = slam_->saveMap(save_map_path_);
-      std::fprintf(stderr, "geoyolo: map saved to %s (%.1f MB)\n", save_map_path_.c_str(), bytes / 1e6);
+      char line[512];
+      std::snprintf(line, sizeof line, "map saved to %s (%.1f MB)", save_map_path_.c_str(), bytes / 1e6);
+      summary = line;
     } catch (const std::exception& e) {
-      std::fprintf(stderr, "geoyolo: the map was not saved: %s\n", e.what());
+      summary = std::string("the map was not saved: ") + e.what();
     }
+    std::fprintf(stderr, "geoyolo: %s\n", summary.c_str());
   }
-  if (output_dir_.empty()) return;
+  if (output_dir_.empty()) return summary;
   namespace fs = std::filesystem;
   io::ensureDirectory(output_dir_);
   io::writeTumTrajectory((fs::path(output_dir_) / "trajectory.txt").string(), slam_->frameTrajectory());
   io::writeTumTrajectory((fs::path(output_dir_) / "keyframe_trajectory.txt").string(), slam_->keyframeTrajectory());
   io::writeFileAtomically((fs::path(output_dir_) / "timing.csv").string(), slam_->timing().csv());
   slam_->writeMapPoints((fs::path(output_dir_) / "map_points.ply").string());
-  std::fprintf(stderr, "geoyolo: %zu frames (%zu lost, %zu relocalizations, %zu new maps)%s%s; trajectories and "
-               "timing.csv written to %s\n", frames_, slam_->tracker().framesLost(), slam_->tracker().relocalizations(),
-               slam_->tracker().restarts(), remote_ ? "; local mapping " : "",
-               remote_ ? healthSummary(slam_->remoteMappingHealth()).c_str() : "", output_dir_.c_str());
+  char line[1024];
+  std::snprintf(line, sizeof line, "%zu frames (%zu lost, %zu relocalizations, %zu new maps)%s%s; trajectories and "
+                "timing.csv written to %s", frames_, slam_->tracker().framesLost(), slam_->tracker().relocalizations(),
+                slam_->tracker().restarts(), remote_ ? "; local mapping " : "",
+                remote_ ? healthSummary(slam_->remoteMappingHealth()).c_str() : "", output_dir_.c_str());
+  std::fprintf(stderr, "geoyolo: %s\n", line);
+  return summary.empty() ? line : summary + "; " + line;
 }
 
 }  // namespace geoyolo::ros_io

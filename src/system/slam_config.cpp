@@ -78,12 +78,18 @@ SlamConfig loadSlamConfig(const std::string& path) {
   tr.read("refine_recent_frames", t.refine_recent_frames);
   tr.read("refine_final_frames", t.refine_final_frames);
   tr.read("refine_final_kept_frames", t.refine_final_kept_frames, 0, kManyFrames);
+  tr.read("refine_final_sigma_m", t.refine_final_sigma_m, 0.0, 10.0);
+  tr.read("refine_final_sigma_deg", t.refine_final_sigma_deg, 0.0, 90.0);
   tr.read("busy_mapping_max_queued", t.busy_mapping_max_queued, -1, 1000);
   tr.read("provisional_only_with_people", t.provisional_only_with_people);
   tr.read("close_depth_m", t.close_depth_m, 0.1, 100.0);
   tr.read("motion_prior_sigma_m", t.motion_prior_sigma_m, 0.0, 10.0);
   tr.read("motion_prior_sigma_deg", t.motion_prior_sigma_deg, 0.0, 90.0);
   tr.read("motion_prior_smoothing", t.motion_prior_smoothing, 0.01, 1.0);
+  if ((t.refine_final_sigma_m > 0) != (t.refine_final_sigma_deg > 0)) {
+    throw Error(path + ": tracking.refine_final_sigma_m and refine_final_sigma_deg are set together (both 0: "
+                "frames not held in the pass at the end)");
+  }
   if ((t.motion_prior_sigma_m > 0) != (t.motion_prior_sigma_deg > 0)) {
     throw Error(path + ": tracking.motion_prior_sigma_m and motion_prior_sigma_deg are set together (both 0: no prior)");
   }

@@ -18,12 +18,6 @@
 namespace geoyolo::tracking {
 
 namespace {
-// Without the motion prior, the pass at the end keeps a frame's new pose only
-// when at least this share of the matches it was tracked with are still
-// inliers (synthetic sitting_loop in LoopCorrection.ClosingTheTurn...: frames
-// 330-343 slid to 0.06 m off without it).
-constexpr double kFinalMinKeptShare = 0.8;
-
 // A frame further than this (in camera frames) from the last tracked one
 // gets no motion prior: the velocity says little over such a gap.
 constexpr double kMaxPriorGapFrames = 10.0;
@@ -254,7 +248,7 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
         ScopedTimer t(timing_, "tracking.refine_settled_frame");
         FrameRecord& h = history_[final_pending_.front()];
         final_pending_.pop_front();
-        reposeFrame(h, h.observations, kFinalMinKeptShare);
+        reposeFrame(h, h.observations, true);
         storage.swap(h.observations);
       }
       collectObservations(f, storage);
@@ -301,6 +295,14 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
   return result;
 }
 
+bool Tracker::finalPassSigmas(optimization::PosePrior& prior) const {
+  if (!(params_.refine_final_sigma_m > 0 && params_.refine_final_sigma_deg > 0)) return false;
+  const double sr = params_.refine_final_sigma_deg * M_PI / 180.0;
+  prior.inv_sigma2_rotation = 1.0 / (sr * sr);
+  prior.inv_sigma2_translation = 1.0 / (params_.refine_final_sigma_m * params_.refine_final_sigma_m);
+  return true;
+}
+
 bool Tracker::motionPriorSigmas(double frames, optimization::PosePrior& prior) const {
   if (!(params_.motion_prior_sigma_m > 0 && params_.motion_prior_sigma_deg > 0)) return false;
   const double sr = params_.motion_prior_sigma_deg * M_PI / 180.0 * std::max(frames, 1.0);
@@ -335,26 +337,24 @@ void Tracker::keepRecentFrame(const map::Frame& f, const std::vector<optimizatio
 }
 
 bool Tracker::reposeFrame(FrameRecord& h, std::vector<optimization::PoseObservation>& observations,
-                          double min_kept_share) const {
+                          bool final_pass) const {
   const Eigen::Isometry3d T_rw = h.reference->poseThroughTree();
   Eigen::Isometry3d T_cw = h.T_cr * T_rw;
-  // The pose it had, moved with its reference keyframe, holds it with the
-  // motion prior's strength: the sideways-shift-and-turn ambiguity of far
-  // points stays damped as it was when it was tracked.
+  // The pose it had, moved with its reference keyframe, holds it: with the
+  // motion prior's strength while tracking goes on (the sideways-shift-and-
+  // turn ambiguity of far points stays damped as it was when it was
+  // tracked), with refine_final_sigma_* in the pass at the end, prior or
+  // not (a frame whose points no longer agree, after a loop's fusion, would
+  // otherwise slide off with the few that do).
   optimization::PosePrior prior;
   prior.T_cw = T_cw;
-  const bool with_prior = motionPriorSigmas(1.0, prior);
+  const bool with_prior = final_pass ? finalPassSigmas(prior) : motionPriorSigmas(1.0, prior);
   // Points fused since are followed to the survivor.
   for (optimization::PoseObservation& o : observations) {
     for (int hops = 0; o.point && o.point->isBad() && hops < 4; ++hops) o.point = o.point->replacement();
   }
   const int inliers = optimization::optimizePose(observations, cam_, T_cw, with_prior ? &prior : nullptr);
-  // Without the prior nothing holds a frame whose points no longer agree
-  // (a weakly held view after a loop's fusion): its solve can slide off.
-  if (inliers < params_.min_inliers ||
-      (!with_prior && inliers < min_kept_share * static_cast<double>(observations.size()))) {
-    return false;  // too few of its points left, or they no longer agree: its pose stays
-  }
+  if (inliers < params_.min_inliers) return false;  // too few of its points left: its pose stays
   h.T_cr = T_cw * T_rw.inverse();
   return true;
 }
@@ -378,7 +378,7 @@ size_t Tracker::refineAllFrames() {
   size_t n = 0;
   for (size_t index : final_pending_) {
     FrameRecord& h = history_[index];
-    n += reposeFrame(h, h.observations, kFinalMinKeptShare);
+    n += reposeFrame(h, h.observations, true);
     std::vector<optimization::PoseObservation>().swap(h.observations);
   }
   final_pending_.clear();

@@ -17,6 +17,7 @@
 #include <geoyolo_slam/MapUpdate.h>
 #include <geoyolo_slam/ObjectMasks.h>
 #include <std_msgs/Header.h>
+#include <std_srvs/Trigger.h>
 
 #include <atomic>
 #include <deque>
@@ -47,8 +48,12 @@ class SlamRos {
   SlamRos(ros::NodeHandle nh, ros::NodeHandle pnh);
   ~SlamRos();
 
-  /// Writes outputs now (idempotent; also done by the destructor).
-  void writeOutputs();
+  /// Ends the run and writes outputs now (idempotent; also done by the
+  /// destructor and by the ~finish service): local mapping stops, every
+  /// frame is posed again against the final map, and trajectory.txt,
+  /// keyframe_trajectory.txt, timing.csv and map_points.ply go to
+  /// ~output_dir (the map to ~save_map). Returns what was written, in a line.
+  std::string writeOutputs();
 
  private:
   using SyncPolicy = message_filters::sync_policies::ApproximateTime<sensor_msgs::Image, sensor_msgs::Image>;
@@ -86,6 +91,13 @@ class SlamRos {
   uint64_t held_ack_keyframe_ = 0;
   bool onSnapshotRequest(geoyolo_slam::GetMapSnapshot::Request& req, geoyolo_slam::GetMapSnapshot::Response& res);
   bool onSaveMap(geoyolo_slam::SaveMap::Request& req, geoyolo_slam::SaveMap::Response& res);
+  // ~finish (std_srvs/Trigger): the end of a run without stopping the node
+  // (a bag played to its end, a scripted benchmark): writeOutputs, then
+  // frames and masks that still come are dropped with a warning. Refused,
+  // and the run goes on, when neither ~output_dir nor ~save_map is set.
+  ros::ServiceServer finish_srv_;
+  bool onFinish(std_srvs::Trigger::Request& req, std_srvs::Trigger::Response& res);
+  size_t after_finish_ = 0;  ///< frames dropped after ~finish
   void checkMappingHealth();
   void releaseHeldAck(bool lost);
   std::string healthSummary(const system::SlamSystem::RemoteMappingHealth& h) const;

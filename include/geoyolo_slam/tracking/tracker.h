@@ -103,6 +103,14 @@ struct TrackingParams {
   /// 30 Hz, 25-50 MB): an older one is posed again as it leaves, its
   /// points long out of local BA's window.
   int refine_final_kept_frames = 1800;
+  /// In that pass a frame is held near its pose through its reference
+  /// keyframe with these sigmas (those of bonn.yaml's motion prior), with
+  /// the motion prior or without: frames whose points disagree after a
+  /// loop's fusion slid off without it (synthetic sitting_loop, 0.06 m), and
+  /// the share-of-inliers guard it replaces kept the bad poses of frames
+  /// whose walker points had been culled (crowd_xyz). 0: no hold.
+  double refine_final_sigma_m = 0.02;
+  double refine_final_sigma_deg = 1.0;
   /// While local mapping is busy, a keyframe that tracking needs (a weak
   /// track, or max_frames_between_keyframes) is made only while fewer than
   /// this many keyframes wait besides the one it works on (ORB-SLAM3: 3);
@@ -407,12 +415,14 @@ class Tracker {
   /// `collected`: f's matches, already gathered for refineAllFrames.
   void keepRecentFrame(const map::Frame& f, const std::vector<optimization::PoseObservation>* collected);
   void collectObservations(const map::Frame& f, std::vector<optimization::PoseObservation>& out) const;
-  /// Poses h again against `observations` (see refineRecentFrames); false
-  /// when too few of its points are left, fewer than min_inliers or (without
-  /// the motion prior) than `min_kept_share` of the observations: its pose
-  /// stays.
+  /// Poses h again against `observations` (see refineRecentFrames), held
+  /// near its pose through its reference keyframe by the motion prior or,
+  /// in the pass at the end (`final_pass`), by refine_final_sigma_*; false
+  /// when fewer than min_inliers of its points are left: its pose stays.
   bool reposeFrame(FrameRecord& h, std::vector<optimization::PoseObservation>& observations,
-                   double min_kept_share = 0) const;
+                   bool final_pass = false) const;
+  /// refine_final_sigma_* as a prior's weights; false when they are 0.
+  bool finalPassSigmas(optimization::PosePrior& prior) const;
 
   /// The constant-velocity prior's sigmas (motion_prior_sigma_*) over a gap
   /// of `frames` camera frames (at least one); false when the prior is off.

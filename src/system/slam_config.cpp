@@ -86,13 +86,14 @@ SlamConfig loadSlamConfig(const std::string& path) {
   tr.read("motion_prior_sigma_m", t.motion_prior_sigma_m, 0.0, 10.0);
   tr.read("motion_prior_sigma_deg", t.motion_prior_sigma_deg, 0.0, 90.0);
   tr.read("motion_prior_smoothing", t.motion_prior_smoothing, 0.01, 1.0);
-  if ((t.refine_final_sigma_m > 0) != (t.refine_final_sigma_deg > 0)) {
-    throw Error(path + ": tracking.refine_final_sigma_m and refine_final_sigma_deg are set together (both 0: "
-                "frames not held in the pass at the end)");
-  }
-  if ((t.motion_prior_sigma_m > 0) != (t.motion_prior_sigma_deg > 0)) {
-    throw Error(path + ": tracking.motion_prior_sigma_m and motion_prior_sigma_deg are set together (both 0: no prior)");
-  }
+  // A prior's two sigmas are set together (both 0: none).
+  auto paired = [&](double m, double deg, const char* name, const char* none) {
+    if ((m > 0) != (deg > 0)) {
+      throw Error(path + ": tracking." + name + "_m and " + name + "_deg are set together (both 0: " + none + ")");
+    }
+  };
+  paired(t.refine_final_sigma_m, t.refine_final_sigma_deg, "refine_final_sigma", "frames not held in the pass at the end");
+  paired(t.motion_prior_sigma_m, t.motion_prior_sigma_deg, "motion_prior_sigma", "no prior");
   tr.read("max_frames_between_keyframes", t.max_frames_between_keyframes, 1, kManyFrames);
   tr.read("min_frames_between_keyframes", t.min_frames_between_keyframes, 0, t.max_frames_between_keyframes);
   tr.read("keyframe_ref_ratio", t.keyframe_ref_ratio, 0.05f, 1.0f);

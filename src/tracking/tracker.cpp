@@ -21,6 +21,15 @@ namespace {
 // A frame further than this (in camera frames) from the last tracked one
 // gets no motion prior: the velocity says little over such a gap.
 constexpr double kMaxPriorGapFrames = 10.0;
+
+// A pose prior's weights from its sigmas; false (no prior) unless both are set.
+bool priorWeights(double sigma_m, double sigma_deg, optimization::PosePrior& prior) {
+  if (!(sigma_m > 0 && sigma_deg > 0)) return false;
+  const double sr = sigma_deg * M_PI / 180.0;
+  prior.inv_sigma2_rotation = 1.0 / (sr * sr);
+  prior.inv_sigma2_translation = 1.0 / (sigma_m * sigma_m);
+  return true;
+}
 }  // namespace
 
 std::string toString(TrackingState s) {
@@ -295,21 +304,9 @@ TrackingResult Tracker::track(const cv::Mat& image, const cv::Mat& depth_m, doub
   return result;
 }
 
-bool Tracker::finalPassSigmas(optimization::PosePrior& prior) const {
-  if (!(params_.refine_final_sigma_m > 0 && params_.refine_final_sigma_deg > 0)) return false;
-  const double sr = params_.refine_final_sigma_deg * M_PI / 180.0;
-  prior.inv_sigma2_rotation = 1.0 / (sr * sr);
-  prior.inv_sigma2_translation = 1.0 / (params_.refine_final_sigma_m * params_.refine_final_sigma_m);
-  return true;
-}
-
 bool Tracker::motionPriorSigmas(double frames, optimization::PosePrior& prior) const {
-  if (!(params_.motion_prior_sigma_m > 0 && params_.motion_prior_sigma_deg > 0)) return false;
-  const double sr = params_.motion_prior_sigma_deg * M_PI / 180.0 * std::max(frames, 1.0);
-  const double st = params_.motion_prior_sigma_m * std::max(frames, 1.0);
-  prior.inv_sigma2_rotation = 1.0 / (sr * sr);
-  prior.inv_sigma2_translation = 1.0 / (st * st);
-  return true;
+  const double k = std::max(frames, 1.0);
+  return priorWeights(params_.motion_prior_sigma_m * k, params_.motion_prior_sigma_deg * k, prior);
 }
 
 void Tracker::collectObservations(const map::Frame& f, std::vector<optimization::PoseObservation>& out) const {
@@ -348,7 +345,8 @@ bool Tracker::reposeFrame(FrameRecord& h, std::vector<optimization::PoseObservat
   // otherwise slide off with the few that do).
   optimization::PosePrior prior;
   prior.T_cw = T_cw;
-  const bool with_prior = final_pass ? finalPassSigmas(prior) : motionPriorSigmas(1.0, prior);
+  const bool with_prior = final_pass ? priorWeights(params_.refine_final_sigma_m, params_.refine_final_sigma_deg, prior)
+                                     : motionPriorSigmas(1.0, prior);
   // Points fused since are followed to the survivor.
   for (optimization::PoseObservation& o : observations) {
     for (int hops = 0; o.point && o.point->isBad() && hops < 4; ++hops) o.point = o.point->replacement();

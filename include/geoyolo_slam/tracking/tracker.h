@@ -421,9 +421,6 @@ class Tracker {
   /// when fewer than min_inliers of its points are left: its pose stays.
   bool reposeFrame(FrameRecord& h, std::vector<optimization::PoseObservation>& observations,
                    bool final_pass = false) const;
-  /// refine_final_sigma_* as a prior's weights; false when they are 0.
-  bool finalPassSigmas(optimization::PosePrior& prior) const;
-
   /// The constant-velocity prior's sigmas (motion_prior_sigma_*) over a gap
   /// of `frames` camera frames (at least one); false when the prior is off.
   bool motionPriorSigmas(double frames, optimization::PosePrior& prior) const;
